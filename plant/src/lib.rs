@@ -1,0 +1,2 @@
+//! funnelrt plant: multibody DAE integrator and plant process.
+#![deny(missing_docs)]

@@ -1,0 +1,11 @@
+//! Shared pieces of funnelrt: the multibody models (immutable parameters and their evaluation),
+//! the scenario files that configure a run, the reference trajectories and funnel functions.
+//!
+//! Everything here is used by more than one process (plant, controller, feedforward generator,
+//! launcher), so it lives in one crate and is defined once.
+#![deny(missing_docs)]
+
+pub mod funnel;
+pub mod model;
+pub mod reference;
+pub mod scenario;

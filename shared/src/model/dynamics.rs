@@ -1,0 +1,107 @@
+//! Constrained dynamics at one state, by block elimination with fixed-size factorizations.
+//!
+//! From `M v' = f + Gᵀ λ + B u + f_ext` and the acceleration-level constraint
+//! `G v' = −(G v)' v`, the multipliers and the accelerations are affine in u:
+//!
+//! ```text
+//! λ  = λ0 − Λ u,        A = G M⁻¹ Gᵀ,  λ0 = A⁻¹(−(Gv)'v − G M⁻¹ f),  Λ = A⁻¹ G M⁻¹ B
+//! v' = a0 + W u,        a0 = M⁻¹(f + Gᵀ λ0),  W = M⁻¹(B − Gᵀ Λ)
+//! y'' = h' v' + (h'v)'v = b + S u,   b = h' a0 + (h'v)'v,   S = h' W
+//! ```
+//!
+//! S is the Schur complement of `theory.md` §2, the high-frequency gain of the output y = h(q).
+//! The plant integrates `v' = a0 + W u`; the servo-constraint inverse model solves
+//! `S u = y_ref'' − b` (`theory.md` §4) — the same numbers, so the two cannot disagree.
+//! Only M and A need to be positive definite (Cholesky); S is solved by pivoted elimination.
+
+use nalgebra::Cholesky;
+
+use super::linalg::solve_vector;
+use super::{Matrix, Model, Vector};
+
+/// The affine-in-u dynamics of a model at one state (q, v). Plain data, `Copy`, on the stack.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AffineDynamics<const N: usize, const L: usize, const M: usize> {
+    /// Acceleration with zero input, constraints satisfied (1/s² per coordinate unit).
+    pub a0: Vector<N>,
+    /// Acceleration per unit input (N×M).
+    pub w: Matrix<N, M>,
+    /// Constraint multipliers with zero input.
+    pub lambda0: Vector<L>,
+    /// Multiplier change per unit input: λ = λ0 − Λ u (L×M).
+    pub lambda_gain: Matrix<L, M>,
+    /// Output acceleration with zero input, b = h' a0 + (h'v)'v.
+    pub output_drift: Vector<M>,
+    /// Output acceleration per unit input, S = h' W (the high-frequency gain).
+    pub gain: Matrix<M, M>,
+}
+
+/// Why the dynamics could not be evaluated at a state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DynamicsError {
+    /// M(q) is not numerically positive definite.
+    #[error("mass matrix is not positive definite")]
+    MassNotPositiveDefinite,
+    /// G M⁻¹ Gᵀ is singular: the constraints are redundant at this configuration.
+    #[error("constraint Jacobian loses rank (G M^-1 G^T singular)")]
+    ConstraintsSingular,
+}
+
+impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
+    /// Evaluates the dynamics at (q, v) with the extra generalized force `f_ext` (disturbances;
+    /// zero for the nominal model).
+    ///
+    /// # Allocation
+    /// None: two Cholesky factorizations of N×N and L×L stack matrices.
+    pub fn evaluate(
+        model: &impl Model<N, L, M>,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        f_ext: &Vector<N>,
+    ) -> Result<Self, DynamicsError> {
+        let mut mass = Matrix::<N, N>::zeros();
+        let mut f = Vector::<N>::zeros();
+        let mut g_jac = Matrix::<L, N>::zeros();
+        let mut g_curv = Vector::<L>::zeros();
+        let mut b = Matrix::<N, M>::zeros();
+        let mut h_jac = Matrix::<M, N>::zeros();
+        let mut h_curv = Vector::<M>::zeros();
+        model.mass_matrix(q, &mut mass);
+        model.forces(q, v, &mut f);
+        f += f_ext;
+        model.constraint_jacobian(q, &mut g_jac);
+        model.constraint_curvature(q, v, &mut g_curv);
+        model.input_matrix(q, &mut b);
+        model.output_jacobian(q, &mut h_jac);
+        model.output_curvature(q, v, &mut h_curv);
+
+        let mass_chol = Cholesky::new(mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
+        let minv_f = mass_chol.solve(&f);
+        let minv_gt = mass_chol.solve(&g_jac.transpose());
+        let minv_b = mass_chol.solve(&b);
+        let a_chol = Cholesky::new(g_jac * minv_gt).ok_or(DynamicsError::ConstraintsSingular)?;
+        let lambda0 = a_chol.solve(&(-g_curv - g_jac * minv_f));
+        let lambda_gain = a_chol.solve(&(g_jac * minv_b));
+        let a0 = minv_f + minv_gt * lambda0;
+        let w = minv_b - minv_gt * lambda_gain;
+        Ok(Self {
+            a0,
+            w,
+            lambda0,
+            lambda_gain,
+            output_drift: h_jac * a0 + h_curv,
+            gain: h_jac * w,
+        })
+    }
+
+    /// Accelerations v' for input u.
+    pub fn acceleration(&self, u: &Vector<M>) -> Vector<N> {
+        self.a0 + self.w * u
+    }
+
+    /// The input that gives the output acceleration `y_dd` (servo-constraint at acceleration
+    /// level), or `None` when S is singular.
+    pub fn servo_input(&self, y_dd: &Vector<M>) -> Option<Vector<M>> {
+        solve_vector(&self.gain, &(y_dd - self.output_drift))
+    }
+}

@@ -1,0 +1,79 @@
+//! Small dense solves on fixed-size matrices where nalgebra's generic decompositions need
+//! type-level dimension bounds that const-generic code cannot state (LU needs `DimMin`).
+
+use super::{Matrix, Vector};
+
+/// Solves `a x = b` by Gaussian elimination with partial pivoting. Returns `None` when a pivot
+/// falls below `1e-14 · max|a|` (numerically singular) or `a` holds a non-finite entry.
+///
+/// # Allocation
+/// None: works on copies of the stack matrices.
+pub fn solve<const K: usize, const C: usize>(
+    a: &Matrix<K, K>,
+    b: &Matrix<K, C>,
+) -> Option<Matrix<K, C>> {
+    let mut a = *a;
+    let mut x = *b;
+    let scale = a.amax();
+    if !scale.is_finite() {
+        return None;
+    }
+    let tiny = 1e-14 * scale;
+    for col in 0..K {
+        let (pivot_row, pivot) =
+            (col..K)
+                .map(|r| (r, a[(r, col)].abs()))
+                .fold(
+                    (col, -1.0),
+                    |best, cand| if cand.1 > best.1 { cand } else { best },
+                );
+        if pivot <= tiny {
+            return None;
+        }
+        a.swap_rows(col, pivot_row);
+        x.swap_rows(col, pivot_row);
+        for r in col + 1..K {
+            let factor = a[(r, col)] / a[(col, col)];
+            if factor != 0.0 {
+                for c in col..K {
+                    a[(r, c)] -= factor * a[(col, c)];
+                }
+                for c in 0..C {
+                    x[(r, c)] -= factor * x[(col, c)];
+                }
+            }
+        }
+    }
+    for col in (0..K).rev() {
+        for c in 0..C {
+            let mut s = x[(col, c)];
+            for k in col + 1..K {
+                s -= a[(col, k)] * x[(k, c)];
+            }
+            x[(col, c)] = s / a[(col, col)];
+        }
+    }
+    Some(x)
+}
+
+/// Solves `a x = b` for one right-hand side; see [`solve`].
+pub fn solve_vector<const K: usize>(a: &Matrix<K, K>, b: &Vector<K>) -> Option<Vector<K>> {
+    solve(a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve_agrees_with_the_product_and_rejects_singular_matrices() {
+        let a = Matrix::<3, 3>::new(0.0, 2.0, 1.0, 1.0, -1.0, 4.0, 3.0, 0.5, -2.0);
+        let x = Vector::<3>::new(1.0, -2.0, 0.5);
+        let got = solve_vector(&a, &(a * x)).expect("regular");
+        assert!((got - x).norm() < 1e-14);
+        let singular = Matrix::<2, 2>::new(1.0, 2.0, 2.0, 4.0);
+        assert!(solve_vector(&singular, &Vector::<2>::new(1.0, 1.0)).is_none());
+        let nan = Matrix::<2, 2>::new(f64::NAN, 0.0, 0.0, 1.0);
+        assert!(solve_vector(&nan, &Vector::<2>::new(1.0, 1.0)).is_none());
+    }
+}

@@ -1,0 +1,92 @@
+//! Multibody models in the form of `theory.md` §1:
+//!
+//! ```text
+//! q' = v
+//! M(q) v' = f(q, v) + J(q)ᵀ μ + G(q)ᵀ λ + B(q) u
+//! 0 = J(q) v + j(q)          (P non-holonomic constraints)
+//! 0 = g(q)                   (L holonomic constraints, G = ∂g/∂q)
+//! y = h(q)                   (M outputs, M inputs)
+//! ```
+//!
+//! A model is an immutable value built once from its parameters; every evaluation writes into
+//! caller-owned fixed-size storage, allocates nothing and cannot fail. Dimensions are const
+//! generic parameters of the [`Model`] trait, so solvers written against it work on stack
+//! matrices of the right size for every model.
+
+pub mod car;
+pub mod dynamics;
+pub mod fivebar;
+pub mod linalg;
+pub mod planar;
+
+use nalgebra::{SMatrix, SVector};
+
+/// Generalized coordinates or velocities of an `N`-coordinate model.
+pub type Vector<const N: usize> = SVector<f64, N>;
+/// A dense fixed-size matrix with `R` rows and `C` columns.
+pub type Matrix<const R: usize, const C: usize> = SMatrix<f64, R, C>;
+
+/// A multibody model with `N` generalized coordinates, `L` holonomic constraints, `M` inputs
+/// (and as many outputs) and `P` non-holonomic constraints (default 0).
+///
+/// Conventions: `f` holds every force that is not a constraint reaction or an input
+/// (Coriolis/centrifugal, springs, dampers, gravity), already on the right-hand side.
+/// The `*_curvature` functions return the velocity-quadratic part of the second time
+/// derivative, `(∂(G(q) v)/∂q) v`, so that `d²g/dt² = G v' + (G v)' v`.
+///
+/// # Allocation
+/// None in any method: implementations write into the given storage.
+pub trait Model<const N: usize, const L: usize, const M: usize, const P: usize = 0> {
+    /// Mass matrix M(q), symmetric positive definite.
+    fn mass_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, N>);
+    /// Applied and velocity-dependent generalized forces f(q, v) (right-hand side).
+    fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>);
+    /// Holonomic constraint residual g(q).
+    fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>);
+    /// Holonomic constraint Jacobian G(q) = ∂g/∂q.
+    fn constraint_jacobian(&self, q: &Vector<N>, out: &mut Matrix<L, N>);
+    /// Velocity-quadratic term (∂(G(q) v)/∂q) v of the constraint acceleration.
+    fn constraint_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<L>);
+    /// Input matrix B(q): generalized force per unit input.
+    fn input_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, M>);
+    /// Output y = h(q).
+    fn output(&self, q: &Vector<N>, out: &mut Vector<M>);
+    /// Output Jacobian h'(q) = ∂h/∂q.
+    fn output_jacobian(&self, q: &Vector<N>, out: &mut Matrix<M, N>);
+    /// Velocity-quadratic term (∂(h'(q) v)/∂q) v of the output acceleration.
+    fn output_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<M>);
+    /// Total mechanical energy (kinetic plus potential, including springs) in J; conserved
+    /// when dampers and inputs are zero. Used to check integrators.
+    fn energy(&self, q: &Vector<N>, v: &Vector<N>) -> f64;
+
+    /// Non-holonomic constraint matrix J(q). Models with `P = 0` keep the default.
+    fn nonholonomic_jacobian(&self, q: &Vector<N>, out: &mut Matrix<P, N>) {
+        const {
+            assert!(
+                P == 0,
+                "a model with P > 0 must implement nonholonomic_jacobian"
+            )
+        };
+        let _ = (q, out);
+    }
+    /// Non-holonomic constraint offset j(q) in `0 = J(q) v + j(q)`.
+    fn nonholonomic_offset(&self, q: &Vector<N>, out: &mut Vector<P>) {
+        const {
+            assert!(
+                P == 0,
+                "a model with P > 0 must implement nonholonomic_offset"
+            )
+        };
+        let _ = (q, out);
+    }
+    /// Velocity-dependent part of d/dt (J(q) v + j(q)) at fixed v': (∂(J v + j)/∂q) v.
+    fn nonholonomic_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<P>) {
+        const {
+            assert!(
+                P == 0,
+                "a model with P > 0 must implement nonholonomic_curvature"
+            )
+        };
+        let _ = (q, v, out);
+    }
+}

@@ -1,0 +1,589 @@
+//! Scenario files (`scenarios/*.toml`): which model, its nominal parameters (what the controller
+//! and the feedforward believe), the plant's deviations from them, the reference, the funnel and
+//! the control rate.
+//!
+//! Loading validates everything once, at setup; an error names the file, the field and what is
+//! allowed. See `scenarios/README.md` for the format.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use serde::Deserialize;
+
+use crate::funnel::ExponentialFunnel;
+use crate::model::car::{Car, CarParams};
+use crate::model::fivebar::{self, FiveBar, FiveBarParams};
+use crate::model::{Model, Vector};
+use crate::reference::Reference;
+
+/// A parameter outside its allowed range: the field, the value and the range in words.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("field `{field}` = {value}: allowed {allowed}")]
+pub struct ParamError {
+    /// Field name, dotted from the top of the file once the scenario has added its section.
+    pub field: String,
+    /// The offending value.
+    pub value: f64,
+    /// The allowed range, in words.
+    pub allowed: &'static str,
+}
+
+impl ParamError {
+    /// An error for `field` holding `value`, which should satisfy `allowed`.
+    pub fn new(field: impl Into<String>, value: f64, allowed: &'static str) -> Self {
+        Self {
+            field: field.into(),
+            value,
+            allowed,
+        }
+    }
+
+    fn in_section(mut self, section: &str) -> Self {
+        self.field = format!("{section}.{}", self.field);
+        self
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub fn check_positive(field: &'static str, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new(field, value, "> 0 and finite"))
+    }
+}
+
+/// Checks that `value` is finite and not negative.
+pub fn check_nonnegative(field: &'static str, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new(field, value, ">= 0 and finite"))
+    }
+}
+
+/// Why a scenario file could not be used. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", file.display())]
+    Io {
+        /// The scenario file.
+        file: PathBuf,
+        /// The underlying I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema (unknown or missing field, wrong
+    /// type); the message carries the line and the key.
+    #[error("{}: {message}", file.display())]
+    Parse {
+        /// The scenario file.
+        file: PathBuf,
+        /// What the TOML reader reported.
+        message: String,
+    },
+    /// A number outside its allowed range.
+    #[error("{}: {source}", file.display())]
+    Range {
+        /// The scenario file.
+        file: PathBuf,
+        /// The field, its value and the allowed range.
+        source: ParamError,
+    },
+}
+
+/// The models a scenario can name in its `model` field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Benchmark A, the mass on a car.
+    Car,
+    /// Benchmark B, the five-bar carrying an elastic tool.
+    Fivebar,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: String,
+    #[serde(default)]
+    description: String,
+    model: ModelKind,
+    horizon: [f64; 2],
+    params: toml::Table,
+    rest: Option<RawRest>,
+    reference: RawReference,
+    funnel: ExponentialFunnel,
+    #[serde(default)]
+    control: ControlSpec,
+    #[serde(default)]
+    plant: RawPlant,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRest {
+    end_point: [f64; 2],
+    tool_angle: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
+enum RawReference {
+    Cosine {
+        amplitude: Vec<f64>,
+        omega: f64,
+        offset: Option<Vec<f64>>,
+    },
+    RestToRest {
+        displacement: Vec<f64>,
+        t_start: f64,
+        t_end: f64,
+    },
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlant {
+    #[serde(default)]
+    params: toml::Table,
+    #[serde(default)]
+    initial: InitialState,
+    #[serde(default)]
+    disturbance: Vec<Disturbance>,
+    #[serde(default)]
+    noise: NoiseSpec,
+    #[serde(default = "default_substeps")]
+    substeps: u32,
+}
+
+fn default_substeps() -> u32 {
+    1
+}
+
+/// Control settings shared by every controller.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    /// Sampling rate of the controller (Hz), the input is held between samples. Default 1000.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// Gain k of the minimum-phase funnel law u_fb = −k α(‖w‖²) w. Default 1.
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+}
+
+fn default_rate() -> f64 {
+    1000.0
+}
+fn default_gain() -> f64 {
+    1.0
+}
+
+impl Default for ControlSpec {
+    fn default() -> Self {
+        Self {
+            rate_hz: default_rate(),
+            gain: default_gain(),
+        }
+    }
+}
+
+/// The state the plant starts from.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
+pub enum InitialState {
+    /// The nominal rest configuration of the scenario (car: q = 0; five-bar: `[rest]`).
+    #[default]
+    Rest,
+    /// The first state of the feedforward table (pre-actuated, consistent with the model).
+    Feedforward,
+    /// Five-bar only: at rest with the tool at its spring rest angle and the tip displaced by
+    /// `tip_offset` (m) from the nominal rest tip, assembled in the plant's own geometry.
+    TipOffset {
+        /// Displacement of the tip from the nominal rest tip (m).
+        tip_offset: [f64; 2],
+    },
+}
+
+/// A constant generalized force switched on at `t_start`, acting inside the plant (it is not part
+/// of the recorded input).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Disturbance {
+    /// Index of the generalized coordinate it acts on (0-based).
+    pub coordinate: usize,
+    /// Generalized force (N or N·m).
+    pub value: f64,
+    /// Switch-on time (s).
+    pub t_start: f64,
+}
+
+/// White measurement noise of the plant's sensors (standard deviations; 0 = exact).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Seed of the noise generator: equal seeds give bitwise equal runs.
+    #[serde(default)]
+    pub seed: u64,
+    /// On every measured coordinate q (rad or m).
+    #[serde(default)]
+    pub q_std: f64,
+    /// On every measured output coordinate y (m).
+    #[serde(default)]
+    pub y_std: f64,
+}
+
+/// What the plant does that the controller's model does not know.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantSpec {
+    /// Initial state.
+    pub initial: InitialState,
+    /// Disturbance forces.
+    pub disturbances: Vec<Disturbance>,
+    /// Measurement noise.
+    pub noise: NoiseSpec,
+    /// Integrator steps per control period (≥ 1).
+    pub substeps: u32,
+}
+
+/// The model of a scenario: the controller's nominal one and the plant's true one.
+// Built once at setup and matched on to pick the generic code path; its size does not matter.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq)]
+pub enum System {
+    /// Benchmark A.
+    Car {
+        /// The controller's and feedforward's model.
+        model: Car,
+        /// The plant's true model.
+        plant: Car,
+    },
+    /// Benchmark B.
+    FiveBar {
+        /// The controller's and feedforward's model.
+        model: FiveBar,
+        /// The plant's true model (δ0 is the nominal one: a property of the joint).
+        plant: FiveBar,
+        /// Nominal rest configuration q0 (the `[rest]` section, assembled in the nominal model).
+        rest: Vector<{ fivebar::N }>,
+    },
+}
+
+/// A validated scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// Short name, e.g. `B-mismatch`.
+    pub name: String,
+    /// One-line description.
+    pub description: String,
+    /// Simulated interval [t0, t1] (s).
+    pub horizon: [f64; 2],
+    /// Models.
+    pub system: System,
+    /// Reference specification: start at the nominal rest output.
+    reference: RawReferenceSpec,
+    /// The funnel on ‖e‖.
+    pub funnel: ExponentialFunnel,
+    /// Control rate and gains.
+    pub control: ControlSpec,
+    /// Plant deviations.
+    pub plant: PlantSpec,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum RawReferenceSpec {
+    Cosine {
+        amplitude: Vec<f64>,
+        omega: f64,
+        offset: Option<Vec<f64>>,
+    },
+    RestToRest {
+        displacement: Vec<f64>,
+        t_start: f64,
+        t_end: f64,
+    },
+}
+
+fn vector<const M: usize>(values: &[f64]) -> Vector<M> {
+    Vector::<M>::from_iterator(values.iter().copied())
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates scenario text; `path` is only used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.to_owned();
+        let parse_err = |message: String| ScenarioError::Parse {
+            file: file.clone(),
+            message,
+        };
+        let range_err = |source: ParamError| ScenarioError::Range {
+            file: file.clone(),
+            source,
+        };
+        let raw: RawScenario = toml::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+
+        let [t0, t1] = raw.horizon;
+        if !(t0.is_finite() && t1.is_finite() && t1 > t0) {
+            return Err(range_err(ParamError::new(
+                "horizon[1]",
+                t1,
+                "> horizon[0], both finite (s)",
+            )));
+        }
+        raw.funnel
+            .validate()
+            .map_err(|e| range_err(e.in_section("funnel")))?;
+        if !(raw.control.rate_hz.is_finite()
+            && raw.control.rate_hz >= 1.0
+            && raw.control.rate_hz <= 1e6)
+        {
+            return Err(range_err(ParamError::new(
+                "control.rate_hz",
+                raw.control.rate_hz,
+                "1 to 1e6 (Hz)",
+            )));
+        }
+        check_positive("gain", raw.control.gain).map_err(|e| range_err(e.in_section("control")))?;
+        if raw.plant.substeps == 0 || raw.plant.substeps > 1000 {
+            return Err(range_err(ParamError::new(
+                "plant.substeps",
+                raw.plant.substeps as f64,
+                "1 to 1000",
+            )));
+        }
+        check_nonnegative("q_std", raw.plant.noise.q_std)
+            .map_err(|e| range_err(e.in_section("plant.noise")))?;
+        check_nonnegative("y_std", raw.plant.noise.y_std)
+            .map_err(|e| range_err(e.in_section("plant.noise")))?;
+
+        // The plant's parameters are the nominal ones with the `[plant.params]` entries replaced.
+        let mut plant_table = raw.params.clone();
+        for (key, value) in &raw.plant.params {
+            if !raw.params.contains_key(key) {
+                return Err(parse_err(format!(
+                    "plant.params.{key}: not a parameter of [params] (allowed: {})",
+                    raw.params.keys().cloned().collect::<Vec<_>>().join(", ")
+                )));
+            }
+            plant_table.insert(key.clone(), value.clone());
+        }
+        let (n, m) = match raw.model {
+            ModelKind::Car => (2, 1),
+            ModelKind::Fivebar => (fivebar::N, fivebar::M),
+        };
+        let system = match raw.model {
+            ModelKind::Car => {
+                let decode = |table: toml::Table, section: &str| -> Result<Car, ScenarioError> {
+                    let params: CarParams = table
+                        .try_into()
+                        .map_err(|e: toml::de::Error| parse_err(format!("[{section}]: {e}")))?;
+                    Car::new(params).map_err(|e| range_err(e.in_section(section)))
+                };
+                if raw.rest.is_some() {
+                    return Err(parse_err(
+                        "[rest]: only the fivebar model has a [rest] section".into(),
+                    ));
+                }
+                System::Car {
+                    model: decode(raw.params, "params")?,
+                    plant: decode(plant_table, "plant.params")?,
+                }
+            }
+            ModelKind::Fivebar => {
+                let decode =
+                    |table: toml::Table, section: &str| -> Result<FiveBarParams, ScenarioError> {
+                        let params: FiveBarParams = table
+                            .try_into()
+                            .map_err(|e: toml::de::Error| parse_err(format!("[{section}]: {e}")))?;
+                        params
+                            .validate()
+                            .map_err(|e| range_err(e.in_section(section)))?;
+                        Ok(params)
+                    };
+                let nominal = decode(raw.params, "params")?;
+                let plant = decode(plant_table, "plant.params")?;
+                let rest = raw.rest.ok_or_else(|| {
+                    parse_err("missing section [rest] (end_point, tool_angle)".into())
+                })?;
+                let p0 = DVec2::from_array(rest.end_point);
+                let geometry =
+                    FiveBar::new(nominal, 0.0).map_err(|e| range_err(e.in_section("params")))?;
+                let linkage = geometry.linkage_ik(p0).ok_or_else(|| {
+                    range_err(ParamError::new(
+                        "rest.end_point[1]",
+                        p0.y,
+                        "a point both legs reach (|P - A_i| within [|l1 - l2|, l1 + l2])",
+                    ))
+                })?;
+                let delta0 = rest.tool_angle - linkage[fivebar::idx::PHI2];
+                let model =
+                    FiveBar::new(nominal, delta0).map_err(|e| range_err(e.in_section("params")))?;
+                let plant = FiveBar::new(plant, delta0)
+                    .map_err(|e| range_err(e.in_section("plant.params")))?;
+                let q0 = model
+                    .assemble(p0, rest.tool_angle)
+                    .expect("reachable: checked above");
+                System::FiveBar {
+                    model,
+                    plant,
+                    rest: q0,
+                }
+            }
+        };
+
+        let check_len = |field: &'static str, values: &[f64]| -> Result<(), ScenarioError> {
+            if values.len() != m {
+                return Err(range_err(ParamError::new(
+                    field,
+                    values.len() as f64,
+                    "one entry per output",
+                )));
+            }
+            match values.iter().find(|x| !x.is_finite()) {
+                Some(&bad) => Err(range_err(ParamError::new(field, bad, "finite numbers"))),
+                None => Ok(()),
+            }
+        };
+        let reference = match raw.reference {
+            RawReference::Cosine {
+                amplitude,
+                omega,
+                offset,
+            } => {
+                check_len("reference.amplitude", &amplitude)?;
+                if let Some(o) = &offset {
+                    check_len("reference.offset", o)?;
+                }
+                check_nonnegative("omega", omega)
+                    .map_err(|e| range_err(e.in_section("reference")))?;
+                RawReferenceSpec::Cosine {
+                    amplitude,
+                    omega,
+                    offset,
+                }
+            }
+            RawReference::RestToRest {
+                displacement,
+                t_start,
+                t_end,
+            } => {
+                check_len("reference.displacement", &displacement)?;
+                if !(t_start.is_finite() && t_end.is_finite() && t_end > t_start) {
+                    return Err(range_err(ParamError::new(
+                        "reference.t_end",
+                        t_end,
+                        "> reference.t_start (s)",
+                    )));
+                }
+                RawReferenceSpec::RestToRest {
+                    displacement,
+                    t_start,
+                    t_end,
+                }
+            }
+        };
+        for (i, d) in raw.plant.disturbance.iter().enumerate() {
+            if d.coordinate >= n {
+                return Err(range_err(ParamError::new(
+                    format!("plant.disturbance[{i}].coordinate"),
+                    d.coordinate as f64,
+                    "a coordinate index 0..n-1 of the model",
+                )));
+            }
+            if !(d.value.is_finite() && d.t_start.is_finite()) {
+                return Err(range_err(ParamError::new(
+                    format!("plant.disturbance[{i}].value"),
+                    d.value,
+                    "finite",
+                )));
+            }
+        }
+        if let (InitialState::TipOffset { .. }, System::Car { .. }) = (&raw.plant.initial, &system)
+        {
+            return Err(parse_err(
+                "plant.initial: kind = \"tip-offset\" is for the fivebar model only".into(),
+            ));
+        }
+
+        Ok(Self {
+            path: file.clone(),
+            name: raw.name,
+            description: raw.description,
+            horizon: raw.horizon,
+            system,
+            reference,
+            funnel: raw.funnel,
+            control: raw.control,
+            plant: PlantSpec {
+                initial: raw.plant.initial,
+                disturbances: raw.plant.disturbance,
+                noise: raw.plant.noise,
+                substeps: raw.plant.substeps,
+            },
+        })
+    }
+
+    /// The control period T = 1/rate (s).
+    pub fn control_period(&self) -> f64 {
+        1.0 / self.control.rate_hz
+    }
+
+    /// The reference for an `M`-output model, starting (rest to rest) from `rest_output`, the
+    /// nominal model's output at its rest configuration.
+    ///
+    /// # Panics
+    /// If `M` differs from the scenario model's output count (a programming error: the caller
+    /// dispatches on [`System`]).
+    pub fn reference<const M: usize>(&self, rest_output: Vector<M>) -> Reference<M> {
+        match &self.reference {
+            RawReferenceSpec::Cosine {
+                amplitude,
+                omega,
+                offset,
+            } => {
+                assert_eq!(amplitude.len(), M, "reference dimension");
+                Reference::Cosine {
+                    offset: offset.as_deref().map_or(rest_output, vector::<M>),
+                    amplitude: vector::<M>(amplitude),
+                    omega: *omega,
+                }
+            }
+            RawReferenceSpec::RestToRest {
+                displacement,
+                t_start,
+                t_end,
+            } => {
+                assert_eq!(displacement.len(), M, "reference dimension");
+                Reference::RestToRest {
+                    start: rest_output,
+                    displacement: vector::<M>(displacement),
+                    t_start: *t_start,
+                    t_end: *t_end,
+                }
+            }
+        }
+    }
+}
+
+/// The nominal rest output of a model at configuration `q`.
+pub fn rest_output<const N: usize, const L: usize, const M: usize>(
+    model: &impl Model<N, L, M>,
+    q: &Vector<N>,
+) -> Vector<M> {
+    let mut y = Vector::<M>::zeros();
+    model.output(q, &mut y);
+    y
+}

@@ -1,0 +1,2 @@
+//! funnelrt launcher.
+fn main() {}
