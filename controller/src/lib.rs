@@ -1,2 +1,26 @@
-//! funnelrt controller: funnel law, feedforward and the controller process.
+//! funnelrt controller: the control laws (feedforward table lookup, funnel feedback), the
+//! offline feedforward generator and the fixed-rate controller process.
+//!
+//! Every law implements [`ControlLaw`]: a measurement in, a command out, no transport in sight.
 #![deny(missing_docs)]
+
+use funnelrt_shared::signals::{Command, Measurement};
+
+/// A sampled control law for an `N`-coordinate, `M`-input model.
+pub trait ControlLaw<const N: usize, const M: usize> {
+    /// Computes the command for the hold interval that starts at `meas.t`.
+    ///
+    /// # Allocation
+    /// None: implementations keep their scratch in `self`; no I/O, no clock reads, no panics.
+    fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>);
+}
+
+/// The zero input (`--controller none`): the plant runs open loop.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ZeroInput;
+
+impl<const N: usize, const M: usize> ControlLaw<N, M> for ZeroInput {
+    fn step(&mut self, _meas: &Measurement<N, M>, out: &mut Command<M>) {
+        *out = Command::default();
+    }
+}

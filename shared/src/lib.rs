@@ -9,3 +9,5 @@ pub mod funnel;
 pub mod model;
 pub mod reference;
 pub mod scenario;
+pub mod signals;
+pub mod time;

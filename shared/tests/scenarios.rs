@@ -12,7 +12,8 @@ fn dir() -> PathBuf {
 #[test]
 fn every_shipped_scenario_loads() {
     for name in ["a1", "a2", "a2-mismatch", "b-nominal", "b-mismatch"] {
-        let s = Scenario::load(dir().join(format!("{name}.toml"))).unwrap_or_else(|e| panic!("{e}"));
+        let s =
+            Scenario::load(dir().join(format!("{name}.toml"))).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.name.to_lowercase(), name);
     }
 }
@@ -20,18 +21,30 @@ fn every_shipped_scenario_loads() {
 #[test]
 fn mismatch_scenarios_perturb_only_the_plant() {
     let s = Scenario::load(dir().join("b-mismatch.toml")).unwrap();
-    let System::FiveBar { model, plant, .. } = s.system else { panic!("five-bar") };
+    let System::FiveBar { model, plant, .. } = s.system else {
+        panic!("five-bar")
+    };
     assert_eq!(model.params.mt, 0.4);
     assert_eq!(plant.params.mt, 0.48);
     assert_eq!(plant.params.l2, 0.2525);
     assert_eq!(plant.params.l1, model.params.l1);
-    assert_eq!(plant.delta0, model.delta0, "delta0 is a property of the joint");
-    assert_eq!(s.plant.initial, InitialState::TipOffset { tip_offset: [0.001, 0.0] });
+    assert_eq!(
+        plant.delta0, model.delta0,
+        "delta0 is a property of the joint"
+    );
+    assert_eq!(
+        s.plant.initial,
+        InitialState::TipOffset {
+            tip_offset: [0.001, 0.0]
+        }
+    );
     assert_eq!(s.plant.disturbances.len(), 1);
 }
 
 fn error_of(text: &str) -> String {
-    Scenario::parse(text, Path::new("scenarios/broken.toml")).unwrap_err().to_string()
+    Scenario::parse(text, Path::new("scenarios/broken.toml"))
+        .unwrap_err()
+        .to_string()
 }
 
 fn a1_with(from: &str, to: &str) -> String {
@@ -43,7 +56,10 @@ fn a1_with(from: &str, to: &str) -> String {
 #[test]
 fn a_negative_mass_names_the_file_the_field_and_the_range() {
     let msg = error_of(&a1_with("m1 = 4.0", "m1 = -4.0"));
-    assert!(msg.contains("scenarios/broken.toml") && msg.contains("params.m1") && msg.contains("> 0"), "{msg}");
+    assert!(
+        msg.contains("scenarios/broken.toml") && msg.contains("params.m1") && msg.contains("> 0"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -54,16 +70,28 @@ fn an_unknown_field_is_refused_with_its_name() {
 
 #[test]
 fn a_plant_override_of_a_missing_parameter_is_refused() {
-    let msg = error_of(&a1_with("initial = { kind = \"rest\" }", "params = { mtool = 1.0 }\ninitial = { kind = \"rest\" }"));
-    assert!(msg.contains("plant.params.mtool") && msg.contains("allowed"), "{msg}");
+    let msg = error_of(&a1_with(
+        "initial = { kind = \"rest\" }",
+        "params = { mtool = 1.0 }\ninitial = { kind = \"rest\" }",
+    ));
+    assert!(
+        msg.contains("plant.params.mtool") && msg.contains("allowed"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn a_funnel_that_widens_and_a_bad_rate_are_refused() {
     let msg = error_of(&a1_with("eps0 = 5.1", "eps0 = 0.05"));
-    assert!(msg.contains("funnel.eps0") && msg.contains(">= eps_inf"), "{msg}");
+    assert!(
+        msg.contains("funnel.eps0") && msg.contains(">= eps_inf"),
+        "{msg}"
+    );
     let msg = error_of(&a1_with("rate_hz = 1000.0", "rate_hz = 0.0"));
-    assert!(msg.contains("control.rate_hz") && msg.contains("1 to 1e6"), "{msg}");
+    assert!(
+        msg.contains("control.rate_hz") && msg.contains("1 to 1e6"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -75,6 +103,11 @@ fn an_unreachable_rest_point_is_refused() {
 
 #[test]
 fn a_missing_file_is_named() {
-    let msg = Scenario::load("scenarios/nope.toml").unwrap_err().to_string();
-    assert!(msg.contains("scenarios/nope.toml") && msg.contains("cannot read"), "{msg}");
+    let msg = Scenario::load("scenarios/nope.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("scenarios/nope.toml") && msg.contains("cannot read"),
+        "{msg}"
+    );
 }

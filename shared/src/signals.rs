@@ -1,0 +1,84 @@
+//! The typed signals between plant and controller, independent of any transport: what the
+//! plant's sensors report and what the controller commands. IPC messages convert to and from
+//! these at the edge, so the same control law runs in-process, across processes and in tests.
+
+use crate::model::Vector;
+use crate::time::Nanos;
+
+/// What the controller measures at one sample: `benchmarks.md` names q, v and the output y
+/// (the five-bar has a tip sensor; the car's y is h(q)). Possibly noisy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement<const N: usize, const M: usize> {
+    /// Sample time stamp, on the plant's clock.
+    pub t: Nanos,
+    /// Measured generalized coordinates (rad or m).
+    pub q: Vector<N>,
+    /// Measured generalized velocities (rad/s or m/s).
+    pub v: Vector<N>,
+    /// Measured output (m).
+    pub y: Vector<M>,
+}
+
+impl<const N: usize, const M: usize> Default for Measurement<N, M> {
+    fn default() -> Self {
+        Self {
+            t: Nanos::ZERO,
+            q: Vector::zeros(),
+            v: Vector::zeros(),
+            y: Vector::zeros(),
+        }
+    }
+}
+
+/// Status bits of a controller step: a status is data, never a panic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct ControlStatus(pub u32);
+
+impl ControlStatus {
+    /// Nothing to report.
+    pub const OK: Self = Self(0);
+    /// The measured error was on or outside the funnel boundary (ϕ‖e‖ ≥ 1).
+    pub const FUNNEL_BREACH: Self = Self(1);
+    /// The measurement held a non-finite number; the safe input was commanded.
+    pub const BAD_MEASUREMENT: Self = Self(1 << 1);
+    /// The feedforward table had no sample for this time (before its start or after its end).
+    pub const OUTSIDE_TABLE: Self = Self(1 << 2);
+    /// The measurement was stale (plant late or dead); the safe input was commanded.
+    pub const STALE_MEASUREMENT: Self = Self(1 << 3);
+    /// The funnel gain reached its saturation limit.
+    pub const GAIN_SATURATED: Self = Self(1 << 4);
+
+    /// True when every bit of `other` is set.
+    pub fn contains(self, other: Self) -> bool {
+        self.0 & other.0 == other.0
+    }
+
+    /// Sets the bits of `other`.
+    pub fn insert(&mut self, other: Self) {
+        self.0 |= other.0;
+    }
+}
+
+/// What the controller commands for one hold interval, split into its parts for the recording.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command<const M: usize> {
+    /// Total input u = u_ff + u_fb (N or N·m), held until the next sample.
+    pub u: Vector<M>,
+    /// Feedforward part.
+    pub u_ff: Vector<M>,
+    /// Feedback part.
+    pub u_fb: Vector<M>,
+    /// Status bits of the step that produced it.
+    pub status: ControlStatus,
+}
+
+impl<const M: usize> Default for Command<M> {
+    fn default() -> Self {
+        Self {
+            u: Vector::zeros(),
+            u_ff: Vector::zeros(),
+            u_fb: Vector::zeros(),
+            status: ControlStatus::OK,
+        }
+    }
+}
