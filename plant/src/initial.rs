@@ -1,0 +1,88 @@
+//! The plant's initial state from a scenario's `plant.initial` (`InitialState`), per model.
+//!
+//! Computed once at setup, in the plant's own (true) geometry, so that the state starts on the
+//! plant's constraint manifold; the controller's nominal model only supplies the reference
+//! points (the nominal rest configuration and its tip T0).
+
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::model::car;
+use funnelrt_shared::model::fivebar::{self, FiveBar, idx};
+use funnelrt_shared::scenario::InitialState;
+use glam::DVec2;
+
+/// Why the initial state could not be formed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InitialStateError {
+    /// `plant.initial.kind = "feedforward"` but no feedforward state was supplied.
+    #[error(
+        "plant.initial: kind = \"feedforward\" needs the feedforward table's initial state, \
+         and none was supplied (the feedforward is not available in this build or was not \
+         computed for this run)"
+    )]
+    FeedforwardMissing,
+    /// The requested tip is out of reach of the plant's linkage (or the tip Newton failed).
+    #[error(
+        "plant.initial: cannot assemble the plant with its tip at ({x}, {y}) m in the plant's \
+         geometry (out of reach or no convergence)"
+    )]
+    TipUnreachable {
+        /// Requested tip x (m).
+        x: f64,
+        /// Requested tip y (m).
+        y: f64,
+    },
+    /// The initial state kind does not exist for this model.
+    #[error("plant.initial: kind {kind} is not available for the {model} model")]
+    NotForModel {
+        /// The kind as written in the file.
+        kind: &'static str,
+        /// The model.
+        model: &'static str,
+    },
+}
+
+/// Initial (q, v) of the car: `rest` is q = 0, v = 0.
+pub fn car_initial(
+    initial: &InitialState,
+    feedforward: Option<(Vector<{ car::N }>, Vector<{ car::N }>)>,
+) -> Result<(Vector<{ car::N }>, Vector<{ car::N }>), InitialStateError> {
+    match initial {
+        InitialState::Rest => Ok((Vector::zeros(), Vector::zeros())),
+        InitialState::Feedforward => feedforward.ok_or(InitialStateError::FeedforwardMissing),
+        InitialState::TipOffset { .. } => Err(InitialStateError::NotForModel {
+            kind: "\"tip-offset\"",
+            model: "car",
+        }),
+    }
+}
+
+/// Initial (q, v) of the five-bar plant. `rest`: at rest with the end point at the nominal P0
+/// and the nominal tool angle, assembled in the plant's geometry (equal to `rest` when the plant
+/// is the nominal model); `tip-offset`: at rest, tool at its spring rest angle, tip at the
+/// nominal T0 + offset, assembled in the plant's geometry; `feedforward`: the state supplied.
+pub fn fivebar_initial(
+    model: &FiveBar,
+    plant: &FiveBar,
+    rest: &Vector<{ fivebar::N }>,
+    initial: &InitialState,
+    feedforward: Option<(Vector<{ fivebar::N }>, Vector<{ fivebar::N }>)>,
+) -> Result<(Vector<{ fivebar::N }>, Vector<{ fivebar::N }>), InitialStateError> {
+    let p0 = model.end_point(rest);
+    match initial {
+        InitialState::Rest => {
+            let q = plant.assemble(p0, rest[idx::PSI]).ok_or({
+                let t = model.tip(rest);
+                InitialStateError::TipUnreachable { x: t.x, y: t.y }
+            })?;
+            Ok((q, Vector::zeros()))
+        }
+        InitialState::TipOffset { tip_offset } => {
+            let tip = model.tip(rest) + DVec2::from_array(*tip_offset);
+            let q = plant
+                .assemble_at_tip(tip, p0)
+                .ok_or(InitialStateError::TipUnreachable { x: tip.x, y: tip.y })?;
+            Ok((q, Vector::zeros()))
+        }
+        InitialState::Feedforward => feedforward.ok_or(InitialStateError::FeedforwardMissing),
+    }
+}

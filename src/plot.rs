@@ -1,0 +1,170 @@
+//! `plot.svg`: the tracking error inside the funnel (log scale) and the inputs over time.
+//!
+//! Drawn with plotters' SVG backend without its font features: text is emitted as SVG `<text>`
+//! elements and laid out with plotters' built-in size estimate, so no system font is needed to
+//! write the file; the browser that shows it renders the text.
+
+use std::io;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::record::{Recording, RunMeta};
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn other<E: std::fmt::Display>(e: E) -> io::Error {
+    io::Error::other(e.to_string())
+}
+
+/// Writes the plot of a recording to `path`.
+pub fn write_svg<const N: usize, const M: usize>(
+    rec: &Recording<N, M>,
+    meta: &RunMeta,
+    path: &Path,
+) -> io::Result<()> {
+    let t: Vec<f64> = rec.column(0).collect();
+    let (t0, t1) = match (t.first(), t.last()) {
+        (Some(&a), Some(&b)) if b > a => (a, b),
+        (Some(&a), _) => (a, a + 1.0),
+        _ => (0.0, 1.0),
+    };
+    let e_col = Recording::<N, M>::e_column();
+    let e: Vec<f64> = rec.column(e_col).collect();
+    let radius: Vec<f64> = rec.column(e_col + 1).collect();
+
+    let root = SVGBackend::new(path, (1000, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(other)?;
+    let root = root
+        .titled(
+            &format!("{} — controller {}", meta.scenario, meta.controller),
+            ("sans-serif", 22),
+        )
+        .map_err(other)?;
+    let (upper, lower) = root.split_vertically(360);
+
+    // Error and funnel radius, log scale. Zero or non-finite values are left out of the range
+    // and drawn at its floor.
+    let positive = e
+        .iter()
+        .chain(radius.iter())
+        .copied()
+        .filter(|x| x.is_finite() && *x > 0.0);
+    let (lo, hi) = positive.fold((f64::INFINITY, 0.0_f64), |(lo, hi), x| {
+        (lo.min(x), hi.max(x))
+    });
+    let (lo, hi) = if lo.is_finite() && hi > 0.0 {
+        ((lo / 2.0).max(hi * 1e-12), hi * 2.0)
+    } else {
+        (1e-9, 1.0)
+    };
+    let clamp = |x: f64| if x.is_finite() && x > lo { x } else { lo };
+    let mut chart = ChartBuilder::on(&upper)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .caption(
+            "tracking error ‖e‖ = ‖h(q) − y_ref‖ and funnel radius 1/ϕ",
+            ("sans-serif", 17),
+        )
+        .build_cartesian_2d(t0..t1, (lo..hi).log_scale())
+        .map_err(other)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("m")
+        .y_label_formatter(&|y| format!("{y:.0e}"))
+        .draw()
+        .map_err(other)?;
+    chart
+        .draw_series(LineSeries::new(
+            t.iter().zip(&radius).map(|(&t, &r)| (t, clamp(r))),
+            BLACK.stroke_width(2),
+        ))
+        .map_err(other)?
+        .label("funnel 1/ϕ(t)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    chart
+        .draw_series(LineSeries::new(
+            t.iter().zip(&e).map(|(&t, &e)| (t, clamp(e))),
+            COLORS[0].stroke_width(2),
+        ))
+        .map_err(other)?
+        .label("‖e(t)‖")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[0].stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(other)?;
+
+    // Inputs: u (solid), u_ff (dashed look via thin line) and u_fb (thin), per input.
+    let series: Vec<(String, usize, u32)> = (0..M)
+        .flat_map(|i| {
+            [
+                (format!("u{}", i + 1), Recording::<N, M>::u_column() + i, 2),
+                (
+                    format!("uff{}", i + 1),
+                    Recording::<N, M>::uff_column() + i,
+                    1,
+                ),
+                (
+                    format!("ufb{}", i + 1),
+                    Recording::<N, M>::ufb_column() + i,
+                    1,
+                ),
+            ]
+        })
+        .collect();
+    let values = series
+        .iter()
+        .flat_map(|(_, col, _)| rec.column(*col))
+        .filter(|x| x.is_finite());
+    let (umin, umax) = values.fold((0.0_f64, 0.0_f64), |(a, b), x| (a.min(x), b.max(x)));
+    let pad = ((umax - umin) * 0.05).max(1e-6);
+    let mut chart = ChartBuilder::on(&lower)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .caption("inputs u = u_ff + u_fb", ("sans-serif", 17))
+        .build_cartesian_2d(t0..t1, (umin - pad)..(umax + pad))
+        .map_err(other)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("N·m (or N)")
+        .draw()
+        .map_err(other)?;
+    for (j, (label, col, width)) in series.iter().enumerate() {
+        let color = COLORS[(j / 3 * 3 + j % 3) % COLORS.len()];
+        let style = color.stroke_width(*width);
+        chart
+            .draw_series(LineSeries::new(
+                t.iter()
+                    .copied()
+                    .zip(rec.column(*col))
+                    .filter(|(_, u)| u.is_finite()),
+                style,
+            ))
+            .map_err(other)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(other)?;
+    root.present().map_err(other)
+}

@@ -1,0 +1,298 @@
+//! The recording of a run: one row per control sample, preallocated before the loop, and the
+//! figures of `benchmarks.md` ("What every run reports") computed from it.
+//!
+//! Columns of `run.csv`: `t, q1..qn, v1..vn, u1..um, uff1..uffm, ufb1..ufbm, y1..ym,
+//! yref1..yrefm, e_norm, funnel`. q, v and y are the plant's TRUE state and output
+//! (y = h_plant(q)); u is what the controller commanded (disturbances act inside the plant and
+//! are not part of it); e_norm = ‖y − y_ref‖₂ is the true output error; funnel = 1/ϕ(t), the
+//! allowed ‖e‖. Numbers are written with Rust's `Display` for f64: the shortest decimal that
+//! reads back to the same bits, never in exponent notation.
+
+use std::fmt::Write as _;
+use std::io::{self, Write};
+use std::path::Path;
+
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::signals::Command;
+use serde::Serialize;
+
+/// One control sample as the recording stores it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample<'a, const N: usize, const M: usize> {
+    /// Sample time t_k (s).
+    pub t: f64,
+    /// True coordinates.
+    pub q: &'a Vector<N>,
+    /// True velocities.
+    pub v: &'a Vector<N>,
+    /// The command computed at t_k.
+    pub command: &'a Command<M>,
+    /// True output h_plant(q).
+    pub y: &'a Vector<M>,
+    /// Reference y_ref(t_k).
+    pub y_ref: &'a Vector<M>,
+    /// Funnel radius 1/ϕ(t_k).
+    pub funnel: f64,
+    /// ‖g(q)‖₂ of the true state (m), not written to the CSV, summarized.
+    pub g_norm: f64,
+    /// ‖G(q)v‖₂ of the true state (m/s), not written to the CSV, summarized.
+    pub gv_norm: f64,
+}
+
+/// Rows of a run in one preallocated buffer, plus the constraint drift seen on the way.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recording<const N: usize, const M: usize> {
+    data: Vec<f64>,
+    capacity_rows: usize,
+    max_g: f64,
+    max_gv: f64,
+}
+
+/// Number of CSV columns for `N` coordinates and `M` inputs.
+pub const fn columns(n: usize, m: usize) -> usize {
+    1 + 2 * n + 5 * m + 2
+}
+
+impl<const N: usize, const M: usize> Recording<N, M> {
+    /// Column offsets inside a row.
+    const U: usize = 1 + 2 * N;
+    const UFB: usize = Self::U + 2 * M;
+    const E: usize = 1 + 2 * N + 5 * M;
+    /// Row width.
+    pub const WIDTH: usize = columns(N, M);
+
+    /// An empty recording with room for `rows` samples (allocates once, here).
+    pub fn with_capacity(rows: usize) -> Self {
+        Self {
+            data: Vec::with_capacity(rows * Self::WIDTH),
+            capacity_rows: rows,
+            max_g: 0.0,
+            max_gv: 0.0,
+        }
+    }
+
+    /// Appends one sample. Returns `false` (and records nothing) when the preallocated room is
+    /// used up, so the buffer never grows inside the loop.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn push(&mut self, s: &Sample<'_, N, M>) -> bool {
+        if self.rows() >= self.capacity_rows {
+            return false;
+        }
+        let e_norm = (s.y - s.y_ref).norm();
+        self.data.push(s.t);
+        self.data.extend_from_slice(s.q.as_slice());
+        self.data.extend_from_slice(s.v.as_slice());
+        self.data.extend_from_slice(s.command.u.as_slice());
+        self.data.extend_from_slice(s.command.u_ff.as_slice());
+        self.data.extend_from_slice(s.command.u_fb.as_slice());
+        self.data.extend_from_slice(s.y.as_slice());
+        self.data.extend_from_slice(s.y_ref.as_slice());
+        self.data.push(e_norm);
+        self.data.push(s.funnel);
+        // NaN-propagating maxima: a non-finite residual must show in the summary.
+        self.max_g = nan_max(self.max_g, s.g_norm);
+        self.max_gv = nan_max(self.max_gv, s.gv_norm);
+        true
+    }
+
+    /// Number of rows recorded.
+    pub fn rows(&self) -> usize {
+        self.data.len() / Self::WIDTH
+    }
+
+    /// Row `k` as a slice of [`Self::WIDTH`] numbers.
+    pub fn row(&self, k: usize) -> &[f64] {
+        &self.data[k * Self::WIDTH..(k + 1) * Self::WIDTH]
+    }
+
+    /// The CSV header line (without newline).
+    pub fn header() -> String {
+        let mut h = String::from("t");
+        for (prefix, count) in [
+            ("q", N),
+            ("v", N),
+            ("u", M),
+            ("uff", M),
+            ("ufb", M),
+            ("y", M),
+            ("yref", M),
+        ] {
+            for i in 1..=count {
+                let _ = write!(h, ",{prefix}{i}");
+            }
+        }
+        h.push_str(",e_norm,funnel");
+        h
+    }
+
+    /// Writes the recording as CSV (header and one line per row).
+    pub fn write_csv(&self, out: &mut impl Write) -> io::Result<()> {
+        writeln!(out, "{}", Self::header())?;
+        let mut line = String::with_capacity(Self::WIDTH * 24);
+        for k in 0..self.rows() {
+            line.clear();
+            for (i, x) in self.row(k).iter().enumerate() {
+                if i > 0 {
+                    line.push(',');
+                }
+                let _ = write!(line, "{x}");
+            }
+            line.push('\n');
+            out.write_all(line.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Writes `run.csv` into `dir`.
+    pub fn write_csv_file(&self, dir: &Path) -> io::Result<()> {
+        let mut file = io::BufWriter::new(std::fs::File::create(dir.join("run.csv"))?);
+        self.write_csv(&mut file)?;
+        file.flush()
+    }
+
+    /// Time series of column `col` (for plots).
+    pub fn column(&self, col: usize) -> impl Iterator<Item = f64> + '_ {
+        (0..self.rows()).map(move |k| self.row(k)[col])
+    }
+
+    /// Column index of the first input u1.
+    pub fn u_column() -> usize {
+        Self::U
+    }
+    /// Column index of the first feedforward input uff1.
+    pub fn uff_column() -> usize {
+        Self::U + M
+    }
+    /// Column index of the first feedback input ufb1.
+    pub fn ufb_column() -> usize {
+        Self::UFB
+    }
+    /// Column index of e_norm (funnel is the next one).
+    pub fn e_column() -> usize {
+        Self::E
+    }
+
+    /// The figures of `benchmarks.md` over the recorded rows. `deadline_misses` is reported
+    /// as given (0 in-process).
+    pub fn summary(&self, meta: &RunMeta, deadline_misses: u64) -> Summary {
+        let (mut max_e, mut sum_e2, mut min_margin) = (0.0_f64, 0.0, f64::INFINITY);
+        let (mut max_u, mut max_ufb, mut max_ufb_late, mut sum_ufb2) = (0.0_f64, 0.0_f64, 0.0, 0.0);
+        let rows = self.rows();
+        for k in 0..rows {
+            let r = self.row(k);
+            let t = r[0];
+            let (e, radius) = (r[Self::E], r[Self::E + 1]);
+            let u = norm(&r[Self::U..Self::U + M]);
+            let ufb = norm(&r[Self::UFB..Self::UFB + M]);
+            max_e = nan_max(max_e, e);
+            sum_e2 += e * e;
+            let margin = 1.0 - e / radius;
+            min_margin = if margin.is_nan() {
+                f64::NAN
+            } else {
+                min_margin.min(margin)
+            };
+            max_u = nan_max(max_u, u);
+            max_ufb = nan_max(max_ufb, ufb);
+            if t > LATE_FEEDBACK_AFTER {
+                max_ufb_late = nan_max(max_ufb_late, ufb);
+            }
+            sum_ufb2 += ufb * ufb;
+        }
+        let n = rows.max(1) as f64;
+        Summary {
+            scenario: meta.scenario.clone(),
+            controller: meta.controller.clone(),
+            rate_hz: meta.rate_hz,
+            samples: rows as u64,
+            deadline_misses,
+            max_e,
+            rms_e: (sum_e2 / n).sqrt(),
+            min_margin: if rows == 0 { f64::NAN } else { min_margin },
+            max_u,
+            max_ufb,
+            max_ufb_late,
+            rms_ufb: (sum_ufb2 / n).sqrt(),
+            max_g: self.max_g,
+            max_gv: self.max_gv,
+            completed: true,
+            error: None,
+        }
+    }
+}
+
+/// `max_ufb_late` counts samples after this time (s): the first milliseconds correct the
+/// initial offset and dominate `max_ufb` (`benchmarks.md`).
+pub const LATE_FEEDBACK_AFTER: f64 = 0.2;
+
+fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
+
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+/// What a summary names besides the figures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunMeta {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller choice as written on the command line.
+    pub controller: String,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+}
+
+/// `summary.json`: the figures `benchmarks.md` asks of every run. Errors are ‖·‖₂ of the TRUE
+/// output error e = h_plant(q) − y_ref (m); inputs in N·m (or N); NaN is written as `null`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller (`none`, `ff`, `fb`, `ff+fb`).
+    pub controller: String,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Number of control samples recorded.
+    pub samples: u64,
+    /// Control deadlines missed (0 in-process: the simulation has no deadlines).
+    pub deadline_misses: u64,
+    /// max_t ‖e(t)‖ (m).
+    pub max_e: f64,
+    /// RMS over samples of ‖e‖ (m).
+    pub rms_e: f64,
+    /// min_t (1 − ϕ(t)‖e(t)‖): positive while the error stays inside the funnel.
+    pub min_margin: f64,
+    /// max_t ‖u(t)‖.
+    pub max_u: f64,
+    /// max_t ‖u_fb(t)‖.
+    pub max_ufb: f64,
+    /// max ‖u_fb(t)‖ over t > 0.2 s.
+    pub max_ufb_late: f64,
+    /// RMS over samples of ‖u_fb‖.
+    pub rms_ufb: f64,
+    /// max_t ‖g(q)‖₂ (m), position constraint drift.
+    pub max_g: f64,
+    /// max_t ‖G(q) v‖₂ (m/s), velocity constraint drift.
+    pub max_gv: f64,
+    /// Whether the run reached the end of its horizon.
+    pub completed: bool,
+    /// Why it stopped early, if it did.
+    pub error: Option<String>,
+}
+
+impl Summary {
+    /// Writes `summary.json` into `dir` (pretty-printed, newline-terminated).
+    pub fn write_file(&self, dir: &Path) -> io::Result<()> {
+        let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
+        text.push('\n');
+        std::fs::write(dir.join("summary.json"), text)
+    }
+}

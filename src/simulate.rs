@@ -1,0 +1,256 @@
+//! The in-process simulation: plant and control law in one loop at the control rate, as fast as
+//! the machine goes, recorded to `run.csv`, `summary.json` and `plot.svg`.
+//!
+//! Timing (`benchmarks.md`, conventions of every run): samples at t_k = t0 + k·T (integer ns);
+//! at each sample the plant is measured, the law computes u, and the plant integrates
+//! [t_k, t_k + T) with u held (zero-order hold, with the scenario's substeps).
+
+use std::path::{Path, PathBuf};
+
+use funnelrt_controller::ControlLaw;
+use funnelrt_plant::initial::{InitialStateError, car_initial, fivebar_initial};
+use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant, StepError};
+use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::reference::Reference;
+use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::signals::{Command, Measurement};
+use funnelrt_shared::time::Nanos;
+
+use crate::controllers::{ControllerChoice, ControllerError, control_law};
+use crate::plot;
+use crate::record::{Recording, RunMeta, Sample, Summary};
+
+/// Why a simulation did not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The controller could not be set up.
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    /// The initial state could not be formed.
+    #[error(transparent)]
+    Initial(#[from] InitialStateError),
+    /// The initial state is not finite or cannot be projected onto the plant's constraints.
+    #[error("plant initial state: {0}")]
+    PlantSetup(StepError),
+    /// The plant failed during the run; the recording up to that sample was written to `dir`.
+    #[error("plant step at t = {t} s failed: {error} (recording up to this sample in {})", dir.display())]
+    Run {
+        /// Sample time of the failed step (s).
+        t: f64,
+        /// What the plant reported.
+        error: StepError,
+        /// Where the partial recording is.
+        dir: PathBuf,
+        /// The summary of what was recorded.
+        summary: Box<Summary>,
+    },
+    /// An output file could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Output {
+        /// The file or directory.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// The sample grid of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Timing {
+    /// First sample time t0.
+    pub t0: Nanos,
+    /// Control period T.
+    pub period: Nanos,
+    /// Number of hold intervals; samples are k = 0..=steps.
+    pub steps: usize,
+}
+
+impl Timing {
+    /// The grid of a scenario: T = 1/rate rounded to whole ns, as many periods as fit the
+    /// horizon (rounded to the nearest whole number).
+    pub fn of(scenario: &Scenario) -> Self {
+        let [t0, t1] = scenario.horizon;
+        let period = Nanos::from_secs_f64(scenario.control_period());
+        let steps = ((t1 - t0) / period.as_secs_f64()).round() as usize;
+        Self {
+            t0: Nanos::from_secs_f64(t0),
+            period,
+            steps,
+        }
+    }
+
+    /// Number of samples recorded (steps + 1: both ends of the horizon).
+    pub fn samples(&self) -> usize {
+        self.steps + 1
+    }
+}
+
+/// The loop: measure → law → record → step, for every sample of `timing`. Stops at the first
+/// plant failure, returning its sample time and status; the rows so far stay in `rec`.
+///
+/// # Allocation
+/// None, provided `rec` was made with room for `timing.samples()` rows and the law and plant
+/// are allocation-free.
+pub fn run_loop<const N: usize, const M: usize>(
+    plant: &mut dyn Plant<N, M>,
+    law: &mut dyn ControlLaw<N, M>,
+    reference: &Reference<M>,
+    funnel: &funnelrt_shared::funnel::ExponentialFunnel,
+    timing: &Timing,
+    rec: &mut Recording<N, M>,
+) -> Result<(), (f64, StepError)> {
+    let mut meas = Measurement::<N, M>::default();
+    let mut command = Command::<M>::default();
+    for k in 0..=timing.steps {
+        let t = timing.t0 + timing.period.times(k as i64);
+        let ts = t.as_secs_f64();
+        plant.measure(&mut meas);
+        law.step(&meas, &mut command);
+        let truth = plant.truth();
+        let state = *plant.state();
+        let y_ref = reference.evaluate(ts)[0];
+        rec.push(&Sample {
+            t: ts,
+            q: &state.q,
+            v: &state.v,
+            command: &command,
+            y: &truth.y,
+            y_ref: &y_ref,
+            funnel: funnel.radius(ts),
+            g_norm: truth.g_norm,
+            gv_norm: truth.gv_norm,
+        });
+        if k < timing.steps {
+            plant
+                .step(&command.u, timing.period)
+                .map_err(|error| (ts, error))?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `law` against `plant` over the scenario's horizon and writes `run.csv`, `summary.json`
+/// and `plot.svg` into `out_dir` (created if missing) — also when the run fails midway, in
+/// which case the error carries the summary of what was recorded.
+pub fn run_and_record<const N: usize, const M: usize>(
+    scenario: &Scenario,
+    plant: &mut dyn Plant<N, M>,
+    law: &mut dyn ControlLaw<N, M>,
+    reference: &Reference<M>,
+    controller: &str,
+    out_dir: &Path,
+) -> Result<Summary, SimError> {
+    let timing = Timing::of(scenario);
+    std::fs::create_dir_all(out_dir).map_err(|source| SimError::Output {
+        path: out_dir.to_owned(),
+        source,
+    })?;
+    let mut rec = Recording::<N, M>::with_capacity(timing.samples());
+    let outcome = run_loop(plant, law, reference, &scenario.funnel, &timing, &mut rec);
+    let meta = RunMeta {
+        scenario: scenario.name.clone(),
+        controller: controller.to_owned(),
+        rate_hz: scenario.control.rate_hz,
+    };
+    let mut summary = rec.summary(&meta, 0);
+    if let Err((t, error)) = &outcome {
+        summary.completed = false;
+        summary.error = Some(format!("plant step at t = {t} s failed: {error}"));
+    }
+    let written = rec
+        .write_csv_file(out_dir)
+        .map_err(|source| (out_dir.join("run.csv"), source))
+        .and_then(|()| {
+            summary
+                .write_file(out_dir)
+                .map_err(|source| (out_dir.join("summary.json"), source))
+        })
+        .and_then(|()| {
+            plot::write_svg(&rec, &meta, &out_dir.join("plot.svg"))
+                .map_err(|source| (out_dir.join("plot.svg"), source))
+        });
+    if let Err((path, source)) = written {
+        return Err(SimError::Output { path, source });
+    }
+    match outcome {
+        Ok(()) => Ok(summary),
+        Err((t, error)) => Err(SimError::Run {
+            t,
+            error,
+            dir: out_dir.to_owned(),
+            summary: Box::new(summary),
+        }),
+    }
+}
+
+/// Simulates one model: builds the reference from the NOMINAL model's rest output, the law from
+/// `choice`, the plant from the TRUE `plant_model` and `initial` (q, v), then runs and records.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    plant_model: Mo,
+    rest: &Vector<N>,
+    initial: (Vector<N>, Vector<N>),
+    choice: ControllerChoice,
+    out_dir: &Path,
+) -> Result<Summary, SimError>
+where
+    Mo: Model<N, L, M> + Clone + 'static,
+{
+    let reference = scenario.reference(rest_output(model, rest));
+    let mut law = control_law(choice, scenario, model, &reference)?;
+    let timing = Timing::of(scenario);
+    let mut plant = SimulatedPlant::new(
+        plant_model,
+        &PlantConfig::from_spec(&scenario.plant),
+        PlantState {
+            t: timing.t0,
+            q: initial.0,
+            v: initial.1,
+        },
+    )
+    .map_err(SimError::PlantSetup)?;
+    run_and_record(
+        scenario,
+        &mut plant,
+        law.as_mut(),
+        &reference,
+        choice.name(),
+        out_dir,
+    )
+}
+
+/// The default output directory `out/<scenario name>-<controller>`.
+pub fn default_out_dir(scenario: &Scenario, choice: ControllerChoice) -> PathBuf {
+    PathBuf::from("out").join(format!("{}-{}", scenario.name, choice.name()))
+}
+
+/// Simulates a scenario with the chosen controller: the one dispatch from the scenario's
+/// [`System`] to the generic [`simulate`].
+pub fn simulate_scenario(
+    scenario: &Scenario,
+    choice: ControllerChoice,
+    out_dir: &Path,
+) -> Result<Summary, SimError> {
+    // The `None`s below stand for the feedforward table's initial state, for
+    // `plant.initial.kind = "feedforward"`; none until a feedforward exists in this build.
+    match &scenario.system {
+        System::Car { model, plant } => {
+            let initial = car_initial(&scenario.plant.initial, None)?;
+            simulate(
+                scenario,
+                model,
+                *plant,
+                &Vector::zeros(),
+                initial,
+                choice,
+                out_dir,
+            )
+        }
+        System::FiveBar { model, plant, rest } => {
+            let initial = fivebar_initial(model, plant, rest, &scenario.plant.initial, None)?;
+            simulate(scenario, model, *plant, rest, initial, choice, out_dir)
+        }
+    }
+}
