@@ -4,6 +4,9 @@
 //! Every law implements [`ControlLaw`]: a measurement in, a command out, no transport in sight.
 #![deny(missing_docs)]
 
+pub mod feedforward;
+pub mod internal;
+
 use funnelrt_shared::signals::{Command, Measurement};
 
 /// A sampled control law for an `N`-coordinate, `M`-input model.

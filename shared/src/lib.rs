@@ -10,4 +10,5 @@ pub mod model;
 pub mod reference;
 pub mod scenario;
 pub mod signals;
+pub mod table;
 pub mod time;

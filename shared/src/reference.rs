@@ -141,8 +141,9 @@ mod tests {
         check_derivatives(&r, &[0.5, 1.1, 1.5, 1.9, 2.5]);
         let end = r.evaluate(2.0);
         assert!((end[0] - Vector::<2>::new(0.06, 0.44)).norm() < 1e-15);
-        for k in 1..=3 {
-            assert!(end[k].norm() < 1e-9 && r.evaluate(1.0)[k].norm() < 1e-9);
+        let start = r.evaluate(1.0);
+        for (e, s) in end.iter().zip(&start).take(4).skip(1) {
+            assert!(e.norm() < 1e-9 && s.norm() < 1e-9);
         }
     }
 }

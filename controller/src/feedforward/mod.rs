@@ -1,0 +1,489 @@
+//! The offline feedforward generator: from a scenario's nominal model and reference, the
+//! servo-constraint inverse model (`theory.md` §4, derivation in `docs/feedforward.md`) and the
+//! feedforward table ([`funnelrt_shared::table`]).
+//!
+//! ```no_run
+//! use funnelrt_controller::feedforward::{generate, GeneratorOptions};
+//! let scenario = funnelrt_shared::scenario::Scenario::load("scenarios/b-nominal.toml").unwrap();
+//! let out = generate(&scenario, &GeneratorOptions::default(), &mut |_| {}).unwrap();
+//! println!("{} rows, residual {:e}", out.table.len(), out.report.rms_residual);
+//! ```
+//!
+//! - Minimum phase (no unstable eigenvalue of the internal dynamics at the initial rest, A1):
+//!   forward integration ([`forward`]) from the internal equilibrium at y_ref(t0).
+//! - Non-minimum phase (A2, B): a collocation BVP ([`bvp`]) on the scenario horizon, boundary
+//!   conditions per [`BoundaryKind`] ([`boundary`]).
+//!
+//! Every table row is then rebuilt from the internal state through the servo-constraint
+//! (q, v, u_ff exact for that state), with the relative-degree checks of `theory.md` §2 (the
+//! chart [G; h'; C] and the gain S invertible, condition numbers below
+//! [`crate::internal::MAX_CONDITION`]); a violation names the time and the condition number.
+
+pub mod banded;
+pub mod boundary;
+pub mod bvp;
+pub mod forward;
+
+use std::time::Instant;
+
+use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::reference::Reference;
+use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::table::{FeedforwardTable, GeneratorInfo, TableIdentity, TableSample};
+
+use crate::internal::{InternalCoordinates, InternalError, OutputSample, ZeroDynamics};
+use boundary::{Splitting, real_eigenvalues_2x2, row_basis};
+use bvp::{BoundaryConditions, BoundaryRow, BvpError, BvpOptions, BvpSystem};
+
+/// Which boundary conditions the non-minimum-phase BVP uses (`docs/feedforward.md` §3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BoundaryKind {
+    /// Classical stable inversion on the scenario horizon: start on the (linearized) unstable
+    /// manifold of the initial equilibrium, end on the stable manifold of the final one.
+    StableInversion,
+    /// `theory.md` §4's simpler choice: η1 prescribed (its rest value) at both ends of the
+    /// horizon extended by `extension` seconds on each side (reference at rest there).
+    PinnedPosition {
+        /// Extension on each side (s), ≥ 0.
+        extension: f64,
+    },
+}
+
+impl BoundaryKind {
+    /// Short name for headers and messages.
+    pub fn name(&self) -> String {
+        match self {
+            Self::StableInversion => "stable-inversion".into(),
+            Self::PinnedPosition { extension } => {
+                format!("pinned-position(extension={extension}s)")
+            }
+        }
+    }
+}
+
+/// Settings of the generator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeneratorOptions {
+    /// BVP boundary conditions. Default: stable inversion.
+    pub boundary: BoundaryKind,
+    /// BVP solver settings (tolerance 1e-8 by default).
+    pub bvp: BvpOptions,
+    /// Table sample period (s); `None`: half the scenario's control period, so that the
+    /// mid-interval lookup at t_k + T/2 falls on a row.
+    pub sample_period: Option<f64>,
+    /// Spacing of the initial BVP mesh (s).
+    pub initial_spacing: f64,
+}
+
+impl Default for GeneratorOptions {
+    fn default() -> Self {
+        Self {
+            boundary: BoundaryKind::StableInversion,
+            bvp: BvpOptions::default(),
+            sample_period: None,
+            initial_spacing: 0.01,
+        }
+    }
+}
+
+/// Figures of one generator run, for the final line of the CLI and the docs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GeneratorReport {
+    /// `forward-rk4` or `bvp-lobatto3a`.
+    pub method: &'static str,
+    /// Boundary conditions (empty for forward integration).
+    pub boundary: String,
+    /// BVP: largest interval RMS residual; forward: Richardson error estimate (scaled).
+    pub rms_residual: f64,
+    /// BVP: largest scaled collocation residual of the nodal equations (0 for forward).
+    pub newton_residual: f64,
+    /// Mesh nodes or integration steps.
+    pub nodes: usize,
+    /// Newton iterations (BVP).
+    pub newton_iterations: usize,
+    /// Evaluations of the internal dynamics.
+    pub rate_evaluations: usize,
+    /// Wall-clock time of the solve, without table sampling (s).
+    pub solve_seconds: f64,
+    /// Eigenvalues of the internal dynamics linearized at the initial rest (when K = 1).
+    pub eigenvalues_start: Option<[f64; 2]>,
+    /// Unstable dimension at the initial rest.
+    pub unstable: usize,
+    /// Largest condition number of S along the table.
+    pub max_gain_condition: f64,
+    /// Largest condition number of [G; h'; C] along the table.
+    pub max_chart_condition: f64,
+}
+
+/// A generated table with its report.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// The table.
+    pub table: FeedforwardTable,
+    /// How it went.
+    pub report: GeneratorReport,
+}
+
+/// Why no table could be generated.
+#[derive(Debug, thiserror::Error)]
+pub enum FeedforwardError {
+    /// No internal equilibrium at a rest output.
+    #[error("no internal equilibrium at the {which} rest output: {source}")]
+    Equilibrium {
+        /// `start` or `end`.
+        which: &'static str,
+        /// Cause.
+        source: InternalError,
+    },
+    /// The linearization at a rest has eigenvalues on the imaginary axis.
+    #[error(
+        "internal dynamics at the {which} rest have eigenvalues on the imaginary axis: no stable/unstable splitting"
+    )]
+    NoSplitting {
+        /// `start` or `end`.
+        which: &'static str,
+    },
+    /// A relative-degree condition fails along the reference.
+    #[error("relative-degree check failed at t = {t:.6} s: {source}")]
+    RelativeDegree {
+        /// Time of the failing sample (s).
+        t: f64,
+        /// Which matrix and its condition number.
+        source: InternalError,
+    },
+    /// The forward integration failed.
+    #[error("forward integration of the internal dynamics failed at t = {t:.6} s: {source}")]
+    Forward {
+        /// Time (s).
+        t: f64,
+        /// Cause.
+        source: InternalError,
+    },
+    /// The BVP solver failed.
+    #[error("inverse-model BVP: {0}")]
+    Bvp(#[from] BvpError<InternalError>),
+    /// A generator option outside its range.
+    #[error("{field} = {value}: allowed {allowed}")]
+    Option {
+        /// Option name.
+        field: &'static str,
+        /// Value.
+        value: f64,
+        /// Allowed range in words.
+        allowed: &'static str,
+    },
+}
+
+/// The internal dynamics along the reference as a BVP right-hand side, Newton for q warm-started
+/// from the previous evaluation.
+struct ServoBvp<'a, Mdl, const N: usize, const L: usize, const M: usize, const K: usize> {
+    dynamics: ZeroDynamics<'a, Mdl, N, L, M, K>,
+    reference: Reference<M>,
+    q_last: Vector<N>,
+}
+
+fn reference_sample<const M: usize>(r: &Reference<M>, t: f64) -> OutputSample<M> {
+    let d = r.evaluate(t);
+    [d[0], d[1], d[2]]
+}
+
+impl<Mdl, const N: usize, const L: usize, const M: usize, const K: usize, const D: usize>
+    BvpSystem<D> for ServoBvp<'_, Mdl, N, L, M, K>
+where
+    Mdl: Model<N, L, M>,
+{
+    type Error = InternalError;
+    fn rate(&mut self, t: f64, z: &Vector<D>) -> Result<Vector<D>, InternalError> {
+        let yref = reference_sample(&self.reference, t);
+        let (dz, s) = self.dynamics.rate(&yref, z, &self.q_last)?;
+        self.q_last = s.q;
+        Ok(dz)
+    }
+}
+
+/// Generates the feedforward table of a scenario (its nominal model and reference).
+pub fn generate(
+    scenario: &Scenario,
+    opts: &GeneratorOptions,
+    progress: &mut dyn FnMut(&bvp::Progress),
+) -> Result<Generated, FeedforwardError> {
+    let identity = TableIdentity::of_scenario(scenario);
+    let period = opts
+        .sample_period
+        .unwrap_or(0.5 * scenario.control_period());
+    if !(period.is_finite() && period > 0.0 && period <= scenario.control_period()) {
+        return Err(FeedforwardError::Option {
+            field: "sample_period",
+            value: period,
+            allowed: "0 < period <= control period (s)",
+        });
+    }
+    if let BoundaryKind::PinnedPosition { extension } = opts.boundary
+        && !(extension.is_finite() && extension >= 0.0)
+    {
+        return Err(FeedforwardError::Option {
+            field: "extension",
+            value: extension,
+            allowed: ">= 0 (s)",
+        });
+    }
+    let name = scenario.name.clone();
+    match &scenario.system {
+        System::Car { model, .. } => {
+            let q0 = Vector::<2>::zeros();
+            let reference = scenario.reference::<1>(rest_output(model, &q0));
+            generate_for::<_, 2, 0, 1, 1, 2>(
+                model,
+                InternalCoordinates::car(model),
+                reference,
+                scenario.horizon,
+                q0,
+                name,
+                identity,
+                period,
+                opts,
+                progress,
+            )
+        }
+        System::FiveBar { model, rest, .. } => {
+            let reference = scenario.reference::<2>(rest_output(model, rest));
+            generate_for::<_, 5, 2, 2, 1, 2>(
+                model,
+                InternalCoordinates::fivebar(model),
+                reference,
+                scenario.horizon,
+                *rest,
+                name,
+                identity,
+                period,
+                opts,
+                progress,
+            )
+        }
+    }
+}
+
+/// The generator for one model; D = 2K is the internal state dimension (and the η columns).
+#[allow(clippy::too_many_arguments)]
+pub fn generate_for<
+    Mdl,
+    const N: usize,
+    const L: usize,
+    const M: usize,
+    const K: usize,
+    const D: usize,
+>(
+    model: &Mdl,
+    coords: InternalCoordinates<N, K>,
+    reference: Reference<M>,
+    horizon: [f64; 2],
+    q_rest: Vector<N>,
+    scenario_name: String,
+    identity: TableIdentity,
+    period: f64,
+    opts: &GeneratorOptions,
+    progress: &mut dyn FnMut(&bvp::Progress),
+) -> Result<Generated, FeedforwardError>
+where
+    Mdl: Model<N, L, M>,
+{
+    let dynamics = ZeroDynamics::new(model, coords);
+    let [t0, t1] = horizon;
+    let rest_sample = |y: Vector<M>| [y, Vector::<M>::zeros(), Vector::<M>::zeros()];
+    let y_start = reference.evaluate(t0)[0];
+    let y_end = reference.evaluate(t1)[0];
+    let (eta_a, q_a) = dynamics.equilibrium(&y_start, &q_rest).map_err(|source| {
+        FeedforwardError::Equilibrium {
+            which: "start",
+            source,
+        }
+    })?;
+    let (eta_b, q_b) =
+        dynamics
+            .equilibrium(&y_end, &q_a)
+            .map_err(|source| FeedforwardError::Equilibrium {
+                which: "end",
+                source,
+            })?;
+    let z_state = |eta: &Vector<K>| {
+        let mut z = Vector::<D>::zeros();
+        z.fixed_rows_mut::<K>(0).copy_from(eta);
+        z
+    };
+    let (z_a, z_b) = (z_state(&eta_a), z_state(&eta_b));
+    let jac_err = |which| move |source| FeedforwardError::Equilibrium { which, source };
+    let a_start = dynamics
+        .state_jacobian(&rest_sample(y_start), &z_a, &q_a)
+        .map_err(jac_err("start"))?;
+    let a_end = dynamics
+        .state_jacobian(&rest_sample(y_end), &z_b, &q_b)
+        .map_err(jac_err("end"))?;
+    let split_a =
+        Splitting::of(&a_start).ok_or(FeedforwardError::NoSplitting { which: "start" })?;
+    let eigenvalues_start = (D == 2).then(|| {
+        let a2 = funnelrt_shared::model::Matrix::<2, 2>::from_fn(|r, c| a_start[(r, c)]);
+        real_eigenvalues_2x2(&a2)
+    });
+    let steps = ((t1 - t0) / period).round() as usize;
+    let grid = |i: usize| t0 + i as f64 * period;
+    let started = Instant::now();
+
+    // Internal state z at every table time.
+    let (states, mut report) = if split_a.unstable == 0 {
+        let mut q_last = q_a;
+        let mut rate = |t: f64, z: &Vector<D>| {
+            dynamics
+                .rate(&reference_sample(&reference, t), z, &q_last)
+                .map(|(dz, s)| {
+                    q_last = s.q;
+                    dz
+                })
+                .map_err(|e| (t, e))
+        };
+        let coarse = forward::rk4(&mut rate, t0, z_a, period, steps, 1)
+            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
+        let fine = forward::rk4(&mut rate, t0, z_a, period, steps, 2)
+            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
+        let error = coarse
+            .iter()
+            .zip(&fine)
+            .map(|(c, f)| (c - f).amax() / (1.0 + f.amax()))
+            .fold(0.0, f64::max);
+        (
+            coarse,
+            GeneratorReport {
+                method: "forward-rk4",
+                boundary: String::new(),
+                rms_residual: error,
+                newton_residual: 0.0,
+                nodes: steps + 1,
+                newton_iterations: 0,
+                rate_evaluations: 12 * steps,
+                solve_seconds: 0.0,
+                eigenvalues_start: None,
+                unstable: 0,
+                max_gain_condition: 0.0,
+                max_chart_condition: 0.0,
+            },
+        )
+    } else {
+        let split_b =
+            Splitting::of(&a_end).ok_or(FeedforwardError::NoSplitting { which: "end" })?;
+        let (ta, tb, bc) = match opts.boundary {
+            BoundaryKind::StableInversion => {
+                let rows = |p: &funnelrt_shared::model::Matrix<D, D>, rank, z: &Vector<D>| {
+                    row_basis(p, rank)
+                        .into_iter()
+                        .map(|row| BoundaryRow {
+                            row,
+                            value: row.dot(z),
+                        })
+                        .collect::<Vec<_>>()
+                };
+                (
+                    t0,
+                    t1,
+                    BoundaryConditions {
+                        left: rows(&split_a.stable_projector, D - split_a.unstable, &z_a),
+                        right: rows(&split_b.unstable_projector, split_b.unstable, &z_b),
+                    },
+                )
+            }
+            BoundaryKind::PinnedPosition { extension } => {
+                let pins = |eta: &Vector<K>| {
+                    (0..K)
+                        .map(|k| {
+                            let mut row = Vector::<D>::zeros();
+                            row[k] = 1.0;
+                            BoundaryRow { row, value: eta[k] }
+                        })
+                        .collect::<Vec<_>>()
+                };
+                (
+                    t0 - extension,
+                    t1 + extension,
+                    BoundaryConditions {
+                        left: pins(&eta_a),
+                        right: pins(&eta_b),
+                    },
+                )
+            }
+        };
+        let intervals = ((tb - ta) / opts.initial_spacing).ceil().max(2.0) as usize;
+        let mesh: Vec<f64> = (0..=intervals)
+            .map(|i| ta + (tb - ta) * i as f64 / intervals as f64)
+            .collect();
+        let guess: Vec<Vector<D>> = mesh
+            .iter()
+            .map(|&t| {
+                let w = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+                z_a * (1.0 - w) + z_b * w
+            })
+            .collect();
+        let mut system = ServoBvp {
+            dynamics,
+            reference,
+            q_last: q_a,
+        };
+        let sol = bvp::solve(&mut system, &bc, mesh, guess, &opts.bvp, progress)?;
+        let states = (0..=steps).map(|i| sol.eval(grid(i)).0).collect();
+        (
+            states,
+            GeneratorReport {
+                method: "bvp-lobatto3a",
+                boundary: opts.boundary.name(),
+                rms_residual: sol.rms_residual,
+                newton_residual: sol.newton_residual,
+                nodes: sol.t.len(),
+                newton_iterations: sol.newton_iterations,
+                rate_evaluations: sol.rate_evaluations,
+                solve_seconds: 0.0,
+                eigenvalues_start: None,
+                unstable: split_a.unstable,
+                max_gain_condition: 0.0,
+                max_chart_condition: 0.0,
+            },
+        )
+    };
+    report.solve_seconds = started.elapsed().as_secs_f64();
+    report.eigenvalues_start = eigenvalues_start.flatten();
+
+    // Table rows: the servo state of every internal state, with the relative-degree checks.
+    let mut samples: Vec<TableSample<N, M, D>> = Vec::with_capacity(steps + 1);
+    let mut q_last = q_a;
+    for (i, z) in states.iter().enumerate() {
+        let t = grid(i);
+        let yref = reference_sample(&reference, t);
+        let eta1 = z.fixed_rows::<K>(0).into_owned();
+        let eta1_d = z.fixed_rows::<K>(K).into_owned();
+        let s = dynamics
+            .servo_state(&yref, &eta1, &eta1_d, &q_last, true)
+            .map_err(|source| FeedforwardError::RelativeDegree { t, source })?;
+        q_last = s.q;
+        report.max_gain_condition = report.max_gain_condition.max(s.gain_condition);
+        report.max_chart_condition = report.max_chart_condition.max(s.chart_condition);
+        let (e1, e2) = coords.eta(model, &s.q, &s.v);
+        let mut eta = Vector::<D>::zeros();
+        eta.fixed_rows_mut::<K>(0).copy_from(&e1);
+        eta.fixed_rows_mut::<K>(K).copy_from(&e2);
+        samples.push(TableSample {
+            t,
+            y: yref[0],
+            dy: yref[1],
+            ddy: yref[2],
+            u_ff: s.u,
+            q: s.q,
+            v: s.v,
+            eta,
+        });
+    }
+    let info = GeneratorInfo {
+        method: report.method.into(),
+        boundary: report.boundary.clone(),
+        residual: report.rms_residual,
+        nodes: report.nodes as u64,
+        solve_seconds: report.solve_seconds,
+    };
+    let table = FeedforwardTable::from_samples(scenario_name, identity, period, info, &samples);
+    Ok(Generated { table, report })
+}

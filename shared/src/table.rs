@@ -1,0 +1,838 @@
+//! The feedforward table: the offline inverse model's output, sampled on a uniform time grid,
+//! and its versioned file format.
+//!
+//! Per sample (one row) the table holds, in this column order,
+//!
+//! ```text
+//! t | yref1..M | dyref1..M | ddyref1..M | uff1..M | q1..N | v1..N | eta1..E
+//! ```
+//!
+//! y_ref and its first two derivatives, the servo-constraint input u_ff, the reference state
+//! (q_ref, v_ref) of the model and the internal coordinates η_ref = (η1, η2) of
+//! `docs/internal-dynamics.md` (E = 2K: position level first, then velocity level). The
+//! feedback needs η_ref (`theory.md` §4–§5).
+//!
+//! # File format (version 1)
+//!
+//! ```text
+//! 8 bytes   magic  "FRTFFTAB"
+//! u32 LE    format version (FORMAT_VERSION)
+//! u32 LE    header length H in bytes
+//! H bytes   header: UTF-8 TOML of TableHeader (human-readable with `head -c`)
+//! R·C f64   data, row-major, little endian (R = header.samples, C = header.columns.len())
+//! u64 LE    FNV-1a 64 checksum of every byte before it
+//! ```
+//!
+//! Reading refuses a wrong magic, another version, a header that does not parse or whose
+//! columns do not match its dimensions, a file of the wrong length (truncated or appended), a
+//! checksum mismatch, and (with [`FeedforwardTable::check_identity`]) a table built for another
+//! model, reference or horizon than the scenario at hand.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::Vector;
+use crate::model::car::CarParams;
+use crate::model::fivebar::FiveBarParams;
+use crate::reference::Reference;
+use crate::scenario::{Scenario, System, rest_output};
+
+/// Version of the file format written by [`FeedforwardTable::write`]; the reader accepts only
+/// this one.
+pub const FORMAT_VERSION: u32 = 1;
+/// First eight bytes of every table file.
+pub const MAGIC: [u8; 8] = *b"FRTFFTAB";
+
+/// FNV-1a 64-bit hash: a stable (platform- and version-independent) fingerprint of bytes, used
+/// for the model and reference hashes and the file checksum. Not cryptographic: it detects
+/// mix-ups and corruption, not tampering.
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv64(u64);
+
+impl Default for Fnv64 {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv64 {
+    /// Feeds bytes.
+    pub fn bytes(mut self, data: &[u8]) -> Self {
+        for &b in data {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        self
+    }
+    /// Feeds the bit pattern of an f64 (so −0.0 ≠ 0.0; NaN payloads count).
+    pub fn f64(self, x: f64) -> Self {
+        self.bytes(&x.to_le_bytes())
+    }
+    /// Feeds a string with its length, so that concatenations cannot collide.
+    pub fn str(self, s: &str) -> Self {
+        self.bytes(&(s.len() as u64).to_le_bytes())
+            .bytes(s.as_bytes())
+    }
+    /// The hash value.
+    pub fn finish(self) -> u64 {
+        self.0
+    }
+}
+
+/// What a table was computed for: the controller refuses a table whose identity differs from
+/// the one of its scenario. Plant deviations, funnel and gains are not part of it: the
+/// feedforward is a function of the nominal model and the reference only, so B-nominal and
+/// B-mismatch share one table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableIdentity {
+    /// Model kind, `car` or `fivebar`.
+    pub model: String,
+    /// FNV-1a 64 of the nominal model parameters (hex).
+    pub model_hash: String,
+    /// FNV-1a 64 of the reference (kind, start, displacement, times; hex).
+    pub reference_hash: String,
+    /// Time interval covered by the table (s).
+    pub horizon: [f64; 2],
+}
+
+fn hex(h: u64) -> String {
+    format!("{h:016x}")
+}
+
+fn hash_car(p: &CarParams) -> u64 {
+    [p.m1, p.m2, p.k, p.d, p.alpha, p.kappa]
+        .iter()
+        .fold(Fnv64::default().str("car"), |h, &x| h.f64(x))
+        .finish()
+}
+
+fn hash_fivebar(p: &FiveBarParams, delta0: f64) -> u64 {
+    [
+        p.a,
+        p.l1,
+        p.l2,
+        p.tool_length,
+        p.mc,
+        p.md,
+        p.mt,
+        p.k,
+        p.d,
+        p.g,
+        delta0,
+    ]
+    .iter()
+    .fold(Fnv64::default().str("fivebar"), |h, &x| h.f64(x))
+    .finish()
+}
+
+/// FNV-1a 64 of a reference: its kind and every number that defines it.
+pub fn hash_reference<const M: usize>(r: &Reference<M>) -> u64 {
+    let vec = |h: Fnv64, v: &Vector<M>| v.iter().fold(h, |h, &x| h.f64(x));
+    match r {
+        Reference::Cosine {
+            offset,
+            amplitude,
+            omega,
+        } => vec(vec(Fnv64::default().str("cosine"), offset), amplitude)
+            .f64(*omega)
+            .finish(),
+        Reference::RestToRest {
+            start,
+            displacement,
+            t_start,
+            t_end,
+        } => vec(
+            vec(Fnv64::default().str("rest-to-rest"), start),
+            displacement,
+        )
+        .f64(*t_start)
+        .f64(*t_end)
+        .finish(),
+    }
+}
+
+impl TableIdentity {
+    /// The identity of the table that the scenario's nominal model and reference call for.
+    pub fn of_scenario(scenario: &Scenario) -> Self {
+        let (model, model_hash, reference_hash) = match &scenario.system {
+            System::Car { model, .. } => {
+                let y0 = rest_output(model, &Vector::<2>::zeros());
+                (
+                    "car",
+                    hash_car(&model.params),
+                    hash_reference(&scenario.reference::<1>(y0)),
+                )
+            }
+            System::FiveBar { model, rest, .. } => {
+                let y0 = rest_output(model, rest);
+                (
+                    "fivebar",
+                    hash_fivebar(&model.params, model.delta0),
+                    hash_reference(&scenario.reference::<2>(y0)),
+                )
+            }
+        };
+        Self {
+            model: model.into(),
+            model_hash: hex(model_hash),
+            reference_hash: hex(reference_hash),
+            horizon: scenario.horizon,
+        }
+    }
+}
+
+/// How the table was computed (informational; not checked on reading).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GeneratorInfo {
+    /// Inverse-model method, e.g. `forward-rk4` or `bvp-hermite-simpson`.
+    pub method: String,
+    /// Boundary conditions of the BVP, e.g. `stable-inversion` (empty for forward integration).
+    pub boundary: String,
+    /// Largest scaled residual of the solution (see `docs/feedforward.md`).
+    pub residual: f64,
+    /// Number of mesh nodes (or integration steps).
+    pub nodes: u64,
+    /// Wall-clock time of the solve (s).
+    pub solve_seconds: f64,
+}
+
+/// The header of a table file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableHeader {
+    /// File format version ([`FORMAT_VERSION`]).
+    pub format_version: u32,
+    /// Scenario name the table was generated from (informational).
+    pub scenario: String,
+    /// What the table is valid for.
+    pub identity: TableIdentity,
+    /// Sample period of the rows (s).
+    pub sample_period: f64,
+    /// Number of rows.
+    pub samples: u64,
+    /// Number of outputs and inputs M.
+    pub outputs: u32,
+    /// Number of generalized coordinates N.
+    pub coordinates: u32,
+    /// Number of internal coordinates E = 2K (η1 then η2).
+    pub internal: u32,
+    /// Column names, see the module docs.
+    pub columns: Vec<String>,
+    /// How the table was computed.
+    pub generator: GeneratorInfo,
+}
+
+/// Column layout of a table with M outputs, N coordinates and E internal coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layout {
+    /// Outputs/inputs M.
+    pub m: usize,
+    /// Coordinates N.
+    pub n: usize,
+    /// Internal coordinates E.
+    pub e: usize,
+}
+
+impl Layout {
+    /// Column of t.
+    pub const T: usize = 0;
+    /// First column of y_ref.
+    pub fn y(&self) -> usize {
+        1
+    }
+    /// First column of y_ref'.
+    pub fn dy(&self) -> usize {
+        1 + self.m
+    }
+    /// First column of y_ref''.
+    pub fn ddy(&self) -> usize {
+        1 + 2 * self.m
+    }
+    /// First column of u_ff.
+    pub fn u(&self) -> usize {
+        1 + 3 * self.m
+    }
+    /// First column of q_ref.
+    pub fn q(&self) -> usize {
+        1 + 4 * self.m
+    }
+    /// First column of v_ref.
+    pub fn v(&self) -> usize {
+        1 + 4 * self.m + self.n
+    }
+    /// First column of η_ref.
+    pub fn eta(&self) -> usize {
+        1 + 4 * self.m + 2 * self.n
+    }
+    /// Number of columns.
+    pub fn columns(&self) -> usize {
+        1 + 4 * self.m + 2 * self.n + self.e
+    }
+    /// Column names `t, yref1.., dyref1.., ddyref1.., uff1.., q1.., v1.., eta1..`.
+    pub fn column_names(&self) -> Vec<String> {
+        let mut names = vec!["t".to_string()];
+        for (prefix, count) in [
+            ("yref", self.m),
+            ("dyref", self.m),
+            ("ddyref", self.m),
+            ("uff", self.m),
+            ("q", self.n),
+            ("v", self.n),
+            ("eta", self.e),
+        ] {
+            names.extend((1..=count).map(|i| format!("{prefix}{i}")));
+        }
+        names
+    }
+}
+
+/// Why a table could not be read or used. Every variant that comes from a file names it.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// The file could not be read or written.
+    #[error("{}: {source}", file.display())]
+    Io {
+        /// The table file.
+        file: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The first bytes are not [`MAGIC`]: not a funnelrt feedforward table.
+    #[error("{}: not a funnelrt feedforward table (bad magic bytes)", file.display())]
+    BadMagic {
+        /// The table file.
+        file: PathBuf,
+    },
+    /// The file has a format version this reader does not know.
+    #[error("{}: format version {found}, this build reads only version {FORMAT_VERSION}; regenerate it with `funnelrt feedforward`", file.display())]
+    UnsupportedVersion {
+        /// The table file.
+        file: PathBuf,
+        /// The version in the file.
+        found: u32,
+    },
+    /// The file is shorter or longer than its header says.
+    #[error("{}: {found} bytes, the header announces {expected} (truncated or appended file)", file.display())]
+    WrongLength {
+        /// The table file.
+        file: PathBuf,
+        /// Bytes the header implies.
+        expected: u64,
+        /// Bytes present.
+        found: u64,
+    },
+    /// The header is not valid TOML of a [`TableHeader`], or inconsistent with itself.
+    #[error("{}: bad header: {message}", file.display())]
+    BadHeader {
+        /// The table file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The checksum does not match the contents: the file is corrupt.
+    #[error("{}: checksum mismatch (stored {stored:016x}, computed {computed:016x}): corrupt file", file.display())]
+    Corrupt {
+        /// The table file.
+        file: PathBuf,
+        /// Checksum stored in the file.
+        stored: u64,
+        /// Checksum of the contents.
+        computed: u64,
+    },
+    /// The table was built for another model, reference or horizon.
+    #[error("{}: table is for {field} = {table}, the scenario needs {expected}; regenerate it with `funnelrt feedforward`", file.display())]
+    Mismatch {
+        /// The table file (or `<memory>`).
+        file: PathBuf,
+        /// Which part of the identity differs.
+        field: &'static str,
+        /// The table's value.
+        table: String,
+        /// The scenario's value.
+        expected: String,
+    },
+    /// The table's dimensions do not fit the model the caller uses.
+    #[error(
+        "table has M = {m}, N = {n}, E = {e}; the model needs M = {want_m}, N = {want_n}, E = {want_e}"
+    )]
+    Dimensions {
+        /// Table's M.
+        m: usize,
+        /// Table's N.
+        n: usize,
+        /// Table's E.
+        e: usize,
+        /// Model's M.
+        want_m: usize,
+        /// Model's N.
+        want_n: usize,
+        /// Model's E.
+        want_e: usize,
+    },
+}
+
+/// One row of a table in typed form, as the generator produces it and the lookup returns it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TableSample<const N: usize, const M: usize, const E: usize> {
+    /// Time (s).
+    pub t: f64,
+    /// y_ref (m).
+    pub y: Vector<M>,
+    /// y_ref' (m/s).
+    pub dy: Vector<M>,
+    /// y_ref'' (m/s²).
+    pub ddy: Vector<M>,
+    /// Feedforward input u_ff (N or N·m).
+    pub u_ff: Vector<M>,
+    /// Reference configuration q_ref.
+    pub q: Vector<N>,
+    /// Reference velocities v_ref.
+    pub v: Vector<N>,
+    /// Internal coordinates η_ref = (η1, η2).
+    pub eta: Vector<E>,
+}
+
+impl<const N: usize, const M: usize, const E: usize> Default for TableSample<N, M, E> {
+    fn default() -> Self {
+        Self {
+            t: 0.0,
+            y: Vector::zeros(),
+            dy: Vector::zeros(),
+            ddy: Vector::zeros(),
+            u_ff: Vector::zeros(),
+            q: Vector::zeros(),
+            v: Vector::zeros(),
+            eta: Vector::zeros(),
+        }
+    }
+}
+
+/// A feedforward table in memory: header plus row-major data. Immutable once built; the
+/// controller borrows it for the whole run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeedforwardTable {
+    header: TableHeader,
+    layout: Layout,
+    data: Vec<f64>,
+}
+
+impl FeedforwardTable {
+    /// Builds a table from typed samples on the uniform grid `t_i = horizon[0] + i · period`.
+    ///
+    /// # Panics
+    /// If the samples are not on that grid (a programming error of the generator).
+    pub fn from_samples<const N: usize, const M: usize, const E: usize>(
+        scenario: String,
+        identity: TableIdentity,
+        sample_period: f64,
+        generator: GeneratorInfo,
+        samples: &[TableSample<N, M, E>],
+    ) -> Self {
+        let layout = Layout { m: M, n: N, e: E };
+        let mut data = Vec::with_capacity(samples.len() * layout.columns());
+        for (i, s) in samples.iter().enumerate() {
+            let want = identity.horizon[0] + i as f64 * sample_period;
+            assert!(
+                (s.t - want).abs() <= 1e-9 * sample_period.max(1.0),
+                "sample {i} at t = {} is off the grid ({want})",
+                s.t
+            );
+            data.push(s.t);
+            for v in [&s.y, &s.dy, &s.ddy, &s.u_ff] {
+                data.extend(v.iter());
+            }
+            data.extend(s.q.iter());
+            data.extend(s.v.iter());
+            data.extend(s.eta.iter());
+        }
+        Self {
+            header: TableHeader {
+                format_version: FORMAT_VERSION,
+                scenario,
+                identity,
+                sample_period,
+                samples: samples.len() as u64,
+                outputs: M as u32,
+                coordinates: N as u32,
+                internal: E as u32,
+                columns: layout.column_names(),
+                generator,
+            },
+            layout,
+            data,
+        }
+    }
+
+    /// The header.
+    pub fn header(&self) -> &TableHeader {
+        &self.header
+    }
+
+    /// The column layout.
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.header.samples as usize
+    }
+
+    /// True for a table without rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Row `i` as a slice of `layout().columns()` numbers.
+    ///
+    /// # Panics
+    /// If `i >= len()`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        let c = self.layout.columns();
+        &self.data[i * c..(i + 1) * c]
+    }
+
+    /// Time of the first row (s).
+    pub fn t0(&self) -> f64 {
+        self.header.identity.horizon[0]
+    }
+
+    /// Sample period (s).
+    pub fn sample_period(&self) -> f64 {
+        self.header.sample_period
+    }
+
+    /// Checks that the table has the dimensions of an (N, M, E) model.
+    pub fn check_dimensions<const N: usize, const M: usize, const E: usize>(
+        &self,
+    ) -> Result<(), TableError> {
+        let l = self.layout;
+        if (l.m, l.n, l.e) == (M, N, E) {
+            Ok(())
+        } else {
+            Err(TableError::Dimensions {
+                m: l.m,
+                n: l.n,
+                e: l.e,
+                want_m: M,
+                want_n: N,
+                want_e: E,
+            })
+        }
+    }
+
+    /// Row `i` in typed form. Call [`Self::check_dimensions`] once first.
+    ///
+    /// # Allocation
+    /// None.
+    ///
+    /// # Panics
+    /// If `i >= len()` or the dimensions differ (both programming errors after the check).
+    pub fn sample<const N: usize, const M: usize, const E: usize>(
+        &self,
+        i: usize,
+    ) -> TableSample<N, M, E> {
+        debug_assert_eq!((self.layout.m, self.layout.n, self.layout.e), (M, N, E));
+        let r = self.row(i);
+        let l = self.layout;
+        TableSample {
+            t: r[Layout::T],
+            y: Vector::<M>::from_column_slice(&r[l.y()..l.y() + M]),
+            dy: Vector::<M>::from_column_slice(&r[l.dy()..l.dy() + M]),
+            ddy: Vector::<M>::from_column_slice(&r[l.ddy()..l.ddy() + M]),
+            u_ff: Vector::<M>::from_column_slice(&r[l.u()..l.u() + M]),
+            q: Vector::<N>::from_column_slice(&r[l.q()..l.q() + N]),
+            v: Vector::<N>::from_column_slice(&r[l.v()..l.v() + N]),
+            eta: Vector::<E>::from_column_slice(&r[l.eta()..l.eta() + E]),
+        }
+    }
+
+    /// Refuses a table that was built for another model, reference or horizon than `expected`.
+    pub fn check_identity(&self, expected: &TableIdentity, file: &Path) -> Result<(), TableError> {
+        let have = &self.header.identity;
+        let mismatch = |field, table: String, expected: String| TableError::Mismatch {
+            file: file.to_owned(),
+            field,
+            table,
+            expected,
+        };
+        if have.model != expected.model {
+            return Err(mismatch(
+                "model",
+                have.model.clone(),
+                expected.model.clone(),
+            ));
+        }
+        if have.model_hash != expected.model_hash {
+            return Err(mismatch(
+                "model parameter hash",
+                have.model_hash.clone(),
+                expected.model_hash.clone(),
+            ));
+        }
+        if have.reference_hash != expected.reference_hash {
+            return Err(mismatch(
+                "reference hash",
+                have.reference_hash.clone(),
+                expected.reference_hash.clone(),
+            ));
+        }
+        if have.horizon != expected.horizon {
+            return Err(mismatch(
+                "horizon",
+                format!("{:?}", have.horizon),
+                format!("{:?}", expected.horizon),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The file contents in format version [`FORMAT_VERSION`].
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let header = toml::to_string(&self.header).expect("header serializes");
+        let mut out = Vec::with_capacity(24 + header.len() + 8 * self.data.len());
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        for x in &self.data {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+        let sum = Fnv64::default().bytes(&out).finish();
+        out.extend_from_slice(&sum.to_le_bytes());
+        out
+    }
+
+    /// Parses file contents; `file` is only used in messages.
+    pub fn from_bytes(bytes: &[u8], file: &Path) -> Result<Self, TableError> {
+        let file_buf = file.to_owned();
+        let short = |expected: u64| TableError::WrongLength {
+            file: file_buf.clone(),
+            expected,
+            found: bytes.len() as u64,
+        };
+        if bytes.len() < 16 {
+            return if bytes.len() >= 8 && bytes[..8] != MAGIC {
+                Err(TableError::BadMagic { file: file_buf })
+            } else {
+                Err(short(16))
+            };
+        }
+        if bytes[..8] != MAGIC {
+            return Err(TableError::BadMagic { file: file_buf });
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if version != FORMAT_VERSION {
+            return Err(TableError::UnsupportedVersion {
+                file: file_buf,
+                found: version,
+            });
+        }
+        let header_len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
+        if bytes.len() < 16 + header_len + 8 {
+            return Err(short(16 + header_len as u64 + 8));
+        }
+        // The checksum covers the header too: check it before trusting the header.
+        let body_end = bytes.len() - 8;
+        let stored = u64::from_le_bytes(bytes[body_end..].try_into().expect("8 bytes"));
+        let computed = Fnv64::default().bytes(&bytes[..body_end]).finish();
+        let bad_header = |message: String| TableError::BadHeader {
+            file: file_buf.clone(),
+            message,
+        };
+        let header = std::str::from_utf8(&bytes[16..16 + header_len])
+            .map_err(|e| e.to_string())
+            .and_then(|text| toml::from_str::<TableHeader>(text).map_err(|e| e.to_string()));
+        let header = match header {
+            Ok(h) => h,
+            // A header that does not parse in a file whose checksum fails is corruption.
+            Err(_) if stored != computed => {
+                return Err(TableError::Corrupt {
+                    file: file_buf,
+                    stored,
+                    computed,
+                });
+            }
+            Err(message) => return Err(bad_header(message)),
+        };
+        let layout = Layout {
+            m: header.outputs as usize,
+            n: header.coordinates as usize,
+            e: header.internal as usize,
+        };
+        let cols = layout.columns();
+        let expected_len = 16 + header_len as u64 + 8 * cols as u64 * header.samples + 8;
+        if bytes.len() as u64 != expected_len {
+            return Err(short(expected_len));
+        }
+        if stored != computed {
+            return Err(TableError::Corrupt {
+                file: file_buf,
+                stored,
+                computed,
+            });
+        }
+        if header.format_version != FORMAT_VERSION {
+            return Err(bad_header(format!(
+                "format_version = {} in the header, {version} in the prefix",
+                header.format_version
+            )));
+        }
+        if header.columns != layout.column_names() {
+            return Err(bad_header(format!(
+                "columns {:?} do not match M = {}, N = {}, E = {}",
+                header.columns, layout.m, layout.n, layout.e
+            )));
+        }
+        if !(header.sample_period.is_finite() && header.sample_period > 0.0) {
+            return Err(bad_header(format!(
+                "sample_period = {}: allowed > 0 (s)",
+                header.sample_period
+            )));
+        }
+        let data: Vec<f64> = bytes[16 + header_len..body_end]
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect();
+        Ok(Self {
+            header,
+            layout,
+            data,
+        })
+    }
+
+    /// Writes the table to `path` (format version [`FORMAT_VERSION`]).
+    pub fn write(&self, path: &Path) -> Result<(), TableError> {
+        std::fs::write(path, self.to_bytes()).map_err(|source| TableError::Io {
+            file: path.to_owned(),
+            source,
+        })
+    }
+
+    /// Reads a table file and checks it against the identity the scenario expects.
+    pub fn read(path: &Path, expected: &TableIdentity) -> Result<Self, TableError> {
+        let bytes = std::fs::read(path).map_err(|source| TableError::Io {
+            file: path.to_owned(),
+            source,
+        })?;
+        let table = Self::from_bytes(&bytes, path)?;
+        table.check_identity(expected, path)?;
+        Ok(table)
+    }
+
+    /// Writes the table as CSV with the header line `t,yref1,..,eta<E>` (full f64 precision).
+    pub fn write_csv(&self, path: &Path) -> Result<(), TableError> {
+        let io = |source| TableError::Io {
+            file: path.to_owned(),
+            source,
+        };
+        let file = std::fs::File::create(path).map_err(io)?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "{}", self.header.columns.join(",")).map_err(io)?;
+        for i in 0..self.len() {
+            let row = self.row(i);
+            for (c, x) in row.iter().enumerate() {
+                if c > 0 {
+                    w.write_all(b",").map_err(io)?;
+                }
+                write!(w, "{x:e}").map_err(io)?;
+            }
+            w.write_all(b"\n").map_err(io)?;
+        }
+        w.flush().map_err(io)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> FeedforwardTable {
+        let identity = TableIdentity {
+            model: "car".into(),
+            model_hash: hex(1),
+            reference_hash: hex(2),
+            horizon: [0.0, 1.0],
+        };
+        let samples: Vec<TableSample<2, 1, 2>> = (0..5)
+            .map(|i| TableSample {
+                t: i as f64 * 0.25,
+                u_ff: Vector::<1>::new(i as f64),
+                q: Vector::<2>::new(1.0, -(i as f64)),
+                eta: Vector::<2>::new(0.5, 0.25),
+                ..Default::default()
+            })
+            .collect();
+        FeedforwardTable::from_samples(
+            "test".into(),
+            identity,
+            0.25,
+            GeneratorInfo::default(),
+            &samples,
+        )
+    }
+
+    #[test]
+    fn a_written_table_reads_back_bitwise_equal() {
+        let t = table();
+        let back = FeedforwardTable::from_bytes(&t.to_bytes(), Path::new("x")).unwrap();
+        assert_eq!(back, t);
+        let s: TableSample<2, 1, 2> = back.sample(3);
+        assert_eq!(s.t, 0.75);
+        assert_eq!(s.u_ff[0], 3.0);
+        assert_eq!(s.q[1], -3.0);
+        assert_eq!(back.header().columns[0], "t");
+        assert_eq!(back.header().columns.last().unwrap(), "eta2");
+    }
+
+    #[test]
+    fn truncated_corrupt_and_foreign_files_are_refused_with_a_reason() {
+        let bytes = table().to_bytes();
+        let p = Path::new("t.fft");
+        let truncated = FeedforwardTable::from_bytes(&bytes[..bytes.len() - 9], p).unwrap_err();
+        assert!(
+            matches!(truncated, TableError::WrongLength { .. }),
+            "{truncated}"
+        );
+        let mut flipped = bytes.clone();
+        let n = flipped.len();
+        flipped[n - 20] ^= 0x10;
+        let corrupt = FeedforwardTable::from_bytes(&flipped, p).unwrap_err();
+        assert!(matches!(corrupt, TableError::Corrupt { .. }), "{corrupt}");
+        let mut header_flip = bytes.clone();
+        header_flip[20] ^= 0x01;
+        let err = FeedforwardTable::from_bytes(&header_flip, p).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                TableError::Corrupt { .. } | TableError::WrongLength { .. }
+            ),
+            "{err}"
+        );
+        let mut magic = bytes.clone();
+        magic[0] = b'X';
+        assert!(matches!(
+            FeedforwardTable::from_bytes(&magic, p),
+            Err(TableError::BadMagic { .. })
+        ));
+        let mut version = bytes.clone();
+        version[8] = 9;
+        assert!(matches!(
+            FeedforwardTable::from_bytes(&version, p),
+            Err(TableError::UnsupportedVersion { found: 9, .. })
+        ));
+    }
+
+    #[test]
+    fn a_table_for_another_reference_is_refused_naming_the_field() {
+        let t = table();
+        let mut other = t.header().identity.clone();
+        other.reference_hash = hex(3);
+        let err = t.check_identity(&other, Path::new("t.fft")).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("reference hash"), "{msg}");
+        assert!(t.check_dimensions::<2, 1, 2>().is_ok());
+        assert!(t.check_dimensions::<5, 2, 2>().is_err());
+    }
+}
