@@ -1,0 +1,430 @@
+//! Latency and jitter of funnelrt on two cores, next to what the machine itself allows
+//! (issue 6; `docs/benchmarks.md` explains every row).
+//!
+//! `cargo bench --bench latency -- --quick` (under 90 s) or `cargo bench --bench latency`
+//! (longer, bounded). Every run writes `target/bench/latency.json`, SVG plots of the
+//! histograms next to it, and appends a dated row set to `BENCHMARKS.md`.
+//!
+//! The binary re-executes itself with `--role NAME` for the peer process of each two-process
+//! row (and for the CPU hogs of the loaded rows); each peer is pinned to its core, bounded in
+//! time, and killed when its row ends.
+
+#[path = "latency/atomic.rs"]
+mod atomic;
+#[path = "latency/cyclictest.rs"]
+mod cyclictest;
+#[path = "latency/iox.rs"]
+mod iox;
+#[path = "latency/load.rs"]
+mod load;
+#[path = "latency/looptime.rs"]
+mod looptime;
+#[path = "latency/payload.rs"]
+mod payload;
+#[path = "latency/plot.rs"]
+mod plot;
+#[path = "latency/report.rs"]
+mod report;
+#[path = "latency/rt_shim.rs"]
+mod rt_shim;
+#[path = "latency/stats.rs"]
+mod stats;
+#[path = "latency/sys.rs"]
+mod sys;
+#[path = "latency/uds.rs"]
+mod uds;
+
+use std::time::Duration;
+
+use looptime::LoopSpec;
+use rt_shim::WaitMode;
+use stats::{Policy, Row};
+
+/// What the measuring side and its peer need to know about one two-process row.
+pub struct RowSpec {
+    /// Core of the measuring process (the plant side).
+    pub ping_core: usize,
+    /// Core of the peer process (the controller side).
+    pub peer_core: usize,
+    /// Warm-up before recording (ms).
+    pub warmup_ms: u64,
+    /// Recording time (ms).
+    pub measure_ms: u64,
+    /// Scheduling policy of both sides.
+    pub policy: Policy,
+}
+
+impl RowSpec {
+    /// Warm-up in ns.
+    pub fn warmup_ns(&self) -> i64 {
+        self.warmup_ms as i64 * 1_000_000
+    }
+    /// Recording time in ns.
+    pub fn measure_ns(&self) -> i64 {
+        self.measure_ms as i64 * 1_000_000
+    }
+    /// How long the peer may take to come up (ns).
+    pub fn connect_ns(&self) -> i64 {
+        5_000_000_000
+    }
+    /// How long one reply may take before the row fails (ns).
+    pub fn reply_timeout_ns(&self) -> i64 {
+        1_000_000_000
+    }
+    /// How long the peer may take to exit after the row.
+    pub fn exit_limit(&self) -> Duration {
+        Duration::from_secs(3)
+    }
+    /// The peer's arguments: its core, its hard time limit, and `extra`.
+    pub fn peer_args(&self, extra: &[(&str, &str)]) -> Vec<String> {
+        let limit = self.warmup_ms + self.measure_ms + 10_000;
+        let mut v = vec![
+            "--core".to_string(),
+            self.peer_core.to_string(),
+            "--limit-ms".to_string(),
+            limit.to_string(),
+        ];
+        for (k, val) in extra {
+            v.push(k.to_string());
+            v.push(val.to_string());
+        }
+        v
+    }
+}
+
+/// Command-line options of the measuring process.
+struct Options {
+    quick: bool,
+    only: Option<String>,
+}
+
+/// The value after `key` in `args`.
+fn arg<'a>(args: &'a [String], key: &str) -> Option<&'a str> {
+    args.iter()
+        .position(|a| a == key)
+        .and_then(|i| args.get(i + 1))
+        .map(String::as_str)
+}
+
+/// Runs one peer role (a child of the measuring process) and exits.
+fn run_role(role: &str, args: &[String]) -> Result<(), String> {
+    let core: usize = arg(args, "--core")
+        .ok_or("--core missing")?
+        .parse()
+        .map_err(|e| format!("--core: {e}"))?;
+    let limit_ms: i64 = arg(args, "--limit-ms")
+        .ok_or("--limit-ms missing")?
+        .parse()
+        .map_err(|e| format!("--limit-ms: {e}"))?;
+    let limit_ns = limit_ms * 1_000_000;
+    let path = || arg(args, "--path").ok_or("--path missing");
+    sys::pin(core)?;
+    match role {
+        "atomic-pong" => atomic::pong(path()?, limit_ns),
+        "uds-pong" => {
+            let mode = uds::Mode::parse(arg(args, "--mode").ok_or("--mode missing")?)?;
+            uds::pong(path()?, mode, limit_ns, 1_000_000_000)
+        }
+        "iox-pong" => iox::pong(path()?, limit_ns),
+        "hog" => load::hog(limit_ns),
+        other => Err(format!("unknown role {other}")),
+    }
+}
+
+const USAGE: &str = "\
+latency: funnelrt round-trip and loop-timing benchmarks (docs/benchmarks.md)
+
+usage: cargo bench --bench latency [-- OPTIONS]
+  --quick        a short run (under 90 s) with the same rows
+  --only PREFIX  run only the rows whose name starts with PREFIX (e.g. rtt_, wake_)
+  --help         this text
+Writes target/bench/latency.json and *.svg, appends to BENCHMARKS.md.";
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let Some(role) = arg(&args, "--role") {
+        let role = role.to_string();
+        if let Err(e) = run_role(&role, &args) {
+            eprintln!("latency peer {role}: {e}");
+            std::process::exit(1);
+        }
+        return;
+    }
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return;
+    }
+    let opts = Options {
+        quick: args.iter().any(|a| a == "--quick"),
+        only: arg(&args, "--only").map(str::to_string),
+    };
+    if let Err(e) = run(&opts) {
+        eprintln!("latency: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn wanted(opts: &Options, name: &str) -> bool {
+    opts.only.as_deref().is_none_or(|p| name.starts_with(p))
+}
+
+/// How long each part of the run takes.
+struct Budget {
+    rtt: RowSpec,
+    wake_1khz_s: u64,
+    wake_10khz_s: u64,
+    load_s: u64,
+}
+
+impl Budget {
+    fn new(quick: bool) -> Self {
+        let rtt = RowSpec {
+            ping_core: PLANT_CORE,
+            peer_core: CONTROLLER_CORE,
+            warmup_ms: if quick { 300 } else { 1000 },
+            measure_ms: if quick { 2000 } else { 10_000 },
+            policy: Policy("SCHED_OTHER (both sides)".into()),
+        };
+        if quick {
+            Self {
+                rtt,
+                wake_1khz_s: 5,
+                wake_10khz_s: 2,
+                load_s: 3,
+            }
+        } else {
+            Self {
+                rtt,
+                wake_1khz_s: 60,
+                wake_10khz_s: 10,
+                load_s: 20,
+            }
+        }
+    }
+}
+
+/// Core of the measuring (plant) side of the round trips.
+const PLANT_CORE: usize = 0;
+/// Core of the peer (controller) side, of the loop-timing rows and of cyclictest.
+const CONTROLLER_CORE: usize = 1;
+
+/// Collects rows, printing each as it completes, and the reasons of rows that could not run.
+struct Run {
+    rows: Vec<Row>,
+    skipped: Vec<String>,
+}
+
+impl Run {
+    fn add(&mut self, name: &str, r: Result<Row, String>) {
+        match r {
+            Ok(row) => {
+                let [p50, p99, p999, max] = row.summary();
+                println!(
+                    "{:<28} p50 {p50:>9}  p99 {p99:>9}  p99.9 {p999:>9}  max {max:>9}  n {:>8}  {}",
+                    row.name,
+                    row.hist.len(),
+                    row.policy.0
+                );
+                self.rows.push(row);
+            }
+            Err(e) => self.skip(format!("{name}: {e}")),
+        }
+    }
+
+    fn skip(&mut self, why: String) {
+        println!("skipped {why}");
+        self.skipped.push(why);
+    }
+}
+
+/// Keeps `/dev/cpu_dma_latency` at 0 while alive, as cyclictest does during its own runs, so
+/// that our loop rows and cyclictest see the same power-management setting.
+struct DmaLatency(#[allow(dead_code)] Option<std::fs::File>);
+
+impl DmaLatency {
+    fn hold() -> Self {
+        use std::io::Write;
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .ok();
+        Self(f.and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).ok().map(|_| f)))
+    }
+}
+
+fn wake_rows(
+    run: &mut Run,
+    opts: &Options,
+    suffix: &str,
+    rates: &[(&str, i64, u64)],
+    cyclic: &Result<String, String>,
+) {
+    let _dma = DmaLatency::hold();
+    for &(rate, period_ns, secs) in rates {
+        for mode in [WaitMode::Sleep, WaitMode::Spin, WaitMode::Hybrid] {
+            let name = format!("wake_{}_{rate}{suffix}", looptime::mode_name(mode));
+            if wanted(opts, &name) {
+                let spec = LoopSpec {
+                    mode,
+                    period_ns,
+                    duration_ns: secs as i64 * 1_000_000_000,
+                    core: CONTROLLER_CORE,
+                    fifo_prio: cyclictest::PRIO,
+                };
+                run.add(&name, looptime::run(&name, spec));
+            }
+        }
+        let name = format!("wake_cyclictest_{rate}{suffix}");
+        if wanted(opts, &name) {
+            match cyclic {
+                Ok(bin) => {
+                    let r = cyclictest::run(
+                        bin,
+                        &name,
+                        CONTROLLER_CORE,
+                        (period_ns / 1000) as u64,
+                        secs,
+                    );
+                    run.add(&name, r)
+                }
+                Err(why) => run.skip(format!("{name}: {why}")),
+            }
+        }
+    }
+}
+
+fn base_command(quick: bool) -> &'static str {
+    if quick {
+        "cargo bench --bench latency -- --quick"
+    } else {
+        "cargo bench --bench latency --"
+    }
+}
+
+fn utc_now() -> String {
+    std::process::Command::new("date")
+        .args(["-u", "+%Y-%m-%d %H:%M:%S UTC"])
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown date".into())
+}
+
+fn run(opts: &Options) -> Result<(), String> {
+    let machine = report::Machine::describe();
+    let when = utc_now();
+    println!(
+        "latency bench, {} run, {when}\n{}\n",
+        if opts.quick { "quick" } else { "full" },
+        machine.line()
+    );
+    let budget = Budget::new(opts.quick);
+    let mut run = Run {
+        rows: Vec::new(),
+        skipped: Vec::new(),
+    };
+
+    // Round trips: the measuring (plant) side on core 0, the peer on core 1, SCHED_OTHER both.
+    sys::pin(PLANT_CORE)?;
+    type RttRow = (&'static str, fn(&RowSpec) -> Result<Row, String>);
+    let rtt: [RttRow; 4] = [
+        ("rtt_atomic", atomic::run),
+        ("rtt_uds", |s| uds::run(s, uds::Mode::Block)),
+        ("rtt_uds_spin", |s| uds::run(s, uds::Mode::Spin)),
+        ("rtt_iceoryx2_spin", iox::run),
+    ];
+    for (name, f) in rtt {
+        if wanted(opts, name) {
+            run.add(name, f(&budget.rtt));
+        }
+    }
+
+    // Loop timing on core 1, quiet, then under a hog on each core.
+    let cyclic = if wanted(opts, "wake_") {
+        cyclictest::ensure()
+    } else {
+        Err("not wanted".into())
+    };
+    sys::pin(PLANT_CORE)?;
+    let rates = [
+        ("1khz", 1_000_000, budget.wake_1khz_s),
+        ("10khz", 100_000, budget.wake_10khz_s),
+    ];
+    wake_rows(&mut run, opts, "", &rates, &cyclic);
+    if wanted(opts, "wake_") {
+        let load_ms = (4 * budget.load_s + 10) * 1000;
+        match load::Load::start(&[PLANT_CORE, CONTROLLER_CORE], load_ms) {
+            Ok(_load) => wake_rows(
+                &mut run,
+                opts,
+                "_load",
+                &[("1khz", 1_000_000, budget.load_s)],
+                &cyclic,
+            ),
+            Err(e) => run.skip(format!("*_load rows: {e}")),
+        }
+    }
+
+    let goals = report::goals(&run.rows, opts.quick);
+    report::print(&run.rows, &goals, &run.skipped);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = root.join("target/bench");
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let json = dir.join("latency.json");
+    report::write_json(&json, &run.rows)?;
+    let group = |p: &str| {
+        run.rows
+            .iter()
+            .filter(|r| r.name.starts_with(p))
+            .collect::<Vec<_>>()
+    };
+    let plots = [
+        (
+            "rtt.svg",
+            "Round trip plant → controller → plant, cores 0 ↔ 1",
+            group("rtt_"),
+        ),
+        (
+            "wake.svg",
+            "Wake-up lateness, core 1, quiet",
+            group("wake_")
+                .into_iter()
+                .filter(|r| !r.name.ends_with("_load"))
+                .collect(),
+        ),
+        (
+            "wake_load.svg",
+            "Wake-up lateness, core 1, CPU hog on both cores",
+            run.rows
+                .iter()
+                .filter(|r| r.name.ends_with("_load"))
+                .collect(),
+        ),
+    ];
+    for (file, title, rows) in plots {
+        if let Err(e) = plot::percentiles(&dir.join(file), title, &rows) {
+            println!("plot {file} failed: {e}");
+        }
+    }
+    let command = match &opts.only {
+        Some(p) => format!("{} --only {p}", base_command(opts.quick)),
+        None => base_command(opts.quick).trim_end_matches(" --").to_string(),
+    };
+    let md = root.join("BENCHMARKS.md");
+    report::append_markdown(
+        &md,
+        &when,
+        &command,
+        &machine,
+        &run.rows,
+        &goals,
+        &run.skipped,
+    )?;
+    println!(
+        "\nwrote {}, {}/*.svg, appended to {}",
+        json.display(),
+        dir.display(),
+        md.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,117 @@
+//! `wake_*` rows: an absolute-deadline loop (next = previous + period) on one core, waiting with
+//! funnelrt's sleep, spin or hybrid wait, measuring wake-up lateness (wake − deadline) and period
+//! jitter (|wake_k − wake_{k−1} − T|), and counting deadline misses: a cycle that woke a full
+//! period late or more. After a miss the loop skips the periods already past (so it cannot fall
+//! behind permanently) and counts them; the lateness of the last tenth of the run shows whether
+//! it is back on its grid (`on_grid_at_end`: median lateness there below one period).
+
+use hdrhistogram::Histogram;
+
+use crate::rt_shim::{WaitMode, wait_until};
+use crate::stats::{self, Policy, Row};
+use crate::sys;
+
+/// One loop-timing run's parameters.
+#[derive(Clone, Copy)]
+pub struct LoopSpec {
+    /// Wait mode under test.
+    pub mode: WaitMode,
+    /// Period (ns).
+    pub period_ns: i64,
+    /// Run time (ns).
+    pub duration_ns: i64,
+    /// Core the loop thread is pinned to.
+    pub core: usize,
+    /// SCHED_FIFO priority to ask for in sleep and hybrid mode (spin runs SCHED_OTHER).
+    pub fifo_prio: i32,
+}
+
+/// What one run measured.
+struct LoopResult {
+    lateness: Histogram<u64>,
+    jitter: Histogram<u64>,
+    tail: Histogram<u64>,
+    misses: u64,
+    skipped: u64,
+    policy: Policy,
+}
+
+/// Short name of a mode in row names.
+pub fn mode_name(mode: WaitMode) -> &'static str {
+    match mode {
+        WaitMode::Sleep => "sleep",
+        WaitMode::Spin => "spin",
+        WaitMode::Hybrid => "hybrid",
+    }
+}
+
+/// Runs the loop on its own pinned thread and returns its `name` row.
+pub fn run(name: &str, spec: LoopSpec) -> Result<Row, String> {
+    let r = std::thread::scope(|s| s.spawn(move || measure(spec)).join())
+        .map_err(|_| "loop thread panicked".to_string())??;
+    let cycles = r.lateness.len();
+    Ok(Row::new(name, r.lateness, r.policy)
+        .with("period_ns", spec.period_ns)
+        .with("jitter_p50_ns", r.jitter.value_at_quantile(0.5))
+        .with("jitter_p99_ns", r.jitter.value_at_quantile(0.99))
+        .with("jitter_max_ns", r.jitter.max())
+        .with("deadline_misses", r.misses)
+        .with("skipped_periods", r.skipped)
+        .with("tail_p50_ns", r.tail.value_at_quantile(0.5))
+        .with("tail_p99_ns", r.tail.value_at_quantile(0.99))
+        .with(
+            "on_grid_at_end",
+            r.tail.value_at_quantile(0.5) < spec.period_ns as u64,
+        )
+        .with("duration_s", spec.duration_ns as f64 * 1e-9)
+        .with("cycles", cycles))
+}
+
+fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
+    sys::pin(spec.core)?;
+    if spec.mode != WaitMode::Spin {
+        sys::set_fifo(spec.fifo_prio);
+    }
+    let policy = sys::policy();
+    let mut lateness = stats::histogram();
+    let mut jitter = stats::histogram();
+    let mut tail = stats::histogram();
+    let (mut misses, mut skipped) = (0u64, 0u64);
+    let start = sys::now_ns() + spec.period_ns;
+    let end = start + spec.duration_ns;
+    let tail_from = end - spec.duration_ns / 10;
+    let mut deadline = start;
+    let mut prev_wake: Option<i64> = None;
+    while deadline < end {
+        let wake = wait_until(deadline, spec.mode);
+        let late = wake - deadline;
+        stats::record(&mut lateness, late);
+        if deadline >= tail_from {
+            stats::record(&mut tail, late);
+        }
+        if let Some(p) = prev_wake {
+            stats::record(&mut jitter, (wake - p - spec.period_ns).abs());
+        }
+        prev_wake = Some(wake);
+        deadline += spec.period_ns;
+        if late >= spec.period_ns {
+            misses += 1;
+        }
+        // Periods already past are skipped, not caught up: the loop resumes on its grid.
+        let now = sys::now_ns();
+        while deadline <= now {
+            deadline += spec.period_ns;
+            skipped += 1;
+            prev_wake = None;
+        }
+    }
+    sys::set_other();
+    Ok(LoopResult {
+        lateness,
+        jitter,
+        tail,
+        misses,
+        skipped,
+        policy,
+    })
+}
