@@ -5,6 +5,7 @@
 //! launcher), so it lives in one crate and is defined once.
 #![deny(missing_docs)]
 
+pub mod alloc_count;
 pub mod funnel;
 pub mod model;
 pub mod reference;
