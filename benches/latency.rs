@@ -11,6 +11,8 @@
 
 #[path = "latency/atomic.rs"]
 mod atomic;
+#[path = "latency/compute.rs"]
+mod compute;
 #[path = "latency/cyclictest.rs"]
 mod cyclictest;
 #[path = "latency/iox.rs"]
@@ -362,6 +364,26 @@ fn run(opts: &Options) -> Result<(), String> {
                 &cyclic,
             ),
             Err(e) => run.skip(format!("*_load rows: {e}")),
+        }
+    }
+
+    // Compute: the per-cycle work of scenario B and the offline BVP, on the controller core.
+    if wanted(opts, "compute_") {
+        sys::pin(CONTROLLER_CORE)?;
+        let secs = if opts.quick { 0.5 } else { 3.0 };
+        match compute::scenario() {
+            Ok(sc) => {
+                run.add("compute_plant_step_b", compute::plant_step(&sc, secs));
+                run.add(
+                    "compute_controller_step_b",
+                    compute::controller_step(&sc, secs),
+                );
+                run.add(
+                    "compute_bvp_b",
+                    compute::bvp(&sc, if opts.quick { 1 } else { 5 }),
+                );
+            }
+            Err(e) => run.skip(format!("compute_* rows: {e}")),
         }
     }
 
