@@ -130,7 +130,7 @@ pub fn write_svg<const N: usize, const M: usize>(
         .flat_map(|(_, col, _)| rec.column(*col))
         .filter(|x| x.is_finite());
     let (umin, umax) = values.fold((0.0_f64, 0.0_f64), |(a, b), x| (a.min(x), b.max(x)));
-    let pad = ((umax - umin) * 0.05).max(1e-6);
+    let pad = ((umax - umin) * 0.05).max(1e-3);
     let mut chart = ChartBuilder::on(&lower)
         .margin(12)
         .x_label_area_size(36)
