@@ -13,8 +13,8 @@ use crate::record::{Recording, RunMeta};
 
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
@@ -107,20 +107,27 @@ pub fn write_svg<const N: usize, const M: usize>(
         .draw()
         .map_err(other)?;
 
-    // Inputs: u (solid), u_ff (dashed look via thin line) and u_fb (thin), per input.
-    let series: Vec<(String, usize, u32)> = (0..M)
+    // Inputs, one colour per input: the parts u_ff (pale) and u_fb (thin, second colour) first,
+    // the total u (thick) on top.
+    let series: Vec<(String, usize, ShapeStyle)> = (0..M)
         .flat_map(|i| {
+            let base = COLORS[(2 * i) % COLORS.len()];
+            let second = COLORS[(2 * i + 1) % COLORS.len()];
             [
-                (format!("u{}", i + 1), Recording::<N, M>::u_column() + i, 2),
                 (
                     format!("uff{}", i + 1),
                     Recording::<N, M>::uff_column() + i,
-                    1,
+                    base.mix(0.4).stroke_width(3),
                 ),
                 (
                     format!("ufb{}", i + 1),
                     Recording::<N, M>::ufb_column() + i,
-                    1,
+                    second.stroke_width(1),
+                ),
+                (
+                    format!("u{}", i + 1),
+                    Recording::<N, M>::u_column() + i,
+                    base.stroke_width(1),
                 ),
             ]
         })
@@ -144,9 +151,8 @@ pub fn write_svg<const N: usize, const M: usize>(
         .y_desc("N·m (or N)")
         .draw()
         .map_err(other)?;
-    for (j, (label, col, width)) in series.iter().enumerate() {
-        let color = COLORS[(j / 3 * 3 + j % 3) % COLORS.len()];
-        let style = color.stroke_width(*width);
+    for (label, col, style) in &series {
+        let style = *style;
         chart
             .draw_series(LineSeries::new(
                 t.iter()

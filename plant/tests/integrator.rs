@@ -191,3 +191,45 @@ fn tip_agrees_with_a_32_times_finer_step_to_1e_6_m_over_every_half_second() {
     assert!(worst < 1e-6, "{worst:e} m");
     assert!(worst > 0.0);
 }
+
+#[test]
+fn the_car_agrees_with_the_exact_zero_order_hold_solution_of_its_linear_ode() {
+    // An independent reference for the unconstrained path (L = 0): the car is linear,
+    // x' = A x + b u, so over a hold interval x(t + T) = e^{AT} x + ∫₀ᵀ e^{Aτ} dτ b u exactly,
+    // both read off the exponential of the augmented matrix [[A, b], [0, 0]].
+    use funnelrt_shared::model::Matrix;
+    let System::Car { plant: car, .. } = scenario("a2-mismatch").system else {
+        panic!("car")
+    };
+    let p = car.params;
+    let mut mass = Matrix::<2, 2>::zeros();
+    car.mass_matrix(&Vector::zeros(), &mut mass);
+    let minv = mass.try_inverse().unwrap();
+    let stiffness = Matrix::<2, 2>::new(0.0, 0.0, 0.0, p.k);
+    let damping = Matrix::<2, 2>::new(0.0, 0.0, 0.0, p.d);
+    let mut aug = Matrix::<5, 5>::zeros();
+    aug.fixed_view_mut::<2, 2>(0, 2)
+        .copy_from(&Matrix::<2, 2>::identity());
+    aug.fixed_view_mut::<2, 2>(2, 0)
+        .copy_from(&(-minv * stiffness));
+    aug.fixed_view_mut::<2, 2>(2, 2)
+        .copy_from(&(-minv * damping));
+    aug.fixed_view_mut::<2, 1>(2, 4)
+        .copy_from(&(minv * Vector::<2>::new(1.0, 0.0)));
+    let phi = (aug * H).exp();
+    let rk = ProjectedRk4::default();
+    let (mut q, mut v) = (Vector::<2>::new(0.1, -0.05), Vector::<2>::new(0.3, 0.2));
+    let mut exact = Vector::<5>::new(q[0], q[1], v[0], v[1], 0.0);
+    let mut worst = 0.0_f64;
+    for k in 0..10_000 {
+        let u = Vector::<1>::new((k as f64 * H * 2.0).sin());
+        exact[4] = u[0];
+        exact = phi * exact;
+        rk.step(&car, &mut q, &mut v, &u, &Vector::zeros(), H)
+            .unwrap();
+        worst = worst.max((q - exact.fixed_rows::<2>(0)).norm());
+    }
+    eprintln!("car: max |q - q_exact| over 10 s at 1 ms = {worst:.3e} m");
+    assert!(worst < 1e-10, "{worst:e}");
+    assert!(exact.fixed_rows::<2>(0).norm() > 0.1, "the car moved");
+}
