@@ -296,3 +296,111 @@ impl Summary {
         std::fs::write(dir.join("summary.json"), text)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta() -> RunMeta {
+        RunMeta {
+            scenario: "S".into(),
+            controller: "c".into(),
+            rate_hz: 10.0,
+        }
+    }
+
+    /// A 1-coordinate, 1-input recording with rows at t = 0, 0.1, …: e, radius and u_fb given.
+    fn recording(rows: &[(f64, f64, f64, f64)]) -> Recording<1, 1> {
+        let mut rec = Recording::<1, 1>::with_capacity(rows.len());
+        for &(t, e, radius, ufb) in rows {
+            let command = Command {
+                u: Vector::<1>::new(ufb + 1.0),
+                u_ff: Vector::<1>::new(1.0),
+                u_fb: Vector::<1>::new(ufb),
+                ..Command::default()
+            };
+            assert!(rec.push(&Sample {
+                t,
+                q: &Vector::<1>::new(0.5),
+                v: &Vector::<1>::new(-0.5),
+                command: &command,
+                y: &Vector::<1>::new(e),
+                y_ref: &Vector::<1>::zeros(),
+                funnel: radius,
+                g_norm: t * 1e-15,
+                gv_norm: 0.0,
+            }));
+        }
+        rec
+    }
+
+    #[test]
+    fn the_summary_figures_follow_their_definitions() {
+        let rec = recording(&[
+            (0.0, 0.010, 0.02, 4.0),
+            (0.1, -0.004, 0.01, -3.0),
+            (0.2, 0.003, 0.004, 2.0),
+            (0.3, 0.001, 0.002, -1.0),
+        ]);
+        let s = rec.summary(&meta(), 0);
+        assert_eq!(s.samples, 4);
+        assert_eq!(s.max_e, 0.010);
+        let rms_e = ((0.01f64.powi(2) + 0.004f64.powi(2) + 0.003f64.powi(2) + 1e-6) / 4.0).sqrt();
+        assert!((s.rms_e - rms_e).abs() < 1e-15);
+        // Margins 0.5, 0.6, 0.25, 0.5: the smallest is at t = 0.2.
+        assert!((s.min_margin - 0.25).abs() < 1e-12, "{}", s.min_margin);
+        assert_eq!(s.max_ufb, 4.0);
+        assert_eq!(s.max_ufb_late, 1.0, "only t > 0.2 s counts");
+        assert!((s.rms_ufb - (30.0f64 / 4.0).sqrt()).abs() < 1e-15);
+        assert_eq!(s.max_u, 5.0);
+        assert_eq!(s.max_g, 0.3e-15);
+        assert!(s.completed && s.error.is_none());
+    }
+
+    #[test]
+    fn a_non_finite_error_shows_in_the_summary_instead_of_vanishing_in_a_maximum() {
+        let rec = recording(&[(0.0, 0.001, 0.02, 0.0), (0.1, f64::NAN, 0.02, 0.0)]);
+        let s = rec.summary(&meta(), 0);
+        assert!(s.max_e.is_nan() && s.min_margin.is_nan());
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("\"max_e\":null"), "{json}");
+    }
+
+    #[test]
+    fn the_csv_reads_back_bit_for_bit_and_the_buffer_never_grows() {
+        let values = [0.1 + 0.2, 1.0 / 3.0, 1e-300, -2.5e17, 5e-324];
+        let rows: Vec<_> = values.iter().map(|&x| (x, x, 1.0, x)).collect();
+        let mut rec = recording(&rows);
+        let mut out = Vec::new();
+        rec.write_csv(&mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next(),
+            Some("t,q1,v1,u1,uff1,ufb1,y1,yref1,e_norm,funnel")
+        );
+        for (k, line) in lines.enumerate() {
+            let parsed: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            let stored = rec.row(k);
+            assert_eq!(parsed.len(), stored.len());
+            for (a, b) in parsed.iter().zip(stored) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{line}");
+            }
+            assert!(!line.contains('e'), "plain decimals: {line}");
+        }
+        let command = Command::<1>::default();
+        let full = rec.push(&Sample {
+            t: 9.0,
+            q: &Vector::<1>::zeros(),
+            v: &Vector::<1>::zeros(),
+            command: &command,
+            y: &Vector::<1>::zeros(),
+            y_ref: &Vector::<1>::zeros(),
+            funnel: 1.0,
+            g_norm: 0.0,
+            gv_norm: 0.0,
+        });
+        assert!(!full, "a full recording refuses rows rather than growing");
+        assert_eq!(rec.rows(), values.len());
+    }
+}
