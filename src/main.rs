@@ -14,7 +14,14 @@ use funnelrt_shared::scenario::Scenario;
 /// Funnel tracking control of underactuated, non-minimum-phase multibody systems
 /// (servo-constraint feedforward + funnel feedback).
 #[derive(Parser)]
-#[command(name = "funnelrt", version, propagate_version = true)]
+#[command(
+    name = "funnelrt",
+    version,
+    propagate_version = true,
+    after_help = "Example:\n  funnelrt simulate scenarios/b-mismatch.toml --controller ff+fb\n\n\
+                  Exit codes: 0 success; 1 bad scenario, unavailable controller or failed run; \
+                  2 bad usage.\nTheory and methods: docs/ in the repository."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
