@@ -233,3 +233,46 @@ fn the_car_agrees_with_the_exact_zero_order_hold_solution_of_its_linear_ode() {
     assert!(worst < 1e-10, "{worst:e}");
     assert!(exact.fixed_rows::<2>(0).norm() > 0.1, "the car moved");
 }
+
+#[test]
+fn tip_agrees_with_a_32_times_finer_step_under_inputs_that_jump_every_sample() {
+    // Feedback-like input: white, 0.5 N·m per crank, a new value every 1 ms, for 0.5 s from the
+    // B-mismatch plant's rest (projected onto its own constraints).
+    use funnelrt_plant::noise::GaussianNoise;
+    let System::FiveBar { plant, rest, .. } = scenario("b-mismatch").system else {
+        panic!("five-bar")
+    };
+    let mut start = (rest, V5::zeros());
+    ProjectedRk4::default()
+        .project(&plant, &mut start.0, &mut start.1)
+        .unwrap();
+    let mut noise = GaussianNoise::new(5);
+    let inputs: Vec<V2> = (0..500)
+        .map(|_| V2::new(0.5 * noise.standard_normal(), 0.5 * noise.standard_normal()))
+        .collect();
+    let mut coarse = Vec::with_capacity(500);
+    integrate(
+        &plant,
+        start,
+        500,
+        1,
+        |k| inputs[k],
+        |_, q, _| {
+            coarse.push(plant.tip(q));
+        },
+    );
+    let mut worst = 0.0_f64;
+    let (_, v) = integrate(
+        &plant,
+        start,
+        500,
+        32,
+        |k| inputs[k],
+        |k, q, _| {
+            worst = worst.max((plant.tip(q) - coarse[k - 1]).length());
+        },
+    );
+    eprintln!("agreement under jumping inputs: max tip difference = {worst:.3e} m");
+    assert!(worst < 1e-6, "{worst:e} m");
+    assert!(v.norm() > 0.1, "the input moved the linkage: {v}");
+}
