@@ -4,10 +4,16 @@
 //! and the reference, and returns a boxed [`ControlLaw`]). The runner, the recording and the CLI
 //! need no change.
 
+use std::sync::Arc;
+
+use funnelrt_controller::feedforward_law::FeedforwardLaw;
 use funnelrt_controller::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::Scenario;
+use funnelrt_shared::table::{FeedforwardTable, TableError};
+
+use crate::feedforward::FeedforwardOptions;
 
 /// Which controller drives the plant (`--controller`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
@@ -47,26 +53,49 @@ impl std::fmt::Display for ControllerChoice {
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
     /// The controller is not part of this build yet.
-    #[error("controller `{0}` is not available in this build (available: none)")]
+    #[error("controller `{0}` is not available in this build (available: none, ff)")]
     NotAvailable(ControllerChoice),
+    /// The controller needs the feedforward table and the run has none.
+    #[error("controller `{0}` needs the feedforward table, and none was set up")]
+    NoFeedforward(ControllerChoice),
+    /// The feedforward table does not fit the model.
+    #[error(transparent)]
+    Table(#[from] TableError),
+}
+
+impl ControllerChoice {
+    /// True when the controller replays the feedforward table.
+    pub fn uses_feedforward(self) -> bool {
+        matches!(self, Self::Ff | Self::FfFb)
+    }
 }
 
 /// The control law for `choice` on `scenario`, built against the controller's NOMINAL `model`
-/// (never the plant's) and the scenario's reference.
+/// (never the plant's), the scenario's reference and, when the run has one, the feedforward
+/// table (`ff_options` says how it is read).
 pub fn control_law<Mo, const N: usize, const L: usize, const M: usize>(
     choice: ControllerChoice,
     scenario: &Scenario,
     model: &Mo,
     reference: &Reference<M>,
+    feedforward: Option<&Arc<FeedforwardTable>>,
+    ff_options: &FeedforwardOptions,
 ) -> Result<Box<dyn ControlLaw<N, M>>, ControllerError>
 where
     Mo: Model<N, L, M> + Clone + 'static,
 {
-    let _ = (scenario, model, reference);
+    let _ = (model, reference);
     match choice {
         ControllerChoice::None => Ok(Box::new(ZeroInput)),
-        ControllerChoice::Ff | ControllerChoice::Fb | ControllerChoice::FfFb => {
-            Err(ControllerError::NotAvailable(choice))
+        ControllerChoice::Ff => {
+            let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
+            Ok(Box::new(FeedforwardLaw::<M>::new(
+                Arc::clone(table),
+                scenario.control_period(),
+                ff_options.lookup,
+                ff_options.interpolation,
+            )?))
         }
+        ControllerChoice::Fb | ControllerChoice::FfFb => Err(ControllerError::NotAvailable(choice)),
     }
 }

@@ -4,6 +4,7 @@
 #![deny(missing_docs)]
 
 pub mod controllers;
+pub mod feedforward;
 pub mod plot;
 pub mod record;
 pub mod simulate;

@@ -8,8 +8,15 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use funnelrt::controllers::ControllerChoice;
-use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario};
+use funnelrt::feedforward::{
+    FeedforwardOptions, default_table_path, generate_with_progress, write_plot,
+};
+use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
+use funnelrt_controller::feedforward::bvp::BvpOptions;
+use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
+use funnelrt_controller::feedforward_law::LookupPoint;
 use funnelrt_shared::scenario::Scenario;
+use funnelrt_shared::table::Interpolation;
 
 /// Funnel tracking control of underactuated, non-minimum-phase multibody systems
 /// (servo-constraint feedforward + funnel feedback).
@@ -44,6 +51,68 @@ enum Command {
     /// exits with code 1.
     #[command(verbatim_doc_comment)]
     Simulate(SimulateArgs),
+    /// Compute a scenario's feedforward table (servo-constraint inverse model).
+    ///
+    /// From the scenario's NOMINAL model and reference: minimum-phase models (A1) by forward
+    /// integration of the internal dynamics; non-minimum-phase ones (A2, B) by a collocation
+    /// BVP (Lobatto IIIA, Newton on a banded system, mesh refinement to --tol) with rest at
+    /// both ends, so that u_ff starts before the reference moves (pre-actuation). Writes
+    ///   FILE          the table (binary, versioned header, checksum); per row t, y_ref,
+    ///                 y_ref', y_ref'', u_ff, q_ref, v_ref, eta_ref
+    ///   FILE.svg      u_ff(t) and y_ref(t), with a line where y_ref starts moving
+    ///   --csv FILE    the same rows as CSV (t,yref1..,dyref1..,ddyref1..,uff1..,q1..,v1..,eta1..)
+    /// and prints one line: method, residual, nodes, solve time. See docs/feedforward.md.
+    #[command(verbatim_doc_comment)]
+    Feedforward(FeedforwardArgs),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum BoundaryArg {
+    /// Start on the unstable manifold of the initial rest, end on the stable manifold of the
+    /// final rest (linearized), on the scenario horizon.
+    Stable,
+    /// eta1 prescribed at its rest values at both ends of the horizon extended by --extension.
+    Pinned,
+}
+
+#[derive(Args)]
+struct FeedforwardArgs {
+    /// Scenario file (TOML), e.g. scenarios/b-nominal.toml.
+    scenario: PathBuf,
+    /// Table file to write [default: out/<scenario name>.fft].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also write the table as CSV to this file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Boundary conditions of the BVP (non-minimum-phase models only).
+    #[arg(long, value_enum, default_value_t = BoundaryArg::Stable)]
+    boundary: BoundaryArg,
+    /// Extension of the horizon on each side for --boundary pinned (s).
+    #[arg(long, default_value_t = 2.0)]
+    extension: f64,
+    /// Tolerance of the BVP: bound on each interval's RMS scaled residual.
+    #[arg(long, default_value_t = 1e-8)]
+    tol: f64,
+    /// Table sample period (s) [default: half the control period].
+    #[arg(long)]
+    sample_period: Option<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum LookupArg {
+    /// At t_k + T/2: compensates the zero-order hold's half-sample delay.
+    Middle,
+    /// At t_k: the hold delays u_ff by T/2.
+    Start,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum InterpolationArg {
+    /// Linear between rows.
+    Linear,
+    /// Catmull-Rom cubic through four rows.
+    Cubic,
 }
 
 #[derive(Args)]
@@ -56,6 +125,16 @@ struct SimulateArgs {
     /// Output directory [default: out/<scenario name>-<controller>].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Feedforward table (from `funnelrt feedforward`); refused if built for another model,
+    /// reference or horizon [default: computed in memory at setup].
+    #[arg(long)]
+    table: Option<PathBuf>,
+    /// Where in each hold interval the feedforward table is read.
+    #[arg(long, value_enum, default_value_t = LookupArg::Middle)]
+    ff_lookup: LookupArg,
+    /// Interpolation between feedforward table rows.
+    #[arg(long, value_enum, default_value_t = InterpolationArg::Linear)]
+    ff_interpolation: InterpolationArg,
 }
 
 fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
@@ -64,7 +143,18 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| default_out_dir(&scenario, args.controller));
-    match simulate_scenario(&scenario, args.controller, &out) {
+    let ff = FeedforwardOptions {
+        table: args.table.clone(),
+        lookup: match args.ff_lookup {
+            LookupArg::Middle => LookupPoint::Middle,
+            LookupArg::Start => LookupPoint::Start,
+        },
+        interpolation: match args.ff_interpolation {
+            InterpolationArg::Linear => Interpolation::Linear,
+            InterpolationArg::Cubic => Interpolation::Cubic,
+        },
+    };
+    match simulate_scenario_with(&scenario, args.controller, &ff, &out) {
         Ok(summary) => {
             println!("{}", serde_json::to_string_pretty(&summary)?);
             println!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
@@ -79,10 +169,76 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     }
 }
 
+fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario)?;
+    if !(args.tol.is_finite() && args.tol > 0.0 && args.tol < 1.0) {
+        anyhow::bail!("--tol = {}: allowed 0 < tol < 1", args.tol);
+    }
+    let opts = GeneratorOptions {
+        boundary: match args.boundary {
+            BoundaryArg::Stable => BoundaryKind::StableInversion,
+            BoundaryArg::Pinned => BoundaryKind::PinnedPosition {
+                extension: args.extension,
+            },
+        },
+        bvp: BvpOptions {
+            tol: args.tol,
+            ..BvpOptions::default()
+        },
+        sample_period: args.sample_period,
+        ..GeneratorOptions::default()
+    };
+    let generated = generate_with_progress(&scenario, &opts)
+        .with_context(|| format!("feedforward of {}", args.scenario.display()))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_table_path(&scenario));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    generated.table.write(&out)?;
+    let plot = out.with_extension("svg");
+    write_plot(&generated.table, &plot).with_context(|| format!("writing {}", plot.display()))?;
+    if let Some(csv) = &args.csv {
+        generated.table.write_csv(csv)?;
+    }
+    let r = &generated.report;
+    let eig = r
+        .eigenvalues_start
+        .map(|[a, b]| format!(", internal eigenvalues at rest {a:+.3}/{b:+.3} 1/s"))
+        .unwrap_or_default();
+    println!(
+        "{}: {}{}{eig}; residual {:.2e} (tol {:.0e}), {} nodes, {} Newton iterations, solved in {:.3} s; {} rows at {} ms -> {} (+ {}{})",
+        scenario.name,
+        r.method,
+        if r.boundary.is_empty() {
+            String::new()
+        } else {
+            format!(" [{}]", r.boundary)
+        },
+        r.rms_residual,
+        args.tol,
+        r.nodes,
+        r.newton_iterations,
+        r.solve_seconds,
+        generated.table.len(),
+        generated.table.sample_period() * 1e3,
+        out.display(),
+        plot.display(),
+        args.csv
+            .as_ref()
+            .map(|c| format!(", {}", c.display()))
+            .unwrap_or_default(),
+    );
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Simulate(args) => simulate(args),
+        Command::Feedforward(args) => feedforward(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

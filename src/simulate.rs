@@ -6,17 +6,20 @@
 //! [t_k, t_k + T) with u held (zero-order hold, with the scenario's substeps).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use funnelrt_controller::ControlLaw;
 use funnelrt_plant::initial::{InitialStateError, car_initial, fivebar_initial};
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant, StepError};
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::reference::Reference;
-use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::scenario::{InitialState, Scenario, System, rest_output};
 use funnelrt_shared::signals::{Command, Measurement};
+use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::time::Nanos;
 
 use crate::controllers::{ControllerChoice, ControllerError, control_law};
+use crate::feedforward::{FeedforwardOptions, FeedforwardSetupError, initial_state, table_for_run};
 use crate::plot;
 use crate::record::{Recording, RunMeta, Sample, Summary};
 
@@ -29,6 +32,9 @@ pub enum SimError {
     /// The initial state could not be formed.
     #[error(transparent)]
     Initial(#[from] InitialStateError),
+    /// The feedforward table could not be read or generated.
+    #[error(transparent)]
+    Feedforward(#[from] FeedforwardSetupError),
     /// The initial state is not finite or cannot be projected onto the plant's constraints.
     #[error("plant initial state: {0}")]
     PlantSetup(StepError),
@@ -193,13 +199,15 @@ pub fn simulate<Mo, const N: usize, const L: usize, const M: usize>(
     rest: &Vector<N>,
     initial: (Vector<N>, Vector<N>),
     choice: ControllerChoice,
+    feedforward: Option<&Arc<FeedforwardTable>>,
+    ff_options: &FeedforwardOptions,
     out_dir: &Path,
 ) -> Result<Summary, SimError>
 where
     Mo: Model<N, L, M> + Clone + 'static,
 {
     let reference = scenario.reference(rest_output(model, rest));
-    let mut law = control_law(choice, scenario, model, &reference)?;
+    let mut law = control_law(choice, scenario, model, &reference, feedforward, ff_options)?;
     let timing = Timing::of(scenario);
     let mut plant = SimulatedPlant::new(
         plant_model,
@@ -226,18 +234,36 @@ pub fn default_out_dir(scenario: &Scenario, choice: ControllerChoice) -> PathBuf
     PathBuf::from("out").join(format!("{}-{}", scenario.name, choice.name()))
 }
 
-/// Simulates a scenario with the chosen controller: the one dispatch from the scenario's
-/// [`System`] to the generic [`simulate`].
+/// Simulates a scenario with the chosen controller and the default feedforward options (table
+/// generated in memory when needed, read at the middle of each hold interval).
 pub fn simulate_scenario(
     scenario: &Scenario,
     choice: ControllerChoice,
     out_dir: &Path,
 ) -> Result<Summary, SimError> {
-    // The `None`s below stand for the feedforward table's initial state, for
-    // `plant.initial.kind = "feedforward"`; none until a feedforward exists in this build.
+    simulate_scenario_with(scenario, choice, &FeedforwardOptions::default(), out_dir)
+}
+
+/// Simulates a scenario with the chosen controller: the one dispatch from the scenario's
+/// [`System`] to the generic [`simulate`]. The feedforward table is set up (read or generated)
+/// when the controller replays it or the plant starts from its initial state.
+pub fn simulate_scenario_with(
+    scenario: &Scenario,
+    choice: ControllerChoice,
+    ff_options: &FeedforwardOptions,
+    out_dir: &Path,
+) -> Result<Summary, SimError> {
+    let needs_table =
+        choice.uses_feedforward() || scenario.plant.initial == InitialState::Feedforward;
+    let table = if needs_table {
+        Some(table_for_run(scenario, ff_options)?)
+    } else {
+        None
+    };
+    let ff = table.as_ref();
     match &scenario.system {
         System::Car { model, plant } => {
-            let initial = car_initial(&scenario.plant.initial, None)?;
+            let initial = car_initial(&scenario.plant.initial, ff.map(|t| initial_state(t)))?;
             simulate(
                 scenario,
                 model,
@@ -245,12 +271,22 @@ pub fn simulate_scenario(
                 &Vector::zeros(),
                 initial,
                 choice,
+                ff,
+                ff_options,
                 out_dir,
             )
         }
         System::FiveBar { model, plant, rest } => {
-            let initial = fivebar_initial(model, plant, rest, &scenario.plant.initial, None)?;
-            simulate(scenario, model, *plant, rest, initial, choice, out_dir)
+            let initial = fivebar_initial(
+                model,
+                plant,
+                rest,
+                &scenario.plant.initial,
+                ff.map(|t| initial_state(t)),
+            )?;
+            simulate(
+                scenario, model, *plant, rest, initial, choice, ff, ff_options, out_dir,
+            )
         }
     }
 }

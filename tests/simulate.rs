@@ -195,10 +195,20 @@ fn a_controller_missing_from_this_build_is_refused_by_name() {
 }
 
 #[test]
-fn a_feedforward_initial_state_without_a_feedforward_is_refused_clearly() {
+fn a_feedforward_initial_state_from_a_missing_table_file_is_refused_clearly() {
     let s = scenario("b-nominal");
-    let err = simulate_scenario(&s, ControllerChoice::None, &out_dir("noff")).unwrap_err();
-    assert!(err.to_string().contains("feedforward"), "{err}");
+    let opts = funnelrt::feedforward::FeedforwardOptions {
+        table: Some(std::path::PathBuf::from("/nonexistent/b.fft")),
+        ..Default::default()
+    };
+    let err = funnelrt::simulate::simulate_scenario_with(
+        &s,
+        ControllerChoice::None,
+        &opts,
+        &out_dir("noff"),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("/nonexistent/b.fft"), "{err}");
 }
 
 #[test]

@@ -83,8 +83,17 @@ pub fn controller_step(sc: &Scenario, secs: f64) -> Result<Row, String> {
         return Err(format!("{SCENARIO} is not a five-bar scenario"));
     };
     let reference = sc.reference(rest_output(model, rest));
-    let mut law =
-        control_law(ControllerChoice::FfFb, sc, model, &reference).map_err(|e| e.to_string())?;
+    let ff = funnelrt::feedforward::FeedforwardOptions::default();
+    let table = funnelrt::feedforward::table_for_run(sc, &ff).map_err(|e| e.to_string())?;
+    let mut law = control_law(
+        ControllerChoice::FfFb,
+        sc,
+        model,
+        &reference,
+        Some(&table),
+        &ff,
+    )
+    .map_err(|e| e.to_string())?;
     let mut meas = Measurement::<5, 2> {
         q: *rest,
         y: rest_output(model, rest),

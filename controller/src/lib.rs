@@ -5,6 +5,7 @@
 #![deny(missing_docs)]
 
 pub mod feedforward;
+pub mod feedforward_law;
 pub mod internal;
 
 use funnelrt_shared::signals::{Command, Measurement};

@@ -38,6 +38,7 @@ use crate::model::car::CarParams;
 use crate::model::fivebar::FiveBarParams;
 use crate::reference::Reference;
 use crate::scenario::{Scenario, System, rest_output};
+use crate::signals::ControlStatus;
 
 /// Version of the file format written by [`FeedforwardTable::write`]; the reader accepts only
 /// this one.
@@ -408,6 +409,29 @@ impl<const N: usize, const M: usize, const E: usize> Default for TableSample<N, 
     }
 }
 
+/// How a lookup between rows interpolates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Piecewise linear between the two neighbouring rows (error O(Δ²)).
+    #[default]
+    Linear,
+    /// Catmull–Rom cubic through the four neighbouring rows (error O(Δ³); C¹).
+    Cubic,
+}
+
+/// The rows and weights of one interpolated lookup: the value of any column at the looked-up
+/// time is `Σ weights[k] · row(rows[k])[column]`. Plain data, computed without allocation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stencil {
+    /// Row indices (repeated when fewer than four rows are used).
+    pub rows: [usize; 4],
+    /// Weights, summing to 1.
+    pub weights: [f64; 4],
+    /// `OUTSIDE_TABLE` when the time was before the first or after the last row (the lookup
+    /// then returns that end row: at rest before and after a rest-to-rest motion).
+    pub status: ControlStatus,
+}
+
 /// A feedforward table in memory: header plus row-major data. Immutable once built; the
 /// controller borrows it for the whole run.
 #[derive(Clone, Debug, PartialEq)]
@@ -546,6 +570,112 @@ impl FeedforwardTable {
             v: Vector::<N>::from_column_slice(&r[l.v()..l.v() + N]),
             eta: Vector::<E>::from_column_slice(&r[l.eta()..l.eta() + E]),
         }
+    }
+
+    /// The stencil for time `t` (s).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn stencil(&self, t: f64, interpolation: Interpolation) -> Stencil {
+        let last = self.len().saturating_sub(1);
+        let s = (t - self.t0()) / self.sample_period();
+        let end_row = |row: usize| Stencil {
+            rows: [row; 4],
+            weights: [1.0, 0.0, 0.0, 0.0],
+            status: ControlStatus::OUTSIDE_TABLE,
+        };
+        // Round-off of t_k + T/2 may land a hair outside: allow 1e-9 of a sample.
+        if s.is_nan() || s < -1e-9 {
+            return end_row(0);
+        }
+        if s > last as f64 + 1e-9 {
+            return end_row(last);
+        }
+        let s = s.clamp(0.0, last as f64);
+        let i = (s.floor() as usize).min(last.saturating_sub(1));
+        let w = s - i as f64;
+        let next = (i + 1).min(last);
+        match interpolation {
+            Interpolation::Linear => Stencil {
+                rows: [i, next, i, i],
+                weights: [1.0 - w, w, 0.0, 0.0],
+                status: ControlStatus::OK,
+            },
+            Interpolation::Cubic => {
+                // Catmull–Rom weights of p(i−1), p(i), p(i+1), p(i+2); ends clamp the index.
+                let (w2, w3) = (w * w, w * w * w);
+                Stencil {
+                    rows: [i.saturating_sub(1), i, next, (i + 2).min(last)],
+                    weights: [
+                        0.5 * (-w3 + 2.0 * w2 - w),
+                        0.5 * (3.0 * w3 - 5.0 * w2 + 2.0),
+                        0.5 * (-3.0 * w3 + 4.0 * w2 + w),
+                        0.5 * (w3 - w2),
+                    ],
+                    status: ControlStatus::OK,
+                }
+            }
+        }
+    }
+
+    /// Writes the interpolated columns `first .. first + out.len()` of `stencil` into `out`.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn columns_at(&self, stencil: &Stencil, first: usize, out: &mut [f64]) {
+        let c = self.layout.columns();
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = stencil
+                .rows
+                .iter()
+                .zip(&stencil.weights)
+                .map(|(&r, &w)| w * self.data[r * c + first + j])
+                .sum();
+        }
+    }
+
+    /// u_ff at time `t`, and the lookup status. Call [`Self::check_dimensions`] (or compare
+    /// `layout().m` with M) once at setup.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn u_ff_at<const M: usize>(
+        &self,
+        t: f64,
+        interpolation: Interpolation,
+        out: &mut Vector<M>,
+    ) -> ControlStatus {
+        debug_assert_eq!(self.layout.m, M);
+        let st = self.stencil(t, interpolation);
+        self.columns_at(&st, self.layout.u(), out.as_mut_slice());
+        st.status
+    }
+
+    /// Every column interpolated at time `t` (the feedback's reference: y_ref and derivatives,
+    /// q_ref, v_ref, η_ref), and the lookup status. Call [`Self::check_dimensions`] once first.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn sample_at<const N: usize, const M: usize, const E: usize>(
+        &self,
+        t: f64,
+        interpolation: Interpolation,
+        out: &mut TableSample<N, M, E>,
+    ) -> ControlStatus {
+        debug_assert_eq!((self.layout.m, self.layout.n, self.layout.e), (M, N, E));
+        let st = self.stencil(t, interpolation);
+        let l = self.layout;
+        let mut t_out = [0.0];
+        self.columns_at(&st, Layout::T, &mut t_out);
+        out.t = t_out[0];
+        self.columns_at(&st, l.y(), out.y.as_mut_slice());
+        self.columns_at(&st, l.dy(), out.dy.as_mut_slice());
+        self.columns_at(&st, l.ddy(), out.ddy.as_mut_slice());
+        self.columns_at(&st, l.u(), out.u_ff.as_mut_slice());
+        self.columns_at(&st, l.q(), out.q.as_mut_slice());
+        self.columns_at(&st, l.v(), out.v.as_mut_slice());
+        self.columns_at(&st, l.eta(), out.eta.as_mut_slice());
+        st.status
     }
 
     /// Refuses a table that was built for another model, reference or horizon than `expected`.
@@ -822,6 +952,33 @@ mod tests {
             FeedforwardTable::from_bytes(&version, p),
             Err(TableError::UnsupportedVersion { found: 9, .. })
         ));
+    }
+
+    #[test]
+    fn lookups_interpolate_between_rows_and_flag_times_outside_the_table() {
+        let t = table();
+        let mut u = Vector::<1>::zeros();
+        // u_ff = 4 t on the grid: both interpolations are exact for a straight line.
+        for interp in [Interpolation::Linear, Interpolation::Cubic] {
+            assert_eq!(t.u_ff_at(0.3, interp, &mut u), ControlStatus::OK);
+            assert!((u[0] - 1.2).abs() < 1e-12, "{interp:?}: {}", u[0]);
+            assert_eq!(t.u_ff_at(1.0, interp, &mut u), ControlStatus::OK);
+            assert!((u[0] - 4.0).abs() < 1e-12);
+        }
+        assert_eq!(
+            t.u_ff_at(-0.01, Interpolation::Linear, &mut u),
+            ControlStatus::OUTSIDE_TABLE
+        );
+        assert_eq!(u[0], 0.0, "before the table: the first row");
+        assert_eq!(
+            t.u_ff_at(1.5, Interpolation::Cubic, &mut u),
+            ControlStatus::OUTSIDE_TABLE
+        );
+        assert_eq!(u[0], 4.0, "after the table: the last row");
+        let mut s = TableSample::<2, 1, 2>::default();
+        t.sample_at(0.625, Interpolation::Linear, &mut s);
+        assert!((s.t - 0.625).abs() < 1e-15 && (s.q[1] + 2.5).abs() < 1e-12);
+        assert_eq!(s.eta, Vector::<2>::new(0.5, 0.25));
     }
 
     #[test]

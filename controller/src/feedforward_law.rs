@@ -1,0 +1,88 @@
+//! The feedforward control law: replays the table's u_ff under a zero-order hold.
+//!
+//! A hold keeps u constant on [t_k, t_k + T). The held value that best represents a smooth
+//! u_ff(t) over the interval is its mean, u_ff(t_k + T/2) + O(T²); reading the table at t_k
+//! instead delays the input by T/2 (`benchmarks.md`: ≈ 8e-5 m of tip error on B-nominal).
+//! [`LookupPoint::Middle`] (the default) reads at t_k + T/2; with the default table period
+//! T/2 that time is a table row and the lookup is exact.
+
+use std::sync::Arc;
+
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::table::{FeedforwardTable, Interpolation, TableError};
+
+use crate::ControlLaw;
+
+/// Where in the hold interval [t_k, t_k + T) the table is read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LookupPoint {
+    /// At t_k: the hold then delays u_ff by T/2.
+    Start,
+    /// At t_k + T/2: compensates the hold's half-sample delay.
+    #[default]
+    Middle,
+}
+
+impl LookupPoint {
+    /// Offset from t_k of the lookup time for a hold period `period` (s).
+    pub fn offset(self, period: f64) -> f64 {
+        match self {
+            Self::Start => 0.0,
+            Self::Middle => 0.5 * period,
+        }
+    }
+}
+
+/// `--controller ff`: u = u_ff from the table, no feedback.
+#[derive(Clone, Debug)]
+pub struct FeedforwardLaw<const M: usize> {
+    table: Arc<FeedforwardTable>,
+    offset: f64,
+    interpolation: Interpolation,
+}
+
+impl<const M: usize> FeedforwardLaw<M> {
+    /// The law for hold period `period` (s), reading at `point` with `interpolation`. Fails if
+    /// the table does not have M inputs.
+    pub fn new(
+        table: Arc<FeedforwardTable>,
+        period: f64,
+        point: LookupPoint,
+        interpolation: Interpolation,
+    ) -> Result<Self, TableError> {
+        let l = table.layout();
+        if l.m != M {
+            return Err(TableError::Dimensions {
+                m: l.m,
+                n: l.n,
+                e: l.e,
+                want_m: M,
+                want_n: l.n,
+                want_e: l.e,
+            });
+        }
+        Ok(Self {
+            table,
+            offset: point.offset(period),
+            interpolation,
+        })
+    }
+}
+
+impl<const N: usize, const M: usize> ControlLaw<N, M> for FeedforwardLaw<M> {
+    /// # Allocation
+    /// None: one stencil and M weighted sums.
+    fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
+        let t = meas.t.as_secs_f64() + self.offset;
+        let status = self.table.u_ff_at(t, self.interpolation, &mut out.u_ff);
+        out.u_fb.fill(0.0);
+        out.u = out.u_ff;
+        out.status = status;
+        if !out.u.iter().all(|x| x.is_finite()) {
+            // Cannot happen with a checked table; defined behaviour all the same.
+            out.u.fill(0.0);
+            out.u_ff.fill(0.0);
+            out.status.insert(ControlStatus::BAD_MEASUREMENT);
+        }
+    }
+}

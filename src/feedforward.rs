@@ -1,0 +1,222 @@
+//! `funnelrt feedforward`, and the feedforward of a `simulate` run.
+//!
+//! The command computes a scenario's feedforward table (`controller::feedforward::generate`),
+//! shows a progress bar while the BVP solves, writes the table (binary, versioned), optionally
+//! its CSV export, and a plot of u_ff(t) next to the table that marks where the reference starts
+//! moving (pre-actuation is what comes before that line).
+//!
+//! For `simulate`, [`table_for_run`] reads a table file (checked against the scenario's model
+//! and reference) or, without one, generates the table in memory at setup.
+
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use funnelrt_controller::feedforward::{
+    FeedforwardError, Generated, GeneratorOptions, bvp::Progress, generate,
+};
+use funnelrt_controller::feedforward_law::LookupPoint;
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::scenario::{Scenario, System};
+use funnelrt_shared::table::{FeedforwardTable, Interpolation, Layout, TableError, TableIdentity};
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::prelude::*;
+
+/// How a run gets and reads its feedforward table.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FeedforwardOptions {
+    /// Table file to use; `None`: generate it in memory with the default generator options.
+    pub table: Option<PathBuf>,
+    /// Where in the hold interval u_ff is read (default: the middle).
+    pub lookup: LookupPoint,
+    /// Interpolation between table rows (default: linear).
+    pub interpolation: Interpolation,
+}
+
+/// Why a run's feedforward could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum FeedforwardSetupError {
+    /// The table file was refused.
+    #[error(transparent)]
+    Table(#[from] TableError),
+    /// The table could not be generated.
+    #[error("generating the feedforward: {0}")]
+    Generate(#[from] FeedforwardError),
+}
+
+/// The table of a run: read from `opts.table` (refused if built for another model, reference or
+/// horizon) or generated now.
+pub fn table_for_run(
+    scenario: &Scenario,
+    opts: &FeedforwardOptions,
+) -> Result<Arc<FeedforwardTable>, FeedforwardSetupError> {
+    let table = match &opts.table {
+        Some(path) => FeedforwardTable::read(path, &TableIdentity::of_scenario(scenario))?,
+        None => generate(scenario, &GeneratorOptions::default(), &mut |_| {})?.table,
+    };
+    match &scenario.system {
+        System::Car { .. } => table.check_dimensions::<2, 1, 2>()?,
+        System::FiveBar { .. } => table.check_dimensions::<5, 2, 2>()?,
+    }
+    Ok(Arc::new(table))
+}
+
+/// The reference state (q, v) of the table's first row: the plant's
+/// `plant.initial.kind = "feedforward"`.
+pub fn initial_state<const N: usize>(table: &FeedforwardTable) -> (Vector<N>, Vector<N>) {
+    let l = table.layout();
+    assert_eq!(l.n, N, "table dimension checked at setup");
+    let row = table.row(0);
+    (
+        Vector::<N>::from_column_slice(&row[l.q()..l.q() + N]),
+        Vector::<N>::from_column_slice(&row[l.v()..l.v() + N]),
+    )
+}
+
+/// Runs the generator with a progress bar on stderr (hidden when stderr is not a terminal).
+pub fn generate_with_progress(
+    scenario: &Scenario,
+    opts: &GeneratorOptions,
+) -> Result<Generated, FeedforwardError> {
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
+            .expect("valid template"),
+    );
+    bar.enable_steady_tick(Duration::from_millis(100));
+    bar.set_message(format!("{}: setting up the inverse model", scenario.name));
+    let tol = opts.bvp.tol;
+    let result = generate(scenario, opts, &mut |p: &Progress| {
+        let rms = if p.rms_residual.is_nan() {
+            "pending".to_string()
+        } else {
+            format!("{:.2e}", p.rms_residual)
+        };
+        bar.set_message(format!(
+            "BVP mesh {} ({} nodes), Newton {}: collocation residual {:.2e}, interval residual {rms} (tol {tol:.0e})",
+            p.refinement, p.nodes, p.newton_iteration, p.newton_residual
+        ));
+    });
+    bar.finish_and_clear();
+    result
+}
+
+fn other<E: std::fmt::Display>(e: E) -> io::Error {
+    io::Error::other(e.to_string())
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+/// Writes the plot of a table: y_ref − y_ref(t0) (top) and u_ff (bottom) over time, with a
+/// vertical line where y_ref starts moving.
+pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
+    let l = table.layout();
+    let rows = table.len();
+    let col = |c: usize| (0..rows).map(move |i| table.row(i)[c]);
+    let t: Vec<f64> = col(Layout::T).collect();
+    let (t0, t1) = (t[0], t[rows - 1].max(t[0] + 1e-9));
+    let y0: Vec<f64> = (0..l.m).map(|j| table.row(0)[l.y() + j]).collect();
+    let moving = (0..rows).find(|&i| {
+        (0..l.m).any(|j| table.row(i)[l.y() + j] != y0[j] || table.row(i)[l.dy() + j] != 0.0)
+    });
+    // The last row at rest: the motion starts within the sample period after it.
+    let t_move = moving.map(|i| t[i.saturating_sub(1)]);
+
+    let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(other)?;
+    let header = table.header();
+    let root = root
+        .titled(
+            &format!(
+                "{}: feedforward u_ff ({}{}, residual {:.1e}, {} nodes)",
+                header.scenario,
+                header.generator.method,
+                if header.generator.boundary.is_empty() {
+                    String::new()
+                } else {
+                    format!(", {}", header.generator.boundary)
+                },
+                header.generator.residual,
+                header.generator.nodes
+            ),
+            ("sans-serif", 20),
+        )
+        .map_err(other)?;
+    let (upper, lower) = root.split_vertically(300);
+    let panels: [(&DrawingArea<SVGBackend, _>, &str, usize, &str, bool); 2] = [
+        (
+            &upper,
+            "output reference y_ref − y_ref(t0)",
+            l.y(),
+            "m",
+            true,
+        ),
+        (&lower, "feedforward input u_ff", l.u(), "N·m (or N)", false),
+    ];
+    for (area, caption, first, unit, relative) in panels {
+        let series: Vec<Vec<(f64, f64)>> = (0..l.m)
+            .map(|j| {
+                col(first + j)
+                    .zip(&t)
+                    .map(|(x, &ti)| (ti, if relative { x - y0[j] } else { x }))
+                    .collect()
+            })
+            .collect();
+        let (lo, hi) = series
+            .iter()
+            .flatten()
+            .fold((0.0_f64, 0.0_f64), |(a, b), &(_, x)| (a.min(x), b.max(x)));
+        let pad = ((hi - lo) * 0.08).max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(70)
+            .caption(caption, ("sans-serif", 17))
+            .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
+            .map_err(other)?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .y_desc(unit)
+            .draw()
+            .map_err(other)?;
+        if let Some(tm) = t_move {
+            chart
+                .draw_series(LineSeries::new(
+                    [(tm, lo - pad), (tm, hi + pad)],
+                    BLACK.mix(0.6).stroke_width(1),
+                ))
+                .map_err(other)?
+                .label(format!("y_ref starts moving (t = {tm:.3} s)"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.6)));
+        }
+        let prefix = if relative { "yref" } else { "uff" };
+        for (j, s) in series.into_iter().enumerate() {
+            let style = COLORS[j % COLORS.len()].stroke_width(2);
+            chart
+                .draw_series(LineSeries::new(s, style))
+                .map_err(other)?
+                .label(format!("{prefix}{}", j + 1))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(other)?;
+    }
+    root.present().map_err(other)
+}
+
+/// The default table file `out/<scenario name>.fft`.
+pub fn default_table_path(scenario: &Scenario) -> PathBuf {
+    PathBuf::from("out").join(format!("{}.fft", scenario.name))
+}
