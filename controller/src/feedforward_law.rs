@@ -8,7 +8,7 @@
 
 use std::sync::Arc;
 
-use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, Interpolation, TableError};
 
 use crate::ControlLaw;
@@ -77,12 +77,7 @@ impl<const N: usize, const M: usize> ControlLaw<N, M> for FeedforwardLaw<M> {
         let status = self.table.u_ff_at(t, self.interpolation, &mut out.u_ff);
         out.u_fb.fill(0.0);
         out.u = out.u_ff;
+        // Finite: tables are checked for non-finite numbers when built or read.
         out.status = status;
-        if !out.u.iter().all(|x| x.is_finite()) {
-            // Cannot happen with a checked table; defined behaviour all the same.
-            out.u.fill(0.0);
-            out.u_ff.fill(0.0);
-            out.status.insert(ControlStatus::BAD_MEASUREMENT);
-        }
     }
 }

@@ -292,12 +292,12 @@ impl Layout {
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
     /// The file could not be read or written.
-    #[error("{}: {source}", file.display())]
+    #[error("{}: {io}", file.display())]
     Io {
         /// The table file.
         file: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
+        /// The underlying error (in the message, not chained: it would print twice).
+        io: std::io::Error,
     },
     /// The first bytes are not [`MAGIC`]: not a funnelrt feedforward table.
     #[error("{}: not a funnelrt feedforward table (bad magic bytes)", file.display())]
@@ -352,6 +352,18 @@ pub enum TableError {
         table: String,
         /// The scenario's value.
         expected: String,
+    },
+    /// A number in the table is NaN or infinite.
+    #[error("{}: non-finite value {value} in row {row}, column `{column}`", file.display())]
+    NonFinite {
+        /// The table file.
+        file: PathBuf,
+        /// Row index.
+        row: usize,
+        /// Column name.
+        column: String,
+        /// The value.
+        value: f64,
     },
     /// The table's dimensions do not fit the model the caller uses.
     #[error(
@@ -825,6 +837,23 @@ impl FeedforwardTable {
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
             .collect();
+        if let Some(k) = data.iter().position(|x| !x.is_finite()) {
+            return Err(TableError::NonFinite {
+                file: file_buf,
+                row: k / cols,
+                column: header.columns[k % cols].clone(),
+                value: data[k],
+            });
+        }
+        let times_ok = (0..header.samples as usize).all(|i| {
+            let want = header.identity.horizon[0] + i as f64 * header.sample_period;
+            (data[i * cols] - want).abs() <= 1e-9 * header.sample_period.max(1.0)
+        });
+        if !times_ok {
+            return Err(bad_header(
+                "the t column is not the uniform grid horizon[0] + i * sample_period".into(),
+            ));
+        }
         Ok(Self {
             header,
             layout,
@@ -834,17 +863,17 @@ impl FeedforwardTable {
 
     /// Writes the table to `path` (format version [`FORMAT_VERSION`]).
     pub fn write(&self, path: &Path) -> Result<(), TableError> {
-        std::fs::write(path, self.to_bytes()).map_err(|source| TableError::Io {
+        std::fs::write(path, self.to_bytes()).map_err(|io| TableError::Io {
             file: path.to_owned(),
-            source,
+            io,
         })
     }
 
     /// Reads a table file and checks it against the identity the scenario expects.
     pub fn read(path: &Path, expected: &TableIdentity) -> Result<Self, TableError> {
-        let bytes = std::fs::read(path).map_err(|source| TableError::Io {
+        let bytes = std::fs::read(path).map_err(|io| TableError::Io {
             file: path.to_owned(),
-            source,
+            io,
         })?;
         let table = Self::from_bytes(&bytes, path)?;
         table.check_identity(expected, path)?;
@@ -853,9 +882,9 @@ impl FeedforwardTable {
 
     /// Writes the table as CSV with the header line `t,yref1,..,eta<E>` (full f64 precision).
     pub fn write_csv(&self, path: &Path) -> Result<(), TableError> {
-        let io = |source| TableError::Io {
+        let io = |io| TableError::Io {
             file: path.to_owned(),
-            source,
+            io,
         };
         let file = std::fs::File::create(path).map_err(io)?;
         let mut w = std::io::BufWriter::new(file);
@@ -946,6 +975,15 @@ mod tests {
             FeedforwardTable::from_bytes(&magic, p),
             Err(TableError::BadMagic { .. })
         ));
+        // A NaN written with a valid checksum is still refused.
+        let mut nan = table();
+        let c = nan.layout.columns();
+        nan.data[2 * c + nan.layout.u()] = f64::NAN;
+        let err = FeedforwardTable::from_bytes(&nan.to_bytes(), p).unwrap_err();
+        assert!(
+            matches!(&err, TableError::NonFinite { row: 2, column, .. } if column == "uff1"),
+            "{err}"
+        );
         let mut version = bytes.clone();
         version[8] = 9;
         assert!(matches!(

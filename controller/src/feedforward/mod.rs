@@ -69,7 +69,7 @@ pub struct GeneratorOptions {
     /// BVP solver settings (tolerance 1e-8 by default).
     pub bvp: BvpOptions,
     /// Table sample period (s); `None`: half the scenario's control period, so that the
-    /// mid-interval lookup at t_k + T/2 falls on a row.
+    /// mid-interval lookup at t_k + T/2 falls on a row. Coarser tables are interpolated.
     pub sample_period: Option<f64>,
     /// Spacing of the initial BVP mesh (s).
     pub initial_spacing: f64,
@@ -211,11 +211,12 @@ pub fn generate(
     let period = opts
         .sample_period
         .unwrap_or(0.5 * scenario.control_period());
-    if !(period.is_finite() && period > 0.0 && period <= scenario.control_period()) {
+    let span = scenario.horizon[1] - scenario.horizon[0];
+    if !(period.is_finite() && period >= 1e-6 && period <= 0.5 * span) {
         return Err(FeedforwardError::Option {
             field: "sample_period",
             value: period,
-            allowed: "0 < period <= control period (s)",
+            allowed: "1e-6 s <= period <= half the horizon",
         });
     }
     if let BoundaryKind::PinnedPosition { extension } = opts.boundary
