@@ -6,6 +6,7 @@
 
 pub mod feedforward;
 pub mod feedforward_law;
+pub mod funnel;
 pub mod internal;
 
 use funnelrt_shared::signals::{Command, Measurement};

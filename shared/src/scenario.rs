@@ -161,6 +161,18 @@ fn default_substeps() -> u32 {
     1
 }
 
+/// Which funnel law the `fb` and `ff+fb` controllers run (`docs/funnel-feedback.md`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeedbackLaw {
+    /// The relative-degree-2 funnel law on y itself (`theory.md` §5); needs stable internal
+    /// dynamics (A1).
+    #[default]
+    MinimumPhase,
+    /// The law on the new output built from the unstable internal coordinate (A2, B).
+    NonMinimumPhase,
+}
+
 /// Control settings shared by every controller.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -168,9 +180,34 @@ pub struct ControlSpec {
     /// Sampling rate of the controller (Hz), the input is held between samples. Default 1000.
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
-    /// Gain k of the minimum-phase funnel law u_fb = −k α(‖w‖²) w. Default 1.
+    /// Gain k (dimensionless) of the top level of the funnel law: u_fb = −k α(‖w‖²) w for the
+    /// minimum-phase law, the scaled gain of `docs/funnel-feedback.md` §4 for the
+    /// non-minimum-phase law. Default 1.
     #[serde(default = "default_gain")]
     pub gain: f64,
+    /// Which funnel law `fb` and `ff+fb` run. Default `minimum-phase`.
+    #[serde(default)]
+    pub law: FeedbackLaw,
+    /// Time scale ω of the non-minimum-phase chain (1/s): the derivative of order j of the new
+    /// output enters its funnel variable divided by ωʲ. Default 1.
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Saturation of the funnel gain α(s) = 1/(1 − s) (dimensionless, > 1): at or beyond the
+    /// funnel boundary the law uses this value and reports `GAIN_SATURATED`. Default 1000.
+    #[serde(default = "default_alpha_max")]
+    pub alpha_max: f64,
+    /// Design bound ē0 in (0, 1) on the level-0 variable of the non-minimum-phase chain: the
+    /// new output's funnel is sized so that y stays in its funnel while |e0| ≤ ē0. Default 0.5.
+    #[serde(default = "default_level0_bound")]
+    pub level0_bound: f64,
+    /// Time constant of the rate observer that turns measured velocities into the acceleration
+    /// terms of the non-minimum-phase law (s). Default 0.003.
+    #[serde(default = "default_rate_time_constant")]
+    pub rate_time_constant: f64,
+    /// Time constant of the low-pass that extracts the model residual of the new output's
+    /// rate (s). Default 0.05.
+    #[serde(default = "default_residual_time_constant")]
+    pub residual_time_constant: f64,
 }
 
 fn default_rate() -> f64 {
@@ -179,13 +216,59 @@ fn default_rate() -> f64 {
 fn default_gain() -> f64 {
     1.0
 }
+fn default_time_scale() -> f64 {
+    1.0
+}
+fn default_alpha_max() -> f64 {
+    1000.0
+}
+fn default_level0_bound() -> f64 {
+    0.5
+}
+fn default_rate_time_constant() -> f64 {
+    0.003
+}
+fn default_residual_time_constant() -> f64 {
+    0.05
+}
 
 impl Default for ControlSpec {
     fn default() -> Self {
         Self {
             rate_hz: default_rate(),
             gain: default_gain(),
+            law: FeedbackLaw::default(),
+            time_scale: default_time_scale(),
+            alpha_max: default_alpha_max(),
+            level0_bound: default_level0_bound(),
+            rate_time_constant: default_rate_time_constant(),
+            residual_time_constant: default_residual_time_constant(),
         }
+    }
+}
+
+impl ControlSpec {
+    /// Checks the gain fields; errors name the field relative to `[control]`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_positive("gain", self.gain)?;
+        check_positive("time_scale", self.time_scale)?;
+        check_positive("rate_time_constant", self.rate_time_constant)?;
+        check_positive("residual_time_constant", self.residual_time_constant)?;
+        if !(self.alpha_max.is_finite() && self.alpha_max > 1.0) {
+            return Err(ParamError::new(
+                "alpha_max",
+                self.alpha_max,
+                "> 1 and finite",
+            ));
+        }
+        if !(self.level0_bound > 0.0 && self.level0_bound < 1.0) {
+            return Err(ParamError::new(
+                "level0_bound",
+                self.level0_bound,
+                "0 < level0_bound < 1",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -356,7 +439,9 @@ impl Scenario {
                 "1 to 1e6 (Hz)",
             )));
         }
-        check_positive("gain", raw.control.gain).map_err(|e| range_err(e.in_section("control")))?;
+        raw.control
+            .validate()
+            .map_err(|e| range_err(e.in_section("control")))?;
         if raw.plant.substeps == 0 || raw.plant.substeps > 1000 {
             return Err(range_err(ParamError::new(
                 "plant.substeps",

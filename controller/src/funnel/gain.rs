@@ -1,0 +1,165 @@
+//! The funnel gain α(s) = 1/(1 − s) of `theory.md` §5 with a defined sampled-data behaviour at
+//! and beyond the funnel boundary.
+//!
+//! In continuous time the funnel variables never reach s = ‖e_k‖² = 1. A sampled law can
+//! measure s ≥ 1 (a sample after an excursion, noise, a model residual): then α would divide by
+//! zero or change sign. [`FunnelGain::eval`] instead returns the saturated value `alpha_max` for
+//! every s above `s_max = 1 − 1/alpha_max` (including s ≥ 1 and NaN), sets
+//! [`ControlStatus::GAIN_SATURATED`], and for s ≥ 1 also [`ControlStatus::FUNNEL_BREACH`]. The
+//! law keeps pushing towards the funnel centre with its largest gain, and the recording shows it.
+
+use funnelrt_shared::signals::ControlStatus;
+
+/// α(s) = 1/(1 − s) on [0, s_max], saturated at `alpha_max` above (`docs/funnel-feedback.md` §5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FunnelGain {
+    alpha_max: f64,
+    s_max: f64,
+}
+
+impl FunnelGain {
+    /// A gain that saturates at `alpha_max` (> 1, checked by `ControlSpec::validate`).
+    pub fn new(alpha_max: f64) -> Self {
+        Self {
+            alpha_max,
+            s_max: 1.0 - 1.0 / alpha_max,
+        }
+    }
+
+    /// The saturation value.
+    pub fn alpha_max(&self) -> f64 {
+        self.alpha_max
+    }
+
+    /// α(s) for s = ‖e‖² of a funnel variable, flags into `status`. Never NaN, never infinite.
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn eval(&self, s: f64, status: &mut ControlStatus) -> f64 {
+        if s <= self.s_max {
+            // s ≥ 0 always (a squared norm); 1/(1 − s) ≤ alpha_max here.
+            1.0 / (1.0 - s)
+        } else {
+            if s >= 1.0 || s.is_nan() {
+                status.insert(ControlStatus::FUNNEL_BREACH);
+            }
+            status.insert(ControlStatus::GAIN_SATURATED);
+            self.alpha_max
+        }
+    }
+}
+
+impl FunnelGain {
+    /// α(e²) e for a scalar funnel variable, continued beyond s_max by the saturated value
+    /// α_max √s_max sign(e): bounded by α_max for every input, 0 for NaN (with the breach
+    /// flagged).
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn scaled(&self, e: f64, status: &mut ControlStatus) -> f64 {
+        let s = e * e;
+        let a = self.eval(s, status);
+        if s <= self.s_max {
+            a * e
+        } else if e.is_nan() {
+            0.0
+        } else {
+            a * self.s_max.sqrt() * e.signum()
+        }
+    }
+
+    /// α(‖e‖²) e for a vector funnel variable, saturated like [`Self::scaled`] along e.
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn scaled_vector<const K: usize>(
+        &self,
+        e: &funnelrt_shared::model::Vector<K>,
+        status: &mut ControlStatus,
+    ) -> funnelrt_shared::model::Vector<K> {
+        let s = e.norm_squared();
+        let a = self.eval(s, status);
+        if s <= self.s_max {
+            e * a
+        } else if !s.is_finite() {
+            funnelrt_shared::model::Vector::<K>::zeros()
+        } else {
+            e * (a * (self.s_max / s).sqrt())
+        }
+    }
+}
+
+/// How often the boundary behaviour of [`FunnelGain`] was used: warning counters in the manner of
+/// MuJoCo's `mjData.warning`, read after a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FunnelCounters {
+    /// Steps in which a funnel variable was measured on or outside its boundary.
+    pub breaches: u64,
+    /// Steps in which α was saturated.
+    pub saturations: u64,
+    /// Steps with a non-finite measurement (safe input commanded).
+    pub bad_measurements: u64,
+    /// Steps outside the time range of the law's reference schedule.
+    pub outside_schedule: u64,
+}
+
+impl FunnelCounters {
+    /// Counts the bits of one step's status.
+    pub fn record(&mut self, status: ControlStatus) {
+        self.breaches += u64::from(status.contains(ControlStatus::FUNNEL_BREACH));
+        self.saturations += u64::from(status.contains(ControlStatus::GAIN_SATURATED));
+        self.bad_measurements += u64::from(status.contains(ControlStatus::BAD_MEASUREMENT));
+        self.outside_schedule += u64::from(status.contains(ControlStatus::OUTSIDE_TABLE));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn alpha_is_one_over_one_minus_s_inside_and_saturated_finite_outside() {
+        let g = FunnelGain::new(100.0);
+        let mut st = ControlStatus::OK;
+        assert_eq!(g.eval(0.0, &mut st), 1.0);
+        assert!((g.eval(0.5, &mut st) - 2.0).abs() < 1e-15);
+        assert_eq!(st, ControlStatus::OK);
+        assert_eq!(g.eval(0.995, &mut st), 100.0);
+        assert!(st.contains(ControlStatus::GAIN_SATURATED));
+        assert!(!st.contains(ControlStatus::FUNNEL_BREACH));
+        for s in [1.0, 1.5, f64::INFINITY, f64::NAN] {
+            let mut st = ControlStatus::OK;
+            let a = g.eval(s, &mut st);
+            assert_eq!(a, 100.0, "s = {s}");
+            assert!(st.contains(ControlStatus::FUNNEL_BREACH));
+            assert!(st.contains(ControlStatus::GAIN_SATURATED));
+        }
+    }
+
+    #[test]
+    fn scaled_variable_is_continuous_at_saturation_and_bounded_beyond() {
+        let g = FunnelGain::new(100.0);
+        let mut st = ControlStatus::OK;
+        let edge = (1.0f64 - 1.0 / 100.0).sqrt();
+        let below = g.scaled(edge * (1.0 - 1e-12), &mut st);
+        let above = g.scaled(edge * (1.0 + 1e-12), &mut st);
+        assert!((below - above).abs() < 1e-6 * below);
+        for e in [1.0, -3.0, 1e300, f64::INFINITY, f64::NEG_INFINITY] {
+            let x = g.scaled(e, &mut st);
+            assert!(
+                x.is_finite() && x.abs() <= 100.0 && x * e > 0.0,
+                "e = {e}: {x}"
+            );
+        }
+        assert_eq!(g.scaled(f64::NAN, &mut st), 0.0);
+        let v = funnelrt_shared::model::Vector::<2>::new(3.0, -4.0);
+        let x = g.scaled_vector(&v, &mut st);
+        assert!(
+            (x.norm() - 100.0 * edge).abs() < 1e-12
+                && (x.normalize() - v.normalize()).norm() < 1e-12
+        );
+    }
+}

@@ -1,0 +1,156 @@
+//! The minimum-phase funnel law for relative degree 2 (`theory.md` §5, Berger–Ilchmann–Ryan
+//! 2021; `docs/funnel-feedback.md` §2):
+//!
+//! ```text
+//! e = y − y_ref,   e0 = ϕ e,   w = ϕ e' + α(‖e0‖²) e0,   u_fb = −k α(‖w‖²) w
+//! ```
+//!
+//! MIMO with N(s) = −s, which needs the high-frequency gain S = h' W of
+//! [`AffineDynamics`] to have a positive definite symmetric part along the reference
+//! ([`check_minimum_phase`]). y is measured; y' = h'(q) v is formed from the measured (q, v)
+//! through the controller's nominal kinematics. Only ϕ itself enters the law (no derivative
+//! of ϕ).
+
+use nalgebra::Cholesky;
+
+use funnelrt_shared::funnel::ExponentialFunnel;
+use funnelrt_shared::model::dynamics::AffineDynamics;
+use funnelrt_shared::model::{Matrix, Model, Vector};
+use funnelrt_shared::reference::Reference;
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+
+use super::feedback_command;
+use super::gain::{FunnelCounters, FunnelGain};
+use crate::ControlLaw;
+
+/// Why the minimum-phase law does not apply to a model along its reference.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum AssumptionError {
+    /// The dynamics could not be evaluated at a reference state.
+    #[error("t = {t} s: {source}")]
+    Dynamics {
+        /// Reference time (s).
+        t: f64,
+        /// What failed.
+        source: funnelrt_shared::model::dynamics::DynamicsError,
+    },
+    /// S + Sᵀ is not positive definite: u_fb = −k α w does not push y'' against w, the
+    /// relative degree is not 2 or the sign of the gain is unknown.
+    #[error(
+        "t = {t} s: the high-frequency gain S = {gain:?} (row-major) is not positive definite; \
+         the funnel law with N(s) = -s needs S + S^T > 0"
+    )]
+    GainNotPositiveDefinite {
+        /// Reference time (s).
+        t: f64,
+        /// S there, row by row.
+        gain: Vec<f64>,
+    },
+    /// The internal dynamics along the reference have an eigenvalue with positive real part.
+    #[error(
+        "t = {t} s: the internal dynamics are unstable (eigenvalue {eigenvalue:.4} 1/s): the \
+         minimum-phase funnel law cannot hold the funnel; set [control] law = \"non-minimum-phase\""
+    )]
+    NotMinimumPhase {
+        /// Reference time (s).
+        t: f64,
+        /// Largest real part of the frozen-time internal-dynamics eigenvalues (1/s).
+        eigenvalue: f64,
+    },
+}
+
+/// Checks the assumptions of the minimum-phase law at reference states `(t, q, v, σ)`:
+/// S + Sᵀ > 0 (relative degree 2, known sign) and σ < 0, σ the largest real part of the
+/// frozen-time eigenvalues of the linearized internal dynamics there (stable internal dynamics).
+pub fn check_minimum_phase<const N: usize, const L: usize, const M: usize>(
+    model: &impl Model<N, L, M>,
+    states: impl IntoIterator<Item = (f64, Vector<N>, Vector<N>, f64)>,
+) -> Result<(), AssumptionError> {
+    for (t, q, v, eigenvalue) in states {
+        let dyn_ = AffineDynamics::evaluate(model, &q, &v, &Vector::<N>::zeros())
+            .map_err(|source| AssumptionError::Dynamics { t, source })?;
+        let sym: Matrix<M, M> = (dyn_.gain + dyn_.gain.transpose()) * 0.5;
+        let margin = Matrix::<M, M>::identity() * (1e-12 * dyn_.gain.norm());
+        if Cholesky::new(sym - margin).is_none() {
+            let gain = dyn_.gain.transpose().iter().copied().collect();
+            return Err(AssumptionError::GainNotPositiveDefinite { t, gain });
+        }
+        if eigenvalue >= 0.0 || eigenvalue.is_nan() {
+            return Err(AssumptionError::NotMinimumPhase { t, eigenvalue });
+        }
+    }
+    Ok(())
+}
+
+/// The relative-degree-2 funnel law on y (model: the kinematics h'(q) for y' only).
+///
+/// Immutable after construction except for the warning counters.
+#[derive(Clone, Debug)]
+pub struct MinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize> {
+    model: Mo,
+    reference: Reference<M>,
+    funnel: ExponentialFunnel,
+    gain: f64,
+    alpha: FunnelGain,
+    counters: FunnelCounters,
+}
+
+impl<Mo, const N: usize, const L: usize, const M: usize> MinimumPhaseFunnel<Mo, N, L, M>
+where
+    Mo: Model<N, L, M>,
+{
+    /// The law with gain k > 0 for `reference` in `funnel`, α saturated at `alpha`.
+    /// Call [`check_minimum_phase`] first.
+    pub fn new(
+        model: Mo,
+        reference: Reference<M>,
+        funnel: ExponentialFunnel,
+        gain: f64,
+        alpha: FunnelGain,
+    ) -> Self {
+        Self {
+            model,
+            reference,
+            funnel,
+            gain,
+            alpha,
+            counters: FunnelCounters::default(),
+        }
+    }
+
+    /// How often the boundary behaviour was used so far.
+    pub fn counters(&self) -> FunnelCounters {
+        self.counters
+    }
+
+    /// u_fb for measured (t, q, v, y), status bits into `status`.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn feedback(&self, meas: &Measurement<N, M>, status: &mut ControlStatus) -> Vector<M> {
+        let t = meas.t.as_secs_f64();
+        let r = self.reference.evaluate(t);
+        let mut h_jac = Matrix::<M, N>::zeros();
+        self.model.output_jacobian(&meas.q, &mut h_jac);
+        let e = meas.y - r[0];
+        let de = h_jac * meas.v - r[1];
+        let phi = 1.0 / self.funnel.radius(t);
+        let e0 = e * phi;
+        let w = de * phi + self.alpha.scaled_vector(&e0, status);
+        self.alpha.scaled_vector(&w, status) * -self.gain
+    }
+}
+
+impl<Mo, const N: usize, const L: usize, const M: usize> ControlLaw<N, M>
+    for MinimumPhaseFunnel<Mo, N, L, M>
+where
+    Mo: Model<N, L, M>,
+{
+    /// # Allocation
+    /// None.
+    fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
+        let mut counters = self.counters;
+        *out = feedback_command(meas, &mut counters, |status| self.feedback(meas, status));
+        self.counters = counters;
+    }
+}

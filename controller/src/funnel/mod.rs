@@ -1,0 +1,83 @@
+//! Funnel feedback laws (`theory.md` §5; derivation and proofs in `docs/funnel-feedback.md`).
+//!
+//! - [`minimum_phase`]: the relative-degree-2 law on y (A1).
+//! - [`schedule`] + [`non_minimum_phase`]: the law on a new output built from the unstable
+//!   internal mode, linearized along the feedforward reference (A2, B).
+//! - [`gain`]: α(s) = 1/(1 − s) with its defined behaviour at the funnel boundary.
+//! - [`WithFeedforward`]: u = u_ff + u_fb from a feedforward law and a feedback law.
+
+pub mod gain;
+pub mod minimum_phase;
+pub mod non_minimum_phase;
+pub mod schedule;
+pub mod setup;
+
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+
+use gain::FunnelCounters;
+
+use crate::ControlLaw;
+
+/// The command of a feedback law: `law` computes u_fb from a finite measurement (flagging into
+/// the status); a non-finite measurement gives u_fb = 0 and `BAD_MEASUREMENT`. The status is
+/// counted.
+pub(crate) fn feedback_command<const N: usize, const M: usize>(
+    meas: &Measurement<N, M>,
+    counters: &mut FunnelCounters,
+    law: impl FnOnce(&mut ControlStatus) -> Vector<M>,
+) -> Command<M> {
+    let mut status = ControlStatus::OK;
+    let finite = meas
+        .q
+        .iter()
+        .chain(meas.v.iter())
+        .chain(meas.y.iter())
+        .all(|x| x.is_finite());
+    let u_fb = if finite {
+        law(&mut status)
+    } else {
+        status.insert(ControlStatus::BAD_MEASUREMENT);
+        Vector::<M>::zeros()
+    };
+    counters.record(status);
+    Command {
+        u: u_fb,
+        u_ff: Vector::<M>::zeros(),
+        u_fb,
+        status,
+    }
+}
+
+/// The two-degrees-of-freedom controller `ff+fb`: both laws see the same measurement, the
+/// command is the sum, the status the union of both.
+#[derive(Clone, Debug)]
+pub struct WithFeedforward<F, B> {
+    /// The feedforward law (writes u_ff).
+    pub feedforward: F,
+    /// The feedback law (writes u_fb).
+    pub feedback: B,
+}
+
+impl<F, B, const N: usize, const M: usize> ControlLaw<N, M> for WithFeedforward<F, B>
+where
+    F: ControlLaw<N, M>,
+    B: ControlLaw<N, M>,
+{
+    /// # Allocation
+    /// None (as the two laws).
+    fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
+        let mut ff = Command::default();
+        let mut fb = Command::default();
+        self.feedforward.step(meas, &mut ff);
+        self.feedback.step(meas, &mut fb);
+        let mut status = ff.status;
+        status.insert(fb.status);
+        *out = Command {
+            u: ff.u + fb.u,
+            u_ff: ff.u,
+            u_fb: fb.u,
+            status,
+        };
+    }
+}
