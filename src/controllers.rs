@@ -7,6 +7,8 @@
 use std::sync::Arc;
 
 use funnelrt_controller::feedforward_law::FeedforwardLaw;
+use funnelrt_controller::funnel::WithFeedforward;
+use funnelrt_controller::funnel::setup::{FeedbackSetupError, InternalModel, funnel_feedback};
 use funnelrt_controller::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
@@ -52,15 +54,15 @@ impl std::fmt::Display for ControllerChoice {
 /// Why a controller could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
-    /// The controller is not part of this build yet.
-    #[error("controller `{0}` is not available in this build (available: none, ff)")]
-    NotAvailable(ControllerChoice),
     /// The controller needs the feedforward table and the run has none.
     #[error("controller `{0}` needs the feedforward table, and none was set up")]
     NoFeedforward(ControllerChoice),
     /// The feedforward table does not fit the model.
     #[error(transparent)]
     Table(#[from] TableError),
+    /// The funnel feedback could not be set up (its assumptions fail along the reference).
+    #[error(transparent)]
+    Feedback(#[from] FeedbackSetupError),
 }
 
 impl ControllerChoice {
@@ -68,6 +70,28 @@ impl ControllerChoice {
     pub fn uses_feedforward(self) -> bool {
         matches!(self, Self::Ff | Self::FfFb)
     }
+
+    /// True when the controller needs the feedforward table: the feedforward replays it, the
+    /// funnel feedback is checked and built along its reference state.
+    pub fn needs_table(self) -> bool {
+        !matches!(self, Self::None)
+    }
+}
+
+/// The table-replaying feedforward law of a run.
+fn feedforward_law<const M: usize>(
+    choice: ControllerChoice,
+    scenario: &Scenario,
+    feedforward: Option<&Arc<FeedforwardTable>>,
+    ff_options: &FeedforwardOptions,
+) -> Result<FeedforwardLaw<M>, ControllerError> {
+    let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
+    Ok(FeedforwardLaw::<M>::new(
+        Arc::clone(table),
+        scenario.control_period(),
+        ff_options.lookup,
+        ff_options.interpolation,
+    )?)
 }
 
 /// The control law for `choice` on `scenario`, built against the controller's NOMINAL `model`
@@ -82,20 +106,28 @@ pub fn control_law<Mo, const N: usize, const L: usize, const M: usize>(
     ff_options: &FeedforwardOptions,
 ) -> Result<Box<dyn ControlLaw<N, M>>, ControllerError>
 where
-    Mo: Model<N, L, M> + Clone + 'static,
+    Mo: Model<N, L, M> + InternalModel<N> + Clone + 'static,
 {
-    let _ = (model, reference);
     match choice {
         ControllerChoice::None => Ok(Box::new(ZeroInput)),
-        ControllerChoice::Ff => {
+        ControllerChoice::Ff => Ok(Box::new(feedforward_law(
+            choice,
+            scenario,
+            feedforward,
+            ff_options,
+        )?)),
+        ControllerChoice::Fb => {
             let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
-            Ok(Box::new(FeedforwardLaw::<M>::new(
-                Arc::clone(table),
-                scenario.control_period(),
-                ff_options.lookup,
-                ff_options.interpolation,
+            Ok(Box::new(funnel_feedback(
+                scenario, model, reference, table,
             )?))
         }
-        ControllerChoice::Fb | ControllerChoice::FfFb => Err(ControllerError::NotAvailable(choice)),
+        ControllerChoice::FfFb => {
+            let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
+            Ok(Box::new(WithFeedforward {
+                feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
+                feedback: funnel_feedback(scenario, model, reference, table)?,
+            }))
+        }
     }
 }

@@ -204,7 +204,7 @@ pub fn simulate<Mo, const N: usize, const L: usize, const M: usize>(
     out_dir: &Path,
 ) -> Result<Summary, SimError>
 where
-    Mo: Model<N, L, M> + Clone + 'static,
+    Mo: Model<N, L, M> + funnelrt_controller::funnel::setup::InternalModel<N> + Clone + 'static,
 {
     let reference = scenario.reference(rest_output(model, rest));
     let mut law = control_law(choice, scenario, model, &reference, feedforward, ff_options)?;
@@ -253,8 +253,7 @@ pub fn simulate_scenario_with(
     ff_options: &FeedforwardOptions,
     out_dir: &Path,
 ) -> Result<Summary, SimError> {
-    let needs_table =
-        choice.uses_feedforward() || scenario.plant.initial == InitialState::Feedforward;
+    let needs_table = choice.needs_table() || scenario.plant.initial == InitialState::Feedforward;
     let table = if needs_table {
         Some(table_for_run(scenario, ff_options)?)
     } else {

@@ -185,16 +185,6 @@ fn two_runs_of_a_noisy_scenario_give_byte_identical_recordings() {
 }
 
 #[test]
-fn a_controller_missing_from_this_build_is_refused_by_name() {
-    let s = scenario("a1");
-    let err = simulate_scenario(&s, ControllerChoice::FfFb, &out_dir("missing")).unwrap_err();
-    assert!(
-        err.to_string().contains("`ff+fb` is not available"),
-        "{err}"
-    );
-}
-
-#[test]
 fn a_feedforward_initial_state_from_a_missing_table_file_is_refused_clearly() {
     let s = scenario("b-nominal");
     let opts = funnelrt::feedforward::FeedforwardOptions {
