@@ -1,5 +1,6 @@
 //! funnelrt launcher library: the in-process simulation runner, the controller selection, the
-//! recording (`run.csv`, `summary.json`) and the plot. The `funnelrt` binary is a thin CLI over
+//! recording (`run.csv`, `summary.json`) and the plot, and the two-process real-time run
+//! ([`run`]: launcher and the command lines of the plant and controller processes). The `funnelrt` binary is a thin CLI over
 //! it; the integration tests drive it directly.
 #![deny(missing_docs)]
 
@@ -7,4 +8,5 @@ pub mod controllers;
 pub mod feedforward;
 pub mod plot;
 pub mod record;
+pub mod run;
 pub mod simulate;

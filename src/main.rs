@@ -15,6 +15,9 @@ use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
 use funnelrt_controller::feedforward::bvp::BvpOptions;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
+use funnelrt::run::plant_cli::PlantChoice;
+use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
+use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::table::Interpolation;
 
@@ -30,8 +33,10 @@ use funnelrt_shared::table::Interpolation;
                   2 bad usage.\nTheory and methods: docs/ in the repository."
 )]
 struct Cli {
+    /// Without a subcommand: `run scenarios/b-mismatch.toml` with the best controller of this
+    /// build (ff+fb once it exists) and print the summary.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
@@ -51,6 +56,23 @@ enum Command {
     /// exits with code 1.
     #[command(verbatim_doc_comment)]
     Simulate(SimulateArgs),
+    /// Run a scenario in real time: controller and plant as two processes on two cores.
+    ///
+    /// Starts funnelrt-controller pinned to core 0 and funnelrt-plant pinned to core 1 (both
+    /// next to this executable), connected by iceoryx2 shared memory (docs/protocol.md), at the
+    /// scenario's control rate with absolute deadlines. Waits for the horizon and writes into
+    /// the output directory the same run.csv, summary.json and plot.svg as `simulate` (from the
+    /// plant's true state), plus
+    ///   timing.json      loop-period histogram, wake-up lateness p50/p99/p99.9/max, deadline
+    ///                    misses, state-to-input latency, late and safe plant inputs
+    ///   controller.csv   one row per controller cycle (deadline, wake, publish, state answered,
+    ///                    command, measured state); controller.json: counters, stale episodes,
+    ///                    rejected states by reason, real-time warnings
+    ///   plant.csv        one row per plant period (true state, input held, timing);
+    ///                    plant.json: counters
+    /// SIGINT/SIGTERM stop both processes; what was recorded is still written.
+    #[command(verbatim_doc_comment)]
+    Run(RunArgs),
     /// Compute a scenario's feedforward table (servo-constraint inverse model).
     ///
     /// From the scenario's NOMINAL model and reference: minimum-phase models (A1) by forward
@@ -135,6 +157,99 @@ struct SimulateArgs {
     /// Interpolation between feedforward table rows.
     #[arg(long, value_enum, default_value_t = InterpolationArg::Linear)]
     ff_interpolation: InterpolationArg,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
+    scenario: PathBuf,
+    /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb.
+    #[arg(long, value_enum, default_value_t = ControllerChoice::FfFb)]
+    controller: ControllerChoice,
+    /// Output directory [default: out/<scenario name>-<controller>-rt].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Start no plant: wait for an external one speaking docs/protocol.md (e.g.
+    /// python/plant_a1.py) on the service prefix printed at start (see --services).
+    #[arg(long)]
+    external_plant: bool,
+    /// Which plant funnelrt-plant runs: scenario, nominal, perturbed, disturbed, noisy.
+    #[arg(long, value_enum, default_value_t = PlantChoice::Scenario)]
+    plant: PlantChoice,
+    /// How both processes wait for their deadlines: sleep, spin, hybrid.
+    #[arg(long, default_value = "sleep")]
+    wait: WaitMode,
+    /// Keep both processes SCHED_OTHER, without mlockall.
+    #[arg(long)]
+    no_rt: bool,
+    /// Service name prefix [default: funnelrt/run<pid>].
+    #[arg(long)]
+    services: Option<String>,
+}
+
+fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let mut dir = default_out_dir(&scenario, args.controller);
+        dir.as_mut_os_string().push("-rt");
+        dir
+    });
+    let settings = RunSettings {
+        scenario: args.scenario.clone(),
+        controller: args.controller,
+        out,
+        external_plant: args.external_plant,
+        plant: args.plant,
+        wait: args.wait,
+        no_rt: args.no_rt,
+        services: args.services.clone(),
+        cores: (0, 1),
+    };
+    let outcome = funnelrt::run::run(&settings)
+        .with_context(|| format!("running {} in real time", args.scenario.display()))?;
+    print_outcome(&outcome)?;
+    if outcome.summary.completed {
+        Ok(())
+    } else {
+        anyhow::bail!(
+            "the run did not complete: {}",
+            outcome
+                .summary
+                .error
+                .as_deref()
+                .unwrap_or("see controller.json and plant.json")
+        )
+    }
+}
+
+/// `funnelrt` without arguments: B-mismatch in real time with the best controller available.
+fn default_run() -> anyhow::Result<()> {
+    let relative = PathBuf::from("scenarios/b-mismatch.toml");
+    let scenario = if relative.exists() {
+        relative
+    } else {
+        PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenarios/b-mismatch.toml"
+        ))
+    };
+    let controller = best_available_controller(&Scenario::load(&scenario)?);
+    if controller != ControllerChoice::FfFb {
+        eprintln!(
+            "funnelrt: ff+fb is not available in this build; running with `{controller}`, the \
+             best controller available"
+        );
+    }
+    run(&RunArgs {
+        scenario,
+        controller,
+        out: None,
+        external_plant: false,
+        plant: PlantChoice::Scenario,
+        wait: WaitMode::Sleep,
+        no_rt: false,
+        services: None,
+    })
 }
 
 fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
@@ -237,8 +352,10 @@ fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Simulate(args) => simulate(args),
-        Command::Feedforward(args) => feedforward(args),
+        Some(Command::Simulate(args)) => simulate(args),
+        Some(Command::Feedforward(args)) => feedforward(args),
+        Some(Command::Run(args)) => run(args),
+        None => default_run(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,7 @@ pub mod feedforward;
 pub mod feedforward_law;
 pub mod funnel;
 pub mod internal;
+pub mod process;
 
 use funnelrt_shared::signals::{Command, Measurement};
 

@@ -5,12 +5,14 @@
 //!   [`SimulatedPlant`], the true model with disturbances and seeded sensor noise.
 //! - [`initial`]: the initial state a scenario asks for, in the plant's own geometry.
 //! - [`noise`]: the seeded Gaussian generator of the sensor noise.
+//! - [`process`]: the real-time plant process (iceoryx2 ports, wall-clock pacing, faults).
 #![deny(missing_docs)]
 
 pub mod initial;
 pub mod integrator;
 pub mod noise;
 pub mod plant;
+pub mod process;
 
 pub use integrator::{ProjectedRk4, StepError};
 pub use plant::{Plant, PlantConfig, PlantState, SimulatedPlant, Truth};

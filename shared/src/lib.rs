@@ -8,8 +8,11 @@
 pub mod alloc_count;
 pub mod funnel;
 pub mod model;
+pub mod msg;
+pub mod realtime;
 pub mod reference;
 pub mod scenario;
+pub mod services;
 pub mod signals;
 pub mod table;
 pub mod time;

@@ -4,6 +4,9 @@
 use std::ops::{Add, Sub};
 
 /// A time stamp or a duration in integer nanoseconds.
+///
+/// `repr(transparent)`: it travels in IPC messages as a plain `i64` (`msg.rs`).
+#[repr(transparent)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Nanos(pub i64);
 

@@ -1,0 +1,314 @@
+//! One controller cycle: newest state in, checks, law, input and telemetry out, one log row.
+//!
+//! The transport ends here: the law only ever sees a [`Measurement`] and writes a [`Command`].
+
+use funnelrt_shared::funnel::ExponentialFunnel;
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::msg::{
+    ControlInput, ControllerTelemetry, NO_SEQ, PlantState, REJECT_KINDS, Reject, SeqGuard,
+    SeqVerdict,
+};
+use funnelrt_shared::reference::Reference;
+use funnelrt_shared::services::{Latest, Sender};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::time::Nanos;
+
+use super::record::{CycleLog, CycleRecord, StaleEpisode, StaleLog};
+use crate::ControlLaw;
+
+/// What is fixed for the whole run of a controller loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopModel<const M: usize> {
+    /// Control period T.
+    pub period: Nanos,
+    /// A state is stale when no new valid one arrived for more than this many periods.
+    pub stale_periods: u32,
+    /// The input commanded while the state is stale or missing (feedback off).
+    pub safe_input: Vector<M>,
+    /// States with any |q|, |v| or |y| entry beyond this are rejected as out of range.
+    pub state_bound: f64,
+    /// The reference, for the telemetry's error.
+    pub reference: Reference<M>,
+    /// The funnel, for the telemetry's bound.
+    pub funnel: ExponentialFunnel,
+    /// The loop is done once it answered a state with `t ≥ t_end`.
+    pub t_end: Nanos,
+}
+
+/// Counters of a controller run, reported at the end.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles that ran the law on a new state.
+    pub law_cycles: u64,
+    /// Cycles that commanded the safe input because the state was stale (after first contact).
+    pub stale_cycles: u64,
+    /// Cycles before the first state arrived (safe input, not a fault).
+    pub waiting_cycles: u64,
+    /// Cycles whose input was published after the next deadline.
+    pub deadline_misses: u64,
+    /// Rejected states per [`Reject`] kind (index `Reject as usize`).
+    pub rejected: [u64; REJECT_KINDS],
+    /// Plant sessions seen (1 normally; more after plant restarts).
+    pub sessions: u64,
+    /// Failed sends or receives.
+    pub io_faults: u64,
+}
+
+impl Counters {
+    /// All rejected states.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
+}
+
+/// The mutable state of a controller loop and its ports. Built at setup, then [`Self::cycle`]
+/// is called once per period.
+pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> {
+    model: LoopModel<M>,
+    law: &'a mut L,
+    state_rx: Latest<PlantState>,
+    input_tx: Sender<ControlInput>,
+    telemetry_tx: Sender<ControllerTelemetry>,
+    session: u64,
+    guard: SeqGuard,
+    meas: Measurement<N, M>,
+    command: Command<M>,
+    last_state: Option<PlantState>,
+    last_state_cycle: u64,
+    stale: bool,
+    done: bool,
+    previous_wake: Option<Nanos>,
+    counters: Counters,
+    log: CycleLog<N, M>,
+    stale_log: StaleLog,
+}
+
+/// What one cycle did, for the caller's loop control.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CycleOutcome {
+    /// Status bits of the published input.
+    pub status: ControlStatus,
+    /// The law ran on a new state in this cycle.
+    pub law_ran: bool,
+    /// A state with `t ≥ t_end` has been answered: the run is complete.
+    pub done: bool,
+}
+
+impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> ControllerLoop<'a, N, M, L> {
+    /// Assembles the loop from open ports; `log_rows` rows of log are preallocated here.
+    pub fn new(
+        model: LoopModel<M>,
+        law: &'a mut L,
+        ports: (
+            Latest<PlantState>,
+            Sender<ControlInput>,
+            Sender<ControllerTelemetry>,
+        ),
+        session: u64,
+        log_rows: usize,
+    ) -> Self {
+        let (state_rx, input_tx, telemetry_tx) = ports;
+        let command = Command {
+            u: model.safe_input,
+            status: ControlStatus::STALE_MEASUREMENT,
+            ..Command::default()
+        };
+        Self {
+            model,
+            law,
+            state_rx,
+            input_tx,
+            telemetry_tx,
+            session,
+            guard: SeqGuard::default(),
+            meas: Measurement::default(),
+            command,
+            last_state: None,
+            last_state_cycle: 0,
+            stale: false,
+            done: false,
+            previous_wake: None,
+            counters: Counters::default(),
+            log: CycleLog::with_capacity(log_rows),
+            stale_log: StaleLog::with_capacity(64),
+        }
+    }
+
+    /// Reads the newest state and returns it if it is valid and new; counts rejections.
+    fn fresh_state(&mut self) -> Option<PlantState> {
+        let msg = match self.state_rx.newest() {
+            Ok(Some(msg)) => msg,
+            Ok(None) => return None,
+            Err(_) => {
+                self.counters.io_faults += 1;
+                return None;
+            }
+        };
+        if let Err(reject) = msg.check::<N, M>(self.model.state_bound) {
+            self.counters.rejected[reject as usize] += 1;
+            return None;
+        }
+        match self.guard.accept(msg.session, msg.seq) {
+            SeqVerdict::Newer => Some(msg),
+            SeqVerdict::NewSession => {
+                self.counters.sessions += 1;
+                Some(msg)
+            }
+            SeqVerdict::Same => None,
+            SeqVerdict::Backwards => {
+                self.counters.rejected[Reject::SeqBackwards as usize] += 1;
+                None
+            }
+        }
+    }
+
+    /// One cycle at `deadline`, woken at `wake`; `now` is the clock (injected so tests and the
+    /// allocation proof can drive it).
+    ///
+    /// New valid state → the law runs on it. No new state for more than `stale_periods`
+    /// periods (or none yet) → the safe input with feedback off, status
+    /// [`ControlStatus::STALE_MEASUREMENT`]. In between, the previous command is held.
+    ///
+    /// # Allocation
+    /// None: the ports, the law and the preallocated logs only.
+    pub fn cycle(&mut self, deadline: Nanos, wake: Nanos, now: impl Fn() -> Nanos) -> CycleOutcome {
+        let cycle = self.counters.cycles;
+        self.counters.cycles += 1;
+        let mut law_ran = false;
+        if let Some(state) = self.fresh_state() {
+            self.meas = state.measurement();
+            self.law.step(&self.meas, &mut self.command);
+            self.last_state = Some(state);
+            self.last_state_cycle = cycle;
+            self.counters.law_cycles += 1;
+            law_ran = true;
+            if self.stale {
+                self.stale = false;
+                self.stale_log.close(cycle);
+            }
+            if state.t >= self.model.t_end {
+                self.done = true;
+            }
+        } else {
+            let missing = match self.last_state {
+                None => true,
+                Some(_) => cycle - self.last_state_cycle > u64::from(self.model.stale_periods),
+            };
+            if missing {
+                self.command = Command {
+                    u: self.model.safe_input,
+                    u_ff: Vector::zeros(),
+                    u_fb: Vector::zeros(),
+                    status: ControlStatus::STALE_MEASUREMENT,
+                };
+                match self.last_state {
+                    None => self.counters.waiting_cycles += 1,
+                    Some(last) => {
+                        self.counters.stale_cycles += 1;
+                        if !self.stale {
+                            self.stale = true;
+                            self.stale_log.open(StaleEpisode {
+                                last_state_seq: last.seq,
+                                last_state_stamp: last.stamp,
+                                detected_cycle: cycle,
+                                detected_at: deadline,
+                                recovered_cycle: None,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+
+        let (state_seq, state_t, state_stamp) = match (self.last_state, self.stale) {
+            (Some(s), false) => (s.seq, s.t, s.stamp),
+            _ => (NO_SEQ, Nanos::ZERO, Nanos::ZERO),
+        };
+        let mut input = ControlInput::from_command(&self.command);
+        input.session = self.session;
+        input.seq = cycle;
+        input.state_seq = state_seq;
+        input.t = state_t;
+        input.deadline = deadline;
+        input.stamp = now();
+        if self.input_tx.send(&input).is_err() {
+            self.counters.io_faults += 1;
+        }
+        let publish = input.stamp;
+        if publish > deadline + self.model.period {
+            self.counters.deadline_misses += 1;
+        }
+
+        let ts = state_t.as_secs_f64();
+        let y_ref = self.model.reference.evaluate(ts)[0];
+        let e = self.meas.y - y_ref;
+        let (e_norm, funnel) = if state_seq == NO_SEQ {
+            (f64::NAN, f64::NAN)
+        } else {
+            (e.norm(), self.model.funnel.radius(ts))
+        };
+        let mut telemetry = ControllerTelemetry {
+            status: self.command.status.0,
+            session: self.session,
+            seq: cycle,
+            state_seq,
+            t: state_t,
+            m: M as u32,
+            e_norm,
+            funnel,
+            lateness: wake - deadline,
+            compute: publish - wake,
+            period: self.previous_wake.map_or(Nanos::ZERO, |p| wake - p),
+            deadline_misses: self.counters.deadline_misses,
+            stale_cycles: self.counters.stale_cycles,
+            rejected: self.counters.rejected_total(),
+            ..ControllerTelemetry::default()
+        };
+        telemetry.e[..M].copy_from_slice(e.as_slice());
+        if self.telemetry_tx.send(&telemetry).is_err() {
+            self.counters.io_faults += 1;
+        }
+        self.previous_wake = Some(wake);
+        self.log.push(&CycleRecord {
+            cycle,
+            deadline,
+            wake,
+            publish,
+            state_seq,
+            state_t,
+            state_stamp,
+            status: self.command.status,
+            command: self.command,
+            e_norm,
+            funnel,
+            meas: self.meas,
+        });
+        CycleOutcome {
+            status: self.command.status,
+            law_ran,
+            done: self.done,
+        }
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The per-cycle log.
+    pub fn log(&self) -> &CycleLog<N, M> {
+        &self.log
+    }
+
+    /// The stale-state episodes.
+    pub fn stale_log(&self) -> &StaleLog {
+        &self.stale_log
+    }
+
+    /// True before the first valid state arrived.
+    pub fn waiting_for_first_state(&self) -> bool {
+        self.last_state.is_none()
+    }
+}

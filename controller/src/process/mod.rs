@@ -1,0 +1,184 @@
+//! The fixed-rate controller process: wakes at absolute deadlines `start + k·T`, reads the
+//! newest plant state over iceoryx2, runs the law, publishes the input and telemetry.
+//!
+//! Set up, then loop (`shared/style.md` §3): the law, the ports and the logs are built and
+//! preallocated first, then the process is pinned, raised to SCHED_FIFO and locked in memory,
+//! and only then enters the loop, whose body ([`ControllerLoop::cycle`]) allocates nothing. The
+//! loop ends when a state at the horizon's end was answered, at the cycle limit, when no state
+//! ever arrived within the first-state timeout, or on SIGINT/SIGTERM; the logs are written
+//! after it in every case.
+//!
+//! Faults have defined outcomes: a stale or missing state (no new valid state for more than
+//! `stale_periods` periods) makes the controller command the safe input with the feedback off
+//! and record a stale episode; a non-finite, out-of-range, wrong-schema or backwards state is
+//! rejected and counted, never passed to the law.
+
+mod cycle;
+mod record;
+
+use std::path::{Path, PathBuf};
+
+use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, PlantState};
+use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::services::{self, Latest, Sender, SetupError};
+use funnelrt_shared::time::Nanos;
+
+pub use cycle::{ControllerLoop, Counters, CycleOutcome, LoopModel};
+pub use record::{ControllerReport, CycleLog, CycleRecord, StaleEpisode, StaleLog};
+
+use crate::ControlLaw;
+
+/// How the controller process runs (from its command line).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProcessConfig {
+    /// Service prefix shared with the plant.
+    pub prefix: String,
+    /// How to wait for each deadline.
+    pub wait: WaitMode,
+    /// Core to pin to (None: not pinned).
+    pub core: Option<usize>,
+    /// Ask for SCHED_FIFO (and mlockall) at this priority; None: stay SCHED_OTHER.
+    pub fifo_priority: Option<i32>,
+    /// Upper bound on the cycles run (the log is preallocated for it).
+    pub max_cycles: u64,
+    /// Give up when no state arrived within this many cycles from the start.
+    pub first_state_timeout_cycles: u64,
+    /// Directory for `controller.csv` and `controller.json` (None: no files).
+    pub out_dir: Option<PathBuf>,
+}
+
+/// Why the controller process could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ProcessError {
+    /// A port could not be opened.
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    /// A setting could not be applied.
+    #[error("{0}")]
+    Config(String),
+    /// A log file could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// The controller's ports: state in, input out, telemetry out.
+pub type ControllerPorts = (
+    Latest<PlantState>,
+    Sender<ControlInput>,
+    Sender<ControllerTelemetry>,
+);
+
+/// Opens the controller's three ports under `prefix` on a new node named `node_name`, after
+/// removing what dead nodes left behind.
+pub fn open_ports(
+    node_name: &str,
+    prefix: &str,
+) -> Result<(iceoryx2::node::Node<services::Ipc>, ControllerPorts), SetupError> {
+    services::cleanup_dead_nodes();
+    let node = services::create_node(node_name)?;
+    let ports = (
+        Latest::<PlantState>::open(&node, prefix)?,
+        Sender::<ControlInput>::open(&node, prefix)?,
+        Sender::<ControllerTelemetry>::open(&node, prefix)?,
+    );
+    Ok((node, ports))
+}
+
+/// Runs the controller process loop with `law` until it completes or is stopped, then writes
+/// `controller.csv` and `controller.json` into `config.out_dir`.
+pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
+    model: LoopModel<M>,
+    law: &mut L,
+    config: &ProcessConfig,
+) -> Result<ControllerReport, ProcessError> {
+    realtime::install_termination_handler().map_err(ProcessError::Config)?;
+    let (_node, ports) = open_ports("funnelrt_controller", &config.prefix)?;
+    let period = model.period;
+    let mut lp = ControllerLoop::new(
+        model,
+        law,
+        ports,
+        realtime::session_id(),
+        config.max_cycles as usize,
+    );
+
+    let rt_warnings = realtime::prepare(config.core, config.fifo_priority, config.wait);
+    for w in &rt_warnings {
+        eprintln!("funnelrt-controller: warning: {w}");
+    }
+
+    let start = realtime::now() + period;
+    let mut deadline = start;
+    let end_reason;
+    let mut completed = false;
+    loop {
+        if realtime::termination_requested() {
+            end_reason = "termination signal";
+            break;
+        }
+        let cycles = lp.counters().cycles;
+        if cycles >= config.max_cycles {
+            end_reason = "cycle limit reached";
+            break;
+        }
+        if lp.waiting_for_first_state() && cycles >= config.first_state_timeout_cycles {
+            end_reason = "no plant state arrived within the first-state timeout";
+            break;
+        }
+        let wake = realtime::wait_until(deadline, config.wait);
+        if wake < deadline {
+            // Woken early by a signal: go round and look at the flag.
+            continue;
+        }
+        let outcome = lp.cycle(deadline, wake, realtime::now);
+        deadline = deadline + period;
+        if outcome.done {
+            completed = true;
+            end_reason = "horizon end answered";
+            break;
+        }
+    }
+
+    let report = ControllerReport::new(
+        period,
+        lp.counters(),
+        lp.log().dropped(),
+        lp.stale_log(),
+        completed,
+        end_reason,
+        rt_warnings,
+    );
+    if let Some(dir) = &config.out_dir {
+        write_outputs(dir, lp.log(), &report)?;
+    }
+    Ok(report)
+}
+
+/// Writes `controller.csv` and `controller.json` into `dir` (created if missing).
+pub fn write_outputs<const N: usize, const M: usize>(
+    dir: &Path,
+    log: &CycleLog<N, M>,
+    report: &ControllerReport,
+) -> Result<(), ProcessError> {
+    let err = |path: PathBuf| move |source| ProcessError::Output { path, source };
+    std::fs::create_dir_all(dir).map_err(err(dir.to_owned()))?;
+    let csv = dir.join("controller.csv");
+    let file = std::fs::File::create(&csv).map_err(err(csv.clone()))?;
+    let mut w = std::io::BufWriter::new(file);
+    log.write_csv(&mut w)
+        .and_then(|()| std::io::Write::flush(&mut w))
+        .map_err(err(csv))?;
+    report
+        .write_file(dir)
+        .map_err(err(dir.join("controller.json")))
+}
+
+/// The cycle budget for a run of `horizon` seconds at `period`, with `slack_s` extra seconds.
+pub fn cycles_for(horizon_s: f64, period: Nanos, slack_s: f64) -> u64 {
+    ((horizon_s + slack_s) / period.as_secs_f64()).ceil() as u64 + 1
+}

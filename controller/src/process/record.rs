@@ -1,0 +1,322 @@
+//! The controller's own recording: one row per cycle (timing, the state it answered, the
+//! command) in a buffer preallocated before the loop, the stale-state episodes, and the end
+//! report. Written once, after the loop (`controller.csv`, `controller.json`).
+
+use std::fmt::Write as _;
+use std::io::{self, Write};
+use std::path::Path;
+
+use funnelrt_shared::msg::{NO_SEQ, REJECT_KINDS, Reject};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::time::Nanos;
+use serde::Serialize;
+
+use super::cycle::Counters;
+
+/// One controller cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleRecord<const N: usize, const M: usize> {
+    /// Cycle number (= the published input's seq).
+    pub cycle: u64,
+    /// Absolute deadline (CLOCK_MONOTONIC ns).
+    pub deadline: Nanos,
+    /// Actual wake-up.
+    pub wake: Nanos,
+    /// When the input was published.
+    pub publish: Nanos,
+    /// Seq of the state answered, [`NO_SEQ`] when the safe input answered none.
+    pub state_seq: u64,
+    /// Simulated time of that state.
+    pub state_t: Nanos,
+    /// When the plant published that state.
+    pub state_stamp: Nanos,
+    /// Status bits of the command.
+    pub status: ControlStatus,
+    /// The command published.
+    pub command: Command<M>,
+    /// The measurement the law last ran on (held while no new state arrives).
+    pub meas: Measurement<N, M>,
+    /// Measured ‖e‖ (NaN without a state).
+    pub e_norm: f64,
+    /// Funnel radius at the state's time (NaN without a state).
+    pub funnel: f64,
+}
+
+/// Cycle rows in a buffer that never grows inside the loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CycleLog<const N: usize, const M: usize> {
+    rows: Vec<CycleRecord<N, M>>,
+    dropped: u64,
+}
+
+impl<const N: usize, const M: usize> CycleLog<N, M> {
+    /// Room for `rows` cycles (allocates here, once).
+    pub fn with_capacity(rows: usize) -> Self {
+        Self {
+            rows: Vec::with_capacity(rows),
+            dropped: 0,
+        }
+    }
+
+    /// Appends a row, or counts it as dropped when the room is used up.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn push(&mut self, row: &CycleRecord<N, M>) {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows.push(*row);
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The rows recorded.
+    pub fn rows(&self) -> &[CycleRecord<N, M>] {
+        &self.rows
+    }
+
+    /// Rows that did not fit.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// The CSV header: times in ns on CLOCK_MONOTONIC, `state_seq` empty when none; `mq`,
+    /// `mv`, `my` are the measurement the law last ran on.
+    pub fn header() -> String {
+        let mut h = String::from(
+            "cycle,deadline_ns,wake_ns,publish_ns,state_seq,state_t_ns,state_stamp_ns,status",
+        );
+        for prefix in ["u", "uff", "ufb"] {
+            for i in 1..=M {
+                let _ = write!(h, ",{prefix}{i}");
+            }
+        }
+        h.push_str(",e_norm,funnel");
+        for (prefix, count) in [("mq", N), ("mv", N), ("my", M)] {
+            for i in 1..=count {
+                let _ = write!(h, ",{prefix}{i}");
+            }
+        }
+        h
+    }
+
+    /// Writes the log as CSV.
+    pub fn write_csv(&self, out: &mut impl Write) -> io::Result<()> {
+        writeln!(out, "{}", Self::header())?;
+        let mut line = String::new();
+        for r in &self.rows {
+            line.clear();
+            let seq = if r.state_seq == NO_SEQ {
+                String::new()
+            } else {
+                r.state_seq.to_string()
+            };
+            let _ = write!(
+                line,
+                "{},{},{},{},{seq},{},{},{}",
+                r.cycle,
+                r.deadline.0,
+                r.wake.0,
+                r.publish.0,
+                r.state_t.0,
+                r.state_stamp.0,
+                r.status.0
+            );
+            for v in [&r.command.u, &r.command.u_ff, &r.command.u_fb] {
+                for x in v.iter() {
+                    let _ = write!(line, ",{x}");
+                }
+            }
+            let _ = write!(line, ",{},{}", r.e_norm, r.funnel);
+            for x in r
+                .meas
+                .q
+                .iter()
+                .chain(r.meas.v.iter())
+                .chain(r.meas.y.iter())
+            {
+                let _ = write!(line, ",{x}");
+            }
+            line.push('\n');
+            out.write_all(line.as_bytes())?;
+        }
+        Ok(())
+    }
+}
+
+/// A stretch of cycles in which the plant's state was stale (plant dead or late).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct StaleEpisode {
+    /// The last valid state before it.
+    pub last_state_seq: u64,
+    /// When that state was published (CLOCK_MONOTONIC ns).
+    #[serde(serialize_with = "nanos")]
+    pub last_state_stamp: Nanos,
+    /// First cycle that commanded the safe input.
+    pub detected_cycle: u64,
+    /// That cycle's deadline (CLOCK_MONOTONIC ns).
+    #[serde(serialize_with = "nanos")]
+    pub detected_at: Nanos,
+    /// First cycle with a valid new state again, if any.
+    pub recovered_cycle: Option<u64>,
+}
+
+fn nanos<S: serde::Serializer>(n: &Nanos, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_i64(n.0)
+}
+
+/// Stale episodes, bounded (further episodes are counted, not stored).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StaleLog {
+    episodes: Vec<StaleEpisode>,
+    not_stored: u64,
+}
+
+impl StaleLog {
+    /// Room for `n` episodes.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            episodes: Vec::with_capacity(n),
+            not_stored: 0,
+        }
+    }
+
+    /// Starts an episode.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn open(&mut self, episode: StaleEpisode) {
+        if self.episodes.len() < self.episodes.capacity() {
+            self.episodes.push(episode);
+        } else {
+            self.not_stored += 1;
+        }
+    }
+
+    /// Ends the open episode at `cycle`.
+    pub fn close(&mut self, cycle: u64) {
+        if let Some(last) = self.episodes.last_mut()
+            && last.recovered_cycle.is_none()
+        {
+            last.recovered_cycle = Some(cycle);
+        }
+    }
+
+    /// The episodes stored.
+    pub fn episodes(&self) -> &[StaleEpisode] {
+        &self.episodes
+    }
+}
+
+/// `controller.json`: what the controller process reports at its end.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ControllerReport {
+    /// Control period (ns).
+    pub period_ns: i64,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles that ran the law on a new state.
+    pub law_cycles: u64,
+    /// Cycles before the first state (safe input).
+    pub waiting_cycles: u64,
+    /// Cycles with a stale state after first contact (safe input).
+    pub stale_cycles: u64,
+    /// Inputs published after the next deadline.
+    pub deadline_misses: u64,
+    /// Rejected states by reason.
+    pub rejected: std::collections::BTreeMap<&'static str, u64>,
+    /// Plant sessions seen.
+    pub plant_sessions: u64,
+    /// Failed sends or receives.
+    pub io_faults: u64,
+    /// Log rows that did not fit the preallocated log.
+    pub log_rows_dropped: u64,
+    /// Stale-state episodes.
+    pub stale_episodes: Vec<StaleEpisode>,
+    /// Whether a state with t ≥ the horizon end was answered.
+    pub completed: bool,
+    /// Why the loop ended.
+    pub end_reason: String,
+    /// Real-time settings that could not be applied.
+    pub rt_warnings: Vec<String>,
+}
+
+impl ControllerReport {
+    /// The report of a finished loop.
+    pub fn new(
+        period: Nanos,
+        counters: &Counters,
+        log_dropped: u64,
+        stale: &StaleLog,
+        completed: bool,
+        end_reason: &str,
+        rt_warnings: Vec<String>,
+    ) -> Self {
+        let rejected = Reject::ALL
+            .iter()
+            .map(|r| (r.name(), counters.rejected[*r as usize]))
+            .collect();
+        debug_assert_eq!(Reject::ALL.len(), REJECT_KINDS);
+        Self {
+            period_ns: period.0,
+            cycles: counters.cycles,
+            law_cycles: counters.law_cycles,
+            waiting_cycles: counters.waiting_cycles,
+            stale_cycles: counters.stale_cycles,
+            deadline_misses: counters.deadline_misses,
+            rejected,
+            plant_sessions: counters.sessions,
+            io_faults: counters.io_faults,
+            log_rows_dropped: log_dropped,
+            stale_episodes: stale.episodes().to_vec(),
+            completed,
+            end_reason: end_reason.to_owned(),
+            rt_warnings,
+        }
+    }
+
+    /// Human-readable lines about faults (empty when there were none).
+    pub fn fault_lines(&self) -> Vec<String> {
+        let mut lines = Vec::new();
+        for ep in &self.stale_episodes {
+            let late = (ep.detected_at - ep.last_state_stamp).0 as f64 / self.period_ns as f64;
+            lines.push(format!(
+                "plant state stale after state {} : safe input from cycle {} ({late:.1} periods \
+                 after that state was published){}",
+                ep.last_state_seq,
+                ep.detected_cycle,
+                match ep.recovered_cycle {
+                    Some(c) => format!(", state resumed at cycle {c}"),
+                    None => ", never resumed".into(),
+                }
+            ));
+        }
+        let rejected: u64 = self.rejected.values().sum();
+        if rejected > 0 {
+            let parts: Vec<String> = self
+                .rejected
+                .iter()
+                .filter(|(_, n)| **n > 0)
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect();
+            lines.push(format!(
+                "rejected {rejected} plant state(s): {}",
+                parts.join(", ")
+            ));
+        }
+        if self.deadline_misses > 0 {
+            lines.push(format!("{} deadline miss(es)", self.deadline_misses));
+        }
+        if self.io_faults > 0 {
+            lines.push(format!("{} IPC send/receive fault(s)", self.io_faults));
+        }
+        lines
+    }
+
+    /// Writes `controller.json` into `dir`.
+    pub fn write_file(&self, dir: &Path) -> io::Result<()> {
+        let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
+        text.push('\n');
+        std::fs::write(dir.join("controller.json"), text)
+    }
+}

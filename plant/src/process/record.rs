@@ -1,0 +1,286 @@
+//! The plant process's recording: one row per published state (the true state, the input
+//! applied over the following hold interval, timing), preallocated, written after the loop as
+//! `plant.csv`; the launcher turns it into `run.csv` with the same recorder as `simulate`.
+
+use std::fmt::Write as _;
+use std::io::{self, BufRead, Write};
+use std::path::Path;
+
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::msg::{NO_SEQ, PlantStatus, Reject};
+use funnelrt_shared::signals::{Command, ControlStatus};
+use funnelrt_shared::time::Nanos;
+use serde::Serialize;
+
+use super::step::PlantCounters;
+
+/// One plant period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantRecord<const N: usize, const M: usize> {
+    /// Seq of the state published at the start of the period.
+    pub seq: u64,
+    /// Its simulated time.
+    pub t: Nanos,
+    /// When it was published (CLOCK_MONOTONIC ns).
+    pub published: Nanos,
+    /// When the input for the period was read.
+    pub input_read: Nanos,
+    /// Status of the period (safe, late, rejected input).
+    pub status: PlantStatus,
+    /// Seq of the input applied, [`NO_SEQ`] for the safe input.
+    pub input_seq: u64,
+    /// Seq of the state that input answered, [`NO_SEQ`] if none.
+    pub answered_state_seq: u64,
+    /// True coordinates at `t`.
+    pub q: Vector<N>,
+    /// True velocities at `t`.
+    pub v: Vector<N>,
+    /// True output at `t`.
+    pub y: Vector<M>,
+    /// ‖g(q)‖₂ at `t`.
+    pub g_norm: f64,
+    /// ‖G(q)v‖₂ at `t`.
+    pub gv_norm: f64,
+    /// The command applied over [t, t + T) (u) with its parts as the controller sent them.
+    pub command: Command<M>,
+}
+
+/// Plant rows in a buffer that never grows inside the loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantLog<const N: usize, const M: usize> {
+    rows: Vec<PlantRecord<N, M>>,
+    dropped: u64,
+}
+
+fn seq_field(seq: u64) -> String {
+    if seq == NO_SEQ {
+        String::new()
+    } else {
+        seq.to_string()
+    }
+}
+
+impl<const N: usize, const M: usize> PlantLog<N, M> {
+    /// Room for `rows` periods (allocates here, once).
+    pub fn with_capacity(rows: usize) -> Self {
+        Self {
+            rows: Vec::with_capacity(rows),
+            dropped: 0,
+        }
+    }
+
+    /// Appends a row, or counts it as dropped when the room is used up.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn push(&mut self, row: &PlantRecord<N, M>) {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows.push(*row);
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The rows recorded.
+    pub fn rows(&self) -> &[PlantRecord<N, M>] {
+        &self.rows
+    }
+
+    /// Rows that did not fit.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// The CSV header (times in ns; seqs empty when none).
+    pub fn header() -> String {
+        let mut h =
+            String::from("seq,t_ns,published_ns,input_read_ns,status,input_seq,answered_state_seq");
+        for (prefix, count) in [("q", N), ("v", N), ("y", M)] {
+            for i in 1..=count {
+                let _ = write!(h, ",{prefix}{i}");
+            }
+        }
+        h.push_str(",g_norm,gv_norm");
+        for prefix in ["u", "uff", "ufb"] {
+            for i in 1..=M {
+                let _ = write!(h, ",{prefix}{i}");
+            }
+        }
+        h.push_str(",control_status");
+        h
+    }
+
+    /// Writes the log as CSV.
+    pub fn write_csv(&self, out: &mut impl Write) -> io::Result<()> {
+        writeln!(out, "{}", Self::header())?;
+        let mut line = String::new();
+        for r in &self.rows {
+            line.clear();
+            let _ = write!(
+                line,
+                "{},{},{},{},{},{},{}",
+                r.seq,
+                r.t.0,
+                r.published.0,
+                r.input_read.0,
+                r.status.0,
+                seq_field(r.input_seq),
+                seq_field(r.answered_state_seq)
+            );
+            for x in r.q.iter().chain(r.v.iter()).chain(r.y.iter()) {
+                let _ = write!(line, ",{x}");
+            }
+            let _ = write!(line, ",{},{}", r.g_norm, r.gv_norm);
+            for v in [&r.command.u, &r.command.u_ff, &r.command.u_fb] {
+                for x in v.iter() {
+                    let _ = write!(line, ",{x}");
+                }
+            }
+            let _ = writeln!(line, ",{}", r.command.status.0);
+            out.write_all(line.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Reads a `plant.csv` written by [`Self::write_csv`] (for the launcher and the tests).
+    pub fn read_csv(input: impl BufRead) -> io::Result<Self> {
+        let bad = |line: usize, what: &str| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("plant.csv line {line}: {what}"),
+            )
+        };
+        let mut rows = Vec::new();
+        for (i, line) in input.lines().enumerate() {
+            let line = line?;
+            if i == 0 {
+                if line != Self::header() {
+                    return Err(bad(1, "header does not match this model's dimensions"));
+                }
+                continue;
+            }
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != 7 + 2 * N + M + 2 + 3 * M + 1 {
+                return Err(bad(i + 1, "wrong number of fields"));
+            }
+            let int = |s: &str| -> io::Result<i64> {
+                s.parse().map_err(|_| bad(i + 1, "not an integer"))
+            };
+            let seq = |s: &str| -> io::Result<u64> {
+                if s.is_empty() {
+                    Ok(NO_SEQ)
+                } else {
+                    s.parse().map_err(|_| bad(i + 1, "not a sequence number"))
+                }
+            };
+            let num =
+                |s: &str| -> io::Result<f64> { s.parse().map_err(|_| bad(i + 1, "not a number")) };
+            let nums = |from: usize, count: usize| -> io::Result<Vec<f64>> {
+                f[from..from + count].iter().map(|s| num(s)).collect()
+            };
+            let mut at = 7;
+            let q = Vector::<N>::from_column_slice(&nums(at, N)?);
+            at += N;
+            let v = Vector::<N>::from_column_slice(&nums(at, N)?);
+            at += N;
+            let y = Vector::<M>::from_column_slice(&nums(at, M)?);
+            at += M;
+            let (g_norm, gv_norm) = (num(f[at])?, num(f[at + 1])?);
+            at += 2;
+            let u = Vector::<M>::from_column_slice(&nums(at, M)?);
+            let u_ff = Vector::<M>::from_column_slice(&nums(at + M, M)?);
+            let u_fb = Vector::<M>::from_column_slice(&nums(at + 2 * M, M)?);
+            at += 3 * M;
+            rows.push(PlantRecord {
+                seq: int(f[0])? as u64,
+                t: Nanos(int(f[1])?),
+                published: Nanos(int(f[2])?),
+                input_read: Nanos(int(f[3])?),
+                status: PlantStatus(int(f[4])? as u32),
+                input_seq: seq(f[5])?,
+                answered_state_seq: seq(f[6])?,
+                q,
+                v,
+                y,
+                g_norm,
+                gv_norm,
+                command: Command {
+                    u,
+                    u_ff,
+                    u_fb,
+                    status: ControlStatus(int(f[at])? as u32),
+                },
+            });
+        }
+        Ok(Self { rows, dropped: 0 })
+    }
+}
+
+/// `plant.json`: what the plant process reports at its end.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlantReport {
+    /// Hold interval (ns).
+    pub period_ns: i64,
+    /// Steps integrated.
+    pub steps: u64,
+    /// Steps with the safe input.
+    pub safe_steps: u64,
+    /// Steps whose input answered an older state than the one just published.
+    pub late_inputs: u64,
+    /// Rejected inputs by reason.
+    pub rejected: std::collections::BTreeMap<&'static str, u64>,
+    /// Controller sessions seen.
+    pub controller_sessions: u64,
+    /// Failed sends or receives.
+    pub io_faults: u64,
+    /// Periods in which the plant published its state after the intended time by more than
+    /// a quarter period (it could not keep real time).
+    pub overruns: u64,
+    /// First step (seq of the state it started from) that ran with the safe input after a
+    /// valid input had been applied: when the controller went silent.
+    pub first_safe_after_contact: Option<u64>,
+    /// Whether the whole horizon was integrated.
+    pub completed: bool,
+    /// Why the loop ended.
+    pub end_reason: String,
+    /// Real-time settings that could not be applied.
+    pub rt_warnings: Vec<String>,
+}
+
+impl PlantReport {
+    /// The report of a finished loop.
+    pub fn new(
+        period: Nanos,
+        counters: &PlantCounters,
+        overruns: u64,
+        first_safe_after_contact: Option<u64>,
+        completed: bool,
+        end_reason: &str,
+        rt_warnings: Vec<String>,
+    ) -> Self {
+        Self {
+            period_ns: period.0,
+            steps: counters.steps,
+            safe_steps: counters.safe_steps,
+            late_inputs: counters.late_inputs,
+            rejected: Reject::ALL
+                .iter()
+                .map(|r| (r.name(), counters.rejected[*r as usize]))
+                .collect(),
+            controller_sessions: counters.sessions,
+            io_faults: counters.io_faults,
+            overruns,
+            first_safe_after_contact,
+            completed,
+            end_reason: end_reason.to_owned(),
+            rt_warnings,
+        }
+    }
+
+    /// Writes `plant.json` into `dir`.
+    pub fn write_file(&self, dir: &Path) -> io::Result<()> {
+        let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
+        text.push('\n');
+        std::fs::write(dir.join("plant.json"), text)
+    }
+}

@@ -1,0 +1,236 @@
+//! Real-time helpers of the plant and controller processes: the monotonic clock, waiting for an
+//! absolute deadline, pinning to a core, SCHED_FIFO and mlockall, and SIGINT/SIGTERM handling.
+//!
+//! Deadlines are absolute (`next = previous + period`, RTIC's `delay_until`): a late wake-up
+//! shortens the next wait instead of shifting every later deadline, so the loop never drifts.
+//! `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` sleeps to the deadline itself; iceoryx2's
+//! `Node::wait` is a relative sleep and would drift.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::time::Nanos;
+
+/// `CLOCK_MONOTONIC` now, the clock of every deadline and stamp of a run.
+///
+/// # Allocation
+/// None.
+pub fn now() -> Nanos {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec on the stack; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    Nanos(ts.tv_sec * 1_000_000_000 + ts.tv_nsec)
+}
+
+/// How to wait for a deadline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WaitMode {
+    /// `clock_nanosleep` to the deadline: no CPU used, wake-up lateness is the kernel's
+    /// (tens of µs on a non-RT kernel).
+    Sleep,
+    /// Busy-wait on the clock: the lowest lateness, one core fully used. Never combined with
+    /// SCHED_FIFO ([`elevate`] refuses).
+    Spin,
+    /// Sleep to [`HYBRID_SPIN`] before the deadline, then spin the rest.
+    Hybrid,
+}
+
+/// How long [`WaitMode::Hybrid`] spins before a deadline.
+pub const HYBRID_SPIN: Nanos = Nanos(80_000);
+
+impl std::str::FromStr for WaitMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "sleep" => Ok(Self::Sleep),
+            "spin" => Ok(Self::Spin),
+            "hybrid" => Ok(Self::Hybrid),
+            other => Err(format!(
+                "unknown wait mode `{other}` (allowed: sleep, spin, hybrid)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for WaitMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Sleep => "sleep",
+            Self::Spin => "spin",
+            Self::Hybrid => "hybrid",
+        })
+    }
+}
+
+/// Sleeps with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` until `deadline`. Returns early
+/// when a signal interrupts the sleep (the caller checks [`termination_requested`]).
+fn sleep_until(deadline: Nanos) {
+    let ts = libc::timespec {
+        tv_sec: deadline.0.div_euclid(1_000_000_000),
+        tv_nsec: deadline.0.rem_euclid(1_000_000_000),
+    };
+    // SAFETY: a valid timespec; the remaining-time pointer may be null with TIMER_ABSTIME.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    };
+}
+
+/// Spins until `deadline` (bounded by it: a past deadline returns at once) or termination.
+fn spin_until(deadline: Nanos) {
+    while now() < deadline && !termination_requested() {
+        std::hint::spin_loop();
+    }
+}
+
+/// Waits until the absolute time `deadline` on [`now`]'s clock and returns the wake-up time.
+/// A deadline in the past returns at once. A termination signal ends the wait early.
+///
+/// # Allocation
+/// None.
+pub fn wait_until(deadline: Nanos, mode: WaitMode) -> Nanos {
+    match mode {
+        WaitMode::Sleep => sleep_until(deadline),
+        WaitMode::Spin => spin_until(deadline),
+        WaitMode::Hybrid => {
+            sleep_until(deadline - HYBRID_SPIN);
+            spin_until(deadline);
+        }
+    }
+    now()
+}
+
+/// Pins the calling thread to the core with the given id (as listed by the OS, 0-based).
+pub fn pin_to_core(core: usize) -> Result<(), String> {
+    let ids = core_affinity::get_core_ids().ok_or("cannot list the cores of this machine")?;
+    let id = ids.iter().find(|c| c.id == core).copied().ok_or_else(|| {
+        let all: Vec<String> = ids.iter().map(|c| c.id.to_string()).collect();
+        format!("core {core} does not exist (cores: {})", all.join(", "))
+    })?;
+    if core_affinity::set_for_current(id) {
+        Ok(())
+    } else {
+        Err(format!("the OS refused to pin this thread to core {core}"))
+    }
+}
+
+/// What [`elevate`] achieved; warnings for what it could not do.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Elevation {
+    /// SCHED_FIFO at the requested priority is active.
+    pub fifo: bool,
+    /// All current and future pages are locked in RAM.
+    pub memory_locked: bool,
+    /// One line per thing that was not done, and why.
+    pub warnings: Vec<String>,
+}
+
+/// Asks for SCHED_FIFO at `priority` (1..=99) and `mlockall(MCL_CURRENT | MCL_FUTURE)`, when the
+/// process is permitted (root or CAP_SYS_NICE / CAP_IPC_LOCK and rlimits). Refuses SCHED_FIFO with
+/// [`WaitMode::Spin`]: a spinning FIFO thread starves its core. Never fails: what it cannot do
+/// is reported in [`Elevation::warnings`], and the process runs on as SCHED_OTHER.
+pub fn elevate(priority: i32, mode: WaitMode) -> Elevation {
+    let mut out = Elevation::default();
+    if mode == WaitMode::Spin {
+        out.warnings.push(
+            "SCHED_FIFO not requested: --wait spin would starve the core; running SCHED_OTHER"
+                .into(),
+        );
+    } else {
+        let param = libc::sched_param {
+            sched_priority: priority.clamp(1, 99),
+        };
+        // SAFETY: pid 0 is the calling thread; param is valid.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+            out.fifo = true;
+            // The default 50 µs timer slack would delay every absolute-deadline wake-up.
+            // SAFETY: plain prctl on the calling thread.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+        } else {
+            out.warnings.push(format!(
+                "SCHED_FIFO refused ({}); running SCHED_OTHER: expect more wake-up jitter \
+                 (run as root or grant CAP_SYS_NICE)",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    // SAFETY: plain syscall.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+        out.memory_locked = true;
+    } else {
+        out.warnings.push(format!(
+            "mlockall refused ({}); pages may be swapped or faulted in during the loop \
+             (raise RLIMIT_MEMLOCK or grant CAP_IPC_LOCK)",
+            std::io::Error::last_os_error()
+        ));
+    }
+    out
+}
+
+/// Pins to `core` (if given) and asks for SCHED_FIFO at `fifo_priority` with mlockall (if
+/// given): the real-time setup both processes do before their loop. Returns one warning line
+/// per thing that could not be done; the process runs on without it.
+pub fn prepare(core: Option<usize>, fifo_priority: Option<i32>, mode: WaitMode) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if let Some(Err(e)) = core.map(pin_to_core) {
+        warnings.push(format!("not pinned: {e}"));
+    }
+    if let Some(priority) = fifo_priority {
+        warnings.extend(elevate(priority, mode).warnings);
+    }
+    warnings
+}
+
+static TERMINATION: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_termination(_signal: libc::c_int) {
+    TERMINATION.store(true, Ordering::SeqCst);
+}
+
+/// Installs handlers for SIGINT and SIGTERM that only set a flag ([`termination_requested`]), so
+/// the loops end at their next check and flush their recordings. Async-signal-safe.
+pub fn install_termination_handler() -> Result<(), String> {
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction with a valid handler and an empty mask; no SA_RESTART, so
+        // a sleeping clock_nanosleep returns EINTR and the loop sees the flag.
+        let ok = unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_termination as extern "C" fn(libc::c_int) as usize;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(signal, &action, std::ptr::null_mut()) == 0
+        };
+        if !ok {
+            return Err(format!(
+                "cannot install the handler for signal {signal}: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// True once SIGINT or SIGTERM arrived (after [`install_termination_handler`]).
+///
+/// # Allocation
+/// None.
+pub fn termination_requested() -> bool {
+    TERMINATION.load(Ordering::Relaxed)
+}
+
+/// A session id for a process run: distinct between runs and restarts (time, pid and the
+/// address-space layout mixed by SplitMix64), never 0.
+pub fn session_id() -> u64 {
+    let local = 0u8;
+    let mut z =
+        (now().0 as u64) ^ (u64::from(std::process::id()) << 32) ^ (&local as *const u8 as u64);
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    (z ^ (z >> 31)).max(1)
+}

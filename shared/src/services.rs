@@ -1,0 +1,328 @@
+//! The iceoryx2 services between the processes, declared once: name, payload type, history and
+//! buffer sizes. Both sides (and peers in other languages, `docs/protocol.md`) open them with the
+//! same settings through [`open_channel`], so they cannot disagree.
+//!
+//! Semantics are latest value: history 1, subscriber buffer 1 and safe overflow, so a slow reader
+//! finds the newest sample and never a queue of old ones ([`Latest::newest`]).
+//!
+//! The ports are thin wrappers whose per-cycle calls ([`Latest::newest`], [`Sender::send`],
+//! [`Wakeup::notify`], [`WakeupListener::wait`]) allocate nothing on iceoryx2 0.9.3 (proved by
+//! the counting-allocator tests in `tests/hil_allocations.rs`). The bounded wait uses poll(2) on
+//! the listener's file descriptor, because 0.9.3's `timed_wait_*` and `WaitSet` allocate on every
+//! call.
+
+use core::fmt::Debug;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::msg::{ControlInput, ControllerTelemetry, PlantState};
+use crate::time::Nanos;
+
+/// The iceoryx2 service type of every channel: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+
+/// The default service prefix; tests and parallel runs pass their own (`--services`).
+pub const DEFAULT_PREFIX: &str = "funnelrt";
+
+/// The three publish-subscribe channels of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    /// Plant → controller: [`PlantState`], every plant step.
+    PlantState,
+    /// Controller → plant: [`ControlInput`], every controller cycle.
+    ControlInput,
+    /// Controller → anyone: [`ControllerTelemetry`], every controller cycle.
+    Telemetry,
+}
+
+impl Channel {
+    /// The last part of the service name.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Channel::PlantState => "plant_state",
+            Channel::ControlInput => "control_input",
+            Channel::Telemetry => "telemetry",
+        }
+    }
+
+    /// The full service name under `prefix`, e.g. `funnelrt/plant_state`.
+    pub fn service_name(self, prefix: &str) -> String {
+        format!("{prefix}/{}", self.suffix())
+    }
+
+    /// The name of the event service that announces a new sample on this channel.
+    pub fn event_name(self, prefix: &str) -> String {
+        format!("{prefix}/{}/ready", self.suffix())
+    }
+}
+
+/// A payload type bound to its channel, so that a channel cannot be opened with the wrong type.
+pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
+    /// The channel this payload travels on.
+    const CHANNEL: Channel;
+}
+
+impl ChannelPayload for PlantState {
+    const CHANNEL: Channel = Channel::PlantState;
+}
+impl ChannelPayload for ControlInput {
+    const CHANNEL: Channel = Channel::ControlInput;
+}
+impl ChannelPayload for ControllerTelemetry {
+    const CHANNEL: Channel = Channel::Telemetry;
+}
+
+/// Service settings shared by every channel (also written in `docs/protocol.md`).
+pub mod settings {
+    /// Samples a late subscriber receives on connecting.
+    pub const HISTORY_SIZE: usize = 1;
+    /// Samples a subscriber buffers; with safe overflow the oldest is replaced.
+    pub const SUBSCRIBER_MAX_BUFFER_SIZE: usize = 1;
+    /// Publishers per channel: the live one plus a restarted one whose dead predecessor has not
+    /// been cleaned up yet.
+    pub const MAX_PUBLISHERS: usize = 2;
+    /// Subscribers per channel: the peer, a monitor, a benchmark, and a spare.
+    pub const MAX_SUBSCRIBERS: usize = 4;
+    /// Nodes per service.
+    pub const MAX_NODES: usize = 8;
+}
+
+/// Why a port could not be set up (setup only; the loop uses [`IoFault`]).
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: {what} `{name}`: {detail}")]
+pub struct SetupError {
+    /// What was being created.
+    pub what: &'static str,
+    /// The node or service name.
+    pub name: String,
+    /// The iceoryx2 error, formatted.
+    pub detail: String,
+}
+
+impl SetupError {
+    fn new(what: &'static str, name: &str, err: impl Debug) -> Self {
+        Self {
+            what,
+            name: name.to_owned(),
+            detail: format!("{err:?}"),
+        }
+    }
+}
+
+/// A failed send or receive inside the loop: counted, never formatted there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct IoFault;
+
+/// Sets iceoryx2's log level to Error before its first use: its "no config file was loaded,
+/// defaults are used" warning is expected for us (we rely on the defaults).
+fn quiet() {
+    set_log_level(LogLevel::Error);
+}
+
+/// Creates a node named `name` with iceoryx2's log level at Error (its "no config file" warning
+/// is noise for us) and its signal handling off: the processes handle SIGINT/SIGTERM themselves
+/// ([`crate::realtime::termination`]).
+pub fn create_node(name: &str) -> Result<Node<Ipc>, SetupError> {
+    quiet();
+    let node_name = NodeName::new(name).map_err(|e| SetupError::new("node name", name, e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| SetupError::new("node", name, e))
+}
+
+/// Removes the shared-memory resources of nodes whose process died (SIGKILL, crash), so that a
+/// restarted process can take their place without anyone cleaning `/dev/shm` by hand. Returns
+/// the number of dead nodes found. Call at startup, before opening services.
+pub fn cleanup_dead_nodes() -> usize {
+    quiet();
+    let mut dead = 0;
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            dead += 1;
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
+/// Opens (or creates) the publish-subscribe service of payload `T` under `prefix`, with the
+/// settings of [`settings`].
+pub fn open_channel<T: ChannelPayload>(
+    node: &Node<Ipc>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
+    let name = T::CHANNEL.service_name(prefix);
+    let service_name =
+        ServiceName::new(&name).map_err(|e| SetupError::new("service name", &name, e))?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .history_size(settings::HISTORY_SIZE)
+        .subscriber_max_buffer_size(settings::SUBSCRIBER_MAX_BUFFER_SIZE)
+        .enable_safe_overflow(true)
+        .max_publishers(settings::MAX_PUBLISHERS)
+        .max_subscribers(settings::MAX_SUBSCRIBERS)
+        .max_nodes(settings::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| SetupError::new("publish-subscribe service", &name, e))
+}
+
+/// Opens (or creates) the event service announcing new samples of `channel`.
+pub fn open_event(
+    node: &Node<Ipc>,
+    prefix: &str,
+    channel: Channel,
+) -> Result<event::PortFactory<Ipc>, SetupError> {
+    let name = channel.event_name(prefix);
+    let service_name =
+        ServiceName::new(&name).map_err(|e| SetupError::new("service name", &name, e))?;
+    node.service_builder(&service_name)
+        .event()
+        .open_or_create()
+        .map_err(|e| SetupError::new("event service", &name, e))
+}
+
+/// The sending end of a channel.
+pub struct Sender<T: ChannelPayload> {
+    publisher: Publisher<Ipc, T, ()>,
+}
+
+impl<T: ChannelPayload> Sender<T> {
+    /// Creates the publisher on `node` for the channel of `T` under `prefix`.
+    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
+        let service = open_channel::<T>(node, prefix)?;
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| SetupError::new("publisher", &T::CHANNEL.service_name(prefix), e))?;
+        Ok(Self { publisher })
+    }
+
+    /// Publishes one sample by copy into shared memory.
+    ///
+    /// # Allocation
+    /// None (iceoryx2 0.9.3 `send_copy`).
+    pub fn send(&self, value: &T) -> Result<(), IoFault> {
+        self.publisher
+            .send_copy(*value)
+            .map(|_| ())
+            .map_err(|_| IoFault)
+    }
+}
+
+/// The receiving end of a channel, latest-value semantics.
+pub struct Latest<T: ChannelPayload> {
+    subscriber: Subscriber<Ipc, T, ()>,
+}
+
+impl<T: ChannelPayload> Latest<T> {
+    /// Creates the subscriber on `node` for the channel of `T` under `prefix`.
+    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
+        let service = open_channel::<T>(node, prefix)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(settings::SUBSCRIBER_MAX_BUFFER_SIZE)
+            .create()
+            .map_err(|e| SetupError::new("subscriber", &T::CHANNEL.service_name(prefix), e))?;
+        Ok(Self { subscriber })
+    }
+
+    /// Drains what arrived since the last call and returns the newest sample, `None` when
+    /// nothing new arrived.
+    ///
+    /// # Allocation
+    /// None (iceoryx2 0.9.3 `receive`). Bounded: the buffer holds one sample per publisher.
+    pub fn newest(&self) -> Result<Option<T>, IoFault> {
+        let mut newest = None;
+        // At most one buffered sample per publisher (MAX_PUBLISHERS) can be pending.
+        for _ in 0..=settings::MAX_PUBLISHERS {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => newest = Some(*sample.payload()),
+                Ok(None) => break,
+                Err(_) => return Err(IoFault),
+            }
+        }
+        Ok(newest)
+    }
+}
+
+/// Announces new samples of a channel (optional: for peers that block instead of polling).
+pub struct Wakeup {
+    notifier: Notifier<Ipc>,
+}
+
+impl Wakeup {
+    /// Creates the notifier for `channel` under `prefix`.
+    pub fn open(node: &Node<Ipc>, prefix: &str, channel: Channel) -> Result<Self, SetupError> {
+        let notifier = open_event(node, prefix, channel)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| SetupError::new("notifier", &channel.event_name(prefix), e))?;
+        Ok(Self { notifier })
+    }
+
+    /// Wakes every listener.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn notify(&self) -> Result<(), IoFault> {
+        self.notifier.notify().map(|_| ()).map_err(|_| IoFault)
+    }
+}
+
+/// Waits for [`Wakeup::notify`] with a bound on the waiting time.
+pub struct WakeupListener {
+    listener: Listener<Ipc>,
+    fd: i32,
+}
+
+impl WakeupListener {
+    /// Creates the listener for `channel` under `prefix`.
+    pub fn open(node: &Node<Ipc>, prefix: &str, channel: Channel) -> Result<Self, SetupError> {
+        let listener = open_event(node, prefix, channel)?
+            .listener_builder()
+            .create()
+            .map_err(|e| SetupError::new("listener", &channel.event_name(prefix), e))?;
+        // SAFETY: the descriptor stays owned by `listener`, which lives as long as `self`.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        Ok(Self { listener, fd })
+    }
+
+    /// Blocks until a notification arrives or `timeout` passes (poll(2) on the listener's
+    /// descriptor), then consumes every pending notification. Returns true when woken.
+    ///
+    /// # Allocation
+    /// None (unlike 0.9.3's `timed_wait_one`, which formats an error text on every call).
+    pub fn wait(&self, timeout: Nanos) -> Result<bool, IoFault> {
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ms = ((timeout.0.clamp(0, i32::MAX as i64 * 1_000_000) + 999_999) / 1_000_000) as i32;
+        // SAFETY: one valid pollfd on the stack.
+        let ready = unsafe { libc::poll(&mut pfd, 1, ms) };
+        if ready < 0 {
+            let interrupted = std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR);
+            return if interrupted { Ok(false) } else { Err(IoFault) };
+        }
+        let mut woken = false;
+        // Bounded: notifications pending at most one per notifier and event id; 64 is ample.
+        for _ in 0..64 {
+            match self.listener.try_wait_one() {
+                Ok(Some(_)) => woken = true,
+                Ok(None) => break,
+                Err(_) => return Err(IoFault),
+            }
+        }
+        Ok(woken)
+    }
+}

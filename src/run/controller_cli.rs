@@ -1,0 +1,175 @@
+//! `funnelrt-controller`: the controller process's command line. Loads the scenario, builds the
+//! law with [`crate::controllers::control_law`] (the same one `simulate` uses) against the
+//! NOMINAL model, and runs [`funnelrt_controller::process::run`].
+
+use std::path::PathBuf;
+
+use clap::Parser;
+use funnelrt_controller::process::{self, ControllerReport, LoopModel, ProcessConfig};
+use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::realtime::WaitMode;
+use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::services::DEFAULT_PREFIX;
+
+use crate::controllers::{ControllerChoice, control_law};
+use crate::feedforward::{FeedforwardOptions, table_for_run};
+use crate::simulate::Timing;
+
+/// The real-time controller process of funnelrt (normally started by `funnelrt run`).
+///
+/// Wakes at absolute deadlines start + k·T (T from the scenario's control.rate_hz), reads the
+/// newest plant state, runs the law and publishes the input and telemetry. A stale or missing
+/// state (no new valid state for more than --stale-periods periods) commands the safe input
+/// with the feedback off; bad states are rejected and counted. Ends after answering the state
+/// at the horizon's end (or at --max-seconds, or on SIGINT/SIGTERM) and writes controller.csv
+/// and controller.json into --out.
+#[derive(Parser, Debug)]
+#[command(name = "funnelrt-controller", version)]
+pub struct ControllerArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Controller: none (zero input), ff, fb, ff+fb.
+    #[arg(long, value_enum, default_value_t = ControllerChoice::None)]
+    pub controller: ControllerChoice,
+    /// Service name prefix shared with the plant.
+    #[arg(long, default_value = DEFAULT_PREFIX)]
+    pub services: String,
+    /// Output directory for controller.csv and controller.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Core to pin the process to (OS core id).
+    #[arg(long)]
+    pub core: Option<usize>,
+    /// How to wait for each deadline: sleep, spin or hybrid.
+    #[arg(long, default_value = "sleep")]
+    pub wait: WaitMode,
+    /// SCHED_FIFO priority (1..99), used when permitted.
+    #[arg(long, default_value_t = 80)]
+    pub priority: i32,
+    /// Stay SCHED_OTHER and do not lock memory.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// The state is stale after this many periods without a new valid one.
+    #[arg(long, default_value_t = 3)]
+    pub stale_periods: u32,
+    /// The safe input (every actuator; N or N·m).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub safe_input: f64,
+    /// Reject states with any |q|, |v|, |y| above this.
+    #[arg(long, default_value_t = 1e3)]
+    pub state_bound: f64,
+    /// Stop after this many seconds of cycles [default: horizon + 30 s].
+    #[arg(long)]
+    pub max_seconds: Option<f64>,
+    /// Give up when no plant state arrived within this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub first_state_timeout: f64,
+    /// Feedforward table file (from `funnelrt feedforward`) [default: computed at setup].
+    #[arg(long)]
+    pub table: Option<PathBuf>,
+}
+
+/// Runs the controller process with `args`; the report on success.
+pub fn run(args: &ControllerArgs) -> anyhow::Result<ControllerReport> {
+    let scenario = Scenario::load(&args.scenario)?;
+    if args.state_bound.is_nan() || args.state_bound <= 0.0 || !args.safe_input.is_finite() {
+        anyhow::bail!("--state-bound must be > 0 and --safe-input finite");
+    }
+    let timing = Timing::of(&scenario);
+    let horizon = scenario.horizon[1] - scenario.horizon[0];
+    let max_seconds = args.max_seconds.unwrap_or(horizon + 30.0);
+    if !(max_seconds > 0.0 && max_seconds.is_finite()) {
+        anyhow::bail!("--max-seconds must be > 0");
+    }
+    let config = ProcessConfig {
+        prefix: args.services.clone(),
+        wait: args.wait,
+        core: args.core,
+        fifo_priority: (!args.no_rt).then_some(args.priority),
+        max_cycles: process::cycles_for(max_seconds, timing.period, 0.0),
+        first_state_timeout_cycles: process::cycles_for(
+            args.first_state_timeout,
+            timing.period,
+            0.0,
+        ),
+        out_dir: args.out.clone(),
+    };
+    match &scenario.system {
+        System::Car { model, .. } => {
+            run_model(&scenario, model, &Vector::zeros(), &timing, args, &config)
+        }
+        System::FiveBar { model, rest, .. } => {
+            run_model(&scenario, model, rest, &timing, args, &config)
+        }
+    }
+}
+
+fn run_model<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    rest: &Vector<N>,
+    timing: &Timing,
+    args: &ControllerArgs,
+    config: &ProcessConfig,
+) -> anyhow::Result<ControllerReport>
+where
+    Mo: Model<N, L, M> + Clone + 'static,
+{
+    let reference = scenario.reference(rest_output(model, rest));
+    let ff_options = FeedforwardOptions {
+        table: args.table.clone(),
+        ..FeedforwardOptions::default()
+    };
+    let table = if args.controller.uses_feedforward() {
+        Some(table_for_run(scenario, &ff_options)?)
+    } else {
+        None
+    };
+    let mut law = control_law(
+        args.controller,
+        scenario,
+        model,
+        &reference,
+        table.as_ref(),
+        &ff_options,
+    )?;
+    let loop_model = LoopModel {
+        period: timing.period,
+        stale_periods: args.stale_periods,
+        safe_input: Vector::<M>::repeat(args.safe_input),
+        state_bound: args.state_bound,
+        reference,
+        funnel: scenario.funnel,
+        t_end: timing.t0 + timing.period.times(timing.steps as i64),
+    };
+    Ok(process::run(loop_model, law.as_mut(), config)?)
+}
+
+/// `main` of the `funnelrt-controller` binary: exit 0 when the horizon's end was answered.
+pub fn main() -> std::process::ExitCode {
+    let args = ControllerArgs::parse();
+    match run(&args) {
+        Ok(report) => {
+            eprintln!(
+                "funnelrt-controller: {} ({} cycles, {} law, {} stale, {} deadline misses)",
+                report.end_reason,
+                report.cycles,
+                report.law_cycles,
+                report.stale_cycles,
+                report.deadline_misses
+            );
+            for line in report.fault_lines() {
+                eprintln!("funnelrt-controller: {line}");
+            }
+            if report.completed {
+                std::process::ExitCode::SUCCESS
+            } else {
+                std::process::ExitCode::FAILURE
+            }
+        }
+        Err(e) => {
+            eprintln!("funnelrt-controller: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,425 @@
+//! `funnelrt run`: the two-process real-time run. Starts `funnelrt-controller` pinned to core 0
+//! and `funnelrt-plant` pinned to core 1 (the binaries next to `funnelrt`), with service names
+//! of their own, waits for the horizon, and turns their logs into the same `run.csv`,
+//! `summary.json` and `plot.svg` as `simulate` (via [`crate::record`] and [`crate::plot`]) plus
+//! `timing.json`.
+//!
+//! The processes are separate binaries rather than hidden subcommands so that each has its own
+//! `--help`, its own exit code and a name in `ps`; `funnelrt run` and the tests find them next
+//! to the `funnelrt` executable.
+
+pub mod controller_cli;
+pub mod plant_cli;
+pub mod timing;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use funnelrt_plant::process::PlantLog;
+use funnelrt_shared::funnel::ExponentialFunnel;
+use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::reference::Reference;
+use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::time::Nanos;
+
+use crate::controllers::ControllerChoice;
+use crate::plot;
+use crate::record::{Recording, RunMeta, Sample, Summary};
+use plant_cli::PlantChoice;
+use timing::TimingReport;
+
+/// Settings of a real-time run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSettings {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Controller.
+    pub controller: ControllerChoice,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Do not start a plant; wait for one that speaks `docs/protocol.md`.
+    pub external_plant: bool,
+    /// Which plant `funnelrt-plant` runs.
+    pub plant: PlantChoice,
+    /// Wait mode of both processes.
+    pub wait: WaitMode,
+    /// Keep both processes SCHED_OTHER.
+    pub no_rt: bool,
+    /// Service prefix [default: `funnelrt/run<pid>`].
+    pub services: Option<String>,
+    /// Cores of the controller and the plant.
+    pub cores: (usize, usize),
+}
+
+/// What a real-time run produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunOutcome {
+    /// The figures of `benchmarks.md`, from the plant's true state.
+    pub summary: Summary,
+    /// Timing of the loop.
+    pub timing: TimingReport,
+    /// The controller's end report.
+    pub controller: serde_json::Value,
+    /// Where everything was written.
+    pub out: PathBuf,
+}
+
+/// The best controller this build can set up for `scenario`: the first of ff+fb, fb, ff, none
+/// whose law can be built.
+pub fn best_available_controller(scenario: &Scenario) -> ControllerChoice {
+    fn probe<Mo, const N: usize, const L: usize, const M: usize>(
+        scenario: &Scenario,
+        model: &Mo,
+        rest: &Vector<N>,
+        choice: ControllerChoice,
+    ) -> bool
+    where
+        Mo: Model<N, L, M> + Clone + 'static,
+    {
+        // Probed without a table: "needs the feedforward table" means the law exists.
+        let reference = scenario.reference(rest_output(model, rest));
+        let options = crate::feedforward::FeedforwardOptions::default();
+        matches!(
+            crate::controllers::control_law(choice, scenario, model, &reference, None, &options),
+            Ok(_) | Err(crate::controllers::ControllerError::NoFeedforward(_))
+        )
+    }
+    let order = [
+        ControllerChoice::FfFb,
+        ControllerChoice::Fb,
+        ControllerChoice::Ff,
+        ControllerChoice::None,
+    ];
+    order
+        .into_iter()
+        .find(|&choice| match &scenario.system {
+            System::Car { model, .. } => probe(scenario, model, &Vector::zeros(), choice),
+            System::FiveBar { model, rest, .. } => probe(scenario, model, rest, choice),
+        })
+        .unwrap_or(ControllerChoice::None)
+}
+
+/// The binary `name` next to the running executable.
+pub fn sibling_binary(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let path = exe.with_file_name(name);
+    if !path.exists() {
+        anyhow::bail!(
+            "{} not found next to {} (build the whole package: cargo build --release)",
+            name,
+            exe.display()
+        );
+    }
+    Ok(path)
+}
+
+fn spawn(mut cmd: Command, what: &str) -> anyhow::Result<Child> {
+    cmd.stdin(Stdio::null())
+        .spawn()
+        .map_err(|e| anyhow::anyhow!("cannot start the {what} process: {e}"))
+}
+
+fn terminate(child: &Child) {
+    // SAFETY: plain syscall on the pid of a child we started.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+}
+
+/// Runs the scenario in real time and writes the recording; see the module docs.
+pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
+    let scenario = Scenario::load(&settings.scenario)?;
+    let out = &settings.out;
+    std::fs::create_dir_all(out)?;
+    for stale in [
+        "run.csv",
+        "summary.json",
+        "plot.svg",
+        "timing.json",
+        "plant.csv",
+        "plant.json",
+        "controller.csv",
+        "controller.json",
+    ] {
+        let _ = std::fs::remove_file(out.join(stale));
+    }
+    let prefix = settings
+        .services
+        .clone()
+        .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
+    realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
+
+    let common = |cmd: &mut Command, core: usize| {
+        cmd.arg(&settings.scenario)
+            .args(["--services", &prefix])
+            .arg("--out")
+            .arg(out)
+            .args(["--core", &core.to_string()])
+            .args(["--wait", &settings.wait.to_string()]);
+        if settings.no_rt {
+            cmd.arg("--no-rt");
+        }
+    };
+    let mut ctrl_cmd = Command::new(sibling_binary("funnelrt-controller")?);
+    common(&mut ctrl_cmd, settings.cores.0);
+    ctrl_cmd.args(["--controller", settings.controller.name()]);
+    let mut controller = spawn(ctrl_cmd, "controller")?;
+    let mut plant = if settings.external_plant {
+        eprintln!(
+            "funnelrt run: waiting for an external plant on service prefix `{prefix}` \
+             (docs/protocol.md), e.g.\n  python3 python/plant_a1.py {} --services {prefix}",
+            settings.scenario.display()
+        );
+        None
+    } else {
+        let mut plant_cmd = Command::new(sibling_binary("funnelrt-plant")?);
+        common(&mut plant_cmd, settings.cores.1);
+        plant_cmd.args(["--plant", plant_choice_name(settings.plant)]);
+        Some(spawn(plant_cmd, "plant")?)
+    };
+
+    // Bounded wait: the controller ends itself after the horizon (or its own limits); this
+    // bound only catches a hung child.
+    let horizon = scenario.horizon[1] - scenario.horizon[0];
+    let give_up = realtime::now() + Nanos::from_secs_f64(horizon + 90.0);
+    let mut signalled = false;
+    let (mut ctrl_status, mut plant_status) = (None, None);
+    while ctrl_status.is_none() || (plant.is_some() && plant_status.is_none()) {
+        if (realtime::termination_requested() || realtime::now() > give_up) && !signalled {
+            terminate(&controller);
+            if let Some(p) = &plant {
+                terminate(p);
+            }
+            signalled = true;
+        }
+        if ctrl_status.is_none() {
+            ctrl_status = controller.try_wait()?;
+        }
+        if let Some(p) = plant.as_mut()
+            && plant_status.is_none()
+        {
+            plant_status = p.try_wait()?;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+
+    let controller_json: serde_json::Value = std::fs::read_to_string(out.join("controller.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "the controller wrote no controller.json into {}",
+                out.display()
+            )
+        })?;
+    let meta = RunMeta {
+        scenario: scenario.name.clone(),
+        controller: settings.controller.name().to_owned(),
+        rate_hz: scenario.control.rate_hz,
+    };
+    let timing = timing::timing_report(out, Nanos::from_secs_f64(scenario.control_period()).0)?;
+    let mut summary = match &scenario.system {
+        System::Car { model, .. } => record_run(
+            &scenario,
+            model,
+            &Vector::zeros(),
+            out,
+            &meta,
+            timing.deadline_misses,
+        )?,
+        System::FiveBar { model, rest, .. } => {
+            record_run(&scenario, model, rest, out, &meta, timing.deadline_misses)?
+        }
+    };
+    let ctrl_ok = ctrl_status.is_some_and(|s| s.success());
+    let plant_ok = plant_status.is_none_or(|s| s.success());
+    if !(ctrl_ok && plant_ok) || signalled {
+        summary.completed = false;
+        summary.error = Some(if signalled {
+            "stopped by a signal or the launcher's time bound".into()
+        } else {
+            format!(
+                "controller exit {:?}, plant exit {:?} (see controller.json, plant.json)",
+                ctrl_status.and_then(|s| s.code()),
+                plant_status.and_then(|s| s.code())
+            )
+        });
+        summary.write_file(out)?;
+    }
+    let mut timing_text = serde_json::to_string_pretty(&timing)?;
+    timing_text.push('\n');
+    std::fs::write(out.join("timing.json"), timing_text)?;
+    Ok(RunOutcome {
+        summary,
+        timing,
+        controller: controller_json,
+        out: out.clone(),
+    })
+}
+
+fn plant_choice_name(choice: PlantChoice) -> &'static str {
+    match choice {
+        PlantChoice::Scenario => "scenario",
+        PlantChoice::Nominal => "nominal",
+        PlantChoice::Perturbed => "perturbed",
+        PlantChoice::Disturbed => "disturbed",
+        PlantChoice::Noisy => "noisy",
+    }
+}
+
+/// Writes `run.csv`, `summary.json` and `plot.svg` from the plant's log (true state) — or,
+/// with an external plant that leaves none, from the controller's log (measured state; then
+/// g and G v are not known and reported as NaN).
+fn record_run<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    rest: &Vector<N>,
+    out: &Path,
+    meta: &RunMeta,
+    deadline_misses: u64,
+) -> anyhow::Result<Summary>
+where
+    Mo: Model<N, L, M>,
+{
+    let reference = scenario.reference(rest_output(model, rest));
+    let rec = match std::fs::File::open(out.join("plant.csv")) {
+        Ok(file) => {
+            let log = PlantLog::<N, M>::read_csv(std::io::BufReader::new(file))?;
+            recording_from_plant(&log, &reference, &scenario.funnel)
+        }
+        Err(_) => recording_from_controller::<N, M>(out, &reference, &scenario.funnel)?,
+    };
+    let summary = rec.summary(meta, deadline_misses);
+    rec.write_csv_file(out)?;
+    summary.write_file(out)?;
+    plot::write_svg(&rec, meta, &out.join("plot.svg"))?;
+    Ok(summary)
+}
+
+/// One recording row per plant period: the true state at t_k and the input held over
+/// [t_k, t_k + T), as `simulate` records it.
+pub fn recording_from_plant<const N: usize, const M: usize>(
+    log: &PlantLog<N, M>,
+    reference: &Reference<M>,
+    funnel: &ExponentialFunnel,
+) -> Recording<N, M> {
+    let mut rec = Recording::with_capacity(log.rows().len());
+    for r in log.rows() {
+        let t = r.t.as_secs_f64();
+        let y_ref = reference.evaluate(t)[0];
+        rec.push(&Sample {
+            t,
+            q: &r.q,
+            v: &r.v,
+            command: &r.command,
+            y: &r.y,
+            y_ref: &y_ref,
+            funnel: funnel.radius(t),
+            g_norm: r.g_norm,
+            gv_norm: r.gv_norm,
+        });
+    }
+    rec
+}
+
+fn recording_from_controller<const N: usize, const M: usize>(
+    out: &Path,
+    reference: &Reference<M>,
+    funnel: &ExponentialFunnel,
+) -> anyhow::Result<Recording<N, M>> {
+    use std::io::BufRead;
+    let path = out.join("controller.csv");
+    let file = std::io::BufReader::new(std::fs::File::open(&path)?);
+    let mut lines = file.lines();
+    let header = lines.next().transpose()?.unwrap_or_default();
+    let names: Vec<String> = header.split(',').map(str::to_owned).collect();
+    let col = |n: &str| names.iter().position(|h| h == n);
+    let idx =
+        |n: String| col(&n).ok_or_else(|| anyhow::anyhow!("{}: no column {n}", path.display()));
+    let seq_col = idx("state_seq".into())?;
+    let t_col = idx("state_t_ns".into())?;
+    let pick = |prefix: &str, count: usize| -> anyhow::Result<Vec<usize>> {
+        (1..=count).map(|i| idx(format!("{prefix}{i}"))).collect()
+    };
+    let (qc, vc, yc) = (pick("mq", N)?, pick("mv", N)?, pick("my", M)?);
+    let (uc, ffc, fbc) = (pick("u", M)?, pick("uff", M)?, pick("ufb", M)?);
+    let mut rows = Vec::new();
+    let mut last_seq = None;
+    for line in lines {
+        let line = line?;
+        let f: Vec<&str> = line.split(',').collect();
+        let Some(seq) = f.get(seq_col).and_then(|s| s.parse::<u64>().ok()) else {
+            continue;
+        };
+        if last_seq == Some(seq) {
+            continue;
+        }
+        last_seq = Some(seq);
+        let num = |c: &[usize]| -> Vec<f64> {
+            c.iter()
+                .map(|&i| f[i].parse().unwrap_or(f64::NAN))
+                .collect()
+        };
+        let t = Nanos(f[t_col].parse().unwrap_or(0)).as_secs_f64();
+        rows.push((
+            t,
+            Vector::<N>::from_column_slice(&num(&qc)),
+            Vector::<N>::from_column_slice(&num(&vc)),
+            Vector::<M>::from_column_slice(&num(&yc)),
+            funnelrt_shared::signals::Command {
+                u: Vector::<M>::from_column_slice(&num(&uc)),
+                u_ff: Vector::<M>::from_column_slice(&num(&ffc)),
+                u_fb: Vector::<M>::from_column_slice(&num(&fbc)),
+                status: Default::default(),
+            },
+        ));
+    }
+    let mut rec = Recording::with_capacity(rows.len());
+    for (t, q, v, y, command) in &rows {
+        let y_ref = reference.evaluate(*t)[0];
+        rec.push(&Sample {
+            t: *t,
+            q,
+            v,
+            command,
+            y,
+            y_ref: &y_ref,
+            funnel: funnel.radius(*t),
+            g_norm: f64::NAN,
+            gv_norm: f64::NAN,
+        });
+    }
+    Ok(rec)
+}
+
+/// Prints the end-of-run summary lines (figures, timing, faults) to stdout.
+pub fn print_outcome(outcome: &RunOutcome) -> anyhow::Result<()> {
+    println!("{}", serde_json::to_string_pretty(&outcome.summary)?);
+    let t = &outcome.timing;
+    println!(
+        "timing: {} cycles at {} us, deadline misses {}, wake-up lateness p50 {:.1} us, p99 {:.1} us, \
+         p99.9 {:.1} us, max {:.1} us; state-to-input p50 {:.1} us, p99 {:.1} us, max {:.1} us; \
+         late inputs {}, safe-input steps {}",
+        t.cycles,
+        t.period_us,
+        t.deadline_misses,
+        t.lateness.p50_us,
+        t.lateness.p99_us,
+        t.lateness.p99_9_us,
+        t.lateness.max_us,
+        t.state_to_input.p50_us,
+        t.state_to_input.p99_us,
+        t.state_to_input.max_us,
+        t.late_inputs.map_or("n/a".into(), |v| v.to_string()),
+        t.safe_steps.map_or("n/a".into(), |v| v.to_string()),
+    );
+    if let Some(warnings) = outcome.controller["rt_warnings"].as_array() {
+        for w in warnings.iter().filter_map(|w| w.as_str()) {
+            println!("warning (controller): {w}");
+        }
+    }
+    println!(
+        "wrote {}/{{run.csv,summary.json,plot.svg,timing.json,controller.csv,controller.json,plant.csv,plant.json}}",
+        outcome.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,204 @@
+//! `funnelrt-plant`: the plant process's command line. Loads the scenario, builds the chosen
+//! plant (the controller is not told which), and hands it to [`funnelrt_plant::process::run`].
+
+use std::path::PathBuf;
+
+use clap::{Parser, ValueEnum};
+use funnelrt_plant::initial::{car_initial, fivebar_initial};
+use funnelrt_plant::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
+use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::realtime::WaitMode;
+use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario, System};
+use funnelrt_shared::services::DEFAULT_PREFIX;
+use funnelrt_shared::time::Nanos;
+
+use crate::feedforward::{FeedforwardOptions, initial_state, table_for_run};
+use crate::simulate::Timing;
+
+/// Which plant runs behind the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PlantChoice {
+    /// Everything the scenario's `[plant]` section says: its parameters, disturbances, noise.
+    Scenario,
+    /// The controller's nominal model, exact: no parameter change, disturbance or noise.
+    Nominal,
+    /// The scenario's plant parameters only.
+    Perturbed,
+    /// The nominal model with the scenario's disturbances.
+    Disturbed,
+    /// The nominal model with the scenario's sensor noise.
+    Noisy,
+}
+
+/// The real-time plant process of funnelrt (normally started by `funnelrt run`).
+///
+/// Integrates the scenario's plant paced to the wall clock, publishes its measured state every
+/// period and holds the newest controller input (zero-order hold). It waits for the controller's
+/// first input, aligns its period grid to the controller's deadlines (docs/protocol.md), and
+/// applies the safe input when no valid input arrived within the input timeout. Writes
+/// plant.csv and plant.json into --out at the end, also after SIGINT/SIGTERM.
+#[derive(Parser, Debug)]
+#[command(name = "funnelrt-plant", version)]
+pub struct PlantArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Which plant: the scenario's, or one deviation of it alone.
+    #[arg(long, value_enum, default_value_t = PlantChoice::Scenario)]
+    pub plant: PlantChoice,
+    /// Service name prefix shared with the controller.
+    #[arg(long, default_value = DEFAULT_PREFIX)]
+    pub services: String,
+    /// Output directory for plant.csv and plant.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Core to pin the process to (OS core id).
+    #[arg(long)]
+    pub core: Option<usize>,
+    /// How to wait for each instant: sleep, spin or hybrid.
+    #[arg(long, default_value = "sleep")]
+    pub wait: WaitMode,
+    /// SCHED_FIFO priority (1..99), used when permitted.
+    #[arg(long, default_value_t = 80)]
+    pub priority: i32,
+    /// Stay SCHED_OTHER and do not lock memory.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Apply the safe input when no new valid input arrived for this many periods.
+    #[arg(long, default_value_t = 5)]
+    pub input_timeout_periods: u32,
+    /// The safe input (every actuator; N or N·m).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub safe_input: f64,
+    /// Reject inputs with any |u| above this (N or N·m).
+    #[arg(long, default_value_t = 1e3)]
+    pub input_bound: f64,
+    /// Give up when no controller input arrived within this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout: f64,
+    /// Feedforward table file, for `plant.initial.kind = "feedforward"` [default: computed at
+    /// setup when needed].
+    #[arg(long)]
+    pub table: Option<PathBuf>,
+}
+
+/// Runs the plant process with `args`; the report on success.
+pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
+    let scenario = Scenario::load(&args.scenario)?;
+    if args.input_bound.is_nan() || args.input_bound <= 0.0 || !args.safe_input.is_finite() {
+        anyhow::bail!("--input-bound must be > 0 and --safe-input finite");
+    }
+    if args.input_timeout_periods == 0 {
+        anyhow::bail!("--input-timeout-periods must be at least 1");
+    }
+    let timing = Timing::of(&scenario);
+    let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
+    let config = PlantProcessConfig {
+        prefix: args.services.clone(),
+        wait: args.wait,
+        core: args.core,
+        fifo_priority: (!args.no_rt).then_some(args.priority),
+        start_timeout: Nanos::from_secs_f64(args.start_timeout),
+        lead,
+        input_delay,
+        out_dir: args.out.clone(),
+    };
+    let mut spec = PlantConfig::from_spec(&scenario.plant);
+    let choice = args.plant;
+    if !matches!(choice, PlantChoice::Scenario | PlantChoice::Disturbed) {
+        spec.disturbances.clear();
+    }
+    if !matches!(choice, PlantChoice::Scenario | PlantChoice::Noisy) {
+        spec.noise = NoiseSpec::default();
+    }
+    let nominal_params = !matches!(choice, PlantChoice::Scenario | PlantChoice::Perturbed);
+    let table = if scenario.plant.initial == InitialState::Feedforward {
+        let ff_options = FeedforwardOptions {
+            table: args.table.clone(),
+            ..FeedforwardOptions::default()
+        };
+        Some(table_for_run(&scenario, &ff_options)?)
+    } else {
+        None
+    };
+    let report = match &scenario.system {
+        System::Car { model, plant } => {
+            let plant_model = if nominal_params { *model } else { *plant };
+            let initial = car_initial(&scenario.plant.initial, table.as_deref().map(initial_state))?;
+            run_model(plant_model, &spec, initial, &timing, args, &config)?
+        }
+        System::FiveBar { model, plant, rest } => {
+            let plant_model = if nominal_params { *model } else { *plant };
+            let initial = fivebar_initial(
+                model,
+                &plant_model,
+                rest,
+                &scenario.plant.initial,
+                table.as_deref().map(initial_state),
+            )?;
+            run_model(plant_model, &spec, initial, &timing, args, &config)?
+        }
+    };
+    Ok(report)
+}
+
+fn run_model<Mo, const N: usize, const L: usize, const M: usize>(
+    plant_model: Mo,
+    spec: &PlantConfig,
+    initial: (Vector<N>, Vector<N>),
+    timing: &Timing,
+    args: &PlantArgs,
+    config: &PlantProcessConfig,
+) -> anyhow::Result<PlantReport>
+where
+    Mo: Model<N, L, M>,
+{
+    let mut plant = SimulatedPlant::<Mo, N, L, M>::new(
+        plant_model,
+        spec,
+        PlantState {
+            t: timing.t0,
+            q: initial.0,
+            v: initial.1,
+        },
+    )
+    .map_err(|e| anyhow::anyhow!("plant initial state: {e}"))?;
+    let model = PlantLoopModel {
+        period: timing.period,
+        input_timeout: timing.period.times(i64::from(args.input_timeout_periods)),
+        safe_input: Vector::<M>::repeat(args.safe_input),
+        input_bound: args.input_bound,
+    };
+    Ok(process::run(
+        &mut plant,
+        model,
+        timing.steps as u64,
+        config,
+    )?)
+}
+
+/// `main` of the `funnelrt-plant` binary: exit 0 when the horizon was integrated, 1 otherwise.
+pub fn main() -> std::process::ExitCode {
+    let args = PlantArgs::parse();
+    match run(&args) {
+        Ok(report) => {
+            eprintln!(
+                "funnelrt-plant: {} ({} steps, {} with the safe input, {} late inputs, {} rejected)",
+                report.end_reason,
+                report.steps,
+                report.safe_steps,
+                report.late_inputs,
+                report.rejected.values().sum::<u64>()
+            );
+            if report.completed {
+                std::process::ExitCode::SUCCESS
+            } else {
+                std::process::ExitCode::FAILURE
+            }
+        }
+        Err(e) => {
+            eprintln!("funnelrt-plant: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,130 @@
+//! Helpers shared by the real-time (HIL) tests: unique service names and directories, scenario
+//! variants, the process binaries.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A service prefix no other test (or run) uses: the test's name, the pid and the time.
+pub fn unique_prefix(test: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    format!("funnelrt-test/{test}-{}-{nanos}", std::process::id())
+}
+
+/// A fresh, empty directory for the test's outputs.
+pub fn out_dir(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir()
+        .join("funnelrt-tests")
+        .join(format!("{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create the test's output directory");
+    dir
+}
+
+/// A scenario file of the repository.
+pub fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
+}
+
+/// A copy of scenario `name` with `horizon = [0.0, t1]`, written into `dir`.
+pub fn with_horizon(name: &str, t1: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario(name)).expect("read scenario");
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("horizon") {
+            out.push_str(&format!("horizon = [0.0, {t1:?}]\n"));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, out).expect("write scenario variant");
+    path
+}
+
+/// The `funnelrt-controller` binary.
+pub fn controller_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_funnelrt-controller")
+}
+
+/// The `funnelrt-plant` binary.
+pub fn plant_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_funnelrt-plant")
+}
+
+/// The `funnelrt` binary.
+pub fn funnelrt_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_funnelrt")
+}
+
+/// Starts `bin` with `args` (stdout and stderr inherited, so failures show in the test log).
+pub fn start(bin: &str, args: &[&str]) -> Child {
+    Command::new(bin)
+        .args(args)
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("start {bin}: {e}"))
+}
+
+/// Waits for `child` to exit, killing it after `limit` (a hung child fails the test instead of
+/// hanging it). Returns whether it exited successfully on its own.
+pub fn wait_bounded(child: &mut Child, limit: Duration) -> bool {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait for child") {
+            return status.success();
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Sends `signal` to `child`.
+pub fn signal(child: &Child, signal: i32) {
+    // SAFETY: plain syscall on a child of this test.
+    unsafe { libc::kill(child.id() as i32, signal) };
+}
+
+/// Reads a JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()))
+}
+
+/// The columns of a CSV file with a header, as strings.
+pub fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    (header, rows)
+}
+
+/// Column `name` of a CSV read by [`csv`].
+pub fn column<'a>(header: &[String], rows: &'a [Vec<String>], name: &str) -> Vec<&'a str> {
+    let i = header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
+    rows.iter().map(|r| r[i].as_str()).collect()
+}
