@@ -11,12 +11,12 @@ use funnelrt::controllers::ControllerChoice;
 use funnelrt::feedforward::{
     FeedforwardOptions, default_table_path, generate_with_progress, write_plot,
 };
+use funnelrt::run::plant_cli::PlantChoice;
+use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
 use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
 use funnelrt_controller::feedforward::bvp::BvpOptions;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
-use funnelrt::run::plant_cli::PlantChoice;
-use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
 use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::table::Interpolation;

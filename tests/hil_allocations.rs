@@ -105,8 +105,15 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     let table = choice
         .uses_feedforward()
         .then(|| table_for_run(&scenario, &options).expect("feedforward table"));
-    let mut law = control_law(choice, &scenario, model, &reference, table.as_ref(), &options)
-        .expect("law");
+    let mut law = control_law(
+        choice,
+        &scenario,
+        model,
+        &reference,
+        table.as_ref(),
+        &options,
+    )
+    .expect("law");
     let (_ctrl_node, ctrl_ports) = ctrl::open_ports("alloc_controller", &prefix).unwrap();
     let mut ctrl_loop = ControllerLoop::new(
         LoopModel {

@@ -124,7 +124,8 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     let report = match &scenario.system {
         System::Car { model, plant } => {
             let plant_model = if nominal_params { *model } else { *plant };
-            let initial = car_initial(&scenario.plant.initial, table.as_deref().map(initial_state))?;
+            let initial =
+                car_initial(&scenario.plant.initial, table.as_deref().map(initial_state))?;
             run_model(plant_model, &spec, initial, &timing, args, &config)?
         }
         System::FiveBar { model, plant, rest } => {
