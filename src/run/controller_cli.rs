@@ -113,7 +113,7 @@ fn run_model<Mo, const N: usize, const L: usize, const M: usize>(
     config: &ProcessConfig,
 ) -> anyhow::Result<ControllerReport>
 where
-    Mo: Model<N, L, M> + Clone + 'static,
+    Mo: Model<N, L, M> + funnelrt_controller::funnel::setup::InternalModel<N> + Clone + 'static,
 {
     let reference = scenario.reference(rest_output(model, rest));
     let ff_options = FeedforwardOptions {

@@ -75,7 +75,7 @@ pub fn best_available_controller(scenario: &Scenario) -> ControllerChoice {
         choice: ControllerChoice,
     ) -> bool
     where
-        Mo: Model<N, L, M> + Clone + 'static,
+        Mo: Model<N, L, M> + funnelrt_controller::funnel::setup::InternalModel<N> + Clone + 'static,
     {
         // Probed without a table: "needs the feedforward table" means the law exists.
         let reference = scenario.reference(rest_output(model, rest));
