@@ -343,17 +343,34 @@ where
         let (q, jac) = self
             .coords
             .recover_configuration(self.model, &yref[0], eta1, q_guess)?;
+        self.servo_at(yref, q, &jac, eta1_d, check)
+    }
+
+    /// The servo state at a configuration `q` already on (y, η1), with its chart matrix `jac`
+    /// = [G; h'; C](q) from [`InternalCoordinates::recover_configuration`]: the part of
+    /// [`Self::servo_state`] after Newton's method (η1' enters only here, linearly through v).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn servo_at(
+        &self,
+        yref: &OutputSample<M>,
+        q: Vector<N>,
+        jac: &Matrix<N, N>,
+        eta1_d: &Vector<K>,
+        check: bool,
+    ) -> Result<ServoState<N, M, K>, InternalError> {
         let mut rhs = Vector::<N>::zeros();
         rhs.rows_mut(L, M).copy_from(&yref[1]);
         rhs.rows_mut(L + M, K).copy_from(eta1_d);
-        let chart_condition = if check { condition_number(&jac) } else { 0.0 };
+        let chart_condition = if check { condition_number(jac) } else { 0.0 };
         if chart_condition > MAX_CONDITION {
             return Err(InternalError::ChartSingular {
                 condition: chart_condition,
             });
         }
-        let v = solve_vector(&jac, &rhs).ok_or(InternalError::ChartSingular {
-            condition: condition_number(&jac),
+        let v = solve_vector(jac, &rhs).ok_or(InternalError::ChartSingular {
+            condition: condition_number(jac),
         })?;
         let dynamics = AffineDynamics::evaluate(self.model, &q, &v, &Vector::<N>::zeros())?;
         let gain_condition = if check {

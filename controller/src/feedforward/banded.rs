@@ -67,22 +67,12 @@ impl BandMatrix {
         self.data[k] += x;
     }
 
-    /// Entry (i, j), zero outside the band.
-    pub fn get(&self, i: usize, j: usize) -> f64 {
-        if j + self.kl >= i && j <= i + self.kl + self.ku && i < self.n && j < self.n {
-            self.data[self.index(i, j)]
-        } else {
-            0.0
-        }
-    }
-
-    /// Solves `A x = b` in place (`b` becomes x), destroying A.
-    ///
-    /// # Allocation
-    /// None.
-    pub fn factor_solve(&mut self, b: &mut [f64]) -> Result<(), SingularPivot> {
-        assert_eq!(b.len(), self.n, "right-hand side length");
+    /// LU factorization with partial pivoting in place: U in the band (with fill), the
+    /// multipliers of L below the diagonal, the row interchanges in `pivots` (LAPACK `gbtrf`).
+    /// `pivots` is refilled with one entry per row (no allocation once it has the capacity).
+    pub fn factor(&mut self, pivots: &mut Vec<usize>) -> Result<(), SingularPivot> {
         let (n, kl, ku) = (self.n, self.kl, self.ku);
+        pivots.clear();
         let scale = self.data.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
         let tiny = 1e-300_f64.max(1e-15 * scale);
         for k in 0..n {
@@ -100,26 +90,47 @@ impl BandMatrix {
             if best.is_nan() || best <= tiny {
                 return Err(SingularPivot { column: k });
             }
+            pivots.push(p);
             if p != k {
                 for j in k..=last_col {
                     let (a, c) = (self.index(k, j), self.index(p, j));
                     self.data.swap(a, c);
                 }
-                b.swap(k, p);
             }
             let pivot = self.data[self.index(k, k)];
             for r in k + 1..=last_row {
                 let irk = self.index(r, k);
                 let factor = self.data[irk] / pivot;
+                self.data[irk] = factor;
                 if factor == 0.0 {
                     continue;
                 }
-                self.data[irk] = 0.0;
                 for j in k + 1..=last_col {
                     let (rj, kj) = (self.index(r, j), self.index(k, j));
                     self.data[rj] -= factor * self.data[kj];
                 }
-                b[r] -= factor * b[k];
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `A x = b` in place with the factors of [`Self::factor`] (`b` becomes x).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn solve(&self, pivots: &[usize], b: &mut [f64]) {
+        assert_eq!(b.len(), self.n, "right-hand side length");
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        for (k, &p) in pivots.iter().enumerate() {
+            b.swap(k, p);
+            let bk = b[k];
+            for (r, br) in b
+                .iter_mut()
+                .enumerate()
+                .take((k + kl).min(n - 1) + 1)
+                .skip(k + 1)
+            {
+                *br -= self.data[self.index(r, k)] * bk;
             }
         }
         for i in (0..n).rev() {
@@ -130,7 +141,6 @@ impl BandMatrix {
             }
             b[i] = s / self.data[self.index(i, i)];
         }
-        Ok(())
     }
 }
 
@@ -190,7 +200,9 @@ mod tests {
         let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
         let want = dense_solve(&dense, &b);
         let mut x = b.clone();
-        band.factor_solve(&mut x).unwrap();
+        let mut pivots = Vec::new();
+        band.factor(&mut pivots).unwrap();
+        band.solve(&pivots, &mut x);
         let err = x
             .iter()
             .zip(&want)
@@ -210,7 +222,9 @@ mod tests {
         band.add(0, 0, 1.0);
         band.add(1, 0, 1.0);
         band.add(2, 2, 1.0);
-        let mut b = vec![1.0; 3];
-        assert_eq!(band.factor_solve(&mut b), Err(SingularPivot { column: 1 }));
+        assert_eq!(
+            band.factor(&mut Vec::new()),
+            Err(SingularPivot { column: 1 })
+        );
     }
 }

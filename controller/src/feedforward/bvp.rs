@@ -11,13 +11,17 @@
 //! ```
 //!
 //! Newton's method with a backtracking line search solves the nodal equations; the Jacobian is
-//! block-bidiagonal with the boundary rows on top and at the bottom, so it is solved as a band
-//! matrix ([`BandMatrix`]), O(n) work and memory. Blocks ∂F/∂z come from forward differences.
+//! block-bidiagonal with the boundary rows on top and at the bottom, so it is factored as a band
+//! matrix ([`BandMatrix`]), O(n) work and memory. Blocks ∂F/∂z come from the system (forward
+//! differences by default) at the nodes; the midpoint block is their mean. The factorization is
+//! kept while it contracts the residual by 100 per iteration (simplified Newton) and refreshed
+//! otherwise.
 //!
 //! Accuracy control as in scipy: the residual r(t) = (S'(t) − F(t, S(t))) / (1 + |F|) of the
 //! interpolant S is integrated over each interval by 5-point Lobatto quadrature; its RMS must be
-//! below `tol` on every interval, otherwise that interval is split (one node if the RMS is below
-//! 100 tol, two otherwise) and Newton runs again from the interpolated previous solution.
+//! below `tol` on every interval, otherwise that interval is split (into as many parts as the
+//! O(h³) residual asks for to reach tol/2) and Newton runs again from the interpolated previous
+//! solution.
 
 use funnelrt_shared::model::{Matrix, Vector};
 
@@ -29,6 +33,25 @@ pub trait BvpSystem<const D: usize> {
     type Error;
     /// F(t, z).
     fn rate(&mut self, t: f64, z: &Vector<D>) -> Result<Vector<D>, Self::Error>;
+
+    /// ∂F/∂z at (t, z), where `f` = F(t, z); with the number of F evaluations it took.
+    /// Default: forward differences with step 1e-7 (1 + |z_j|).
+    fn jacobian(
+        &mut self,
+        t: f64,
+        z: &Vector<D>,
+        f: &Vector<D>,
+    ) -> Result<(Matrix<D, D>, usize), Self::Error> {
+        let mut a = Matrix::<D, D>::zeros();
+        for j in 0..D {
+            let h = 1e-7 * (1.0 + z[j].abs());
+            let mut zp = *z;
+            zp[j] += h;
+            let fp = self.rate(t, &zp)?;
+            a.set_column(j, &((fp - f) / h));
+        }
+        Ok((a, D))
+    }
 }
 
 /// One linear boundary condition `row · z = value` at one end.
@@ -203,7 +226,6 @@ struct Residual<const D: usize> {
     /// Stacked [left BC; R_0 .. R_{n−1}; right BC].
     r: Vec<f64>,
     f: Vec<Vector<D>>,
-    zm: Vec<Vector<D>>,
     fm: Vec<Vector<D>>,
     /// Largest |R_i| / (h (1 + |f_m|)) and boundary residual.
     scaled: f64,
@@ -220,21 +242,18 @@ where
             .map_err(|source| BvpError::Rate { t, source })
     }
 
-    /// Forward-difference Jacobian ∂F/∂z at (t, z) with F(t, z) = f.
+    /// ∂F/∂z at (t, z) with F(t, z) = f.
     fn jacobian(
         &mut self,
         t: f64,
         z: &Vector<D>,
         f: &Vector<D>,
     ) -> Result<Matrix<D, D>, BvpError<S::Error>> {
-        let mut a = Matrix::<D, D>::zeros();
-        for j in 0..D {
-            let h = 1e-7 * (1.0 + z[j].abs());
-            let mut zp = *z;
-            zp[j] += h;
-            let fp = self.rate(t, &zp)?;
-            a.set_column(j, &((fp - f) / h));
-        }
+        let (a, evaluations) = self
+            .sys
+            .jacobian(t, z, f)
+            .map_err(|source| BvpError::Rate { t, source })?;
+        self.evaluations += evaluations;
         Ok(a)
     }
 
@@ -248,7 +267,6 @@ where
         let ra = bc.left.len();
         let mut r = vec![0.0; D * (n + 1)];
         let mut f = Vec::with_capacity(n + 1);
-        let mut zm = Vec::with_capacity(n);
         let mut fm = Vec::with_capacity(n);
         let mut scaled = 0.0_f64;
         for (k, b) in bc.left.iter().enumerate() {
@@ -266,7 +284,6 @@ where
                 r[ra + D * i + c] = res[c];
                 scaled = scaled.max(res[c].abs() / (h * (1.0 + fmid[c].abs())));
             }
-            zm.push(mid);
             fm.push(fmid);
         }
         for (k, b) in bc.right.iter().enumerate() {
@@ -274,13 +291,7 @@ where
             r[ra + D * n + k] = v;
             scaled = scaled.max(v.abs());
         }
-        Ok(Residual {
-            r,
-            f,
-            zm,
-            fm,
-            scaled,
-        })
+        Ok(Residual { r, f, fm, scaled })
     }
 
     /// Assembles the Newton matrix of the nodal equations into `band`.
@@ -306,7 +317,9 @@ where
             let a_i = a_next;
             a_next = self.jacobian(t[i + 1], &z[i + 1], &res.f[i + 1])?;
             let h = t[i + 1] - t[i];
-            let a_m = self.jacobian(t[i] + 0.5 * h, &res.zm[i], &res.fm[i])?;
+            // The midpoint Jacobian is the mean of the nodal ones: an O(h) error in the Newton
+            // matrix only, which slows convergence slightly but not the converged solution.
+            let a_m = (a_i + a_next) * 0.5;
             let left = -eye - (a_i + a_m * (eye * 0.5 + a_i * (h / 8.0)) * 4.0) * (h / 6.0);
             let right = eye - (a_next + a_m * (eye * 0.5 - a_next * (h / 8.0)) * 4.0) * (h / 6.0);
             for rr in 0..D {
@@ -341,15 +354,25 @@ where
         let kl = ra + D - 1;
         let ku = (2 * D - 1 - ra).max(D - 1);
         let mut band = BandMatrix::zeros(D * (n + 1), kl, ku);
+        let mut pivots = Vec::with_capacity(D * (n + 1));
         let mut res = self.residual(t, &z, bc)?;
+        // Simplified Newton: the factored Jacobian is kept while it contracts the residual by
+        // at least half per iteration, and refreshed otherwise.
+        let mut fresh = false;
+        let mut have_jacobian = false;
         for it in 0..opts.max_newton {
+            if !have_jacobian {
+                self.assemble(t, &z, &res, bc, &mut band)?;
+                band.factor(&mut pivots).map_err(BvpError::Singular)?;
+                have_jacobian = true;
+                fresh = true;
+            }
             *iterations += 1;
-            self.assemble(t, &z, &res, bc, &mut band)?;
             let mut step: Vec<f64> = res.r.iter().map(|x| -x).collect();
-            band.factor_solve(&mut step).map_err(BvpError::Singular)?;
+            band.solve(&pivots, &mut step);
             let norm0 = res.r.iter().map(|x| x * x).sum::<f64>();
             let mut alpha = 1.0;
-            let (new_z, new_res) = loop {
+            let (new_z, new_res, norm) = loop {
                 let trial: Vec<Vector<D>> = z
                     .iter()
                     .enumerate()
@@ -359,11 +382,16 @@ where
                     .collect();
                 let trial_res = self.residual(t, &trial, bc)?;
                 let norm = trial_res.r.iter().map(|x| x * x).sum::<f64>();
-                if norm <= norm0 || alpha < 1e-3 {
-                    break (trial, trial_res);
+                if norm <= norm0 || alpha < 1e-3 || !fresh {
+                    break (trial, trial_res, norm);
                 }
                 alpha *= 0.5;
             };
+            if norm > norm0 && !fresh {
+                // A stale Jacobian that no longer descends: refresh it and retry from here.
+                have_jacobian = false;
+                continue;
+            }
             let change = step
                 .chunks_exact(D)
                 .zip(&z)
@@ -376,6 +404,10 @@ where
                 .fold(0.0, f64::max);
             z = new_z;
             res = new_res;
+            fresh = false;
+            if norm > 1e-4 * norm0 {
+                have_jacobian = false;
+            }
             progress(&Progress {
                 refinement,
                 nodes: n + 1,
@@ -383,7 +415,10 @@ where
                 newton_residual: res.scaled,
                 rms_residual: f64::NAN,
             });
-            if change < 1e-13 || res.scaled < 1e-14 {
+            // Converged when the step no longer changes z, or when the collocation residual is
+            // 1e-4 of the interval tolerance (the nodal equations then hold far below what the
+            // accuracy control measures; the reported residual is the one reached).
+            if change < 1e-13 || res.scaled < (1e-4 * opts.tol).max(1e-14) {
                 return Ok((z, res));
             }
         }
@@ -481,16 +516,17 @@ where
         if worst <= opts.tol {
             return Ok(solution);
         }
-        // Split intervals whose residual is too large (scipy's rule).
+        // Split intervals whose residual is too large into m equal parts, m from the residual's
+        // order: the interpolant's derivative error is O(h³), so m = ⌈(rms / (tol/2))^(1/3)⌉
+        // aims at half the tolerance (scipy inserts one or two nodes per round instead and
+        // needs more rounds).
         let mut new_t = Vec::with_capacity(t.len() * 2);
         for i in 0..t.len() - 1 {
             new_t.push(t[i]);
-            let h = t[i + 1] - t[i];
-            if rms[i] > 100.0 * opts.tol {
-                new_t.push(t[i] + h / 3.0);
-                new_t.push(t[i] + 2.0 * h / 3.0);
-            } else if rms[i] > opts.tol {
-                new_t.push(t[i] + h / 2.0);
+            if rms[i] > opts.tol {
+                let parts = ((rms[i] / (0.5 * opts.tol)).cbrt().ceil() as usize).clamp(2, 50);
+                let h = t[i + 1] - t[i];
+                new_t.extend((1..parts).map(|j| t[i] + h * j as f64 / parts as f64));
             }
         }
         new_t.push(*t.last().expect("two nodes"));

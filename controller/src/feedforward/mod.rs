@@ -199,6 +199,45 @@ where
         self.q_last = s.q;
         Ok(dz)
     }
+
+    /// Forward differences as the default, except that the η1' columns reuse the configuration
+    /// (q depends on η1 only), which saves Newton's method for half the columns.
+    fn jacobian(
+        &mut self,
+        t: f64,
+        z: &Vector<D>,
+        f: &Vector<D>,
+    ) -> Result<(funnelrt_shared::model::Matrix<D, D>, usize), InternalError> {
+        let yref = reference_sample(&self.reference, t);
+        let eta1 = z.fixed_rows::<K>(0).into_owned();
+        let eta1_d = z.fixed_rows::<K>(K).into_owned();
+        let (q, jac) = self.dynamics.coords.recover_configuration(
+            self.dynamics.model,
+            &yref[0],
+            &eta1,
+            &self.q_last,
+        )?;
+        self.q_last = q;
+        let mut a = funnelrt_shared::model::Matrix::<D, D>::zeros();
+        for j in 0..D {
+            let h = 1e-7 * (1.0 + z[j].abs());
+            let mut zp = *z;
+            zp[j] += h;
+            let fp = if j < K {
+                <Self as BvpSystem<D>>::rate(self, t, &zp)?
+            } else {
+                let mut d = eta1_d;
+                d[j - K] += h;
+                let s = self.dynamics.servo_at(&yref, q, &jac, &d, false)?;
+                let mut fp = Vector::<D>::zeros();
+                fp.fixed_rows_mut::<K>(0).copy_from(&d);
+                fp.fixed_rows_mut::<K>(K).copy_from(&s.eta1_dd);
+                fp
+            };
+            a.set_column(j, &((fp - f) / h));
+        }
+        Ok((a, D + 1))
+    }
 }
 
 /// Generates the feedforward table of a scenario (its nominal model and reference).
