@@ -8,5 +8,6 @@ pub mod controllers;
 pub mod feedforward;
 pub mod plot;
 pub mod record;
+pub mod results;
 pub mod run;
 pub mod simulate;

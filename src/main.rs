@@ -86,6 +86,72 @@ enum Command {
     /// and prints one line: method, residual, nodes, solve time. See docs/feedforward.md.
     #[command(verbatim_doc_comment)]
     Feedforward(FeedforwardArgs),
+    /// Run the three-way comparison and write docs/results.md with the plots beside it.
+    ///
+    /// Simulates scenarios/{a1,a2,a2-mismatch,b-nominal,b-mismatch}.toml with ff, fb and
+    /// ff+fb at their scenario rates, then the B-mismatch control-rate sweep, and writes
+    ///   OUT/results.md         the benchmarks.md table (max |e|, RMS |e|, min margin,
+    ///                          max |u|, max |u_fb|, max |u_fb| after 0.2 s, RMS |u_fb|,
+    ///                          max |g|, max |Gv|, rate, deadline misses) and the sweep
+    ///   OUT/results/*.svg      the plot of every run
+    /// The runs themselves (run.csv, summary.json) go to --work.
+    #[command(verbatim_doc_comment)]
+    Results(ResultsArgs),
+    /// Find the lowest control rate at which fb and ff+fb hold the funnel on a scenario.
+    ///
+    /// Runs fb and ff+fb at each rate (the scenario's gains unchanged) and prints the
+    /// benchmarks.md figures per run and the lowest rate that held the funnel.
+    #[command(verbatim_doc_comment)]
+    RateSweep(RateSweepArgs),
+}
+
+#[derive(Args)]
+struct ResultsArgs {
+    /// Directory to write results.md and results/*.svg into.
+    #[arg(long, default_value = "docs")]
+    out: PathBuf,
+    /// Directory of the scenario files.
+    #[arg(long, default_value = "scenarios")]
+    scenarios: PathBuf,
+    /// Directory for the individual runs.
+    #[arg(long, default_value = "out/results")]
+    work: PathBuf,
+}
+
+#[derive(Args)]
+struct RateSweepArgs {
+    /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
+    scenario: PathBuf,
+    /// Control rates to try (Hz), comma-separated [default: 1000,500,300,200,150,100,90,80,70,60,50].
+    #[arg(long, value_delimiter = ',')]
+    rates: Option<Vec<f64>>,
+    /// Directory for the individual runs.
+    #[arg(long, default_value = "out/rate-sweep")]
+    work: PathBuf,
+}
+
+fn results(args: &ResultsArgs) -> anyhow::Result<()> {
+    let rates = funnelrt::results::default_sweep_rates();
+    funnelrt::results::write_results(&args.scenarios, &args.out, &args.work, &rates)?;
+    println!("wrote {}", args.out.join("results.md").display());
+    Ok(())
+}
+
+fn rate_sweep(args: &RateSweepArgs) -> anyhow::Result<()> {
+    let rates = args
+        .rates
+        .clone()
+        .unwrap_or_else(funnelrt::results::default_sweep_rates);
+    if let Some(bad) = rates
+        .iter()
+        .find(|r| !(r.is_finite() && **r >= 1.0 && **r <= 1e6))
+    {
+        anyhow::bail!("--rates: {bad} is outside 1 to 1e6 (Hz)");
+    }
+    let outcomes = funnelrt::results::rate_sweep(&args.scenario, &rates, &args.work)?;
+    print!("{}", funnelrt::results::sweep_table(&outcomes));
+    print!("{}", funnelrt::results::sweep_summary(&outcomes));
+    Ok(())
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -355,6 +421,8 @@ fn main() -> ExitCode {
         Some(Command::Simulate(args)) => simulate(args),
         Some(Command::Feedforward(args)) => feedforward(args),
         Some(Command::Run(args)) => run(args),
+        Some(Command::Results(args)) => results(args),
+        Some(Command::RateSweep(args)) => rate_sweep(args),
         None => default_run(),
     };
     match result {

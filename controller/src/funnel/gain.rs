@@ -20,6 +20,7 @@ pub struct FunnelGain {
 impl FunnelGain {
     /// A gain that saturates at `alpha_max` (> 1, checked by `ControlSpec::validate`).
     pub fn new(alpha_max: f64) -> Self {
+        debug_assert!(alpha_max > 1.0, "alpha_max = {alpha_max} must exceed 1");
         Self {
             alpha_max,
             s_max: 1.0 - 1.0 / alpha_max,
