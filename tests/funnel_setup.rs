@@ -1,0 +1,120 @@
+//! Setting the feedback up refuses what it cannot honour, with the file, field, time or value:
+//! gain fields out of range, the minimum-phase law on a non-minimum-phase scenario, the
+//! non-minimum-phase law on a minimum-phase one, and a control rate too low for the gains.
+
+use std::path::{Path, PathBuf};
+
+use funnelrt::controllers::ControllerChoice;
+use funnelrt::simulate::simulate_scenario;
+use funnelrt_shared::scenario::Scenario;
+
+fn text(name: &str) -> String {
+    std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml")),
+    )
+    .unwrap()
+}
+
+fn with_control(name: &str, from: &str, to: &str) -> Result<Scenario, String> {
+    let t = text(name);
+    assert!(t.contains(from), "{name}.toml has no `{from}`");
+    Scenario::parse(&t.replacen(from, to, 1), Path::new(&format!("{name}.toml")))
+        .map_err(|e| e.to_string())
+}
+
+fn setup_error(s: &Scenario) -> String {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("funnel-setup-{}", s.name));
+    simulate_scenario(s, ControllerChoice::Fb, &dir)
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn gain_fields_out_of_range_are_refused_by_name() {
+    for (from, to, field) in [
+        (
+            "time_scale = 12.0",
+            "time_scale = -1.0",
+            "control.time_scale",
+        ),
+        ("gain = 4.0", "gain = 0.0", "control.gain"),
+        (
+            "level0_bound = 0.1",
+            "level0_bound = 1.0",
+            "control.level0_bound",
+        ),
+        (
+            "rate_time_constant = 0.003",
+            "rate_time_constant = 0.0",
+            "control.rate_time_constant",
+        ),
+        (
+            "residual_time_constant = 0.02",
+            "residual_time_constant = nan",
+            "control.residual_time_constant",
+        ),
+        (
+            "rate_hz = 1000.0",
+            "rate_hz = 1000.0\nalpha_max = 1.0",
+            "control.alpha_max",
+        ),
+    ] {
+        let err = with_control("b-mismatch", from, to).unwrap_err();
+        assert!(
+            err.contains(field) && err.contains("b-mismatch.toml"),
+            "{field}: {err}"
+        );
+    }
+    let err = with_control("a2", "law = \"non-minimum-phase\"", "law = \"fast\"").unwrap_err();
+    assert!(err.contains("law") && err.contains("fast"), "{err}");
+}
+
+#[test]
+fn the_minimum_phase_law_is_refused_on_a2_and_b_naming_the_failed_assumption() {
+    // A2: κ cos α > 1 makes the gain negative (and the zero dynamics unstable).
+    let s = with_control(
+        "a2",
+        "law = \"non-minimum-phase\"",
+        "law = \"minimum-phase\"",
+    )
+    .unwrap();
+    let err = setup_error(&s);
+    assert!(
+        err.contains("t = 0 s") && err.contains("not positive definite"),
+        "{err}"
+    );
+    let s = with_control(
+        "b-nominal",
+        "law = \"non-minimum-phase\"",
+        "law = \"minimum-phase\"",
+    )
+    .unwrap();
+    let err = setup_error(&s);
+    // B: S + Sᵀ > 0 holds, the saddle of benchmarks.md (+11.686 1/s) is what fails.
+    assert!(
+        err.contains("internal dynamics are unstable") && err.contains("11.686"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_non_minimum_phase_law_is_refused_on_a1_which_has_no_unstable_mode() {
+    let s = with_control(
+        "a1",
+        "gain = 1.0",
+        "law = \"non-minimum-phase\"\ngain = 1.0",
+    )
+    .unwrap();
+    let err = setup_error(&s);
+    assert!(err.contains("no real unstable eigenvalue"), "{err}");
+}
+
+#[test]
+fn a_control_rate_too_low_for_the_gains_is_refused_naming_the_rate() {
+    let s = with_control("b-mismatch", "rate_hz = 1000.0", "rate_hz = 50.0").unwrap();
+    let err = setup_error(&s);
+    assert!(
+        err.contains("control.rate_hz = 50") && err.contains("0.960"),
+        "{err}"
+    );
+}
