@@ -113,8 +113,8 @@ const COLORS: [RGBColor; 4] = [
     RGBColor(148, 103, 189),
 ];
 
-/// Writes the plot of a table: y_ref − y_ref(t0) (top) and u_ff (bottom) over time, with a
-/// vertical line where y_ref starts moving.
+/// Writes the plot of a table: y_ref − y_ref(t0), u_ff and ‖u_ff‖ (log scale) over time, with
+/// a vertical line where y_ref starts moving.
 pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
     let l = table.layout();
     let rows = table.len();
@@ -128,7 +128,7 @@ pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
     // The last row at rest: the motion starts within the sample period after it.
     let t_move = moving.map(|i| t[i.saturating_sub(1)]);
 
-    let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
+    let root = SVGBackend::new(path, (1000, 860)).into_drawing_area();
     root.fill(&WHITE).map_err(other)?;
     let header = table.header();
     let root = root
@@ -148,7 +148,8 @@ pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
             ("sans-serif", 20),
         )
         .map_err(other)?;
-    let (upper, lower) = root.split_vertically(300);
+    let (upper, rest) = root.split_vertically(250);
+    let (lower, bottom) = rest.split_vertically(250);
     let panels: [(&DrawingArea<SVGBackend, _>, &str, usize, &str, bool); 2] = [
         (
             &upper,
@@ -213,6 +214,52 @@ pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
             .draw()
             .map_err(other)?;
     }
+
+    // ‖u_ff‖ on a log scale: the pre-actuation grows as e^{λ_u t} before the motion.
+    let norms: Vec<(f64, f64)> = (0..rows)
+        .map(|i| {
+            let r = table.row(i);
+            let n = (0..l.m).map(|j| r[l.u() + j].powi(2)).sum::<f64>().sqrt();
+            (t[i], n)
+        })
+        .collect();
+    let hi = norms
+        .iter()
+        .map(|p| p.1)
+        .fold(0.0_f64, f64::max)
+        .max(1e-300);
+    let lo = hi * 1e-9;
+    let mut chart = ChartBuilder::on(&bottom)
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        .caption(
+            "‖u_ff‖ (log scale): pre-actuation before the motion",
+            ("sans-serif", 17),
+        )
+        .build_cartesian_2d(t0..t1, (lo..hi * 2.0).log_scale())
+        .map_err(other)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("N·m (or N)")
+        .y_label_formatter(&|y| format!("{y:.0e}"))
+        .draw()
+        .map_err(other)?;
+    if let Some(tm) = t_move {
+        chart
+            .draw_series(LineSeries::new(
+                [(tm, lo), (tm, hi * 2.0)],
+                BLACK.mix(0.6).stroke_width(1),
+            ))
+            .map_err(other)?;
+    }
+    chart
+        .draw_series(LineSeries::new(
+            norms.into_iter().map(|(ti, n)| (ti, n.max(lo))),
+            COLORS[2].stroke_width(2),
+        ))
+        .map_err(other)?;
     root.present().map_err(other)
 }
 

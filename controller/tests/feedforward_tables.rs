@@ -100,21 +100,52 @@ fn b_bvp_converges_below_1e_8_and_pre_actuates_before_the_tip_moves() {
     );
 }
 
-#[test]
-fn pinned_position_conditions_agree_with_stable_inversion_on_an_extended_interval() {
-    let stable = run("b-nominal.toml", &GeneratorOptions::default());
+/// max |u_ff(stable inversion) − u_ff(pinned, extension)| over the table, for an (N, M) model.
+fn boundary_difference<const N: usize, const M: usize>(
+    stable: &Generated,
+    name: &str,
+    extension: f64,
+) -> f64 {
     let pinned = run(
-        "b-nominal.toml",
+        name,
         &GeneratorOptions {
-            boundary: BoundaryKind::PinnedPosition { extension: 2.0 },
+            boundary: BoundaryKind::PinnedPosition { extension },
             ..Default::default()
         },
     );
-    let diff = (0..stable.table.len())
+    (0..stable.table.len())
         .map(|i| {
-            (stable.table.sample::<5, 2, 2>(i).u_ff - pinned.table.sample::<5, 2, 2>(i).u_ff).amax()
+            (stable.table.sample::<N, M, 2>(i).u_ff - pinned.table.sample::<N, M, 2>(i).u_ff).amax()
         })
-        .fold(0.0, f64::max);
-    println!("B: max |u_ff stable − u_ff pinned(2 s)| = {diff:e}");
-    assert!(diff < 1e-6, "{diff}");
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn pinned_position_conditions_converge_to_stable_inversion_as_the_interval_is_extended() {
+    let extensions = [0.0, 0.5, 1.0, 2.0, 3.0];
+    let b_stable = run("b-nominal.toml", &GeneratorOptions::default());
+    let b: Vec<f64> = extensions
+        .iter()
+        .map(|&e| boundary_difference::<5, 2>(&b_stable, "b-nominal.toml", e))
+        .collect();
+    let a_stable = run("a2.toml", &GeneratorOptions::default());
+    let a: Vec<f64> = extensions
+        .iter()
+        .map(|&e| boundary_difference::<2, 1>(&a_stable, "a2.toml", e))
+        .collect();
+    for (i, e) in extensions.iter().enumerate() {
+        println!(
+            "extension {e} s: max |du_ff| A2 {:.2e} N, B {:.2e} N m",
+            a[i], b[i]
+        );
+    }
+    // Without extension the pinned conditions are visibly different (boundary layers) ...
+    assert!(a[0] > 1e-3 && b[0] > 1e-5, "{a:?} {b:?}");
+    // ... and the difference decays with the extension down to the discretization level.
+    assert!(
+        a.windows(2).all(|w| w[1] < w[0]),
+        "A2 not decreasing: {a:?}"
+    );
+    assert!(b[1] < 1e-2 * b[0] && b[2] < 1e-9, "B: {b:?}");
+    assert!(a[4] < 1e-8, "A2 at 3 s: {a:?}");
 }
