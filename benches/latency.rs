@@ -15,6 +15,8 @@ mod atomic;
 mod compute;
 #[path = "latency/cyclictest.rs"]
 mod cyclictest;
+#[path = "latency/funnelrt.rs"]
+mod funnelrt;
 #[path = "latency/iox.rs"]
 mod iox;
 #[path = "latency/load.rs"]
@@ -27,8 +29,6 @@ mod payload;
 mod plot;
 #[path = "latency/report.rs"]
 mod report;
-#[path = "latency/rt_shim.rs"]
-mod rt_shim;
 #[path = "latency/stats.rs"]
 mod stats;
 #[path = "latency/sys.rs"]
@@ -38,8 +38,8 @@ mod uds;
 
 use std::time::Duration;
 
+use funnelrt_shared::realtime::WaitMode;
 use looptime::LoopSpec;
-use rt_shim::WaitMode;
 use stats::{Policy, Row};
 
 /// What the measuring side and its peer need to know about one two-process row.
@@ -129,6 +129,10 @@ fn run_role(role: &str, args: &[String]) -> Result<(), String> {
         }
         "iox-pong" => iox::pong(path()?, limit_ns),
         "hog" => load::hog(limit_ns),
+        "funnelrt-controller" => {
+            let mode = funnelrt::Mode::parse(arg(args, "--mode").ok_or("--mode missing")?)?;
+            funnelrt::controller(path()?, mode, limit_ns)
+        }
         other => Err(format!("unknown role {other}")),
     }
 }
@@ -329,7 +333,13 @@ fn run(opts: &Options) -> Result<(), String> {
     // Round trips: the measuring (plant) side on core 0, the peer on core 1, SCHED_OTHER both.
     sys::pin(PLANT_CORE)?;
     type RttRow = (&'static str, fn(&RowSpec) -> Result<Row, String>);
-    let rtt: [RttRow; 4] = [
+    let rtt: [RttRow; 6] = [
+        ("rtt_funnelrt_spin", |s| {
+            funnelrt::run(s, funnelrt::Mode::Spin)
+        }),
+        ("rtt_funnelrt_block", |s| {
+            funnelrt::run(s, funnelrt::Mode::Block)
+        }),
         ("rtt_atomic", atomic::run),
         ("rtt_uds", |s| uds::run(s, uds::Mode::Block)),
         ("rtt_uds_spin", |s| uds::run(s, uds::Mode::Spin)),

@@ -1,5 +1,6 @@
 //! `wake_*` rows: an absolute-deadline loop (next = previous + period) on one core, waiting with
-//! funnelrt's sleep, spin or hybrid wait, measuring wake-up lateness (wake − deadline) and period
+//! funnelrt's own [`realtime::wait_until`] in sleep, spin or hybrid mode and raised with its
+//! [`realtime::elevate`], measuring wake-up lateness (wake − deadline) and period
 //! jitter (|wake_k − wake_{k−1} − T|), and counting deadline misses: a cycle that woke a full
 //! period late or more. After a miss the loop skips the periods already past (so it cannot fall
 //! behind permanently) and counts them; the lateness of the last tenth of the run shows whether
@@ -7,9 +8,10 @@
 
 use hdrhistogram::Histogram;
 
-use crate::rt_shim::{WaitMode, wait_until};
 use crate::stats::{self, Policy, Row};
 use crate::sys;
+use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::time::Nanos;
 
 /// One loop-timing run's parameters.
 #[derive(Clone, Copy)]
@@ -34,6 +36,7 @@ struct LoopResult {
     misses: u64,
     skipped: u64,
     policy: Policy,
+    memory_locked: bool,
 }
 
 /// Short name of a mode in row names.
@@ -64,14 +67,14 @@ pub fn run(name: &str, spec: LoopSpec) -> Result<Row, String> {
             r.tail.value_at_quantile(0.5) < spec.period_ns as u64,
         )
         .with("duration_s", spec.duration_ns as f64 * 1e-9)
-        .with("cycles", cycles))
+        .with("cycles", cycles)
+        .with("mlockall", r.memory_locked))
 }
 
 fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
     sys::pin(spec.core)?;
-    if spec.mode != WaitMode::Spin {
-        sys::set_fifo(spec.fifo_prio);
-    }
+    // SCHED_FIFO for sleep and hybrid; `elevate` refuses it for spin (SCHED_OTHER then).
+    let elevation = realtime::elevate(spec.fifo_prio, spec.mode);
     let policy = sys::policy();
     let mut lateness = stats::histogram();
     let mut jitter = stats::histogram();
@@ -83,7 +86,7 @@ fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
     let mut deadline = start;
     let mut prev_wake: Option<i64> = None;
     while deadline < end {
-        let wake = wait_until(deadline, spec.mode);
+        let wake = realtime::wait_until(Nanos(deadline), spec.mode).0;
         let late = wake - deadline;
         stats::record(&mut lateness, late);
         if deadline >= tail_from {
@@ -113,5 +116,6 @@ fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
         misses,
         skipped,
         policy,
+        memory_locked: elevation.memory_locked,
     })
 }

@@ -1,7 +1,10 @@
 //! The payload sizes every round-trip row carries, so that the baselines move the same bytes
-//! as funnelrt: the plant state message one way, the control input message back.
+//! as funnelrt: the plant-state message one way, the control-input message back.
 
-/// Bytes of the plant-state message (funnelrt `msg::PlantState`, 248 B in schema v1).
-pub const STATE_BYTES: usize = 248;
-/// Bytes of the control-input message (funnelrt `msg::ControlInput`, 152 B in schema v1).
-pub const INPUT_BYTES: usize = 152;
+/// Bytes of funnelrt's plant-state message ([`funnelrt_shared::msg::PlantState`]).
+pub const STATE_BYTES: usize = size_of::<funnelrt_shared::msg::PlantState>();
+/// Bytes of funnelrt's control-input message ([`funnelrt_shared::msg::ControlInput`]).
+pub const INPUT_BYTES: usize = size_of::<funnelrt_shared::msg::ControlInput>();
+
+// The iceoryx2 baseline carries them as u64 arrays.
+const _: () = assert!(STATE_BYTES.is_multiple_of(8) && INPUT_BYTES.is_multiple_of(8));

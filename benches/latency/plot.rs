@@ -58,14 +58,10 @@ pub fn percentiles(path: &std::path::Path, title: &str, rows: &[&Row]) -> Result
     chart
         .configure_mesh()
         .x_desc("percentile (1/(1−q): 10 = 90 %, 100 = 99 %, 1000 = 99.9 %)")
-        .y_desc("latency (ns)")
+        .y_desc("latency")
         .x_label_formatter(&|x| {
-            let p = 100.0 * (1.0 - 1.0 / x);
-            if p < 99.0 {
-                format!("{p:.0}%")
-            } else {
-                format!("{p:.3}%").trim_end_matches('0').to_string()
-            }
+            let p = format!("{:.4}", 100.0 * (1.0 - 1.0 / x));
+            format!("{}%", p.trim_end_matches('0').trim_end_matches('.'))
         })
         .y_label_formatter(&|y| crate::stats::fmt_ns(*y as u64))
         .draw()

@@ -4,33 +4,33 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use funnelrt_shared::realtime;
+
 use crate::stats::Policy;
 
-/// CLOCK_MONOTONIC in ns (vDSO, no allocation, no syscall on this machine's clocksource).
+/// CLOCK_MONOTONIC in ns: funnelrt's clock ([`realtime::now`]) as a plain integer.
 #[inline]
 pub fn now_ns() -> i64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    realtime::now().0
 }
 
-/// Pins the calling thread to `core` (an explicit core id, not an index into the current
-/// affinity mask, which a pinned parent's children inherit); an error names the core when it
-/// does not exist.
+/// Pins the calling thread to `core` with funnelrt's [`realtime::pin_to_core`], after widening
+/// its affinity to every core: a thread or child of a pinned process inherits the narrow mask,
+/// in which the other core would not be listed.
 pub fn pin(core: usize) -> Result<(), String> {
-    // SAFETY: a plain query.
-    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
-    if core as i64 >= online as i64 {
-        return Err(format!("core {core} does not exist: {online} cores online"));
-    }
-    if core_affinity::set_for_current(core_affinity::CoreId { id: core }) {
-        Ok(())
-    } else {
-        Err(format!("sched_setaffinity to core {core} failed"))
+    unpin();
+    realtime::pin_to_core(core)
+}
+
+/// Lets the calling thread run on every core again.
+fn unpin() {
+    // SAFETY: a zeroed cpu_set_t filled by CPU_SET; async-signal-safe (used after fork too).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..libc::CPU_SETSIZE as usize {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
 
@@ -48,15 +48,6 @@ pub fn policy() -> Policy {
         libc::SCHED_OTHER => "SCHED_OTHER".into(),
         other => format!("policy {other}"),
     })
-}
-
-/// Asks for SCHED_FIFO at `prio` for the calling thread; returns whether it was granted.
-pub fn set_fifo(prio: i32) -> bool {
-    let p = libc::sched_param {
-        sched_priority: prio,
-    };
-    // SAFETY: valid param for the calling thread.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
 }
 
 /// Returns the calling thread to SCHED_OTHER.
@@ -77,17 +68,12 @@ impl Peer {
     pub fn spawn(role: &str, args: &[String]) -> Result<Self, String> {
         let exe = std::env::current_exe().map_err(|e| format!("current_exe: {e}"))?;
         let mut cmd = Command::new(exe);
-        // The measuring process is pinned; its children must not inherit that mask, or they
-        // could not pin themselves to another core.
-        // SAFETY: sched_setaffinity is async-signal-safe; the set lives on the child's stack.
+        // The measuring process is pinned; its children must not inherit that mask.
+        // SAFETY: `unpin` only calls sched_setaffinity, which is async-signal-safe.
         unsafe {
             use std::os::unix::process::CommandExt;
             cmd.pre_exec(|| {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                for c in 0..libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(c, &mut set);
-                }
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                unpin();
                 Ok(())
             });
         }
@@ -115,6 +101,15 @@ impl Peer {
             }
         }
         Err("peer did not exit in time; killed".into())
+    }
+}
+
+impl Peer {
+    /// Asks the child to stop (SIGTERM), then [`Self::finish`]es it.
+    pub fn terminate(self, limit: Duration) -> Result<(), String> {
+        // SAFETY: signalling our own child by pid.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
+        self.finish(limit)
     }
 }
 
