@@ -388,6 +388,10 @@ fn run(opts: &Options) -> Result<(), String> {
                     "compute_controller_step_b",
                     compute::controller_step(&sc, secs),
                 );
+                match funnelrt::costs(secs) {
+                    Ok(rows) => rows.into_iter().for_each(|r| run.add("", Ok(r))),
+                    Err(e) => run.skip(format!("compute_* round-trip pieces: {e}")),
+                }
                 run.add(
                     "compute_bvp_b",
                     compute::bvp(&sc, if opts.quick { 1 } else { 5 }),

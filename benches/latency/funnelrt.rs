@@ -18,6 +18,7 @@ use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::process::{PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
+use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::msg::PlantState as StateMsg;
 use funnelrt_shared::realtime;
 use funnelrt_shared::scenario::{InitialState, Scenario, System, rest_output};
@@ -60,49 +61,66 @@ fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-/// The five-bar of scenario B and its rest configuration.
-fn fivebar(
-    sc: &Scenario,
-) -> Result<
-    (
-        &funnelrt_shared::model::fivebar::FiveBar,
-        &Vector<5>,
-        &funnelrt_shared::model::fivebar::FiveBar,
-    ),
-    String,
-> {
+/// The five-bar of scenario B: the controller's model, its rest configuration, the plant's.
+fn fivebar(sc: &Scenario) -> Result<(&FiveBar, &Vector<5>, &FiveBar), String> {
     match &sc.system {
         System::FiveBar { model, plant, rest } => Ok((model, rest, plant)),
         System::Car { .. } => Err("scenario B is not a five-bar scenario".into()),
     }
 }
 
-/// The measuring (plant) side on `spec.ping_core`; the peer runs [`controller`].
-pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
-    let sc = compute::scenario()?;
-    let (model, rest, plant_model) = fivebar(&sc)?;
+/// The plant of scenario B at rest in its own geometry.
+fn plant(sc: &Scenario) -> Result<SimulatedPlant<FiveBar, 5, 2, 2>, String> {
+    let (model, rest, plant_model) = fivebar(sc)?;
     let (q, v) =
         fivebar_initial(model, plant_model, rest, &InitialState::Rest, None).map_err(err)?;
-    let mut plant = SimulatedPlant::new(
-        *plant_model,
-        &PlantConfig::from_spec(&sc.plant),
-        PlantState {
-            t: Nanos::ZERO,
-            q,
-            v,
-        },
-    )
-    .map_err(err)?;
-    let prefix = format!("{}/funnelrt", sys::run_tag());
-    let (node, ports) = funnelrt_plant::process::open_ports("bench_plant", &prefix).map_err(err)?;
-    let period = Nanos::from_secs_f64(sc.control_period());
-    let loop_model = PlantLoopModel {
-        period,
+    let initial = PlantState {
+        t: Nanos::ZERO,
+        q,
+        v,
+    };
+    SimulatedPlant::new(*plant_model, &PlantConfig::from_spec(&sc.plant), initial).map_err(err)
+}
+
+/// The plant loop's fixed part: the scenario's period, inputs never stale, no bound hit.
+fn plant_loop_model(sc: &Scenario) -> PlantLoopModel<2> {
+    PlantLoopModel {
+        period: Nanos::from_secs_f64(sc.control_period()),
         input_timeout: Nanos(i64::MAX / 4),
         safe_input: Vector::zeros(),
         input_bound: 1e6,
-    };
-    let mut pl = PlantLoop::new(loop_model, &mut plant, ports, realtime::session_id(), 16);
+    }
+}
+
+/// The controller loop's fixed part for B: states never stale, the run never done.
+fn controller_loop_model(sc: &Scenario) -> Result<LoopModel<2>, String> {
+    let (model, rest, _) = fivebar(sc)?;
+    Ok(LoopModel {
+        period: Nanos::from_secs_f64(sc.control_period()),
+        stale_periods: u32::MAX,
+        safe_input: Vector::zeros(),
+        state_bound: 1e6,
+        reference: sc.reference(rest_output(model, rest)),
+        funnel: sc.funnel,
+        t_end: Nanos(i64::MAX),
+    })
+}
+
+/// The best law this build has for B (the order `funnelrt run` uses).
+fn law(sc: &Scenario) -> Result<Box<dyn funnelrt_controller::ControlLaw<5, 2>>, String> {
+    let (model, rest, _) = fivebar(sc)?;
+    let reference = sc.reference(rest_output(model, rest));
+    control_law(best_available_controller(sc), sc, model, &reference).map_err(err)
+}
+
+/// The measuring (plant) side on `spec.ping_core`; the peer runs [`controller`].
+pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
+    let sc = compute::scenario()?;
+    let mut plant = plant(&sc)?;
+    let prefix = format!("{}/funnelrt", sys::run_tag());
+    let (node, ports) = funnelrt_plant::process::open_ports("bench_plant", &prefix).map_err(err)?;
+    let session = realtime::session_id();
+    let mut pl = PlantLoop::new(plant_loop_model(&sc), &mut plant, ports, session, 16);
     let wake = match mode {
         Mode::Spin => None,
         Mode::Block => Some((
@@ -203,22 +221,17 @@ fn measure<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
 pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String> {
     realtime::install_termination_handler()?;
     let sc = compute::scenario()?;
-    let (model, rest, _) = fivebar(&sc)?;
-    let reference = sc.reference(rest_output(model, rest));
-    let mut law =
-        control_law(best_available_controller(&sc), &sc, model, &reference).map_err(err)?;
+    let mut law = law(&sc)?;
     let (node, ports) =
         funnelrt_controller::process::open_ports("bench_controller", prefix).map_err(err)?;
-    let loop_model = LoopModel {
-        period: Nanos::from_secs_f64(sc.control_period()),
-        stale_periods: u32::MAX,
-        safe_input: Vector::zeros(),
-        state_bound: 1e6,
-        reference,
-        funnel: sc.funnel,
-        t_end: Nanos(i64::MAX),
-    };
-    let mut lp = ControllerLoop::new(loop_model, law.as_mut(), ports, realtime::session_id(), 16);
+    let session = realtime::session_id();
+    let mut lp = ControllerLoop::new(
+        controller_loop_model(&sc)?,
+        law.as_mut(),
+        ports,
+        session,
+        16,
+    );
     let end = sys::now_ns() + limit_ns;
     let alive = || !realtime::termination_requested() && sys::now_ns() < end;
     match mode {
@@ -253,4 +266,65 @@ pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String>
             Ok(())
         }
     }
+}
+
+/// `compute_{plant_publish,controller_cycle,plant_poll_input}_b`: the three pieces of the
+/// round trip's work, timed call by call in one process on one core with the real ports (no
+/// cross-core transfer, no waiting): what funnelrt adds to the transport's round trip.
+pub fn costs(secs: f64) -> Result<Vec<Row>, String> {
+    let sc = compute::scenario()?;
+    let prefix = format!("{}/costs", sys::run_tag());
+    let mut plant = plant(&sc)?;
+    let (_pn, pports) =
+        funnelrt_plant::process::open_ports("bench_costs_plant", &prefix).map_err(err)?;
+    let mut law = law(&sc)?;
+    let (_cn, cports) =
+        funnelrt_controller::process::open_ports("bench_costs_ctrl", &prefix).map_err(err)?;
+    let mut pl = PlantLoop::new(
+        plant_loop_model(&sc),
+        &mut plant,
+        pports,
+        realtime::session_id(),
+        16,
+    );
+    let mut lp = ControllerLoop::new(
+        controller_loop_model(&sc)?,
+        law.as_mut(),
+        cports,
+        realtime::session_id(),
+        16,
+    );
+    let mut h = [stats::histogram(), stats::histogram(), stats::histogram()];
+    let end = sys::now_ns() + (secs * 1e9) as i64;
+    let mut seq = 0u64;
+    let mut unanswered = 0u64;
+    while sys::now_ns() < end {
+        seq += 1;
+        let t0 = sys::now_ns();
+        pl.publish_state(seq, realtime::now);
+        let t1 = sys::now_ns();
+        lp.cycle(Nanos(t1), Nanos(t1), realtime::now);
+        let t2 = sys::now_ns();
+        pl.poll_input(Nanos(t2));
+        let t3 = sys::now_ns();
+        if pl.input().is_none_or(|i| i.state_seq != seq) {
+            unanswered += 1;
+        }
+        for (hist, dt) in h.iter_mut().zip([t1 - t0, t2 - t1, t3 - t2]) {
+            stats::record(hist, dt);
+        }
+    }
+    if unanswered > 0 {
+        return Err(format!(
+            "{unanswered} of {seq} states were not answered in the same cycle"
+        ));
+    }
+    let policy = sys::policy();
+    let law = best_available_controller(&sc).name();
+    let [a, b, c] = h;
+    Ok(vec![
+        Row::new("compute_plant_publish_b", a, policy.clone()),
+        Row::new("compute_controller_cycle_b", b, policy.clone()).with("law", law),
+        Row::new("compute_plant_poll_input_b", c, policy),
+    ])
 }
