@@ -29,6 +29,8 @@ mod payload;
 mod plot;
 #[path = "latency/report.rs"]
 mod report;
+#[path = "latency/scenario_b.rs"]
+mod scenario_b;
 #[path = "latency/stats.rs"]
 mod stats;
 #[path = "latency/sys.rs"]
@@ -100,6 +102,31 @@ struct Options {
     only: Option<String>,
 }
 
+impl Options {
+    /// Reads the measuring process's arguments; `--bench` is what `cargo bench` adds.
+    fn parse(args: &[String]) -> Result<Self, String> {
+        let mut opts = Options {
+            quick: false,
+            only: None,
+        };
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            match a.as_str() {
+                "--quick" => opts.quick = true,
+                "--bench" => {}
+                "--only" => {
+                    let p = it
+                        .next()
+                        .ok_or("--only needs a row-name prefix, e.g. rtt_")?;
+                    opts.only = Some(p.clone());
+                }
+                other => return Err(format!("unknown argument `{other}`")),
+            }
+        }
+        Ok(opts)
+    }
+}
+
 /// The value after `key` in `args`.
 fn arg<'a>(args: &'a [String], key: &str) -> Option<&'a str> {
     args.iter()
@@ -160,9 +187,12 @@ fn main() {
         println!("{USAGE}");
         return;
     }
-    let opts = Options {
-        quick: args.iter().any(|a| a == "--quick"),
-        only: arg(&args, "--only").map(str::to_string),
+    let opts = match Options::parse(&args) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("latency: {e}\n\n{USAGE}");
+            std::process::exit(2);
+        }
     };
     if let Err(e) = run(&opts) {
         eprintln!("latency: {e}");
@@ -381,20 +411,20 @@ fn run(opts: &Options) -> Result<(), String> {
     if wanted(opts, "compute_") {
         sys::pin(CONTROLLER_CORE)?;
         let secs = if opts.quick { 0.5 } else { 3.0 };
-        match compute::scenario() {
-            Ok(sc) => {
-                run.add("compute_plant_step_b", compute::plant_step(&sc, secs));
+        match scenario_b::B::load() {
+            Ok(b) => {
+                run.add("compute_plant_step_b", compute::plant_step(&b, secs));
                 run.add(
                     "compute_controller_step_b",
-                    compute::controller_step(&sc, secs),
+                    compute::controller_step(&b, secs),
                 );
-                match funnelrt::costs(secs) {
+                match funnelrt::costs(&b, secs) {
                     Ok(rows) => rows.into_iter().for_each(|r| run.add("", Ok(r))),
                     Err(e) => run.skip(format!("compute_* round-trip pieces: {e}")),
                 }
                 run.add(
                     "compute_bvp_b",
-                    compute::bvp(&sc, if opts.quick { 1 } else { 5 }),
+                    compute::bvp(&b, if opts.quick { 1 } else { 5 }),
                 );
             }
             Err(e) => run.skip(format!("compute_* rows: {e}")),

@@ -11,24 +11,20 @@
 //! Blocking: each side sleeps in the event service of the channel it waits for
 //! ([`WakeupListener::wait`]) and the sender wakes it ([`Wakeup::notify`]).
 
-use funnelrt::controllers::control_law;
-use funnelrt::run::best_available_controller;
 use funnelrt_controller::process::{ControllerLoop, LoopModel};
-use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::process::{PlantLoop, PlantLoopModel};
-use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::msg::PlantState as StateMsg;
 use funnelrt_shared::realtime;
-use funnelrt_shared::scenario::{InitialState, Scenario, System, rest_output};
+use funnelrt_shared::scenario::rest_output;
 use funnelrt_shared::services::{Channel, Latest, Wakeup, WakeupListener};
 use funnelrt_shared::time::Nanos;
 use hdrhistogram::Histogram;
 
+use crate::RowSpec;
+use crate::scenario_b::B;
 use crate::stats::{self, Row};
 use crate::sys::{self, Peer};
-use crate::{RowSpec, compute};
 
 /// How both sides wait for the other.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -61,31 +57,10 @@ fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-/// The five-bar of scenario B: the controller's model, its rest configuration, the plant's.
-fn fivebar(sc: &Scenario) -> Result<(&FiveBar, &Vector<5>, &FiveBar), String> {
-    match &sc.system {
-        System::FiveBar { model, plant, rest } => Ok((model, rest, plant)),
-        System::Car { .. } => Err("scenario B is not a five-bar scenario".into()),
-    }
-}
-
-/// The plant of scenario B at rest in its own geometry.
-fn plant(sc: &Scenario) -> Result<SimulatedPlant<FiveBar, 5, 2, 2>, String> {
-    let (model, rest, plant_model) = fivebar(sc)?;
-    let (q, v) =
-        fivebar_initial(model, plant_model, rest, &InitialState::Rest, None).map_err(err)?;
-    let initial = PlantState {
-        t: Nanos::ZERO,
-        q,
-        v,
-    };
-    SimulatedPlant::new(*plant_model, &PlantConfig::from_spec(&sc.plant), initial).map_err(err)
-}
-
 /// The plant loop's fixed part: the scenario's period, inputs never stale, no bound hit.
-fn plant_loop_model(sc: &Scenario) -> PlantLoopModel<2> {
+fn plant_loop_model(b: &B) -> PlantLoopModel<2> {
     PlantLoopModel {
-        period: Nanos::from_secs_f64(sc.control_period()),
+        period: b.period(),
         input_timeout: Nanos(i64::MAX / 4),
         safe_input: Vector::zeros(),
         input_bound: 1e6,
@@ -93,34 +68,27 @@ fn plant_loop_model(sc: &Scenario) -> PlantLoopModel<2> {
 }
 
 /// The controller loop's fixed part for B: states never stale, the run never done.
-fn controller_loop_model(sc: &Scenario) -> Result<LoopModel<2>, String> {
-    let (model, rest, _) = fivebar(sc)?;
+fn controller_loop_model(b: &B) -> Result<LoopModel<2>, String> {
+    let (model, rest, _) = b.fivebar()?;
     Ok(LoopModel {
-        period: Nanos::from_secs_f64(sc.control_period()),
+        period: b.period(),
         stale_periods: u32::MAX,
         safe_input: Vector::zeros(),
         state_bound: 1e6,
-        reference: sc.reference(rest_output(model, rest)),
-        funnel: sc.funnel,
+        reference: b.sc.reference(rest_output(model, rest)),
+        funnel: b.sc.funnel,
         t_end: Nanos(i64::MAX),
     })
 }
 
-/// The best law this build has for B (the order `funnelrt run` uses).
-fn law(sc: &Scenario) -> Result<Box<dyn funnelrt_controller::ControlLaw<5, 2>>, String> {
-    let (model, rest, _) = fivebar(sc)?;
-    let reference = sc.reference(rest_output(model, rest));
-    control_law(best_available_controller(sc), sc, model, &reference).map_err(err)
-}
-
 /// The measuring (plant) side on `spec.ping_core`; the peer runs [`controller`].
 pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
-    let sc = compute::scenario()?;
-    let mut plant = plant(&sc)?;
+    let b = B::load()?;
+    let mut plant = b.plant()?;
     let prefix = format!("{}/funnelrt", sys::run_tag());
     let (node, ports) = funnelrt_plant::process::open_ports("bench_plant", &prefix).map_err(err)?;
     let session = realtime::session_id();
-    let mut pl = PlantLoop::new(plant_loop_model(&sc), &mut plant, ports, session, 16);
+    let mut pl = PlantLoop::new(plant_loop_model(&b), &mut plant, ports, session, 16);
     let wake = match mode {
         Mode::Spin => None,
         Mode::Block => Some((
@@ -134,13 +102,15 @@ pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
     )?;
     let hist = measure(&mut pl, wake.as_ref(), spec);
     peer.terminate(spec.exit_limit())?;
-    let law = best_available_controller(&sc);
     let name = match mode {
         Mode::Spin => "rtt_funnelrt_spin",
         Mode::Block => "rtt_funnelrt_block",
     };
     Ok(Row::new(name, hist?, spec.policy.clone())
-        .with("law", format!("{} (scenario {})", law.name(), sc.name))
+        .with(
+            "law",
+            format!("{} (scenario {})", b.choice.name(), b.sc.name),
+        )
         .with(
             "payload_bytes",
             format!(
@@ -220,18 +190,12 @@ fn measure<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
 /// every new state at once, until SIGTERM or `limit_ns`.
 pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String> {
     realtime::install_termination_handler()?;
-    let sc = compute::scenario()?;
-    let mut law = law(&sc)?;
+    let b = B::load()?;
+    let mut law = b.law()?;
     let (node, ports) =
         funnelrt_controller::process::open_ports("bench_controller", prefix).map_err(err)?;
     let session = realtime::session_id();
-    let mut lp = ControllerLoop::new(
-        controller_loop_model(&sc)?,
-        law.as_mut(),
-        ports,
-        session,
-        16,
-    );
+    let mut lp = ControllerLoop::new(controller_loop_model(&b)?, law.as_mut(), ports, session, 16);
     let end = sys::now_ns() + limit_ns;
     let alive = || !realtime::termination_requested() && sys::now_ns() < end;
     match mode {
@@ -271,24 +235,23 @@ pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String>
 /// `compute_{plant_publish,controller_cycle,plant_poll_input}_b`: the three pieces of the
 /// round trip's work, timed call by call in one process on one core with the real ports (no
 /// cross-core transfer, no waiting): what funnelrt adds to the transport's round trip.
-pub fn costs(secs: f64) -> Result<Vec<Row>, String> {
-    let sc = compute::scenario()?;
+pub fn costs(b: &B, secs: f64) -> Result<Vec<Row>, String> {
     let prefix = format!("{}/costs", sys::run_tag());
-    let mut plant = plant(&sc)?;
+    let mut plant = b.plant()?;
     let (_pn, pports) =
         funnelrt_plant::process::open_ports("bench_costs_plant", &prefix).map_err(err)?;
-    let mut law = law(&sc)?;
+    let mut law = b.law()?;
     let (_cn, cports) =
         funnelrt_controller::process::open_ports("bench_costs_ctrl", &prefix).map_err(err)?;
     let mut pl = PlantLoop::new(
-        plant_loop_model(&sc),
+        plant_loop_model(b),
         &mut plant,
         pports,
         realtime::session_id(),
         16,
     );
     let mut lp = ControllerLoop::new(
-        controller_loop_model(&sc)?,
+        controller_loop_model(b)?,
         law.as_mut(),
         cports,
         realtime::session_id(),
@@ -320,7 +283,7 @@ pub fn costs(secs: f64) -> Result<Vec<Row>, String> {
         ));
     }
     let policy = sys::policy();
-    let law = best_available_controller(&sc).name();
+    let law = b.choice.name();
     let [a, b, c] = h;
     Ok(vec![
         Row::new("compute_plant_publish_b", a, policy.clone()),

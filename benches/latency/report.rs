@@ -146,8 +146,8 @@ fn ratio_goal(
         (Some(a), Some(b)) if b > 0.0 => Goal {
             what: what.into(),
             measured: format!(
-                "{:.2}x ({} {} / {} {})",
-                a / b,
+                "{}x ({} {} / {} {})",
+                fmt_ratio(a / b),
                 num.0,
                 fmt_ns(a as u64),
                 den.0,
@@ -160,6 +160,15 @@ fn ratio_goal(
             measured: format!("not evaluable: {} or {} missing", num.0, den.0),
             met: None,
         },
+    }
+}
+
+/// Two decimals, or two significant digits below 0.1 (a ratio of 0.0048 is not "0.00").
+fn fmt_ratio(r: f64) -> String {
+    if r >= 0.1 {
+        format!("{r:.2}")
+    } else {
+        format!("{r:.2e}")
     }
 }
 
