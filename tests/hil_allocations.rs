@@ -19,7 +19,6 @@ use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{PlantState as StateMsg, SCHEMA_VERSION};
-use funnelrt_shared::realtime;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
 use funnelrt_shared::services::{self, Sender};
 use funnelrt_shared::signals::ControlStatus;
@@ -137,42 +136,47 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
         (node, tx)
     };
 
+    // Time is data: a synthetic clock drives both loops (plant publishes at k·T, controller
+    // wakes at k·T + T/4, plant reads the input at k·T + T/2), so the test needs no sleeping.
     let period = timing.period;
-    let clock = realtime::now;
-    let mut deadline = clock();
+    let base = Nanos(1_000_000_000);
+    let at = |k: u64, quarter: i64| base + period.times(k as i64) + Nanos(period.0 * quarter / 4);
     let mut k = 0u64;
-    let mut closed_loop = |n: u64,
-                           plant_loop: &mut PlantLoop<'_, 5, 2, _>,
-                           ctrl_loop: &mut ControllerLoop<'_, 5, 2, _>| {
+    let closed_loop = |n: u64,
+                       k: &mut u64,
+                       plant_loop: &mut PlantLoop<'_, 5, 2, _>,
+                       ctrl_loop: &mut ControllerLoop<'_, 5, 2, _>| {
         for _ in 0..n {
-            let published = plant_loop.publish_state(k, clock);
-            let outcome = ctrl_loop.cycle(deadline, clock(), clock);
+            let published = plant_loop.publish_state(*k, || at(*k, 0));
+            let wake = at(*k, 1);
+            let outcome = ctrl_loop.cycle(wake, wake, || wake);
             assert!(outcome.law_ran, "the controller sees every state");
             plant_loop
-                .apply_and_step(published, clock(), true)
+                .apply_and_step(published, at(*k, 2), true)
                 .expect("plant step");
-            deadline = deadline + period;
-            k += 1;
+            *k += 1;
         }
     };
 
     // The counter sees this thread's allocations (the set-up above made many).
     assert!(allocations() > 0, "the counting allocator counts");
     // Warm-up: first contact on both sides, the ports' lazy connection set-up.
-    closed_loop(200, &mut plant_loop, &mut ctrl_loop);
+    closed_loop(200, &mut k, &mut plant_loop, &mut ctrl_loop);
     let before = allocations();
-    closed_loop(1000, &mut plant_loop, &mut ctrl_loop);
+    closed_loop(1000, &mut k, &mut plant_loop, &mut ctrl_loop);
     let closed = allocations() - before;
 
-    // Stale path: the plant goes silent; the controller commands the safe input.
+    // Stale path: the plant goes silent; the controller commands the safe input once the
+    // newest state is older than 3 periods (from the third cycle on: ages 1.25, 2.25, 3.25 T).
     let before = allocations();
     let mut stale = 0;
     for _ in 0..100 {
-        let outcome = ctrl_loop.cycle(deadline, clock(), clock);
+        let wake = at(k, 1);
+        let outcome = ctrl_loop.cycle(wake, wake, || wake);
         if outcome.status.contains(ControlStatus::STALE_MEASUREMENT) {
             stale += 1;
         }
-        deadline = deadline + period;
+        k += 1;
     }
     let stale_allocs = allocations() - before;
 
@@ -185,8 +189,9 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     for i in 0..100 {
         bad.seq = i;
         garbage.send(&bad).unwrap();
-        ctrl_loop.cycle(deadline, clock(), clock);
-        deadline = deadline + period;
+        let wake = at(k, 1);
+        ctrl_loop.cycle(wake, wake, || wake);
+        k += 1;
     }
     let reject_allocs = allocations() - before;
 
@@ -195,7 +200,11 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
         "controller law {choice}: allocations in 1000 closed-loop cycles {closed}, in 100 stale \
          cycles {stale_allocs}, in 100 rejecting cycles {reject_allocs}"
     );
-    assert_eq!(stale, 100 - 3, "stale after 3 periods, then every cycle");
+    assert_eq!(
+        stale,
+        100 - 2,
+        "stale once older than 3 periods, then every cycle"
+    );
     assert_eq!(counters.rejected_total(), 100, "every NaN state rejected");
     assert_eq!(
         closed, 0,

@@ -21,7 +21,9 @@ use crate::ControlLaw;
 pub struct LoopModel<const M: usize> {
     /// Control period T.
     pub period: Nanos,
-    /// A state is stale when no new valid one arrived for more than this many periods.
+    /// A state is stale when the newest valid one is older than this many periods (its
+    /// publication stamp against the controller's wake-up, both on this host's
+    /// CLOCK_MONOTONIC).
     pub stale_periods: u32,
     /// The input commanded while the state is stale or missing (feedback off).
     pub safe_input: Vector<M>,
@@ -46,7 +48,8 @@ pub struct Counters {
     pub stale_cycles: u64,
     /// Cycles before the first state arrived (safe input, not a fault).
     pub waiting_cycles: u64,
-    /// Cycles whose input was published after the next deadline.
+    /// Cycles whose input was published after the next deadline, plus deadlines skipped
+    /// after waking more than a period late.
     pub deadline_misses: u64,
     /// Rejected states per [`Reject`] kind (index `Reject as usize`).
     pub rejected: [u64; REJECT_KINDS],
@@ -76,7 +79,6 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     meas: Measurement<N, M>,
     command: Command<M>,
     last_state: Option<PlantState>,
-    last_state_cycle: u64,
     stale: bool,
     done: bool,
     previous_wake: Option<Nanos>,
@@ -126,7 +128,6 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             meas: Measurement::default(),
             command,
             last_state: None,
-            last_state_cycle: 0,
             stale: false,
             done: false,
             previous_wake: None,
@@ -167,8 +168,8 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// One cycle at `deadline`, woken at `wake`; `now` is the clock (injected so tests and the
     /// allocation proof can drive it).
     ///
-    /// New valid state → the law runs on it. No new state for more than `stale_periods`
-    /// periods (or none yet) → the safe input with feedback off, status
+    /// New valid state → the law runs on it. Newest state older than `stale_periods` periods
+    /// (or none yet) → the safe input with feedback off, status
     /// [`ControlStatus::STALE_MEASUREMENT`]. In between, the previous command is held.
     ///
     /// # Allocation
@@ -181,7 +182,6 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             self.meas = state.measurement();
             self.law.step(&self.meas, &mut self.command);
             self.last_state = Some(state);
-            self.last_state_cycle = cycle;
             self.counters.law_cycles += 1;
             law_ran = true;
             if self.stale {
@@ -192,9 +192,12 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                 self.done = true;
             }
         } else {
+            // Stale by age, not by cycle count: catch-up cycles after a late wake-up find no
+            // new state, and must not call a state stale that is only microseconds old.
+            let max_age = self.model.period.times(i64::from(self.model.stale_periods));
             let missing = match self.last_state {
                 None => true,
-                Some(_) => cycle - self.last_state_cycle > u64::from(self.model.stale_periods),
+                Some(last) => wake - last.stamp > max_age,
             };
             if missing {
                 self.command = Command {
@@ -290,6 +293,11 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             law_ran,
             done: self.done,
         }
+    }
+
+    /// Counts `n` deadlines the caller's loop skipped because it woke more than a period late.
+    pub fn count_skipped_deadlines(&mut self, n: u64) {
+        self.counters.deadline_misses += n;
     }
 
     /// The counters so far.

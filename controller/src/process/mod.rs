@@ -137,6 +137,14 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
         }
         let outcome = lp.cycle(deadline, wake, realtime::now);
         deadline = deadline + period;
+        // More than a period behind: skip to the next deadline of the same grid (no drift, no
+        // burst of back-to-back cycles on old data) and count the skipped ones.
+        let behind = realtime::now() - deadline;
+        if behind.0 > 0 {
+            let skipped = behind.0 / period.0 + 1;
+            deadline = deadline + period.times(skipped);
+            lp.count_skipped_deadlines(skipped as u64);
+        }
         if outcome.done {
             completed = true;
             end_reason = "horizon end answered";
