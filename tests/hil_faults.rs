@@ -1,0 +1,405 @@
+//! Faults of the two-process loop and their defined outcomes, with the real binaries over
+//! iceoryx2 (each test with service names of its own):
+//! - the plant is SIGKILLed: the controller goes safe within a few periods and says so; a
+//!   restarted plant resumes without anyone cleaning /dev/shm;
+//! - the controller is SIGKILLed: the plant applies the safe input within its timeout; a
+//!   restarted controller takes over again;
+//! - garbage on the state channel (NaN, wrong schema version, wrong dimension, out of range,
+//!   sequence going backwards) is rejected, counted and never used.
+
+mod common;
+
+use std::time::Duration;
+
+use funnelrt_plant::process::PlantLog;
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::msg::{NO_SEQ, PlantState as StateMsg, PlantStatus};
+use funnelrt_shared::realtime;
+use funnelrt_shared::scenario::{Scenario, System};
+use funnelrt_shared::services::{self, Sender};
+use funnelrt_shared::signals::Measurement;
+use funnelrt_shared::time::Nanos;
+
+const PERIOD_NS: i64 = 1_000_000;
+
+fn sleep_ms(ms: u64) {
+    std::thread::sleep(Duration::from_millis(ms));
+}
+
+fn plant_log(dir: &std::path::Path) -> PlantLog<5, 2> {
+    PlantLog::read_csv(std::io::BufReader::new(
+        std::fs::File::open(dir.join("plant.csv")).unwrap(),
+    ))
+    .unwrap()
+}
+
+#[test]
+fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_restarted_plant_resumes()
+ {
+    let dir = common::out_dir("hil_kill_plant");
+    let scenario = common::scenario("b-mismatch.toml");
+    let scenario = scenario.to_str().unwrap();
+    let prefix = common::unique_prefix("kill_plant");
+    let (ctrl_dir, p1_dir, p2_dir) = (
+        dir.join("controller"),
+        dir.join("plant1"),
+        dir.join("plant2"),
+    );
+    let ctrl_args = [
+        scenario,
+        "--controller",
+        "ff+fb",
+        "--services",
+        &prefix,
+        "--out",
+        ctrl_dir.to_str().unwrap(),
+        "--stale-periods",
+        "3",
+        "--max-seconds",
+        "30",
+    ];
+    let mut controller = common::start(common::controller_bin(), &ctrl_args);
+    let plant_args = |out: &std::path::Path| {
+        vec![
+            scenario.to_owned(),
+            "--services".into(),
+            prefix.clone(),
+            "--out".into(),
+            out.to_str().unwrap().to_owned(),
+        ]
+    };
+    let args1 = plant_args(&p1_dir);
+    let mut plant1 = common::start(
+        common::plant_bin(),
+        &args1.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    sleep_ms(1500);
+    common::signal(&plant1, libc::SIGKILL);
+    let _ = plant1.wait();
+    sleep_ms(300);
+    let args2 = plant_args(&p2_dir);
+    let mut plant2 = common::start(
+        common::plant_bin(),
+        &args2.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    assert!(
+        common::wait_bounded(&mut plant2, Duration::from_secs(60)),
+        "the restarted plant did not complete its horizon"
+    );
+    assert!(
+        common::wait_bounded(&mut controller, Duration::from_secs(60)),
+        "the controller did not complete"
+    );
+
+    let report = common::json(&ctrl_dir.join("controller.json"));
+    let episodes = report["stale_episodes"].as_array().unwrap();
+    assert_eq!(
+        report["plant_sessions"], 2,
+        "the restarted plant is a new session"
+    );
+    assert!(
+        !episodes.is_empty(),
+        "the controller reported the dead plant"
+    );
+    let first = &episodes[0];
+    let detected_after = (first["detected_at"].as_i64().unwrap()
+        - first["last_state_stamp"].as_i64().unwrap()) as f64
+        / PERIOD_NS as f64;
+    println!(
+        "plant killed after state {}: controller safe {detected_after:.2} periods after that \
+         state was published (cycle {}), resumed at cycle {}; {} stale cycles in all",
+        first["last_state_seq"],
+        first["detected_cycle"],
+        first["recovered_cycle"],
+        report["stale_cycles"]
+    );
+    // Stale = older than 3 periods, checked at every deadline: the first deadline past
+    // stamp + 3T catches it, so at most 4 periods (plus any deadline skipped in between).
+    let skipped_allowance = report["deadline_misses"].as_f64().unwrap();
+    assert!(
+        detected_after <= 4.0 + skipped_allowance,
+        "detected {detected_after} periods after the last state"
+    );
+    assert!(first["recovered_cycle"].is_u64(), "the controller resumed");
+
+    // While stale, the controller commanded the safe input (0) with the feedback off.
+    let (header, rows) = common::csv(&ctrl_dir.join("controller.csv"));
+    let cycle = common::column(&header, &rows, "cycle");
+    let status = common::column(&header, &rows, "status");
+    let u1 = common::column(&header, &rows, "u1");
+    let ufb1 = common::column(&header, &rows, "ufb1");
+    let from = first["detected_cycle"].as_u64().unwrap();
+    let to = first["recovered_cycle"].as_u64().unwrap();
+    let mut stale_rows = 0;
+    for i in 0..rows.len() {
+        let c: u64 = cycle[i].parse().unwrap();
+        if c >= from && c < to {
+            stale_rows += 1;
+            assert_eq!(status[i], "8", "STALE_MEASUREMENT at cycle {c}");
+            assert_eq!(u1[i], "0", "safe input at cycle {c}");
+            assert_eq!(ufb1[i], "0", "feedback off at cycle {c}");
+        }
+    }
+    assert!(stale_rows > 0);
+
+    // The restarted plant ran its whole horizon under control: inside the funnel again.
+    let plant2 = common::json(&p2_dir.join("plant.json"));
+    assert_eq!(plant2["completed"], true);
+    let log = plant_log(&p2_dir);
+    let answered = log
+        .rows()
+        .iter()
+        .filter(|r| r.answered_state_seq == r.seq)
+        .count();
+    println!(
+        "restarted plant: {} of {} periods held the input answering their state",
+        answered,
+        log.rows().len()
+    );
+    assert!(
+        answered * 10 > log.rows().len() * 9,
+        "the controller answers the new plant"
+    );
+}
+
+#[test]
+fn killing_the_controller_makes_the_plant_apply_the_safe_input_within_its_timeout() {
+    let dir = common::out_dir("hil_kill_controller");
+    let scenario = common::scenario("b-mismatch.toml");
+    let scenario = scenario.to_str().unwrap();
+    let prefix = common::unique_prefix("kill_controller");
+    let plant_dir = dir.join("plant");
+    let timeout_periods = 5;
+    let mut plant = common::start(
+        common::plant_bin(),
+        &[
+            scenario,
+            "--services",
+            &prefix,
+            "--out",
+            plant_dir.to_str().unwrap(),
+            "--input-timeout-periods",
+            "5",
+            "--safe-input",
+            "0",
+        ],
+    );
+    let ctrl_args = |out: &std::path::Path| {
+        vec![
+            scenario.to_owned(),
+            "--controller".into(),
+            "ff+fb".into(),
+            "--services".into(),
+            prefix.clone(),
+            "--out".into(),
+            out.to_str().unwrap().to_owned(),
+        ]
+    };
+    let a1 = ctrl_args(&dir.join("controller1"));
+    let mut controller1 = common::start(
+        common::controller_bin(),
+        &a1.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    sleep_ms(1000);
+    common::signal(&controller1, libc::SIGKILL);
+    let _ = controller1.wait();
+    sleep_ms(300);
+    let a2 = ctrl_args(&dir.join("controller2"));
+    let mut controller2 = common::start(
+        common::controller_bin(),
+        &a2.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    assert!(
+        common::wait_bounded(&mut plant, Duration::from_secs(60)),
+        "plant did not complete"
+    );
+    assert!(common::wait_bounded(
+        &mut controller2,
+        Duration::from_secs(60)
+    ));
+
+    let report = common::json(&plant_dir.join("plant.json"));
+    assert_eq!(
+        report["controller_sessions"], 2,
+        "the restarted controller is a new session"
+    );
+    let log = plant_log(&plant_dir);
+    let rows = log.rows();
+    let first_safe = report["first_safe_after_contact"]
+        .as_u64()
+        .expect("went safe") as usize;
+    // The last period that still received a new input before the controller died.
+    let last_new = (1..first_safe)
+        .rev()
+        .find(|&k| rows[k].input_seq != rows[k - 1].input_seq)
+        .expect("inputs arrived before the kill");
+    println!(
+        "controller killed: last new input at plant period {last_new}, safe input from period \
+         {first_safe} ({} periods later; timeout {timeout_periods} periods)",
+        first_safe - last_new
+    );
+    assert!(
+        first_safe - last_new <= timeout_periods + 1,
+        "safe input {} periods after the last new input",
+        first_safe - last_new
+    );
+    // Safe means the configured safe input, until the new controller is heard.
+    let resumed = (first_safe..rows.len())
+        .find(|&k| !rows[k].status.contains(PlantStatus::SAFE_INPUT))
+        .expect("the restarted controller took over");
+    for r in &rows[first_safe..resumed] {
+        assert!(r.status.contains(PlantStatus::SAFE_INPUT));
+        assert_eq!(r.command.u, Vector::<2>::zeros());
+        assert_eq!(r.input_seq, NO_SEQ);
+    }
+    println!("restarted controller heard from plant period {resumed}");
+    let answered_after = rows[resumed..]
+        .iter()
+        .filter(|r| r.answered_state_seq == r.seq)
+        .count();
+    assert!(answered_after * 10 > (rows.len() - resumed) * 9);
+}
+
+#[test]
+fn garbage_on_the_state_channel_is_rejected_counted_and_never_used() {
+    let dir = common::out_dir("hil_garbage");
+    let path = common::scenario("b-mismatch.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let System::FiveBar { model, rest, .. } = &scenario.system else {
+        panic!("five-bar")
+    };
+    let prefix = common::unique_prefix("garbage");
+    let ctrl_dir = dir.join("controller");
+
+    // This test is the plant: it publishes on the state channel itself.
+    let node = services::create_node("garbage_plant").unwrap();
+    let tx = Sender::<StateMsg>::open(&node, &prefix).unwrap();
+    let mut controller = common::start(
+        common::controller_bin(),
+        &[
+            path.to_str().unwrap(),
+            "--controller",
+            "ff+fb",
+            "--services",
+            &prefix,
+            "--out",
+            ctrl_dir.to_str().unwrap(),
+            "--max-seconds",
+            "30",
+        ],
+    );
+    let mut y = Vector::<2>::zeros();
+    funnelrt_shared::model::Model::output(model, rest, &mut y);
+    let session = 42;
+    let state = |seq: u64| {
+        let meas = Measurement::<5, 2> {
+            t: Nanos(seq as i64 * PERIOD_NS),
+            q: *rest,
+            v: Vector::zeros(),
+            y,
+        };
+        let mut msg = StateMsg::from_measurement(&meas, &Vector::zeros());
+        msg.session = session;
+        msg.seq = seq;
+        msg.stamp = realtime::now();
+        msg
+    };
+    // Wait (bounded) until the controller's first input shows it is up.
+    let input_rx =
+        services::Latest::<funnelrt_shared::msg::ControlInput>::open(&node, &prefix).unwrap();
+    let up_by = realtime::now() + Nanos(30_000_000_000);
+    while input_rx.newest().unwrap().is_none() {
+        assert!(realtime::now() < up_by, "controller did not start");
+        sleep_ms(5);
+    }
+    let mut seq = 0;
+    let send_valid = |n: u64, seq: &mut u64| {
+        for _ in 0..n {
+            tx.send(&state(*seq)).unwrap();
+            *seq += 1;
+            sleep_ms(2);
+        }
+    };
+    send_valid(20, &mut seq);
+    let garbage: Vec<(&str, StateMsg)> = vec![
+        ("non_finite", {
+            let mut m = state(seq);
+            m.q[1] = f64::NAN;
+            m
+        }),
+        ("schema_version", {
+            let mut m = state(seq + 1);
+            m.schema_version = 99;
+            m
+        }),
+        ("dimension", {
+            let mut m = state(seq + 2);
+            m.n = 4;
+            m
+        }),
+        ("out_of_range", {
+            let mut m = state(seq + 3);
+            m.v[0] = 1e9;
+            m
+        }),
+        ("seq_backwards", {
+            let mut m = state(3);
+            m.q[0] = 7.0; // a marker no valid state carries
+            m
+        }),
+    ];
+    let garbage_seqs: Vec<u64> = (seq..seq + 4).collect();
+    seq += 4;
+    for (_, msg) in &garbage {
+        sleep_ms(20);
+        tx.send(msg).unwrap();
+        sleep_ms(20);
+        send_valid(1, &mut seq);
+    }
+    // Finish the controller's horizon: a valid state at t_end.
+    sleep_ms(5);
+    let steps = (scenario.horizon[1] / scenario.control_period()).round() as u64;
+    let mut last = state(steps);
+    last.seq = seq + 1_000_000;
+    tx.send(&last).unwrap();
+    assert!(
+        common::wait_bounded(&mut controller, Duration::from_secs(30)),
+        "controller did not complete"
+    );
+
+    let report = common::json(&ctrl_dir.join("controller.json"));
+    println!("rejected: {}", report["rejected"]);
+    for (kind, _) in &garbage {
+        assert_eq!(report["rejected"][kind], 1, "rejected as {kind}");
+    }
+    let (header, rows) = common::csv(&ctrl_dir.join("controller.csv"));
+    let answered = common::column(&header, &rows, "state_seq");
+    let mq1 = common::column(&header, &rows, "mq1");
+    let mq2 = common::column(&header, &rows, "mq2");
+    let mut previous = 0u64;
+    for i in 0..rows.len() {
+        if answered[i].is_empty() {
+            continue;
+        }
+        let s: u64 = answered[i].parse().unwrap();
+        assert!(
+            s >= previous,
+            "answered state {s} after {previous}: a backwards state was used"
+        );
+        assert!(!garbage_seqs.contains(&s), "answered the garbage state {s}");
+        previous = s;
+        let (q1, q2): (f64, f64) = (mq1[i].parse().unwrap(), mq2[i].parse().unwrap());
+        assert!(
+            q1.is_finite() && q2.is_finite() && q1 != 7.0,
+            "garbage reached the law"
+        );
+    }
+    for name in ["u1", "u2"] {
+        for u in common::column(&header, &rows, name) {
+            assert!(
+                u.parse::<f64>().unwrap().is_finite(),
+                "non-finite input {u}"
+            );
+        }
+    }
+}
