@@ -122,7 +122,7 @@ struct ResultsArgs {
 struct RateSweepArgs {
     /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
     scenario: PathBuf,
-    /// Control rates to try (Hz), comma-separated [default: 1000,500,300,200,150,100,90,80,70,60,50].
+    /// Control rates to try (Hz), comma-separated [default: 1000,500,200,100,80,70,60,50,45,40,35,30,25].
     #[arg(long, value_delimiter = ',')]
     rates: Option<Vec<f64>>,
     /// Directory for the individual runs.

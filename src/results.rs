@@ -143,7 +143,12 @@ pub fn write_results(
          file at every rate):\n\n{}",
         sweep_table(&sweep)
     )?;
-    writeln!(doc, "{}", sweep_summary(&sweep))?;
+    writeln!(
+        doc,
+        "{}\nWhat breaks below the lowest rate (the per-sample cap of α, the hold delay) is \
+         measured and explained in `funnel-feedback.md` §6.",
+        sweep_summary(&sweep)
+    )?;
     std::fs::write(out.join("results.md"), doc)
         .with_context(|| format!("writing {}", out.join("results.md").display()))?;
     outcomes.extend(sweep);
@@ -205,6 +210,6 @@ pub fn sweep_summary(outcomes: &[Outcome]) -> String {
 /// The default rates of the sweep (Hz), from the default 1 kHz down.
 pub fn default_sweep_rates() -> Vec<f64> {
     vec![
-        1000.0, 500.0, 300.0, 200.0, 150.0, 100.0, 90.0, 80.0, 70.0, 60.0, 50.0,
+        1000.0, 500.0, 200.0, 100.0, 80.0, 70.0, 60.0, 50.0, 45.0, 40.0, 35.0, 30.0, 25.0,
     ]
 }

@@ -111,10 +111,10 @@ fn the_non_minimum_phase_law_is_refused_on_a1_which_has_no_unstable_mode() {
 
 #[test]
 fn a_control_rate_too_low_for_the_gains_is_refused_naming_the_rate() {
-    let s = with_control("b-mismatch", "rate_hz = 1000.0", "rate_hz = 50.0").unwrap();
+    let s = with_control("b-mismatch", "rate_hz = 1000.0", "rate_hz = 25.0").unwrap();
     let err = setup_error(&s);
     assert!(
-        err.contains("control.rate_hz = 50") && err.contains("0.960"),
+        err.contains("control.rate_hz = 25") && err.contains("1.920"),
         "{err}"
     );
 }

@@ -30,6 +30,11 @@ use super::schedule::NewOutputSchedule;
 use crate::ControlLaw;
 use crate::internal::InternalCoordinates;
 
+/// Largest per-sample gain T ω k α of the top level: e ← e (1 − T ω k α) flips sign beyond 2.
+/// Measured on B-mismatch (`docs/funnel-feedback.md` §6): a limit of 1 loses the funnel at 70 Hz,
+/// 2 holds it down to 60 Hz, 4 and no limit lose it at 70 Hz.
+pub const PER_SAMPLE_GAIN_LIMIT: f64 = 2.0;
+
 /// The constants of the chain: time scale, gain and the funnel sizes of the new outputs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChainDesign {
@@ -62,8 +67,12 @@ impl ChainDesign {
         sample_period: f64,
     ) -> Self {
         let (omega, gain, level0_bound) = (spec.time_scale, spec.gain, spec.level0_bound);
-        // Sampled top level: e ← e (1 − T ω k α) per sample; α is capped where T ω k α = 1.
-        let alpha = FunnelGain::new(spec.alpha_max.min(1.0 / (sample_period * omega * gain)));
+        // Sampled top level: e ← e (1 − T ω k α) per sample; α is capped where T ω k α reaches
+        // the per-sample limit (docs/funnel-feedback.md §6).
+        let alpha = FunnelGain::new(
+            spec.alpha_max
+                .min(PER_SAMPLE_GAIN_LIMIT / (sample_period * omega * gain)),
+        );
         let per_component = 1.0 / (schedule.recovery * (M as f64).sqrt());
         let e0 = level0_bound;
         let worst = schedule

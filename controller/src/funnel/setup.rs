@@ -58,10 +58,10 @@ pub enum FeedbackSetupError {
         /// What fails.
         source: ScheduleError,
     },
-    /// The per-sample gain limit T ω k α ≤ 1 leaves α no room (cap below 1.25).
+    /// The per-sample gain limit T ω k α ≤ 2 leaves α no room (cap below 1.25).
     #[error(
-        "{file}: control.rate_hz = {rate_hz}: the sampled funnel law needs T * time_scale * gain <= 0.8 \
-         (here {product:.3}: the per-sample cap 1/(T w k) of alpha would be below 1.25); raise \
+        "{file}: control.rate_hz = {rate_hz}: the sampled funnel law needs T * time_scale * gain <= 1.6 \
+         (here {product:.3}: the per-sample cap 2/(T w k) of alpha would be below 1.25); raise \
          control.rate_hz or lower control.time_scale / control.gain"
     )]
     RateTooLow {
@@ -174,7 +174,7 @@ where
         }
         FeedbackLaw::NonMinimumPhase => {
             let product = period * c.time_scale * c.gain;
-            if product > 0.8 {
+            if product > 1.6 {
                 return Err(FeedbackSetupError::RateTooLow {
                     file,
                     rate_hz: c.rate_hz,
