@@ -83,6 +83,34 @@ pub fn condition_number<const K: usize>(a: &Matrix<K, K>) -> f64 {
     }
 }
 
+/// Determinant by Gaussian elimination with partial pivoting (0 for a singular matrix). Its
+/// sign, followed along a reference, detects a singularity between two samples that the
+/// condition number at the samples can miss (`docs/feedforward.md` §1).
+pub fn determinant<const K: usize>(a: &Matrix<K, K>) -> f64 {
+    let mut a = *a;
+    let mut det = 1.0;
+    for col in 0..K {
+        let pivot_row = (col..K)
+            .max_by(|&i, &j| a[(i, col)].abs().total_cmp(&a[(j, col)].abs()))
+            .unwrap_or(col);
+        if a[(pivot_row, col)] == 0.0 {
+            return 0.0;
+        }
+        if pivot_row != col {
+            a.swap_rows(col, pivot_row);
+            det = -det;
+        }
+        det *= a[(col, col)];
+        for r in col + 1..K {
+            let factor = a[(r, col)] / a[(col, col)];
+            for c in col..K {
+                a[(r, c)] -= factor * a[(col, c)];
+            }
+        }
+    }
+    det
+}
+
 /// Condition numbers above which a matrix counts as singular for the relative-degree checks.
 pub const MAX_CONDITION: f64 = 1e10;
 
@@ -311,6 +339,10 @@ pub struct ServoState<const N: usize, const M: usize, const K: usize> {
     pub chart_condition: f64,
     /// Condition number of the high-frequency gain S.
     pub gain_condition: f64,
+    /// det [G; h'; C]: a sign change between two samples means the chart is singular in between.
+    pub chart_determinant: f64,
+    /// det S: a sign change between two samples means S is singular in between.
+    pub gain_determinant: f64,
 }
 
 /// A reference sample: y_ref and its first two derivatives at one time.
@@ -369,7 +401,7 @@ where
                 condition: chart_condition,
             });
         }
-        let v = solve_vector(jac, &rhs).ok_or(InternalError::ChartSingular {
+        let v = solve_vector(jac, &rhs).ok_or_else(|| InternalError::ChartSingular {
             condition: condition_number(jac),
         })?;
         let dynamics = AffineDynamics::evaluate(self.model, &q, &v, &Vector::<N>::zeros())?;
@@ -378,14 +410,22 @@ where
         } else {
             0.0
         };
-        let singular = InternalError::GainSingular {
-            condition: condition_number(&dynamics.gain),
-        };
         if gain_condition > MAX_CONDITION {
-            return Err(singular);
+            return Err(InternalError::GainSingular {
+                condition: gain_condition,
+            });
         }
-        let u = dynamics.servo_input(&yref[2]).ok_or(singular)?;
+        let u = dynamics
+            .servo_input(&yref[2])
+            .ok_or_else(|| InternalError::GainSingular {
+                condition: condition_number(&dynamics.gain),
+            })?;
         let dv = dynamics.acceleration(&u);
+        let (chart_determinant, gain_determinant) = if check {
+            (determinant(jac), determinant(&dynamics.gain))
+        } else {
+            (0.0, 0.0)
+        };
         Ok(ServoState {
             q,
             v,
@@ -394,6 +434,8 @@ where
             eta1_dd: self.coords.position * dv,
             chart_condition,
             gain_condition,
+            chart_determinant,
+            gain_determinant,
         })
     }
 
@@ -501,9 +543,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn condition_number_of_the_identity_is_its_dimension_and_singular_is_infinite() {
+    fn condition_number_and_determinant_agree_with_hand_values() {
         assert!((condition_number(&Matrix::<3, 3>::identity()) - 3.0).abs() < 1e-14);
         let s = Matrix::<2, 2>::new(1.0, 2.0, 2.0, 4.0);
         assert!(condition_number(&s).is_infinite());
+        assert_eq!(determinant(&s), 0.0);
+        let a = Matrix::<3, 3>::new(0.0, 2.0, 1.0, 1.0, -1.0, 4.0, 3.0, 0.5, -2.0);
+        let want = 0.0 * (2.0 - 2.0) - 2.0 * (-2.0 - 12.0) + 1.0 * (0.5 + 3.0);
+        assert!(
+            (determinant(&a) - want).abs() < 1e-12,
+            "{}",
+            determinant(&a)
+        );
     }
 }

@@ -16,8 +16,10 @@
 //!
 //! Every table row is then rebuilt from the internal state through the servo-constraint
 //! (q, v, u_ff exact for that state), with the relative-degree checks of `theory.md` §2 (the
-//! chart [G; h'; C] and the gain S invertible, condition numbers below
-//! [`crate::internal::MAX_CONDITION`]); a violation names the time and the condition number.
+//! chart [G; h'; C] and the gain S invertible: condition numbers below
+//! [`crate::internal::MAX_CONDITION`] at every row, and no sign change of their determinants
+//! between rows, which a singularity crossed between two samples would cause); a violation
+//! names the time and the condition number or the determinants.
 
 pub mod banded;
 pub mod boundary;
@@ -150,6 +152,22 @@ pub enum FeedforwardError {
         t: f64,
         /// Which matrix and its condition number.
         source: InternalError,
+    },
+    /// det S or det [G; h'; C] changes sign between two table rows: singular in between.
+    #[error(
+        "relative-degree check failed between t = {t_before:.6} s and t = {t_after:.6} s: det {matrix} changes sign ({det_before:.3e} -> {det_after:.3e}), so {matrix} is singular in between"
+    )]
+    SingularCrossing {
+        /// `S` or `[G; h'; C]`.
+        matrix: &'static str,
+        /// Last time with the old sign (s).
+        t_before: f64,
+        /// First time with the new sign (s).
+        t_after: f64,
+        /// Determinant before.
+        det_before: f64,
+        /// Determinant after.
+        det_after: f64,
     },
     /// The forward integration failed.
     #[error("forward integration of the internal dynamics failed at t = {t:.6} s: {source}")]
@@ -491,6 +509,7 @@ where
     // Table rows: the servo state of every internal state, with the relative-degree checks.
     let mut samples: Vec<TableSample<N, M, D>> = Vec::with_capacity(steps + 1);
     let mut q_last = q_a;
+    let mut previous: Option<(f64, f64, f64)> = None;
     for (i, z) in states.iter().enumerate() {
         let t = grid(i);
         let yref = reference_sample(&reference, t);
@@ -500,6 +519,23 @@ where
             .servo_state(&yref, &eta1, &eta1_d, &q_last, true)
             .map_err(|source| FeedforwardError::RelativeDegree { t, source })?;
         q_last = s.q;
+        if let Some((t_before, chart_before, gain_before)) = previous {
+            for (matrix, before, after) in [
+                ("S", gain_before, s.gain_determinant),
+                ("[G; h'; C]", chart_before, s.chart_determinant),
+            ] {
+                if before * after <= 0.0 {
+                    return Err(FeedforwardError::SingularCrossing {
+                        matrix,
+                        t_before,
+                        t_after: t,
+                        det_before: before,
+                        det_after: after,
+                    });
+                }
+            }
+        }
+        previous = Some((t, s.chart_determinant, s.gain_determinant));
         report.max_gain_condition = report.max_gain_condition.max(s.gain_condition);
         report.max_chart_condition = report.max_chart_condition.max(s.chart_condition);
         let (e1, e2) = coords.eta(model, &s.q, &s.v);
