@@ -416,7 +416,7 @@ fn run(opts: &Options) -> Result<(), String> {
                 run.add("compute_plant_step_b", compute::plant_step(&b, secs));
                 run.add(
                     "compute_controller_step_b",
-                    compute::controller_step(&b, secs),
+                    compute::controller_step(&b, if opts.quick { 1 } else { 5 }),
                 );
                 match funnelrt::costs(&b, secs) {
                     Ok(rows) => rows.into_iter().for_each(|r| run.add("", Ok(r))),

@@ -59,31 +59,27 @@ pub fn plant_step(b: &B, secs: f64) -> Result<Row, String> {
         .with("hold_ns", hold.0))
 }
 
-/// One step of B's law, in closed loop with the simulated plant over the horizon (repeated):
-/// the states are those of a real run. Only the law's step is timed.
-pub fn controller_step(b: &B, secs: f64) -> Result<Row, String> {
-    let mut law = b.law()?;
-    let mut p = b.plant()?;
-    let initial = b.initial()?;
+/// One step of B's law, in closed loop with the simulated plant over the whole horizon, run
+/// `horizons` times with a fresh law each time: the states are those of a real run. Only the
+/// law's step is timed (its setup, hundreds of ms, is not per cycle).
+pub fn controller_step(b: &B, horizons: u32) -> Result<Row, String> {
     let hold = b.period();
-    let steps = horizon_steps(b);
     let (mut meas, mut cmd) = (Measurement::default(), Command::default());
     let mut hist = stats::histogram();
-    let end = sys::now_ns() + (secs * 1e9) as i64;
-    let mut k = 0u32;
-    while k < 100 || sys::now_ns() < end {
-        if k.is_multiple_of(steps) {
-            p.set_state(initial).map_err(|e| e.to_string())?;
-            law = b.law()?;
+    for _ in 0..horizons {
+        let mut law = b.law()?;
+        let mut p = b.plant()?;
+        for _ in 0..horizon_steps(b) {
+            p.measure(&mut meas);
+            let t0 = sys::now_ns();
+            law.step(&meas, &mut cmd);
+            stats::record(&mut hist, sys::now_ns() - t0);
+            p.step(&cmd.u, hold).map_err(|e| e.to_string())?;
         }
-        p.measure(&mut meas);
-        let t0 = sys::now_ns();
-        law.step(&meas, &mut cmd);
-        stats::record(&mut hist, sys::now_ns() - t0);
-        p.step(&cmd.u, hold).map_err(|e| e.to_string())?;
-        k += 1;
     }
-    Ok(Row::new("compute_controller_step_b", hist, sys::policy()).with("law", b.choice.name()))
+    Ok(Row::new("compute_controller_step_b", hist, sys::policy())
+        .with("law", b.choice.name())
+        .with("horizons", horizons))
 }
 
 /// The feedforward generator's BVP solve for B (stable inversion, default options), `calls`
