@@ -88,15 +88,17 @@ pub fn generate_with_progress(
     bar.set_message(format!("{}: setting up the inverse model", scenario.name));
     let tol = opts.bvp.tol;
     let result = generate(scenario, opts, &mut |p: &Progress| {
-        let rms = if p.rms_residual.is_nan() {
-            "pending".to_string()
+        bar.set_message(if p.newton_iteration == 0 {
+            format!(
+                "BVP mesh {}: {} nodes, interval residual {:.2e} (tol {tol:.0e})",
+                p.refinement, p.nodes, p.rms_residual
+            )
         } else {
-            format!("{:.2e}", p.rms_residual)
-        };
-        bar.set_message(format!(
-            "BVP mesh {} ({} nodes), Newton {}: collocation residual {:.2e}, interval residual {rms} (tol {tol:.0e})",
-            p.refinement, p.nodes, p.newton_iteration, p.newton_residual
-        ));
+            format!(
+                "BVP mesh {}: {} nodes, Newton {}: collocation residual {:.2e}",
+                p.refinement, p.nodes, p.newton_iteration, p.newton_residual
+            )
+        });
     });
     bar.finish_and_clear();
     result

@@ -149,3 +149,10 @@ fn pinned_position_conditions_converge_to_stable_inversion_as_the_interval_is_ex
     assert!(b[1] < 1e-2 * b[0] && b[2] < 1e-9, "B: {b:?}");
     assert!(a[4] < 1e-8, "A2 at 3 s: {a:?}");
 }
+
+#[test]
+fn generating_a_table_twice_gives_the_same_bytes() {
+    let a = run("b-nominal.toml", &GeneratorOptions::default());
+    let b = run("b-nominal.toml", &GeneratorOptions::default());
+    assert!(a.table.to_bytes() == b.table.to_bytes(), "tables differ");
+}

@@ -184,7 +184,8 @@ impl TableIdentity {
     }
 }
 
-/// How the table was computed (informational; not checked on reading).
+/// How the table was computed (informational; not checked on reading). Holds no wall-clock
+/// figure, so that generating a table twice gives the same bytes.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GeneratorInfo {
     /// Inverse-model method, e.g. `forward-rk4` or `bvp-hermite-simpson`.
@@ -195,8 +196,6 @@ pub struct GeneratorInfo {
     pub residual: f64,
     /// Number of mesh nodes (or integration steps).
     pub nodes: u64,
-    /// Wall-clock time of the solve (s).
-    pub solve_seconds: f64,
 }
 
 /// The header of a table file.

@@ -558,7 +558,6 @@ where
         boundary: report.boundary.clone(),
         residual: report.rms_residual,
         nodes: report.nodes as u64,
-        solve_seconds: report.solve_seconds,
     };
     let table = FeedforwardTable::from_samples(scenario_name, identity, period, info, &samples);
     Ok(Generated { table, report })
