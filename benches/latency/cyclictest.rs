@@ -80,15 +80,19 @@ pub fn run(bin: &str, name: &str, core: usize, period_us: u64, secs: u64) -> Res
         ));
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let row = parse(&text).map_err(|e| format!("cannot read cyclictest's output: {e}"))?;
+    let (hist, overflows) =
+        parse(&text).map_err(|e| format!("cannot read cyclictest's output: {e}"))?;
+    // Misses as the loop rows count them: a wake a full period late or more.
+    let misses = hist.count_between(period_us * 1000, u64::MAX);
     Ok(Row::new(
         name,
-        row.0,
+        hist,
         Policy(format!("SCHED_FIFO/{PRIO} (cyclictest -p {PRIO})")),
     )
     .with("period_ns", period_us as i64 * 1000)
     .with("resolution_ns", 1000)
-    .with("overflows", row.1)
+    .with("overflows", overflows)
+    .with("deadline_misses", misses)
     .with("command", format!("cyclictest {}", args.join(" "))))
 }
 

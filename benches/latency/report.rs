@@ -264,10 +264,16 @@ pub fn goals(rows: &[Row], quick: bool) -> Vec<Goal> {
                     .and_then(|v| v.as_f64())
                     .unwrap_or(0.0);
                 let misses = extra_u64(r, "deadline_misses");
+                let machine = find(rows, "wake_cyclictest_1khz").map_or(String::new(), |c| {
+                    format!(
+                        ", cyclictest on the same core: {}",
+                        extra_u64(c, "deadline_misses")
+                    )
+                });
                 Goal {
                     what: format!("{name}: zero deadline misses over 60 s, quiet machine"),
                     measured: format!(
-                        "{misses} misses in {secs:.0} s{}",
+                        "{misses} misses in {secs:.0} s{machine}{}",
                         if quick {
                             " (quick run: shorter than the 60 s the goal asks)"
                         } else {
