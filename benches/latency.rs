@@ -187,6 +187,14 @@ fn main() {
         println!("{USAGE}");
         return;
     }
+    // `cargo bench` passes --bench; `cargo test --all-targets` runs this binary without it, and
+    // the bench must never run as part of the tests.
+    if !args.iter().any(|a| a == "--bench") {
+        println!(
+            "latency: not run (no --bench: started by `cargo test`?); use `cargo bench --bench latency`"
+        );
+        return;
+    }
     let opts = match Options::parse(&args) {
         Ok(o) => o,
         Err(e) => {
