@@ -176,7 +176,7 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         (self.position_level(q), self.momentum * mass * v)
     }
 
-    /// Ṁ(q)[v] v: the mass matrix differentiated along v, by a five-point central difference
+    /// `Ṁ(q)[v] v`: the mass matrix differentiated along v, by a five-point central difference
     /// (truncation O(h⁴) with h = 1e-3/|v|, about 1e-12 relative).
     pub fn mass_rate_times_v<const L: usize, const M: usize>(
         &self,
@@ -379,7 +379,7 @@ where
     }
 
     /// The servo state at a configuration `q` already on (y, η1), with its chart matrix `jac`
-    /// = [G; h'; C](q) from [`InternalCoordinates::recover_configuration`]: the part of
+    /// = `[G; h'; C](q)` from [`InternalCoordinates::recover_configuration`]: the part of
     /// [`Self::servo_state`] after Newton's method (η1' enters only here, linearly through v).
     ///
     /// # Allocation

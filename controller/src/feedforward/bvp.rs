@@ -15,7 +15,7 @@
 //! matrix ([`BandMatrix`]), O(n) work and memory. Blocks ∂F/∂z come from the system (forward
 //! differences by default) at the nodes; the midpoint block is their mean. The factorization is
 //! kept while it contracts the residual by 100 per iteration (simplified Newton) and refreshed
-//! otherwise.
+//! otherwise; a refined mesh starts from the previous mesh's nodal blocks, interpolated.
 //!
 //! Accuracy control as in scipy: the residual r(t) = (S'(t) − F(t, S(t))) / (1 + |F|) of the
 //! interpolant S is integrated over each interval by 5-point Lobatto quadrature; its RMS must be
@@ -215,10 +215,20 @@ impl<const D: usize> BvpSolution<D> {
     }
 }
 
-/// Working state of one Newton solve on a fixed mesh.
+/// Working state of the solve: the system, the evaluation count and the nodal Jacobians of the
+/// last fresh assembly with their mesh (a refined mesh starts from them, interpolated).
 struct Collocation<'s, S, const D: usize> {
     sys: &'s mut S,
     evaluations: usize,
+    prior: Option<(Vec<f64>, Vec<Matrix<D, D>>)>,
+}
+
+/// Linear interpolation of nodal Jacobians `a` on mesh `mesh` at time `t` (clamped).
+fn interpolate_jacobian<const D: usize>(mesh: &[f64], a: &[Matrix<D, D>], t: f64) -> Matrix<D, D> {
+    let n = mesh.len();
+    let i = mesh.partition_point(|&x| x <= t).clamp(1, n - 1) - 1;
+    let w = ((t - mesh[i]) / (mesh[i + 1] - mesh[i])).clamp(0.0, 1.0);
+    a[i] * (1.0 - w) + a[i + 1] * w
 }
 
 /// Nodal residuals with what the Jacobian needs.
@@ -294,7 +304,9 @@ where
         Ok(Residual { r, f, fm, scaled })
     }
 
-    /// Assembles the Newton matrix of the nodal equations into `band`.
+    /// Assembles the Newton matrix of the nodal equations into `band`, with nodal Jacobians
+    /// from the system (`interpolated = false`, remembered for the next mesh) or interpolated
+    /// from the previous mesh's (`true`, no evaluation of F).
     fn assemble(
         &mut self,
         t: &[f64],
@@ -302,7 +314,22 @@ where
         res: &Residual<D>,
         bc: &BoundaryConditions<D>,
         band: &mut BandMatrix,
+        interpolated: bool,
     ) -> Result<(), BvpError<S::Error>> {
+        let jacobians: Vec<Matrix<D, D>> = match (&self.prior, interpolated) {
+            (Some((mesh, a)), true) => t
+                .iter()
+                .map(|&ti| interpolate_jacobian(mesh, a, ti))
+                .collect(),
+            _ => {
+                let mut a = Vec::with_capacity(t.len());
+                for i in 0..t.len() {
+                    a.push(self.jacobian(t[i], &z[i], &res.f[i])?);
+                }
+                self.prior = Some((t.to_vec(), a.clone()));
+                a
+            }
+        };
         let n = t.len() - 1;
         let ra = bc.left.len();
         band.clear();
@@ -312,10 +339,8 @@ where
             }
         }
         let eye = Matrix::<D, D>::identity();
-        let mut a_next = self.jacobian(t[0], &z[0], &res.f[0])?;
         for i in 0..n {
-            let a_i = a_next;
-            a_next = self.jacobian(t[i + 1], &z[i + 1], &res.f[i + 1])?;
+            let (a_i, a_next) = (jacobians[i], jacobians[i + 1]);
             let h = t[i + 1] - t[i];
             // The midpoint Jacobian is the mean of the nodal ones: an O(h) error in the Newton
             // matrix only, which slows convergence slightly but not the converged solution.
@@ -357,15 +382,19 @@ where
         let mut pivots = Vec::with_capacity(D * (n + 1));
         let mut res = self.residual(t, &z, bc)?;
         // Simplified Newton: the factored Jacobian is kept while it contracts the residual by
-        // at least half per iteration, and refreshed otherwise.
+        // 100 per iteration, and refreshed otherwise. On a refined mesh the first one is
+        // interpolated from the previous mesh (the solution moved by the discretization error
+        // only); it counts as stale, so a step it cannot make descend refreshes it.
         let mut fresh = false;
         let mut have_jacobian = false;
+        let mut interpolate = self.prior.is_some();
         for it in 0..opts.max_newton {
             if !have_jacobian {
-                self.assemble(t, &z, &res, bc, &mut band)?;
+                self.assemble(t, &z, &res, bc, &mut band, interpolate)?;
                 band.factor(&mut pivots).map_err(BvpError::Singular)?;
                 have_jacobian = true;
-                fresh = true;
+                fresh = !interpolate;
+                interpolate = false;
             }
             *iterations += 1;
             let mut step: Vec<f64> = res.r.iter().map(|x| -x).collect();
@@ -490,6 +519,7 @@ where
     let mut col = Collocation {
         sys,
         evaluations: 0,
+        prior: None,
     };
     let mut iterations = 0;
     for refinement in 0..=opts.max_refinements {
