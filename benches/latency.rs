@@ -314,9 +314,24 @@ fn wake_rows(
                     duration_ns: secs as i64 * 1_000_000_000,
                     core: CONTROLLER_CORE,
                     fifo_prio: cyclictest::PRIO,
+                    fifo_spin: false,
                 };
                 run.add(&name, looptime::run(&name, spec));
             }
+        }
+        // One SCHED_FIFO spinner (core 1 only, at most 10 s): what spin mode would give if it
+        // were allowed SCHED_FIFO, RT throttling included. Quiet 1 kHz only.
+        let name = format!("wake_spin_fifo_{rate}{suffix}");
+        if suffix.is_empty() && rate == "1khz" && wanted(opts, &name) {
+            let spec = LoopSpec {
+                mode: WaitMode::Spin,
+                period_ns,
+                duration_ns: secs.min(10) as i64 * 1_000_000_000,
+                core: CONTROLLER_CORE,
+                fifo_prio: cyclictest::PRIO,
+                fifo_spin: true,
+            };
+            run.add(&name, looptime::run(&name, spec));
         }
         let name = format!("wake_cyclictest_{rate}{suffix}");
         if wanted(opts, &name) {

@@ -26,6 +26,8 @@ pub struct LoopSpec {
     pub core: usize,
     /// SCHED_FIFO priority to ask for in sleep and hybrid mode (spin runs SCHED_OTHER).
     pub fifo_prio: i32,
+    /// Ask for SCHED_FIFO in spin mode too (the one `wake_spin_fifo_*` row).
+    pub fifo_spin: bool,
 }
 
 /// What one run measured.
@@ -73,8 +75,14 @@ pub fn run(name: &str, spec: LoopSpec) -> Result<Row, String> {
 
 fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
     sys::pin(spec.core)?;
-    // SCHED_FIFO for sleep and hybrid; `elevate` refuses it for spin (SCHED_OTHER then).
-    let elevation = realtime::elevate(spec.fifo_prio, spec.mode);
+    // SCHED_FIFO for sleep and hybrid; `elevate` refuses it for spin (SCHED_OTHER then). The
+    // `wake_spin_fifo_*` row measures what that refusal avoids, so it asks as hybrid does.
+    let ask = if spec.fifo_spin {
+        WaitMode::Hybrid
+    } else {
+        spec.mode
+    };
+    let elevation = realtime::elevate(spec.fifo_prio, ask);
     let policy = sys::policy();
     let mut lateness = stats::histogram();
     let mut jitter = stats::histogram();
