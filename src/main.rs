@@ -50,7 +50,8 @@ enum Command {
     ///                 ufb1..ufbm, y1..ym, yref1..yrefm, e_norm, funnel (true state and
     ///                 output; funnel = allowed |e| = 1/phi(t))
     ///   summary.json  max_e, rms_e, min_margin, max_u, max_ufb, max_ufb_late, rms_ufb,
-    ///                 max_g, max_gv, samples, deadline_misses, scenario, controller, rate_hz
+    ///                 max_g, max_gv, gain_saturations, funnel_breaches (control steps with
+    ///                 the status bit), samples, deadline_misses, scenario, controller, rate_hz
     ///   plot.svg      |e| inside the funnel (log scale) and the inputs over time
     /// and prints the summary. A run that fails midway still writes what it recorded and
     /// exits with code 1.

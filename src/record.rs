@@ -13,7 +13,7 @@ use std::io::{self, Write};
 use std::path::Path;
 
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::signals::Command;
+use funnelrt_shared::signals::{Command, ControlStatus};
 use serde::Serialize;
 
 /// One control sample as the recording stores it.
@@ -46,6 +46,8 @@ pub struct Recording<const N: usize, const M: usize> {
     capacity_rows: usize,
     max_g: f64,
     max_gv: f64,
+    saturated_steps: u64,
+    breach_steps: u64,
 }
 
 /// Number of CSV columns for `N` coordinates and `M` inputs.
@@ -68,6 +70,8 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             capacity_rows: rows,
             max_g: 0.0,
             max_gv: 0.0,
+            saturated_steps: 0,
+            breach_steps: 0,
         }
     }
 
@@ -94,6 +98,9 @@ impl<const N: usize, const M: usize> Recording<N, M> {
         // NaN-propagating maxima: a non-finite residual must show in the summary.
         self.max_g = nan_max(self.max_g, s.g_norm);
         self.max_gv = nan_max(self.max_gv, s.gv_norm);
+        let status = s.command.status;
+        self.saturated_steps += u64::from(status.contains(ControlStatus::GAIN_SATURATED));
+        self.breach_steps += u64::from(status.contains(ControlStatus::FUNNEL_BREACH));
         true
     }
 
@@ -217,6 +224,8 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             rms_ufb: (sum_ufb2 / n).sqrt(),
             max_g: self.max_g,
             max_gv: self.max_gv,
+            gain_saturations: self.saturated_steps,
+            funnel_breaches: self.breach_steps,
             completed: true,
             error: None,
         }
@@ -282,6 +291,10 @@ pub struct Summary {
     pub max_g: f64,
     /// max_t ‖G(q) v‖₂ (m/s), velocity constraint drift.
     pub max_gv: f64,
+    /// Control steps whose status had `GAIN_SATURATED` (the funnel gain α at its cap).
+    pub gain_saturations: u64,
+    /// Control steps whose status had `FUNNEL_BREACH` (ϕ‖e‖ ≥ 1 measured by the law).
+    pub funnel_breaches: u64,
     /// Whether the run reached the end of its horizon.
     pub completed: bool,
     /// Why it stopped early, if it did.

@@ -68,7 +68,7 @@ fn e(x: f64) -> String {
 fn row(o: &Outcome, plot: Option<&str>) -> String {
     match &o.result {
         Ok(s) => format!(
-            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} |{}\n",
+            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} / {} |{}\n",
             o.scenario,
             o.controller,
             e(s.max_e),
@@ -82,6 +82,8 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
             e(s.max_gv),
             s.rate_hz,
             s.deadline_misses,
+            s.gain_saturations,
+            s.funnel_breaches,
             plot.map(|p| format!(" [plot]({p}) |")).unwrap_or_default(),
         ),
         Err(msg) => format!(
@@ -93,7 +95,7 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
 
 const HEADER: &str = "| scenario | controller | max ‖e‖ (m) | RMS ‖e‖ (m) | min margin | max ‖u‖ | \
 max ‖u_fb‖ | max ‖u_fb‖ t>0.2 s | RMS ‖u_fb‖ | max ‖g‖ (m) | max ‖Gv‖ (m/s) | rate (Hz) | \
-deadline misses |";
+deadline misses | saturated / breach steps |";
 
 /// Runs every scenario of `scenario_dir` × {ff, fb, ff+fb} into `work/<scenario>-<controller>`,
 /// copies each plot to `out/results/<scenario>-<controller>.svg` and writes `out/results.md`.
@@ -107,7 +109,7 @@ pub fn write_results(
     let plots = out.join("results");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let mut outcomes = Vec::new();
-    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(14));
+    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(15));
     for name in SCENARIOS {
         let scenario = Scenario::load(scenario_dir.join(format!("{name}.toml")))?;
         for choice in CONTROLLERS {
@@ -133,7 +135,9 @@ pub fn write_results(
          Every figure is measured from the TRUE plant state of one in-process `funnelrt simulate`\n\
          run (the `summary.json` of `benchmarks.md`); the control laws are derived in\n\
          `funnel-feedback.md`, the feedforward in `feedforward.md`. Inputs in N (A) or N·m (B).\n\
-         Deadline misses are 0 by construction in-process (no wall clock).\n\n\
+         Deadline misses are 0 by construction in-process (no wall clock). The last columns count the\n\
+         control steps in which the law reported `GAIN_SATURATED` (α at its cap) and `FUNNEL_BREACH`\n\
+         (ϕ‖e‖ ≥ 1 measured on one of its funnel variables).\n\n\
          ## The comparison at the scenario rates\n\n{table}"
     )?;
     writeln!(
@@ -177,7 +181,7 @@ pub fn rate_sweep(
 
 /// The sweep as a Markdown table.
 pub fn sweep_table(outcomes: &[Outcome]) -> String {
-    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(13));
+    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(14));
     for o in outcomes {
         t.push_str(&row(o, None));
     }

@@ -1,6 +1,6 @@
 //! The claims of `benchmarks.md` on the five scenarios at the default 1 kHz: with fb and ff+fb
 //! the TRUE output error stays inside the funnel and every recorded signal stays finite and
-//! bounded; under mismatch the feedforward alone leaves the funnel, and ff+fb has a smaller
+//! bounded, without a single saturated or breached step of the law; under mismatch the feedforward alone leaves the funnel, and ff+fb has a smaller
 //! max ‖e‖, a smaller RMS ‖u_fb‖ and a smaller max ‖u_fb‖ after 0.2 s than fb alone.
 
 use std::path::{Path, PathBuf};
@@ -59,6 +59,12 @@ fn both_feedbacks_hold_the_funnel(name: &str, input_bound: f64) -> [Summary; 2] 
             s.min_margin
         );
         csv_is_finite_and_input_bounded(&dir, input_bound);
+        // At 1 kHz the law never needs its defined boundary behaviour.
+        assert_eq!(
+            (s.gain_saturations, s.funnel_breaches),
+            (0, 0),
+            "{name} {choice}: saturated / breach steps"
+        );
         s
     })
 }
