@@ -1,7 +1,8 @@
 //! The claims of `benchmarks.md` on the five scenarios at the default 1 kHz: with fb and ff+fb
 //! the TRUE output error stays inside the funnel and every recorded signal stays finite and
-//! bounded, without a single saturated or breached step of the law; under mismatch the feedforward alone leaves the funnel, and ff+fb has a smaller
-//! max ‖e‖, a smaller RMS ‖u_fb‖ and a smaller max ‖u_fb‖ after 0.2 s than fb alone.
+//! bounded, without a single saturated or breached step of the law; under mismatch the
+//! feedforward alone leaves the funnel, and ff+fb has a smaller max ‖e‖, a smaller RMS ‖u_fb‖
+//! and a smaller max ‖u_fb‖ after 0.2 s than fb alone.
 
 use std::path::{Path, PathBuf};
 
