@@ -372,6 +372,7 @@ fn utc_now() -> String {
 fn run(opts: &Options) -> Result<(), String> {
     let machine = report::Machine::describe();
     let when = utc_now();
+    let started = std::time::Instant::now();
     println!(
         "latency bench, {} run, {when}\n{}\n",
         if opts.quick { "quick" } else { "full" },
@@ -500,6 +501,7 @@ fn run(opts: &Options) -> Result<(), String> {
         None => base_command(opts.quick).trim_end_matches(" --").to_string(),
     };
     let md = root.join("BENCHMARKS.md");
+    let when = format!("{when} (run took {:.0} s)", started.elapsed().as_secs_f64());
     report::append_markdown(
         &md,
         &when,
