@@ -3,21 +3,24 @@
 //! funnel of each new output sized from the funnel of the original output y so that y stays in
 //! its own funnel.
 //!
-//! Per step, from the measured (q, v, y) and the schedule at t:
+//! Per step, from the measured (q, v, y) and the schedule at t (`docs/funnel-feedback.md` §4):
 //!
 //! ```text
 //! δy = y − y_ref,  δy' = h'(q) v − y_ref',  δz = C q − c − z_ref,  δz' = C v − z_ref'
-//! χ  = l1 δz + δz' − hᵀ δy' + kᵀ δy
-//! χ̂' = λ χ + pᵀ δy,   χ̂'' = (λ' + λ²) χ + (λ p + p')ᵀ δy + pᵀ δy'
-//! χ-chain:  e0 = ϕχ χ,  e1 = ϕχ χ̂'/ω + α(e0²) e0,  e2 = ϕχ χ̂''/ω² + α(e1²) e1
+//! ν  = δz' − hᵀ δy',   χ = l1 δz + ν + kᵀ δy
+//! χ'_meas = l1' δz + l1 δz' + ν'_obs + k'ᵀ δy + kᵀ δy'      (ν'_obs: rate observer, τ_d)
+//! r̂  = low-pass_τr(χ'_meas − λχ − pᵀδy),   χ' = λχ + pᵀδy + r̂
+//! χ'' = λ'χ + λχ' + p'ᵀδy + pᵀδy'
+//! χ-chain:  e0 = ϕχ χ,  e1 = ϕχ χ'/ω + α(e0²) e0,  e2 = ϕχ χ''/ω² + α(e1²) e1
 //!           v_M = (ω³/ϕχ) k α(e2²) e2
 //! other j:  e0 = ϕc c_jᵀδy,  e1 = ϕc c_jᵀδy'/ω + α(e0²) e0,   v_j = (ω²/ϕc) k α(e1²) e1
 //! u_fb = −(A S)⁻¹ v
 //! ```
 //!
-//! No acceleration and no model force enters: χ̂' and χ̂'' follow from the linear identity
-//! χ' = λχ + pᵀδy, so the nominal model's residual under mismatch appears as one bounded extra
-//! term r = χ' − χ̂' (`docs/funnel-feedback.md` §6), not inside a differentiated estimate.
+//! No model force and no model acceleration enters online: the only acceleration term (ν') is the
+//! measured rate of velocity signals, and of its difference to the linear identity
+//! χ' = λχ + pᵀδy only the slow part r̂ (the model residual under mismatch) is used; r̂ is the
+//! extra term of the funnel bound for y (`docs/funnel-feedback.md` §5).
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::{Matrix, Model, Vector};
@@ -59,8 +62,8 @@ pub struct ChainDesign {
 impl ChainDesign {
     /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5): with R the recovery
     /// factor, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖, each of the M new components is given radius
-    /// ρ_y/(R √M), and |p̂ᵀδy| = |χ̂' − λχ|/|p| ≤ ρχ (ω(1 + α(ē0²) ē0) + λ ē0)/|p| while
-    /// |e0| ≤ ē0 and |e1| < 1.
+    /// ρ_y/(R √M), and |p̂ᵀδy| = |χ' − λχ − r̂|/|p| ≤ ρχ (ω(1 + α(ē0²) ē0) + λ ē0)/|p| + |r̂|/|p|
+    /// while |e0| ≤ ē0 and |e1| < 1.
     pub fn new<const M: usize>(
         schedule: &NewOutputSchedule<M>,
         spec: &ControlSpec,
