@@ -202,6 +202,14 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 
+    if settings.external_plant {
+        // An external plant writes its plant.csv/plant.json after its last state: give it a
+        // moment (bounded) before recording.
+        let until = realtime::now() + Nanos::from_secs_f64(10.0);
+        while !out.join("plant.json").exists() && realtime::now() < until {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
     let controller_json: serde_json::Value = std::fs::read_to_string(out.join("controller.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())

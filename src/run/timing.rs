@@ -58,8 +58,11 @@ pub struct TimingReport {
     pub period_us: f64,
     /// Controller cycles.
     pub cycles: u64,
-    /// Inputs published after the next deadline.
+    /// Deadline misses as the controller counted them: inputs published after the next
+    /// deadline plus deadlines skipped after waking more than a period late.
     pub deadline_misses: u64,
+    /// Of these, the inputs published after the next deadline (from the cycle log).
+    pub late_publishes: u64,
     /// Wake-up lateness: wake − deadline.
     pub lateness: Percentiles,
     /// Time between consecutive wake-ups.
@@ -109,7 +112,8 @@ fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid bounds")
 }
 
-/// Builds the timing report from `controller.csv` and, when present, `plant.json`.
+/// Builds the timing report from `controller.csv` and, when present, `controller.json` and
+/// `plant.json`.
 pub fn timing_report(dir: &Path, period_ns: i64) -> io::Result<TimingReport> {
     let cols = read_columns(
         &dir.join("controller.csv"),
@@ -174,10 +178,19 @@ pub fn timing_report(dir: &Path, period_ns: i64) -> io::Result<TimingReport> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
     let plant_field = |name: &str| plant.as_ref().and_then(|p| p[name].as_u64());
+    let controller: Option<serde_json::Value> =
+        std::fs::read_to_string(dir.join("controller.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+    let counted = controller
+        .as_ref()
+        .and_then(|c| c["deadline_misses"].as_u64())
+        .unwrap_or(misses);
     Ok(TimingReport {
         period_us: period_ns as f64 / 1000.0,
         cycles: wake.len() as u64,
-        deadline_misses: misses,
+        deadline_misses: counted,
+        late_publishes: misses,
         lateness: Percentiles::of(&lateness),
         period: Percentiles::of(&period),
         period_histogram,

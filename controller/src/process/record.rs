@@ -278,7 +278,8 @@ impl ControllerReport {
     /// Human-readable lines about faults (empty when there were none).
     pub fn fault_lines(&self) -> Vec<String> {
         let mut lines = Vec::new();
-        for ep in &self.stale_episodes {
+        const SHOWN: usize = 5;
+        for ep in self.stale_episodes.iter().take(SHOWN) {
             let late = (ep.detected_at - ep.last_state_stamp).0 as f64 / self.period_ns as f64;
             lines.push(format!(
                 "plant state stale after state {} : safe input from cycle {} ({late:.1} periods \
@@ -289,6 +290,13 @@ impl ControllerReport {
                     Some(c) => format!(", state resumed at cycle {c}"),
                     None => ", never resumed".into(),
                 }
+            ));
+        }
+        if self.stale_episodes.len() > SHOWN {
+            lines.push(format!(
+                "... {} more stale episodes ({} stale cycles in all; controller.json lists them)",
+                self.stale_episodes.len() - SHOWN,
+                self.stale_cycles
             ));
         }
         let rejected: u64 = self.rejected.values().sum();

@@ -1,0 +1,127 @@
+//! A plant in another language behind the Rust controller: `python/plant_a1.py` (benchmark A1
+//! with the iceoryx2 package from PyPI, speaking docs/protocol.md) driven by `funnelrt run
+//! --external-plant` with the best controller of this build.
+//!
+//! Skipped, with a message on stderr, where `python3 -c "import iceoryx2"` fails (install it
+//! with `python3 -m pip install iceoryx2==0.9.3`, as `.ci/run` does).
+
+mod common;
+
+use std::io::Write as _;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use funnelrt::run::best_available_controller;
+use funnelrt_shared::scenario::Scenario;
+
+fn python_has_iceoryx2() -> Result<(), String> {
+    let out = Command::new("python3")
+        .args(["-c", "import iceoryx2, tomllib"])
+        .output()
+        .map_err(|e| format!("python3 cannot be started: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        Err(stderr.lines().last().unwrap_or("import failed").to_owned())
+    }
+}
+
+#[test]
+fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() {
+    if let Err(why) = python_has_iceoryx2() {
+        // Written to the process's stderr, not the test's captured output: visible even when
+        // the test passes.
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel: \
+             the Python package iceoryx2 is not importable ({why}); install it with \
+             `python3 -m pip install iceoryx2==0.9.3`"
+        );
+        return;
+    }
+    let dir = common::out_dir("hil_python");
+    let scenario = common::with_horizon("a1.toml", 2.0, &dir);
+    let choice = best_available_controller(&Scenario::load(&scenario).unwrap());
+    let prefix = common::unique_prefix("python");
+    let out = dir.join("out");
+    let mut run = common::start(
+        common::funnelrt_bin(),
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--controller",
+            choice.name(),
+            "--external-plant",
+            "--services",
+            &prefix,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/plant_a1.py");
+    let mut plant = common::start(
+        "python3",
+        &[
+            script.to_str().unwrap(),
+            scenario.to_str().unwrap(),
+            "--services",
+            &prefix,
+            "--out",
+            out.to_str().unwrap(),
+            "--core",
+            "1",
+        ],
+    );
+    assert!(
+        common::wait_bounded(&mut plant, Duration::from_secs(60)),
+        "the Python plant did not complete its horizon"
+    );
+    assert!(
+        common::wait_bounded(&mut run, Duration::from_secs(60)),
+        "funnelrt run --external-plant failed"
+    );
+
+    let plant_report = common::json(&out.join("plant.json"));
+    let controller = common::json(&out.join("controller.json"));
+    let summary = common::json(&out.join("summary.json"));
+    let (header, rows) = common::csv(&out.join("plant.csv"));
+    let answered = common::column(&header, &rows, "answered_state_seq");
+    let controlled = answered.iter().filter(|s| !s.is_empty()).count();
+    println!(
+        "Python A1 plant, Rust {choice}: {} periods, {controlled} held a controller input, {} \
+         late; controller ran its law {} times; max_e {} min_margin {}",
+        rows.len(),
+        plant_report["late_inputs"],
+        controller["law_cycles"],
+        summary["max_e"],
+        summary["min_margin"]
+    );
+    assert_eq!(plant_report["completed"], true);
+    assert_eq!(controller["completed"], true);
+    assert_eq!(plant_report["rejected"]["schema_version"], 0);
+    assert_eq!(
+        controller["rejected"]
+            .as_object()
+            .unwrap()
+            .values()
+            .filter_map(|v| v.as_u64())
+            .sum::<u64>(),
+        0,
+        "the Rust controller accepts every Python state"
+    );
+    assert!(
+        controlled * 10 > rows.len() * 9,
+        "the controller drives the Python plant"
+    );
+    if choice == funnelrt::controllers::ControllerChoice::None {
+        println!("SKIPPED funnel check: no controller in this build");
+    } else {
+        let margin = summary["min_margin"].as_f64().unwrap();
+        assert!(
+            margin > 0.0,
+            "the error left the funnel: min margin {margin}"
+        );
+    }
+}
