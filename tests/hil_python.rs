@@ -87,11 +87,22 @@ fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() 
     let controller = common::json(&out.join("controller.json"));
     let summary = common::json(&out.join("summary.json"));
     let (header, rows) = common::csv(&out.join("plant.csv"));
-    let answered = common::column(&header, &rows, "answered_state_seq");
-    let controlled = answered.iter().filter(|s| !s.is_empty()).count();
+    // Periods that held an input of the controller (its law's, or its safe output while the
+    // Python plant was late by more than the stale limit), and those that held the answer to
+    // their own state.
+    let controlled = common::column(&header, &rows, "input_seq")
+        .iter()
+        .filter(|s| !s.is_empty())
+        .count();
+    let answered = common::column(&header, &rows, "answered_state_seq")
+        .iter()
+        .zip(common::column(&header, &rows, "seq"))
+        .filter(|(a, s)| *a == s)
+        .count();
     println!(
-        "Python A1 plant, Rust {choice}: {} periods, {controlled} held a controller input, {} \
-         late; controller ran its law {} times; max_e {} min_margin {}",
+        "Python A1 plant, Rust {choice}: {} periods, {controlled} held a controller input \
+         ({answered} the answer to their own state), {} late; controller ran its law {} times; \
+         max_e {} min_margin {}",
         rows.len(),
         plant_report["late_inputs"],
         controller["law_cycles"],
