@@ -423,3 +423,57 @@ fn garbage_on_the_state_channel_is_rejected_counted_and_never_used() {
         }
     }
 }
+
+#[test]
+fn sigint_ends_both_processes_cleanly_with_the_recording_written() {
+    let _one = exclusive();
+    let dir = common::out_dir("hil_sigint");
+    let scenario = common::scenario("b-mismatch.toml");
+    let prefix = common::unique_prefix("sigint");
+    let out = dir.join("out");
+    let mut run = common::start(
+        common::funnelrt_bin(),
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--controller",
+            "ff+fb",
+            "--services",
+            &prefix,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    sleep_ms(1500);
+    common::signal(&run, libc::SIGINT);
+    let ok = common::wait_bounded(&mut run, Duration::from_secs(30));
+    assert!(!ok, "an interrupted run reports that it did not complete");
+
+    let controller = common::json(&out.join("controller.json"));
+    let plant = common::json(&out.join("plant.json"));
+    let summary = common::json(&out.join("summary.json"));
+    println!(
+        "after SIGINT: controller '{}' after {} cycles, plant '{}' after {} steps, {} samples \
+         recorded",
+        controller["end_reason"],
+        controller["cycles"],
+        plant["end_reason"],
+        plant["steps"],
+        summary["samples"]
+    );
+    assert_eq!(controller["end_reason"], "termination signal");
+    assert_eq!(plant["end_reason"], "termination signal");
+    assert_eq!(summary["completed"], false);
+    let samples = summary["samples"].as_u64().unwrap();
+    assert!(
+        samples > 0 && samples < 3001,
+        "a partial recording: {samples} samples"
+    );
+    let (_, rows) = common::csv(&out.join("run.csv"));
+    assert_eq!(
+        rows.len() as u64,
+        samples,
+        "run.csv holds every recorded sample"
+    );
+    assert!(out.join("plot.svg").exists() && out.join("timing.json").exists());
+}
