@@ -20,7 +20,7 @@ use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{PlantState as StateMsg, SCHEMA_VERSION};
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
-use funnelrt_shared::services::{self, Sender};
+use funnelrt_shared::services::{self, Channel, Sender, Wakeup, WakeupListener};
 use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::time::Nanos;
 
@@ -60,6 +60,31 @@ static GLOBAL: Counting = Counting;
 /// Allocations made by the calling thread so far.
 fn allocations() -> u64 {
     ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn the_bounded_wakeup_wait_allocates_nothing_and_times_out_without_a_notification() {
+    let prefix = common::unique_prefix("wakeup");
+    let node = services::create_node("wakeup_test").unwrap();
+    let notifier = Wakeup::open(&node, &prefix, Channel::PlantState).unwrap();
+    let listener = WakeupListener::open(&node, &prefix, Channel::PlantState).unwrap();
+    for _ in 0..10 {
+        notifier.notify().unwrap();
+        assert!(listener.wait(Nanos(10_000_000)).unwrap());
+    }
+    let before = allocations();
+    let mut woken = 0;
+    for _ in 0..1000 {
+        notifier.notify().unwrap();
+        woken += u32::from(listener.wait(Nanos(10_000_000)).unwrap());
+    }
+    let allocs = allocations() - before;
+    assert_eq!(woken, 1000, "every notification wakes the listener");
+    assert!(
+        !listener.wait(Nanos(1_000_000)).unwrap(),
+        "no notification: timed out"
+    );
+    assert_eq!(allocs, 0, "allocations in 1000 notify + bounded waits");
 }
 
 #[test]
