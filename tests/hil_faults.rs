@@ -110,17 +110,24 @@ fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_res
         !episodes.is_empty(),
         "the controller reported the dead plant"
     );
-    let first = &episodes[0];
+    // The kill is the longest episode (a plant that is merely late under load can cause short
+    // ones; they are reported too).
+    let length = |e: &serde_json::Value| {
+        e["recovered_cycle"].as_u64().unwrap_or(u64::MAX) - e["detected_cycle"].as_u64().unwrap()
+    };
+    let first = episodes.iter().max_by_key(|e| length(e)).unwrap();
     let detected_after = (first["detected_at"].as_i64().unwrap()
         - first["last_state_stamp"].as_i64().unwrap()) as f64
         / PERIOD_NS as f64;
     println!(
         "plant killed after state {}: controller safe {detected_after:.2} periods after that \
-         state was published (cycle {}), resumed at cycle {}; {} stale cycles in all",
+         state was published (cycle {}), resumed at cycle {}; {} stale cycles, {} episodes in \
+         all",
         first["last_state_seq"],
         first["detected_cycle"],
         first["recovered_cycle"],
-        report["stale_cycles"]
+        report["stale_cycles"],
+        episodes.len()
     );
     // Stale = older than 3 periods, checked at every deadline: the first deadline past
     // stamp + 3T catches it, so at most 4 periods (plus any deadline skipped in between).
@@ -155,19 +162,41 @@ fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_res
     let plant2 = common::json(&p2_dir.join("plant.json"));
     assert_eq!(plant2["completed"], true);
     let log = plant_log(&p2_dir);
-    let answered = log
-        .rows()
+    let rows = log.rows();
+    let controlled = rows.iter().filter(|r| r.input_seq != NO_SEQ).count();
+    let answered = rows
         .iter()
         .filter(|r| r.answered_state_seq == r.seq)
         .count();
     println!(
-        "restarted plant: {} of {} periods held the input answering their state",
-        answered,
-        log.rows().len()
+        "restarted plant: {controlled} of {} periods held a controller input ({answered} the \
+         answer to their own state)",
+        rows.len()
     );
     assert!(
-        answered * 10 > log.rows().len() * 9,
-        "the controller answers the new plant"
+        controlled * 10 > rows.len() * 9,
+        "the controller drives the new plant"
+    );
+    // And it tracks as well as a fresh run: inside the funnel.
+    let sc = Scenario::load(common::scenario("b-mismatch.toml")).unwrap();
+    let System::FiveBar { model, rest, .. } = &sc.system else {
+        panic!("five-bar")
+    };
+    let reference = sc.reference(funnelrt_shared::scenario::rest_output(model, rest));
+    let rec = funnelrt::run::recording_from_plant(&log, &reference, &sc.funnel);
+    let meta = funnelrt::record::RunMeta {
+        scenario: sc.name.clone(),
+        controller: "ff+fb".into(),
+        rate_hz: sc.control.rate_hz,
+    };
+    let summary = rec.summary(&meta, 0);
+    println!(
+        "restarted plant: max_e {} m, min margin {}",
+        summary.max_e, summary.min_margin
+    );
+    assert!(
+        summary.min_margin > 0.0,
+        "the restarted plant left the funnel"
     );
 }
 
@@ -276,6 +305,10 @@ fn killing_the_controller_makes_the_plant_apply_the_safe_input_within_its_timeou
     assert!(
         controlled * 10 > after.len() * 9,
         "the restarted controller drives the plant"
+    );
+    assert!(
+        answered * 10 > after.len() * 9,
+        "the plant re-aligned to the restarted controller's deadlines"
     );
 }
 

@@ -17,7 +17,8 @@
 //! `D_k + input_delay` is applied one period later and the period is flagged
 //! [`PlantStatus::LATE_INPUT`] (counted, and the reason a real-time run can differ from
 //! `simulate`). The plant's simulated clock thus runs `lead + input_delay` behind the wall
-//! clock, a fixed offset; it never drifts.
+//! clock, a fixed offset; it never drifts. When a restarted controller (a new session) is
+//! heard, the plant re-aligns to its grid from the next period on.
 //!
 //! Faults: no new valid input within `input_timeout` (controller dead or late) → the safe input
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
@@ -151,7 +152,9 @@ pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     let end_reason = match first_publish {
         None if realtime::termination_requested() => "termination signal".to_owned(),
         None => "no controller input arrived within the start timeout".to_owned(),
-        Some(p0) => {
+        Some(first) => {
+            let mut p0 = first;
+            let mut sessions = lp.counters().sessions;
             let mut reason = "horizon integrated".to_owned();
             for k in 0..=steps {
                 let intended = p0 + period.times(k as i64);
@@ -187,6 +190,22 @@ pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
                 }
                 if k == steps {
                     completed = true;
+                }
+                // A restarted controller has a grid of its own: re-align to it from the next
+                // period on (the simulated time stays on its grid; one wall-clock period
+                // stretches).
+                if lp.counters().sessions != sessions {
+                    sessions = lp.counters().sessions;
+                    if let Some(input) = lp.input() {
+                        let now = realtime::now();
+                        let behind = (now - input.deadline).0.max(0);
+                        let mut next =
+                            input.deadline + period.times(behind / period.0 + 1) - config.lead;
+                        if next <= now {
+                            next = next + period;
+                        }
+                        p0 = next - period.times(k as i64 + 1);
+                    }
                 }
             }
             reason
