@@ -277,11 +277,19 @@ fn killing_the_controller_makes_the_plant_apply_the_safe_input_within_its_timeou
          {first_safe} ({} periods later; timeout {timeout_periods} periods)",
         first_safe - last_new
     );
+    // Exactly the first read at which the last new input was older than the timeout (read
+    // times from the plant's log, so a loaded machine cannot blur it).
+    let timeout = Nanos(PERIOD_NS * timeout_periods as i64);
+    let arrival = rows[last_new].input_read;
+    for r in &rows[last_new + 1..first_safe] {
+        assert!(r.input_read - arrival <= timeout, "held within the timeout");
+        assert!(!r.status.contains(PlantStatus::SAFE_INPUT));
+    }
     assert!(
-        first_safe - last_new <= timeout_periods + 1,
-        "safe input {} periods after the last new input",
-        first_safe - last_new
+        rows[first_safe].input_read - arrival > timeout,
+        "safe input before the timeout"
     );
+
     // Safe means the configured safe input, until the new controller is heard.
     let resumed = (first_safe..rows.len())
         .find(|&k| !rows[k].status.contains(PlantStatus::SAFE_INPUT))
