@@ -86,6 +86,33 @@ fn the_minimum_phase_law_is_the_formula_of_theory_section_5() {
 }
 
 #[test]
+fn the_minimum_phase_law_reports_the_funnel_gains_of_its_last_step() {
+    let mut law = a1_law(1000.0);
+    let (t, q, v): (f64, _, _) = (0.7, [0.2, 0.1], [-0.3, 0.5]);
+    let mut out = Command::default();
+    law.step(&car_measurement(t, q, v), &mut out);
+    let kappa = std::f64::consts::FRAC_1_SQRT_2;
+    let e = q[0] + kappa * q[1] - t.cos();
+    let de = v[0] + kappa * v[1] + t.sin();
+    let phi = 1.0 / (5.0 * (-2.0 * t).exp() + 0.1);
+    let alpha = |s: f64| 1.0 / (1.0 - s);
+    let w = phi * de + alpha(phi * phi * e * e) * phi * e;
+    let mut gains = [f64::NAN; 4];
+    law.gains(&mut gains);
+    let expected = [alpha(phi * phi * e * e), alpha(w * w)];
+    for (got, want) in gains.iter().zip(expected) {
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{gains:?} vs {expected:?}"
+        );
+    }
+    assert!(
+        gains[2].is_nan() && gains[3].is_nan(),
+        "no third level: {gains:?}"
+    );
+}
+
+#[test]
 fn an_error_measured_on_or_outside_the_funnel_gives_a_finite_saturated_input_and_is_counted() {
     let mut law = a1_law(50.0);
     let mut out = Command::default();

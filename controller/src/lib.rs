@@ -19,6 +19,16 @@ pub trait ControlLaw<const N: usize, const M: usize> {
     /// # Allocation
     /// None: implementations keep their scratch in `self`; no I/O, no clock reads, no panics.
     fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>);
+
+    /// Writes the funnel gains α of the last step into the first entries of `out`, one per
+    /// level of the law's funnel chain (the law's docs say which), for telemetry; entries the
+    /// law has no gain for are left as they are. The default reports none.
+    ///
+    /// # Allocation
+    /// None.
+    fn gains(&self, out: &mut [f64]) {
+        let _ = out;
+    }
 }
 
 /// The zero input (`--controller none`): the plant runs open loop.

@@ -173,7 +173,8 @@ pub struct ControllerTelemetry {
     /// States rejected so far (non-finite, out of range, wrong schema or dimension, sequence
     /// going backwards).
     pub rejected: u64,
-    /// Gains reported by the law (meaning per law, see its docs); NaN where it reports none.
+    /// Funnel gains α of the law's chain levels after this cycle's step (`ControlLaw::gains`;
+    /// the law's docs say which level is which); NaN where it reports none.
     pub gains: [f64; MAX_IO],
 }
 

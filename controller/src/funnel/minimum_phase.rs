@@ -93,6 +93,8 @@ pub struct MinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize
     gain: f64,
     alpha: FunnelGain,
     counters: FunnelCounters,
+    /// Squared norms of the funnel variables of the last step, (ϕ²‖e‖², ‖w‖²).
+    last_levels: [f64; 2],
 }
 
 impl<Mo, const N: usize, const L: usize, const M: usize> MinimumPhaseFunnel<Mo, N, L, M>
@@ -115,6 +117,7 @@ where
             gain,
             alpha,
             counters: FunnelCounters::default(),
+            last_levels: [0.0; 2],
         }
     }
 
@@ -127,7 +130,7 @@ where
     ///
     /// # Allocation
     /// None.
-    pub fn feedback(&self, meas: &Measurement<N, M>, status: &mut ControlStatus) -> Vector<M> {
+    pub fn feedback(&mut self, meas: &Measurement<N, M>, status: &mut ControlStatus) -> Vector<M> {
         let t = meas.t.as_secs_f64();
         let r = self.reference.evaluate(t);
         let mut h_jac = Matrix::<M, N>::zeros();
@@ -137,6 +140,7 @@ where
         let phi = 1.0 / self.funnel.radius(t);
         let e0 = e * phi;
         let w = de * phi + self.alpha.scaled_vector(&e0, status);
+        self.last_levels = [e0.norm_squared(), w.norm_squared()];
         self.alpha.scaled_vector(&w, status) * -self.gain
     }
 }
@@ -152,5 +156,13 @@ where
         let mut counters = self.counters;
         *out = feedback_command(meas, &mut counters, |status| self.feedback(meas, status));
         self.counters = counters;
+    }
+
+    /// α(ϕ²‖e‖²) and α(‖w‖²) of the last step (saturated like the law).
+    fn gains(&self, out: &mut [f64]) {
+        let mut ignored = ControlStatus::OK;
+        for (slot, s) in out.iter_mut().zip(self.last_levels) {
+            *slot = self.alpha.eval(s, &mut ignored);
+        }
     }
 }

@@ -80,4 +80,9 @@ where
             status,
         };
     }
+
+    /// The feedback law's gains (the feedforward has none).
+    fn gains(&self, out: &mut [f64]) {
+        self.feedback.gains(out);
+    }
 }

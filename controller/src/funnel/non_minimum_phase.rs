@@ -304,4 +304,12 @@ where
         *out = feedback_command(meas, &mut counters, |status| self.feedback(meas, status));
         self.counters = counters;
     }
+
+    /// α(e0²), α(e1²), α(e2²) of the χ-chain of the last step (saturated like the law).
+    fn gains(&self, out: &mut [f64]) {
+        let mut ignored = ControlStatus::OK;
+        for (slot, e) in out.iter_mut().zip(self.last.chi_levels) {
+            *slot = self.design.alpha.eval(e * e, &mut ignored);
+        }
+    }
 }

@@ -109,6 +109,13 @@ where
             Self::NonMinimumPhase(l) => l.step(meas, out),
         }
     }
+
+    fn gains(&self, out: &mut [f64]) {
+        match self {
+            Self::MinimumPhase(l) => l.gains(out),
+            Self::NonMinimumPhase(l) => l.gains(out),
+        }
+    }
 }
 
 /// The rows of a table in typed form (setup only).

@@ -270,6 +270,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             ..ControllerTelemetry::default()
         };
         telemetry.e[..M].copy_from_slice(e.as_slice());
+        self.law.gains(&mut telemetry.gains);
         if self.telemetry_tx.send(&telemetry).is_err() {
             self.counters.io_faults += 1;
         }
