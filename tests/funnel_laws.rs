@@ -60,6 +60,21 @@ fn car_measurement(t: f64, q: [f64; 2], v: [f64; 2]) -> Measurement<2, 1> {
     }
 }
 
+fn alpha(s: f64) -> f64 {
+    1.0 / (1.0 - s)
+}
+
+/// The A1 law's funnel variables by hand: e = y − cos t, e' = y' + sin t,
+/// ϕ = 1/(5 e^{−2t} + 0.1); returns (ϕ²e², w = ϕ e' + α(ϕ²e²) ϕ e).
+fn a1_levels_by_hand(t: f64, q: [f64; 2], v: [f64; 2]) -> (f64, f64) {
+    let kappa = std::f64::consts::FRAC_1_SQRT_2;
+    let e = q[0] + kappa * q[1] - t.cos();
+    let de = v[0] + kappa * v[1] + t.sin();
+    let phi = 1.0 / (5.0 * (-2.0 * t).exp() + 0.1);
+    let s0 = phi * phi * e * e;
+    (s0, phi * de + alpha(s0) * phi * e)
+}
+
 #[test]
 fn the_minimum_phase_law_is_the_formula_of_theory_section_5() {
     let mut law = a1_law(1000.0);
@@ -68,13 +83,7 @@ fn the_minimum_phase_law_is_the_formula_of_theory_section_5() {
     let meas = car_measurement(t, q, v);
     let mut out = Command::default();
     law.step(&meas, &mut out);
-    // By hand: e = y − cos t, e' = y' + sin t, ϕ = 1/(5 e^{−2t} + 0.1).
-    let kappa = std::f64::consts::FRAC_1_SQRT_2;
-    let e = q[0] + kappa * q[1] - t.cos();
-    let de = v[0] + kappa * v[1] + t.sin();
-    let phi = 1.0 / (5.0 * (-2.0 * t).exp() + 0.1);
-    let alpha = |s: f64| 1.0 / (1.0 - s);
-    let w = phi * de + alpha(phi * phi * e * e) * phi * e;
+    let (_, w) = a1_levels_by_hand(t, q, v);
     let expected = -1.5 * alpha(w * w) * w;
     assert!(
         (out.u_fb[0] - expected).abs() <= 1e-12 * expected.abs(),
@@ -91,15 +100,10 @@ fn the_minimum_phase_law_reports_the_funnel_gains_of_its_last_step() {
     let (t, q, v): (f64, _, _) = (0.7, [0.2, 0.1], [-0.3, 0.5]);
     let mut out = Command::default();
     law.step(&car_measurement(t, q, v), &mut out);
-    let kappa = std::f64::consts::FRAC_1_SQRT_2;
-    let e = q[0] + kappa * q[1] - t.cos();
-    let de = v[0] + kappa * v[1] + t.sin();
-    let phi = 1.0 / (5.0 * (-2.0 * t).exp() + 0.1);
-    let alpha = |s: f64| 1.0 / (1.0 - s);
-    let w = phi * de + alpha(phi * phi * e * e) * phi * e;
+    let (s0, w) = a1_levels_by_hand(t, q, v);
     let mut gains = [f64::NAN; 4];
     law.gains(&mut gains);
-    let expected = [alpha(phi * phi * e * e), alpha(w * w)];
+    let expected = [alpha(s0), alpha(w * w)];
     for (got, want) in gains.iter().zip(expected) {
         assert!(
             (got - want).abs() <= 1e-12 * want,
