@@ -23,6 +23,8 @@ use funnelrt_shared::table::{FeedforwardTable, Interpolation, Layout, TableError
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
 
+use crate::plot::{draw_legend, other};
+
 /// How a run gets and reads its feedforward table.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct FeedforwardOptions {
@@ -102,10 +104,6 @@ pub fn generate_with_progress(
     });
     bar.finish_and_clear();
     result
-}
-
-fn other<E: std::fmt::Display>(e: E) -> io::Error {
-    io::Error::other(e.to_string())
 }
 
 const COLORS: [RGBColor; 4] = [
@@ -208,13 +206,7 @@ pub fn write_plot(table: &FeedforwardTable, path: &Path) -> io::Result<()> {
                 .label(format!("{prefix}{}", j + 1))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(other)?;
+        draw_legend(&mut chart)?;
     }
 
     // ‖u_ff‖ on a log scale: the pre-actuation grows as e^{λ_u t} before the motion.

@@ -20,8 +20,23 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-fn other<E: std::fmt::Display>(e: E) -> io::Error {
+/// A plotters error as an `io::Error` (the plots' callers report I/O errors).
+pub(crate) fn other<E: std::fmt::Display>(e: E) -> io::Error {
     io::Error::other(e.to_string())
+}
+
+/// Draws the series labels of `chart` in the upper right, on a pale box: the legend style of
+/// every funnelrt plot.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> io::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(other)
 }
 
 /// Writes the plot of a recording to `path`.
@@ -99,13 +114,7 @@ pub fn write_svg<const N: usize, const M: usize>(
         .map_err(other)?
         .label("‖e(t)‖")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[0].stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(other)?;
+    draw_legend(&mut chart)?;
 
     // Inputs, one colour per input: the parts u_ff (pale) and u_fb (thin, second colour) first,
     // the total u (thick) on top.
@@ -165,12 +174,6 @@ pub fn write_svg<const N: usize, const M: usize>(
             .label(label.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(other)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(other)
 }
