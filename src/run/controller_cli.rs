@@ -7,10 +7,9 @@ use std::path::PathBuf;
 use clap::Parser;
 use funnelrt_controller::process::{self, ControllerReport, LoopModel, ProcessConfig};
 use funnelrt_shared::model::{Model, Vector};
-use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
-use funnelrt_shared::services::DEFAULT_PREFIX;
 
+use super::process_args::ProcessArgs;
 use crate::controllers::{ControllerChoice, control_law};
 use crate::feedforward::{FeedforwardOptions, table_for_run};
 use crate::simulate::Timing;
@@ -31,24 +30,9 @@ pub struct ControllerArgs {
     /// Controller: none (zero input), ff, fb, ff+fb.
     #[arg(long, value_enum, default_value_t = ControllerChoice::None)]
     pub controller: ControllerChoice,
-    /// Service name prefix shared with the plant.
-    #[arg(long, default_value = DEFAULT_PREFIX)]
-    pub services: String,
-    /// Output directory for controller.csv and controller.json.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Core to pin the process to (OS core id).
-    #[arg(long)]
-    pub core: Option<usize>,
-    /// How to wait for each deadline: sleep, spin or hybrid.
-    #[arg(long, default_value = "sleep")]
-    pub wait: WaitMode,
-    /// SCHED_FIFO priority (1..99), used when permitted.
-    #[arg(long, default_value_t = 80)]
-    pub priority: i32,
-    /// Stay SCHED_OTHER and do not lock memory.
-    #[arg(long)]
-    pub no_rt: bool,
+    /// Services, output (controller.csv, controller.json), core and scheduling.
+    #[command(flatten)]
+    pub process: ProcessArgs,
     /// The state is stale after this many periods without a new valid one.
     #[arg(long, default_value_t = 3)]
     pub stale_periods: u32,
@@ -82,17 +66,17 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<ControllerReport> {
         anyhow::bail!("--max-seconds must be > 0");
     }
     let config = ProcessConfig {
-        prefix: args.services.clone(),
-        wait: args.wait,
-        core: args.core,
-        fifo_priority: (!args.no_rt).then_some(args.priority),
+        prefix: args.process.services.clone(),
+        wait: args.process.wait,
+        core: args.process.core,
+        fifo_priority: args.process.fifo_priority(),
         max_cycles: process::cycles_for(max_seconds, timing.period, 0.0),
         first_state_timeout_cycles: process::cycles_for(
             args.first_state_timeout,
             timing.period,
             0.0,
         ),
-        out_dir: args.out.clone(),
+        out_dir: args.process.out.clone(),
     };
     match &scenario.system {
         System::Car { model, .. } => {

@@ -10,6 +10,7 @@
 
 pub mod controller_cli;
 pub mod plant_cli;
+pub mod process_args;
 pub mod timing;
 
 use std::path::{Path, PathBuf};

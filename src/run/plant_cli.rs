@@ -8,11 +8,10 @@ use funnelrt_plant::initial::{car_initial, fivebar_initial};
 use funnelrt_plant::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::{Model, Vector};
-use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario, System};
-use funnelrt_shared::services::DEFAULT_PREFIX;
 use funnelrt_shared::time::Nanos;
 
+use super::process_args::ProcessArgs;
 use crate::feedforward::{FeedforwardOptions, initial_state, table_for_run};
 use crate::simulate::Timing;
 
@@ -46,24 +45,9 @@ pub struct PlantArgs {
     /// Which plant: the scenario's, or one deviation of it alone.
     #[arg(long, value_enum, default_value_t = PlantChoice::Scenario)]
     pub plant: PlantChoice,
-    /// Service name prefix shared with the controller.
-    #[arg(long, default_value = DEFAULT_PREFIX)]
-    pub services: String,
-    /// Output directory for plant.csv and plant.json.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Core to pin the process to (OS core id).
-    #[arg(long)]
-    pub core: Option<usize>,
-    /// How to wait for each instant: sleep, spin or hybrid.
-    #[arg(long, default_value = "sleep")]
-    pub wait: WaitMode,
-    /// SCHED_FIFO priority (1..99), used when permitted.
-    #[arg(long, default_value_t = 80)]
-    pub priority: i32,
-    /// Stay SCHED_OTHER and do not lock memory.
-    #[arg(long)]
-    pub no_rt: bool,
+    /// Services, output (plant.csv, plant.json), core and scheduling.
+    #[command(flatten)]
+    pub process: ProcessArgs,
     /// Apply the safe input when no new valid input arrived for this many periods.
     #[arg(long, default_value_t = 5)]
     pub input_timeout_periods: u32,
@@ -94,14 +78,14 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     let timing = Timing::of(&scenario);
     let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
     let config = PlantProcessConfig {
-        prefix: args.services.clone(),
-        wait: args.wait,
-        core: args.core,
-        fifo_priority: (!args.no_rt).then_some(args.priority),
+        prefix: args.process.services.clone(),
+        wait: args.process.wait,
+        core: args.process.core,
+        fifo_priority: args.process.fifo_priority(),
         start_timeout: Nanos::from_secs_f64(args.start_timeout),
         lead,
         input_delay,
-        out_dir: args.out.clone(),
+        out_dir: args.process.out.clone(),
     };
     let mut spec = PlantConfig::from_spec(&scenario.plant);
     let choice = args.plant;
