@@ -1,5 +1,5 @@
 //! Zero heap allocations per cycle in steady state, IPC included: the real loop bodies of the
-//! controller ([`ControllerLoop::cycle`]) and the plant ([`PlantLoop::publish_state`],
+//! controller ([`ControllerLoop::cycle`], [`ControllerLoop::cycle_on_new_state`]) and the plant ([`PlantLoop::publish_state`],
 //! [`PlantLoop::apply_and_step`]) on real iceoryx2 ports, B-mismatch plant, the best law of this
 //! build, counted by a global allocator after a warm-up. The stale-state path (plant silent)
 //! and the rejection path are counted too.
@@ -191,6 +191,30 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     closed_loop(1000, &mut k, &mut plant_loop, &mut ctrl_loop);
     let closed = allocations() - before;
 
+    // State-triggered operation: one cycle per new state, at its arrival; nothing while no
+    // new state has arrived.
+    let before = allocations();
+    let (mut answered, mut idle) = (0, 0);
+    for _ in 0..100 {
+        let published = plant_loop.publish_state(k, || at(k, 0));
+        let arrival = at(k, 1);
+        let outcome = ctrl_loop.cycle_on_new_state(|| arrival);
+        answered += u32::from(outcome.is_some_and(|o| o.law_ran));
+        idle += u32::from(ctrl_loop.cycle_on_new_state(|| arrival).is_none());
+        plant_loop
+            .apply_and_step(published, at(k, 2), true)
+            .expect("plant step");
+        let input = plant_loop.input().expect("an input");
+        assert_eq!(
+            (input.state_seq, input.deadline),
+            (k, arrival),
+            "the input answers the new state, deadline at its arrival"
+        );
+        k += 1;
+    }
+    let triggered = allocations() - before;
+    assert_eq!((answered, idle), (100, 100), "one cycle per new state");
+
     // Stale path: the plant goes silent; the controller commands the safe input once the
     // newest state is older than 3 periods (from the third cycle on: ages 1.25, 2.25, 3.25 T).
     let before = allocations();
@@ -223,7 +247,8 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     let counters = *ctrl_loop.counters();
     println!(
         "controller law {choice}: allocations in 1000 closed-loop cycles {closed}, in 100 stale \
-         cycles {stale_allocs}, in 100 rejecting cycles {reject_allocs}"
+         cycles {stale_allocs}, in 100 rejecting cycles {reject_allocs}, in 100 state-triggered \
+         cycles {triggered}"
     );
     assert_eq!(
         stale,
@@ -236,5 +261,6 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
         "allocations per closed-loop cycle (IPC included)"
     );
     assert_eq!(stale_allocs, 0, "allocations per stale cycle");
+    assert_eq!(triggered, 0, "allocations per state-triggered cycle");
     assert_eq!(reject_allocs, 0, "allocations per rejecting cycle");
 }

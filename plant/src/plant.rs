@@ -209,15 +209,23 @@ impl<Mo: Model<N, L, M>, const N: usize, const L: usize, const M: usize> Plant<N
         Ok(())
     }
 
+    /// A channel whose standard deviation is 0 is exact and draws no noise (the draws would
+    /// cost more than the rest of the measurement), so its noise stream goes to the others.
     fn measure(&mut self, out: &mut Measurement<N, M>) {
         out.t = self.state.t;
         out.v = self.state.v;
-        for (m, q) in out.q.iter_mut().zip(self.state.q.iter()) {
-            *m = q + self.noise_spec.q_std * self.noise.standard_normal();
-        }
+        out.q = self.state.q;
         self.model.output(&self.state.q, &mut out.y);
-        for y in out.y.iter_mut() {
-            *y += self.noise_spec.y_std * self.noise.standard_normal();
+        let (q_std, y_std) = (self.noise_spec.q_std, self.noise_spec.y_std);
+        if q_std > 0.0 {
+            for q in out.q.iter_mut() {
+                *q += q_std * self.noise.standard_normal();
+            }
+        }
+        if y_std > 0.0 {
+            for y in out.y.iter_mut() {
+                *y += y_std * self.noise.standard_normal();
+            }
         }
     }
 

@@ -81,6 +81,26 @@ fn noise_is_reproducible_with_equal_seeds_and_differs_with_different_seeds() {
 }
 
 #[test]
+fn a_channel_with_zero_standard_deviation_is_measured_exactly() {
+    let mut plant = noisy_plant(4);
+    let mut config = PlantConfig::from_spec(&mismatch().3.plant);
+    config.noise.q_std = 0.0;
+    let state = *plant.state();
+    let mut only_y = SimulatedPlant::new(*plant.model(), &config, state).unwrap();
+    let mut m = Measurement::default();
+    let (mut sy, n) = (0.0, 2000);
+    for _ in 0..n {
+        only_y.measure(&mut m);
+        assert_eq!(m.q, only_y.state().q, "q_std = 0: q exact");
+        sy += (m.y - only_y.truth().y).norm_squared() / 2.0;
+    }
+    let std_y = (sy / n as f64).sqrt();
+    assert!((std_y / 1e-5 - 1.0).abs() < 0.05, "y noise std {std_y:e}");
+    plant.measure(&mut m);
+    assert_ne!(m.q, plant.state().q, "q_std > 0: q noisy");
+}
+
+#[test]
 fn a_disturbance_enters_only_after_its_start_time() {
     // At rest with the tool at its spring rest angle the five-bar is in equilibrium: without
     // input it stays put exactly until the torque on crank 1 switches on at t = 0.3 s.

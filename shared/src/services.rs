@@ -235,22 +235,21 @@ impl<T: ChannelPayload> Latest<T> {
         Ok(Self { subscriber })
     }
 
-    /// Drains what arrived since the last call and returns the newest sample, `None` when
-    /// nothing new arrived.
+    /// The newest sample that arrived since the last call, `None` when nothing new arrived.
+    ///
+    /// One receive: the buffer holds at most one sample per publisher, the newest of that
+    /// publisher. With two publishers (a restarted peer and the not yet cleaned-up port of its
+    /// dead predecessor) the other one's sample comes at the next call, and the receiver's
+    /// [`crate::msg::SeqGuard`] sorts the sessions out. A second receive to drain would cost as
+    /// much as the first (about 60 ns on the test machine) on every call, on the round trip.
     ///
     /// # Allocation
-    /// None (iceoryx2 0.9.3 `receive`). Bounded: the buffer holds one sample per publisher.
+    /// None (iceoryx2 0.9.3 `receive`).
     pub fn newest(&self) -> Result<Option<T>, IoFault> {
-        let mut newest = None;
-        // At most one buffered sample per publisher (MAX_PUBLISHERS) can be pending.
-        for _ in 0..=settings::MAX_PUBLISHERS {
-            match self.subscriber.receive() {
-                Ok(Some(sample)) => newest = Some(*sample.payload()),
-                Ok(None) => break,
-                Err(_) => return Err(IoFault),
-            }
+        match self.subscriber.receive() {
+            Ok(sample) => Ok(sample.map(|s| *s.payload())),
+            Err(_) => Err(IoFault),
         }
-        Ok(newest)
     }
 }
 

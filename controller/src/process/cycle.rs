@@ -175,10 +175,35 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// # Allocation
     /// None: the ports, the law and the preallocated logs only.
     pub fn cycle(&mut self, deadline: Nanos, wake: Nanos, now: impl Fn() -> Nanos) -> CycleOutcome {
+        let fresh = self.fresh_state();
+        self.run_cycle(fresh, deadline, wake, now)
+    }
+
+    /// State-triggered operation instead of time-triggered: one cycle with deadline and wake-up
+    /// at the arrival of a new valid state, or nothing (`None`) when none has arrived. For a
+    /// caller that busy-polls for states, e.g. the round-trip benchmark, which must not see the
+    /// state through a second subscriber.
+    ///
+    /// # Allocation
+    /// None, as [`Self::cycle`].
+    pub fn cycle_on_new_state(&mut self, now: impl Fn() -> Nanos) -> Option<CycleOutcome> {
+        let fresh = self.fresh_state()?;
+        let t = now();
+        Some(self.run_cycle(Some(fresh), t, t, now))
+    }
+
+    /// The cycle after the state was read: law or stale handling, input, telemetry, log row.
+    fn run_cycle(
+        &mut self,
+        fresh: Option<PlantState>,
+        deadline: Nanos,
+        wake: Nanos,
+        now: impl Fn() -> Nanos,
+    ) -> CycleOutcome {
         let cycle = self.counters.cycles;
         self.counters.cycles += 1;
         let mut law_ran = false;
-        if let Some(state) = self.fresh_state() {
+        if let Some(state) = fresh {
             self.meas = state.measurement();
             self.law.step(&self.meas, &mut self.command);
             self.last_state = Some(state);
