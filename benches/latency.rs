@@ -214,7 +214,10 @@ fn wanted(opts: &Options, name: &str) -> bool {
 
 /// How long each part of the run takes.
 struct Budget {
+    /// One segment of a round-trip row.
     rtt: RowSpec,
+    /// Segments per round-trip row, interleaved with the other rows' segments.
+    rtt_rounds: u32,
     wake_1khz_s: u64,
     wake_10khz_s: u64,
     load_s: u64,
@@ -225,13 +228,14 @@ impl Budget {
         let rtt = RowSpec {
             ping_core: PLANT_CORE,
             peer_core: CONTROLLER_CORE,
-            warmup_ms: if quick { 300 } else { 1000 },
-            measure_ms: if quick { 2000 } else { 10_000 },
+            warmup_ms: if quick { 200 } else { 500 },
+            measure_ms: if quick { 500 } else { 2000 },
             policy: Policy("SCHED_OTHER (both sides)".into()),
         };
         if quick {
             Self {
                 rtt,
+                rtt_rounds: 4,
                 wake_1khz_s: 5,
                 wake_10khz_s: 2,
                 load_s: 3,
@@ -239,6 +243,7 @@ impl Budget {
         } else {
             Self {
                 rtt,
+                rtt_rounds: 5,
                 wake_1khz_s: 60,
                 wake_10khz_s: 10,
                 load_s: 20,
@@ -296,6 +301,17 @@ impl DmaLatency {
     }
 }
 
+/// Runs one loop-timing row on [`CONTROLLER_CORE`] and adds the time the hypervisor stole
+/// from that core meanwhile (`steal_ms`), when the kernel reports it.
+fn with_steal(row: impl FnOnce() -> Result<Row, String>) -> Result<Row, String> {
+    let before = sys::steal_ms(CONTROLLER_CORE);
+    let row = row()?;
+    Ok(match (before, sys::steal_ms(CONTROLLER_CORE)) {
+        (Some(a), Some(b)) => row.with("steal_ms", b.saturating_sub(a)),
+        _ => row,
+    })
+}
+
 fn wake_rows(
     run: &mut Run,
     opts: &Options,
@@ -316,7 +332,7 @@ fn wake_rows(
                     fifo_prio: cyclictest::PRIO,
                     fifo_spin: false,
                 };
-                run.add(&name, looptime::run(&name, spec));
+                run.add(&name, with_steal(|| looptime::run(&name, spec)));
             }
         }
         // One SCHED_FIFO spinner (core 1 only, at most 10 s): what spin mode would give if it
@@ -331,19 +347,16 @@ fn wake_rows(
                 fifo_prio: cyclictest::PRIO,
                 fifo_spin: true,
             };
-            run.add(&name, looptime::run(&name, spec));
+            run.add(&name, with_steal(|| looptime::run(&name, spec)));
         }
         let name = format!("wake_cyclictest_{rate}{suffix}");
         if wanted(opts, &name) {
             match cyclic {
                 Ok(bin) => {
-                    let r = cyclictest::run(
-                        bin,
-                        &name,
-                        CONTROLLER_CORE,
-                        (period_ns / 1000) as u64,
-                        secs,
-                    );
+                    let period_us = (period_ns / 1000) as u64;
+                    let r = with_steal(|| {
+                        cyclictest::run(bin, &name, CONTROLLER_CORE, period_us, secs)
+                    });
                     run.add(&name, r)
                 }
                 Err(why) => run.skip(format!("{name}: {why}")),
@@ -399,10 +412,22 @@ fn run(opts: &Options) -> Result<(), String> {
         ("rtt_uds_spin", |s| uds::run(s, uds::Mode::Spin)),
         ("rtt_iceoryx2_spin", iox::run),
     ];
-    for (name, f) in rtt {
-        if wanted(opts, name) {
-            run.add(name, f(&budget.rtt));
+    // Interleaved: every row runs one segment per round and its segments are merged, so that a
+    // drift of the shared machine over the run moves all rows alike instead of biasing the ratios
+    // the goals are judged by.
+    let mut rtt_rows: Vec<(&str, Result<Row, String>)> = Vec::new();
+    for round in 1..=budget.rtt_rounds {
+        println!("round trips: round {round} of {}", budget.rtt_rounds);
+        for (name, f) in rtt.iter().filter(|(name, _)| wanted(opts, name)) {
+            let segment = f(&budget.rtt);
+            match rtt_rows.iter_mut().find(|(n, _)| n == name) {
+                Some((_, merged)) => stats::merge(merged, segment),
+                None => rtt_rows.push((name, segment)),
+            }
         }
+    }
+    for (name, row) in rtt_rows {
+        run.add(name, row);
     }
 
     // Loop timing on core 1, quiet, then under a hog on each core.

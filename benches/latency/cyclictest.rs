@@ -98,7 +98,7 @@ pub fn run(bin: &str, name: &str, core: usize, period_us: u64, secs: u64) -> Res
 
 /// Reads cyclictest's `-q -h` output: bucket lines `µs count`, then `# Max Latencies` and
 /// `# Histogram Overflows`; overflowed samples are recorded at the maximum.
-fn parse(text: &str) -> Result<(hdrhistogram::Histogram<u64>, u64), String> {
+pub fn parse(text: &str) -> Result<(hdrhistogram::Histogram<u64>, u64), String> {
     let mut h = stats::histogram();
     let field = |key: &str| -> Option<u64> {
         text.lines()

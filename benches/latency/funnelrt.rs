@@ -1,23 +1,22 @@
 //! `rtt_funnelrt_spin` and `rtt_funnelrt_block`: funnelrt's own round trip, plant state →
 //! controller → control input → plant, through the project's message types and services, with
 //! the plant side of the plant process ([`PlantLoop::publish_state`], [`PlantLoop::poll_input`])
-//! and the controller's whole cycle ([`ControllerLoop::cycle`]: checks, the best law this build
-//! has for scenario B, input and telemetry out, log row) on the peer.
+//! and the controller's whole cycle on the peer (state checks, the best law this build has for
+//! scenario B, input and telemetry out, log row).
 //!
 //! The processes of a funnelrt run are time-triggered; here the controller instead answers each
-//! state as soon as it sees it, so that the row measures the path itself. Busy polling: the
-//! controller polls a second subscriber of the state channel to see a state arrive (one extra
-//! receive per round trip, counted against funnelrt), the plant polls the input channel.
-//! Blocking: each side sleeps in the event service of the channel it waits for
-//! ([`WakeupListener::wait`]) and the sender wakes it ([`Wakeup::notify`]).
+//! state as soon as it arrives ([`ControllerLoop::cycle_on_new_state`]), so that the row
+//! measures the path itself. Busy polling: the controller polls the state channel, the plant the
+//! input channel. Blocking: each side sleeps in the event service of the channel it waits for
+//! ([`WakeupListener::wait`]) and the sender wakes it ([`Wakeup::notify`]). Each row also
+//! carries its three legs from the messages' stamps: state hop, controller, input hop.
 
 use funnelrt_controller::process::{ControllerLoop, LoopModel};
 use funnelrt_plant::process::{PlantLoop, PlantLoopModel};
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::PlantState as StateMsg;
 use funnelrt_shared::realtime;
 use funnelrt_shared::scenario::rest_output;
-use funnelrt_shared::services::{Channel, Latest, Wakeup, WakeupListener};
+use funnelrt_shared::services::{Channel, Wakeup, WakeupListener};
 use funnelrt_shared::time::Nanos;
 use hdrhistogram::Histogram;
 
@@ -100,13 +99,17 @@ pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
         "funnelrt-controller",
         &spec.peer_args(&[("--path", &prefix), ("--mode", mode.arg())]),
     )?;
-    let hist = measure(&mut pl, wake.as_ref(), spec);
+    let split = measure(&mut pl, wake.as_ref(), spec);
     peer.terminate(spec.exit_limit())?;
+    let split = split?;
     let name = match mode {
         Mode::Spin => "rtt_funnelrt_spin",
         Mode::Block => "rtt_funnelrt_block",
     };
-    Ok(Row::new(name, hist?, spec.policy.clone())
+    Ok(Row::new(name, split.round_trip, spec.policy.clone())
+        .with_part("state_hop", split.state_hop)
+        .with_part("controller", split.controller)
+        .with_part("input_hop", split.input_hop)
         .with(
             "law",
             format!("{} (scenario {})", b.choice.name(), b.sc.name),
@@ -121,14 +124,26 @@ pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
         ))
 }
 
-/// Publishes state `seq` and waits for the input that answers it, until `timeout_at`.
+/// The round trips of one row and their three legs, from the stamps on the messages (one
+/// host, one CLOCK_MONOTONIC): the state's publication stamp → the controller's wake-up on it
+/// (the input's `deadline` in state-triggered operation) → the input's publication stamp → the
+/// plant's receipt.
+struct Split {
+    round_trip: Histogram<u64>,
+    state_hop: Histogram<u64>,
+    controller: Histogram<u64>,
+    input_hop: Histogram<u64>,
+}
+
+/// Publishes state `seq` and waits for the input that answers it, until `timeout_at`. Returns
+/// the state's publication stamp when answered.
 fn bounce<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
     pl: &mut PlantLoop<'_, N, M, P>,
     wake: Option<&(Wakeup, WakeupListener)>,
     seq: u64,
     timeout_at: i64,
-) -> Result<bool, String> {
-    pl.publish_state(seq, realtime::now);
+) -> Result<Option<Nanos>, String> {
+    let published = pl.publish_state(seq, realtime::now);
     if let Some((notifier, _)) = wake {
         notifier.notify().map_err(|_| "notify failed")?;
     }
@@ -141,10 +156,10 @@ fn bounce<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
         }
         pl.poll_input(realtime::now());
         if pl.input().is_some_and(|i| i.state_seq == seq) {
-            return Ok(true);
+            return Ok(Some(published));
         }
         if sys::now_ns() > timeout_at {
-            return Ok(false);
+            return Ok(None);
         }
     }
 }
@@ -153,35 +168,44 @@ fn measure<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
     pl: &mut PlantLoop<'_, N, M, P>,
     wake: Option<&(Wakeup, WakeupListener)>,
     spec: &RowSpec,
-) -> Result<Histogram<u64>, String> {
+) -> Result<Split, String> {
     let mut seq = 0u64;
     let connect_by = sys::now_ns() + spec.connect_ns();
     loop {
         seq += 1;
-        if bounce(pl, wake, seq, sys::now_ns() + 5_000_000)? {
+        if bounce(pl, wake, seq, sys::now_ns() + 5_000_000)?.is_some() {
             break;
         }
         if sys::now_ns() > connect_by {
             return Err("the funnelrt controller peer never answered".into());
         }
     }
-    let mut hist = stats::histogram();
+    let mut split = Split {
+        round_trip: stats::histogram(),
+        state_hop: stats::histogram(),
+        controller: stats::histogram(),
+        input_hop: stats::histogram(),
+    };
     let warm_until = sys::now_ns() + spec.warmup_ns();
     let end = warm_until + spec.measure_ns();
     loop {
         seq += 1;
         let t0 = sys::now_ns();
-        if !bounce(pl, wake, seq, t0 + spec.reply_timeout_ns())? {
+        let Some(published) = bounce(pl, wake, seq, t0 + spec.reply_timeout_ns())? else {
             return Err(format!(
                 "the funnelrt controller stopped answering at seq {seq}"
             ));
-        }
+        };
         let t1 = sys::now_ns();
         if t0 >= warm_until {
-            stats::record(&mut hist, t1 - t0);
+            let input = pl.input().expect("bounce returned an answered input");
+            stats::record(&mut split.round_trip, t1 - t0);
+            stats::record(&mut split.state_hop, (input.deadline - published).0);
+            stats::record(&mut split.controller, (input.stamp - input.deadline).0);
+            stats::record(&mut split.input_hop, t1 - input.stamp.0);
         }
         if t1 > end {
-            return Ok(hist);
+            return Ok(split);
         }
     }
 }
@@ -200,13 +224,9 @@ pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String>
     let alive = || !realtime::termination_requested() && sys::now_ns() < end;
     match mode {
         Mode::Spin => {
-            let probe = Latest::<StateMsg>::open(&node, prefix).map_err(err)?;
             let mut polls = 0u32;
             loop {
-                if probe.newest().map_err(|_| "receive failed")?.is_some() {
-                    let t = realtime::now();
-                    lp.cycle(t, t, realtime::now);
-                } else {
+                if lp.cycle_on_new_state(realtime::now).is_none() {
                     polls = polls.wrapping_add(1);
                     if polls.is_multiple_of(256) && !alive() {
                         return Ok(());
@@ -218,12 +238,10 @@ pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String>
             let listener = WakeupListener::open(&node, prefix, Channel::PlantState).map_err(err)?;
             let notifier = Wakeup::open(&node, prefix, Channel::ControlInput).map_err(err)?;
             while alive() {
-                if listener
+                let woken = listener
                     .wait(Nanos(100_000_000))
-                    .map_err(|_| "wait failed")?
-                {
-                    let t = realtime::now();
-                    lp.cycle(t, t, realtime::now);
+                    .map_err(|_| "wait failed")?;
+                if woken && lp.cycle_on_new_state(realtime::now).is_some() {
                     notifier.notify().map_err(|_| "notify failed")?;
                 }
             }

@@ -103,7 +103,8 @@ fn bounce(
     tx.send_copy(*msg).map_err(err)?;
     loop {
         if let Some(s) = rx.receive().map_err(err)? {
-            if s.payload()[0] == seq {
+            let input: InputBlob = std::hint::black_box(*s.payload());
+            if input[0] == seq {
                 return Ok(true);
             }
         } else if sys::now_ns() > timeout_at {
@@ -157,8 +158,9 @@ pub fn pong(tag: &str, limit_ns: i64) -> Result<(), String> {
     let mut polls = 0u32;
     loop {
         if let Some(s) = rx.receive().map_err(err)? {
-            let seq = s.payload()[0];
+            let state: StateBlob = std::hint::black_box(*s.payload());
             drop(s);
+            let seq = state[0];
             if seq == STOP {
                 return Ok(());
             }

@@ -126,8 +126,38 @@ pub struct Goal {
     pub what: String,
     /// What was measured (the ratio and its parts).
     pub measured: String,
-    /// Met, not met, or not evaluable (a row missing).
-    pub met: Option<bool>,
+    /// How it came out.
+    pub verdict: Verdict,
+}
+
+/// How one goal came out in this run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Asked and measured: met.
+    Met,
+    /// Asked and measured: not met.
+    NotMet,
+    /// A row it needs is missing, or the run was too short to judge.
+    NotEvaluable,
+    /// A figure the issue asks to report beside the goals, with nothing to meet.
+    Reported,
+}
+
+impl Verdict {
+    /// Met or not met.
+    pub fn of(met: bool) -> Self {
+        if met { Self::Met } else { Self::NotMet }
+    }
+
+    /// The word printed beside the goal.
+    pub fn mark(self) -> &'static str {
+        match self {
+            Self::Met => "met",
+            Self::NotMet => "NOT met",
+            Self::NotEvaluable => "n/a",
+            Self::Reported => "report",
+        }
+    }
 }
 
 fn find<'a>(rows: &'a [Row], name: &str) -> Option<&'a Row> {
@@ -153,12 +183,23 @@ fn ratio_goal(
                 den.0,
                 fmt_ns(b as u64)
             ),
-            met: Some(ok(a / b)),
+            verdict: Verdict::of(ok(a / b)),
         },
         _ => Goal {
             what: what.into(),
             measured: format!("not evaluable: {} or {} missing", num.0, den.0),
-            met: None,
+            verdict: Verdict::NotEvaluable,
+        },
+    }
+}
+
+/// A ratio the issue asks to report, not to meet.
+fn reported(goal: Goal) -> Goal {
+    match goal.verdict {
+        Verdict::NotEvaluable => goal,
+        _ => Goal {
+            verdict: Verdict::Reported,
+            ..goal
         },
     }
 }
@@ -210,13 +251,13 @@ pub fn goals(rows: &[Row], quick: bool) -> Vec<Goal> {
             (fs, p50),
             |r| r >= 1.5,
         ),
-        ratio_goal(
+        reported(ratio_goal(
             rows,
-            "rtt spin p50 / atomic floor p50 (reported)",
+            "rtt spin p50 / atomic floor p50",
             (fs, p50),
             ("rtt_atomic", p50),
             |_| true,
-        ),
+        )),
         ratio_goal(
             rows,
             "rtt blocking p50 ≤ 1.5x UDS blocking p50",
@@ -264,29 +305,40 @@ pub fn goals(rows: &[Row], quick: bool) -> Vec<Goal> {
                     .and_then(|v| v.as_f64())
                     .unwrap_or(0.0);
                 let misses = extra_u64(r, "deadline_misses");
+                let steal = |r: &Row| {
+                    r.extra.get("steal_ms").map_or(String::new(), |s| {
+                        format!(" ({s} ms stolen by the hypervisor)")
+                    })
+                };
                 let machine = find(rows, "wake_cyclictest_1khz").map_or(String::new(), |c| {
                     format!(
-                        ", cyclictest on the same core: {}",
-                        extra_u64(c, "deadline_misses")
+                        ", cyclictest on the same core: {}{}",
+                        extra_u64(c, "deadline_misses"),
+                        steal(c)
                     )
                 });
                 Goal {
                     what: format!("{name}: zero deadline misses over 60 s, quiet machine"),
                     measured: format!(
-                        "{misses} misses in {secs:.0} s{machine}{}",
+                        "{misses} misses in {secs:.0} s{}{machine}{}",
+                        steal(r),
                         if quick {
                             " (quick run: shorter than the 60 s the goal asks)"
                         } else {
                             ""
                         }
                     ),
-                    met: if secs < 59.0 { None } else { Some(misses == 0) },
+                    verdict: if secs < 59.0 {
+                        Verdict::NotEvaluable
+                    } else {
+                        Verdict::of(misses == 0)
+                    },
                 }
             }
             None => Goal {
                 what: format!("{name}: zero misses"),
                 measured: format!("{name} missing"),
-                met: None,
+                verdict: Verdict::NotEvaluable,
             },
         });
     }
@@ -311,18 +363,10 @@ pub fn goals(rows: &[Row], quick: bool) -> Vec<Goal> {
                 fmt_ns(extra_u64(r, "tail_p50_ns")),
                 fmt_ns(extra_u64(r, "tail_p99_ns"))
             ),
-            met: Some(on_grid),
+            verdict: Verdict::of(on_grid),
         });
     }
     g
-}
-
-fn mark(met: Option<bool>) -> &'static str {
-    match met {
-        Some(true) => "met",
-        Some(false) => "NOT met",
-        None => "n/a",
-    }
 }
 
 /// Prints the rows and goals to stdout.
@@ -347,7 +391,7 @@ pub fn print(rows: &[Row], goals: &[Goal], skipped: &[String]) {
     println!();
     println!("goals of issue 6 (this run):");
     for g in goals {
-        println!("  [{:^7}] {:<58} {}", mark(g.met), g.what, g.measured);
+        println!("  [{:^7}] {:<58} {}", g.verdict.mark(), g.what, g.measured);
     }
 }
 
@@ -386,11 +430,16 @@ pub fn append_markdown(
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for r in rows {
+        let parts = r
+            .parts
+            .iter()
+            .map(|(part, h)| format!("{part} p50 {}", fmt_ns(h.value_at_quantile(0.5))));
         let notes: Vec<String> = r
             .extra
             .iter()
             .filter(|(k, _)| k.as_str() != "command")
             .map(|(k, v)| format!("{k}={}", v.to_string().trim_matches('"')))
+            .chain(parts)
             .collect();
         let [p50, p99, p999, max] = r.summary();
         let _ = writeln!(
@@ -407,7 +456,7 @@ pub fn append_markdown(
     }
     let _ = writeln!(s, "\n| goal (issue 6) | measured | |\n|---|---|---|");
     for g in goals {
-        let _ = writeln!(s, "| {} | {} | {} |", g.what, g.measured, mark(g.met));
+        let _ = writeln!(s, "| {} | {} | {} |", g.what, g.measured, g.verdict.mark());
     }
     use std::io::Write;
     std::fs::OpenOptions::new()

@@ -31,6 +31,9 @@ pub struct Row {
     pub policy: Policy,
     /// Extra facts of this row (deadline misses, skipped periods, payload sizes), as JSON.
     pub extra: serde_json::Map<String, serde_json::Value>,
+    /// Histograms of the parts each sample consists of (e.g. the legs of a round trip), by
+    /// name; the JSON carries their p50 and p99 as `<name>_p50_ns`, `<name>_p99_ns`.
+    pub parts: Vec<(&'static str, Histogram<u64>)>,
 }
 
 impl Row {
@@ -41,7 +44,14 @@ impl Row {
             hist,
             policy,
             extra: serde_json::Map::new(),
+            parts: Vec::new(),
         }
+    }
+
+    /// Adds the histogram of one part of every sample.
+    pub fn with_part(mut self, name: &'static str, hist: Histogram<u64>) -> Self {
+        self.parts.push((name, hist));
+        self
     }
 
     /// Adds one extra fact.
@@ -90,7 +100,30 @@ impl Row {
         for (k, v) in &self.extra {
             m.insert(k.clone(), v.clone());
         }
+        for (part, h) in &self.parts {
+            m.insert(format!("{part}_p50_ns"), h.value_at_quantile(0.5).into());
+            m.insert(format!("{part}_p99_ns"), h.value_at_quantile(0.99).into());
+        }
         serde_json::Value::Object(m)
+    }
+}
+
+/// Adds the samples of `segment` to `merged`, another segment of the same row; a failed
+/// segment fails the row (the first failure is kept).
+pub fn merge(merged: &mut Result<Row, String>, segment: Result<Row, String>) {
+    match (merged.as_mut(), segment) {
+        (Ok(row), Ok(seg)) => {
+            let parts = row.parts.iter_mut().zip(&seg.parts);
+            let added = parts
+                .map(|((_, h), (_, s))| h.add(s))
+                .chain([row.hist.add(&seg.hist)])
+                .collect::<Result<Vec<()>, _>>();
+            if let Err(e) = added {
+                *merged = Err(format!("merging segments: {e}"));
+            }
+        }
+        (Ok(_), Err(e)) => *merged = Err(e),
+        (Err(_), _) => {}
     }
 }
 

@@ -50,6 +50,22 @@ pub fn policy() -> Policy {
     })
 }
 
+/// The time the hypervisor gave `core`'s virtual CPU to someone else so far (the `steal`
+/// column of `/proc/stat`), in ms at the kernel's tick resolution (10 ms at USER_HZ 100);
+/// `None` where it is not reported. Stolen time is a stall no scheduling setting can prevent.
+pub fn steal_ms(core: usize) -> Option<u64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let key = format!("cpu{core}");
+    let line = stat
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(key.as_str()))?;
+    // Fields after the name: user nice system idle iowait irq softirq steal ...
+    let ticks: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    // SAFETY: a plain query.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (hz > 0).then(|| ticks * 1000 / hz as u64)
+}
+
 /// Returns the calling thread to SCHED_OTHER.
 pub fn set_other() {
     let p = libc::sched_param { sched_priority: 0 };
