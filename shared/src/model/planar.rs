@@ -21,15 +21,28 @@ pub struct AngleChain<const N: usize> {
 }
 
 impl<const N: usize> AngleChain<N> {
-    /// Position p(q) (m).
-    pub fn position(&self, q: &Vector<N>) -> DVec2 {
-        (0..N).fold(self.base, |p, i| p + self.coef[i] * DVec2::from_angle(q[i]))
+    /// The angles with a lever, with their levers: a chain of a five-bar body uses one to four
+    /// of the five angles, and every sin/cos skipped here is most of the cost of the others.
+    fn levers(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.coef
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c != 0.0)
+            .map(|(i, c)| (i, *c))
     }
 
-    /// Jacobian ∂p/∂q (m/rad), written into a 2×N matrix.
+    /// Position p(q) (m).
+    pub fn position(&self, q: &Vector<N>) -> DVec2 {
+        self.levers()
+            .fold(self.base, |p, (i, c)| p + c * DVec2::from_angle(q[i]))
+    }
+
+    /// Jacobian ∂p/∂q (m/rad), written into a 2×N matrix (zero columns for angles without a
+    /// lever).
     pub fn jacobian(&self, q: &Vector<N>, out: &mut Matrix<2, N>) {
-        for i in 0..N {
-            let d = self.coef[i] * DVec2::from_angle(q[i]).perp();
+        out.fill(0.0);
+        for (i, c) in self.levers() {
+            let d = c * DVec2::from_angle(q[i]).perp();
             out[(0, i)] = d.x;
             out[(1, i)] = d.y;
         }
@@ -37,8 +50,8 @@ impl<const N: usize> AngleChain<N> {
 
     /// Velocity-quadratic acceleration term (∂(∂p/∂q · v)/∂q) v (m/s²).
     pub fn curvature(&self, q: &Vector<N>, v: &Vector<N>) -> DVec2 {
-        (0..N).fold(DVec2::ZERO, |a, i| {
-            a - self.coef[i] * v[i] * v[i] * DVec2::from_angle(q[i])
+        self.levers().fold(DVec2::ZERO, |a, (i, c)| {
+            a - c * v[i] * v[i] * DVec2::from_angle(q[i])
         })
     }
 
