@@ -9,9 +9,6 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System as SystemAllocator};
 use std::cell::Cell;
 
-use funnelrt::controllers::control_law;
-use funnelrt::feedforward::{FeedforwardOptions, table_for_run};
-use funnelrt::run::best_available_controller;
 use funnelrt::simulate::Timing;
 use funnelrt_controller::process::{self as ctrl, ControllerLoop, LoopModel};
 use funnelrt_plant::initial::fivebar_initial;
@@ -19,7 +16,7 @@ use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{PlantState as StateMsg, SCHEMA_VERSION};
-use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::services::{self, Channel, Sender, Wakeup, WakeupListener};
 use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::time::Nanos;
@@ -123,21 +120,9 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     );
 
     // Controller side, in this process, with the best law of this build.
-    let choice = best_available_controller(&scenario);
-    let reference = scenario.reference(rest_output(model, rest));
-    let options = FeedforwardOptions::default();
-    let table = choice
-        .uses_feedforward()
-        .then(|| table_for_run(&scenario, &options).expect("feedforward table"));
-    let mut law = control_law(
-        choice,
-        &scenario,
-        model,
-        &reference,
-        table.as_ref(),
-        &options,
-    )
-    .expect("law");
+    let best = common::BestFiveBarLaw::of(&scenario);
+    let (choice, reference) = (best.choice, best.reference);
+    let mut law = best.build(&scenario);
     let (_ctrl_node, ctrl_ports) = ctrl::open_ports("alloc_controller", &prefix).unwrap();
     let mut ctrl_loop = ControllerLoop::new(
         LoopModel {

@@ -128,3 +128,54 @@ pub fn column<'a>(header: &[String], rows: &'a [Vec<String>], name: &str) -> Vec
         .unwrap_or_else(|| panic!("no column {name}"));
     rows.iter().map(|r| r[i].as_str()).collect()
 }
+
+/// The best law of this build for a five-bar scenario, set up as `funnelrt run` sets it up
+/// without `--table`: the feedforward table generated in memory, the reference from the rest
+/// configuration.
+pub struct BestFiveBarLaw {
+    /// The law chosen (ff+fb when the build has it).
+    pub choice: funnelrt::controllers::ControllerChoice,
+    /// Its feedforward table, if it uses one.
+    pub table: Option<std::sync::Arc<funnelrt_shared::table::FeedforwardTable>>,
+    /// The reference the law tracks.
+    pub reference: funnelrt_shared::reference::Reference<2>,
+}
+
+impl BestFiveBarLaw {
+    /// Chooses the law for `scenario` and generates its table.
+    pub fn of(scenario: &funnelrt_shared::scenario::Scenario) -> Self {
+        use funnelrt_shared::scenario::{System, rest_output};
+        let System::FiveBar { model, rest, .. } = &scenario.system else {
+            panic!("{} is not a five-bar scenario", scenario.name);
+        };
+        let choice = funnelrt::run::best_available_controller(scenario);
+        let options = funnelrt::feedforward::FeedforwardOptions::default();
+        let table = choice.uses_feedforward().then(|| {
+            funnelrt::feedforward::table_for_run(scenario, &options).expect("feedforward table")
+        });
+        Self {
+            choice,
+            table,
+            reference: scenario.reference(rest_output(model, rest)),
+        }
+    }
+
+    /// A fresh instance of the law, against the scenario's nominal model.
+    pub fn build(
+        &self,
+        scenario: &funnelrt_shared::scenario::Scenario,
+    ) -> Box<dyn funnelrt_controller::ControlLaw<5, 2>> {
+        let funnelrt_shared::scenario::System::FiveBar { model, .. } = &scenario.system else {
+            panic!("{} is not a five-bar scenario", scenario.name);
+        };
+        funnelrt::controllers::control_law(
+            self.choice,
+            scenario,
+            model,
+            &self.reference,
+            self.table.as_ref(),
+            &funnelrt::feedforward::FeedforwardOptions::default(),
+        )
+        .expect("law")
+    }
+}
