@@ -10,6 +10,7 @@ pub mod funnel;
 pub mod model;
 pub mod msg;
 pub mod realtime;
+pub mod recording;
 pub mod reference;
 pub mod scenario;
 pub mod services;

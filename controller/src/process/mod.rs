@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 
 use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, PlantState};
 use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::recording::{RecordingError, write_recording};
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
@@ -57,13 +58,8 @@ pub enum ProcessError {
     #[error("{0}")]
     Config(String),
     /// A log file could not be written.
-    #[error("cannot write {}: {source}", path.display())]
-    Output {
-        /// The file.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(RecordingError),
 }
 
 /// The controller's ports: state in, input out, telemetry out.
@@ -173,17 +169,8 @@ pub fn write_outputs<const N: usize, const M: usize>(
     log: &CycleLog<N, M>,
     report: &ControllerReport,
 ) -> Result<(), ProcessError> {
-    let err = |path: PathBuf| move |source| ProcessError::Output { path, source };
-    std::fs::create_dir_all(dir).map_err(err(dir.to_owned()))?;
-    let csv = dir.join("controller.csv");
-    let file = std::fs::File::create(&csv).map_err(err(csv.clone()))?;
-    let mut w = std::io::BufWriter::new(file);
-    log.write_csv(&mut w)
-        .and_then(|()| std::io::Write::flush(&mut w))
-        .map_err(err(csv))?;
-    report
-        .write_file(dir)
-        .map_err(err(dir.join("controller.json")))
+    write_recording(dir, "controller", |mut w| log.write_csv(&mut w), report)
+        .map_err(ProcessError::Output)
 }
 
 /// The cycle budget for a run of `horizon` seconds at `period`, with `slack_s` extra seconds.

@@ -4,7 +4,6 @@
 
 use std::fmt::Write as _;
 use std::io::{self, Write};
-use std::path::Path;
 
 use funnelrt_shared::msg::{NO_SEQ, REJECT_KINDS, Reject};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
@@ -319,12 +318,5 @@ impl ControllerReport {
             lines.push(format!("{} IPC send/receive fault(s)", self.io_faults));
         }
         lines
-    }
-
-    /// Writes `controller.json` into `dir`.
-    pub fn write_file(&self, dir: &Path) -> io::Result<()> {
-        let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
-        text.push('\n');
-        std::fs::write(dir.join("controller.json"), text)
     }
 }

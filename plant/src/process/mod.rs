@@ -31,6 +31,7 @@ use std::path::{Path, PathBuf};
 
 use funnelrt_shared::msg::{ControlInput, PlantState as StateMsg, PlantStatus};
 use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::recording::{RecordingError, write_recording};
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
@@ -79,13 +80,8 @@ pub enum PlantProcessError {
     #[error("{0}")]
     Config(String),
     /// A log file could not be written.
-    #[error("cannot write {}: {source}", path.display())]
-    Output {
-        /// The file.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(RecordingError),
 }
 
 /// The plant's ports: state out, input in.
@@ -233,13 +229,6 @@ pub fn write_outputs<const N: usize, const M: usize>(
     log: &PlantLog<N, M>,
     report: &PlantReport,
 ) -> Result<(), PlantProcessError> {
-    let err = |path: PathBuf| move |source| PlantProcessError::Output { path, source };
-    std::fs::create_dir_all(dir).map_err(err(dir.to_owned()))?;
-    let csv = dir.join("plant.csv");
-    let file = std::fs::File::create(&csv).map_err(err(csv.clone()))?;
-    let mut w = std::io::BufWriter::new(file);
-    log.write_csv(&mut w)
-        .and_then(|()| std::io::Write::flush(&mut w))
-        .map_err(err(csv))?;
-    report.write_file(dir).map_err(err(dir.join("plant.json")))
+    write_recording(dir, "plant", |mut w| log.write_csv(&mut w), report)
+        .map_err(PlantProcessError::Output)
 }

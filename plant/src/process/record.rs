@@ -4,7 +4,6 @@
 
 use std::fmt::Write as _;
 use std::io::{self, BufRead, Write};
-use std::path::Path;
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{NO_SEQ, PlantStatus, Reject};
@@ -275,12 +274,5 @@ impl PlantReport {
             end_reason: end_reason.to_owned(),
             rt_warnings,
         }
-    }
-
-    /// Writes `plant.json` into `dir`.
-    pub fn write_file(&self, dir: &Path) -> io::Result<()> {
-        let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
-        text.push('\n');
-        std::fs::write(dir.join("plant.json"), text)
     }
 }
