@@ -1,19 +1,10 @@
 //! The `funnelrt simulate` command line: help, exit codes and messages.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 
-fn funnelrt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_funnelrt"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
+mod common;
 
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
+use common::{funnelrt, text};
 
 fn out_dir(test: &str) -> String {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{test}"));

@@ -1,5 +1,5 @@
-//! Helpers shared by the real-time (HIL) tests: unique service names and directories, scenario
-//! variants, the process binaries.
+//! Helpers shared by the integration tests: unique service names and directories, scenario
+//! variants, the process binaries and the launcher.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -62,6 +62,20 @@ pub fn plant_bin() -> &'static str {
 /// The `funnelrt` binary.
 pub fn funnelrt_bin() -> &'static str {
     env!("CARGO_BIN_EXE_funnelrt")
+}
+
+/// Runs the launcher `funnelrt` with `args` in the workspace root and waits for it.
+pub fn funnelrt(args: &[&str]) -> std::process::Output {
+    Command::new(funnelrt_bin())
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs")
+}
+
+/// Captured output as text.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
 }
 
 /// Starts `bin` with `args` (stdout and stderr inherited, so failures show in the test log).
