@@ -11,7 +11,8 @@ use funnelrt::controllers::ControllerChoice;
 use funnelrt::feedforward::{
     FeedforwardOptions, default_table_path, generate_with_progress, write_plot,
 };
-use funnelrt::run::plant_cli::PlantChoice;
+use funnelrt::run::controller_cli;
+use funnelrt::run::plant_cli::{self, PlantChoice};
 use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
 use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
 use funnelrt_controller::feedforward::bvp::BvpOptions;
@@ -104,6 +105,10 @@ enum Command {
     /// benchmarks.md figures per run and the lowest rate that held the funnel.
     #[command(verbatim_doc_comment)]
     RateSweep(RateSweepArgs),
+    // The two processes of `run`, each alone (their help is the argument structs' doc): what
+    // `run` starts, and what a user starts to pair one with a plant or controller of their own.
+    Controller(controller_cli::ControllerArgs),
+    Plant(plant_cli::PlantArgs),
 }
 
 #[derive(Args)]
@@ -419,6 +424,8 @@ fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Some(Command::Controller(args)) => return controller_cli::main_with(args),
+        Some(Command::Plant(args)) => return plant_cli::main_with(args),
         Some(Command::Simulate(args)) => simulate(args),
         Some(Command::Feedforward(args)) => feedforward(args),
         Some(Command::Run(args)) => run(args),

@@ -14,7 +14,8 @@ use crate::controllers::{ControllerChoice, control_law};
 use crate::feedforward::{FeedforwardOptions, table_for_run};
 use crate::simulate::Timing;
 
-/// The real-time controller process of funnelrt (normally started by `funnelrt run`).
+/// The real-time controller process of funnelrt (`funnelrt controller` or the binary
+/// `funnelrt-controller`; normally started by `funnelrt run`).
 ///
 /// Wakes at absolute deadlines start + k·T (T from the scenario's control.rate_hz), reads the
 /// newest plant state, runs the law and publishes the input and telemetry. A stale or missing
@@ -131,8 +132,13 @@ where
 
 /// `main` of the `funnelrt-controller` binary: exit 0 when the horizon's end was answered.
 pub fn main() -> std::process::ExitCode {
-    let args = ControllerArgs::parse();
-    match run(&args) {
+    main_with(&ControllerArgs::parse())
+}
+
+/// The controller process with parsed arguments (`funnelrt controller` and the `funnelrt-controller`
+/// binary): reports on stderr, exit 0 when the run completed.
+pub fn main_with(args: &ControllerArgs) -> std::process::ExitCode {
+    match run(args) {
         Ok(report) => {
             eprintln!(
                 "funnelrt-controller: {} ({} cycles, {} law, {} stale, {} deadline misses)",

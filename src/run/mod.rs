@@ -101,18 +101,14 @@ pub fn best_available_controller(scenario: &Scenario) -> ControllerChoice {
         .unwrap_or(ControllerChoice::None)
 }
 
-/// The binary `name` next to the running executable.
-pub fn sibling_binary(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    let path = exe.with_file_name(name);
-    if !path.exists() {
-        anyhow::bail!(
-            "{} not found next to {} (build the whole package: cargo build --release)",
-            name,
-            exe.display()
-        );
-    }
-    Ok(path)
+/// A command that starts this executable's `role` subcommand (`controller` or `plant`): the
+/// launcher needs no other binary, so `cargo run` (which builds only this one) is enough.
+fn process_command(role: &str) -> anyhow::Result<Command> {
+    let exe = std::env::current_exe()
+        .map_err(|e| anyhow::anyhow!("cannot find the running executable: {e}"))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg(role);
+    Ok(cmd)
 }
 
 fn spawn(mut cmd: Command, what: &str) -> anyhow::Result<Child> {
@@ -160,7 +156,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
             cmd.arg("--no-rt");
         }
     };
-    let mut ctrl_cmd = Command::new(sibling_binary("funnelrt-controller")?);
+    let mut ctrl_cmd = process_command("controller")?;
     common(&mut ctrl_cmd, settings.cores.0);
     ctrl_cmd.args(["--controller", settings.controller.name()]);
     let mut controller = spawn(ctrl_cmd, "controller")?;
@@ -172,7 +168,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         );
         None
     } else {
-        let mut plant_cmd = Command::new(sibling_binary("funnelrt-plant")?);
+        let mut plant_cmd = process_command("plant")?;
         common(&mut plant_cmd, settings.cores.1);
         plant_cmd.args(["--plant", plant_choice_name(settings.plant)]);
         Some(spawn(plant_cmd, "plant")?)

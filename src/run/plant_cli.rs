@@ -30,7 +30,8 @@ pub enum PlantChoice {
     Noisy,
 }
 
-/// The real-time plant process of funnelrt (normally started by `funnelrt run`).
+/// The real-time plant process of funnelrt (`funnelrt plant` or the binary `funnelrt-plant`;
+/// normally started by `funnelrt run`).
 ///
 /// Integrates the scenario's plant paced to the wall clock, publishes its measured state every
 /// period and holds the newest controller input (zero-order hold). It waits for the controller's
@@ -164,8 +165,13 @@ where
 
 /// `main` of the `funnelrt-plant` binary: exit 0 when the horizon was integrated, 1 otherwise.
 pub fn main() -> std::process::ExitCode {
-    let args = PlantArgs::parse();
-    match run(&args) {
+    main_with(&PlantArgs::parse())
+}
+
+/// The plant process with parsed arguments (`funnelrt plant` and the `funnelrt-plant`
+/// binary): reports on stderr, exit 0 when the run completed.
+pub fn main_with(args: &PlantArgs) -> std::process::ExitCode {
+    match run(args) {
         Ok(report) => {
             eprintln!(
                 "funnelrt-plant: {} ({} steps, {} with the safe input, {} late inputs, {} rejected)",
