@@ -113,11 +113,12 @@ impl Row {
 pub fn merge(merged: &mut Result<Row, String>, segment: Result<Row, String>) {
     match (merged.as_mut(), segment) {
         (Ok(row), Ok(seg)) => {
-            let parts = row.parts.iter_mut().zip(&seg.parts);
-            let added = parts
-                .map(|((_, h), (_, s))| h.add(s))
-                .chain([row.hist.add(&seg.hist)])
-                .collect::<Result<Vec<()>, _>>();
+            let added = row
+                .parts
+                .iter_mut()
+                .zip(&seg.parts)
+                .try_for_each(|((_, h), (_, s))| h.add(s))
+                .and_then(|()| row.hist.add(&seg.hist));
             if let Err(e) = added {
                 *merged = Err(format!("merging segments: {e}"));
             }
