@@ -66,11 +66,6 @@ pub enum ControllerError {
 }
 
 impl ControllerChoice {
-    /// True when the controller replays the feedforward table.
-    pub fn uses_feedforward(self) -> bool {
-        matches!(self, Self::Ff | Self::FfFb)
-    }
-
     /// True when the controller needs the feedforward table: the feedforward replays it, the
     /// funnel feedback is checked and built along its reference state.
     pub fn needs_table(self) -> bool {

@@ -105,7 +105,7 @@ where
         table: args.table.clone(),
         ..FeedforwardOptions::default()
     };
-    let table = if args.controller.uses_feedforward() {
+    let table = if args.controller.needs_table() {
         Some(table_for_run(scenario, &ff_options)?)
     } else {
         None

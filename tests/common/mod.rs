@@ -164,7 +164,7 @@ impl BestFiveBarLaw {
         };
         let choice = funnelrt::run::best_available_controller(scenario);
         let options = funnelrt::feedforward::FeedforwardOptions::default();
-        let table = choice.uses_feedforward().then(|| {
+        let table = choice.needs_table().then(|| {
             funnelrt::feedforward::table_for_run(scenario, &options).expect("feedforward table")
         });
         Self {
@@ -192,4 +192,11 @@ impl BestFiveBarLaw {
         )
         .expect("law")
     }
+}
+
+/// Writes `line` to the test process's stderr, bypassing the test harness's output capture, so
+/// a check left out (machine load, a missing prerequisite) is seen in every run.
+pub fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
