@@ -92,7 +92,7 @@ enum Command {
     ///
     /// Simulates scenarios/{a1,a2,a2-mismatch,b-nominal,b-mismatch}.toml with ff, fb and
     /// ff+fb at their scenario rates, then the B-mismatch control-rate sweep, and writes
-    ///   OUT/results.md         the benchmarks.md table (max |e|, RMS |e|, min margin,
+    ///   OUT/results.md         the docs/benchmark-systems.md table (max |e|, RMS |e|, min margin,
     ///                          max |u|, max |u_fb|, max |u_fb| after 0.2 s, RMS |u_fb|,
     ///                          max |g|, max |Gv|, rate, deadline misses) and the sweep
     ///   OUT/results/*.svg      the plot of every run
@@ -102,7 +102,7 @@ enum Command {
     /// Find the lowest control rate at which fb and ff+fb hold the funnel on a scenario.
     ///
     /// Runs fb and ff+fb at each rate (the scenario's gains unchanged) and prints the
-    /// benchmarks.md figures per run and the lowest rate that held the funnel.
+    /// docs/benchmark-systems.md figures per run and the lowest rate that held the funnel.
     #[command(verbatim_doc_comment)]
     RateSweep(RateSweepArgs),
     // The two processes of `run`, each alone (their help is the argument structs' doc): what

@@ -1,5 +1,5 @@
 //! The recording of a run: one row per control sample, preallocated before the loop, and the
-//! figures of `benchmarks.md` ("What every run reports") computed from it.
+//! figures of `docs/benchmark-systems.md` ("What every run reports") computed from it.
 //!
 //! Columns of `run.csv`: `t, q1..qn, v1..vn, u1..um, uff1..uffm, ufb1..ufbm, y1..ym,
 //! yref1..yrefm, e_norm, funnel`. q, v and y are the plant's TRUE state and output
@@ -181,7 +181,8 @@ impl<const N: usize, const M: usize> Recording<N, M> {
         Self::E
     }
 
-    /// The figures of `benchmarks.md` over the recorded rows. `deadline_misses` is reported
+    /// The figures of `docs/benchmark-systems.md` ("What every run reports") over the recorded
+    /// rows. `deadline_misses` is reported
     /// as given (0 in-process).
     pub fn summary(&self, meta: &RunMeta, deadline_misses: u64) -> Summary {
         let (mut max_e, mut sum_e2, mut min_margin) = (0.0_f64, 0.0, f64::INFINITY);
@@ -233,7 +234,7 @@ impl<const N: usize, const M: usize> Recording<N, M> {
 }
 
 /// `max_ufb_late` counts samples after this time (s): the first milliseconds correct the
-/// initial offset and dominate `max_ufb` (`benchmarks.md`).
+/// initial offset and dominate `max_ufb` (`docs/benchmark-systems.md`).
 pub const LATE_FEEDBACK_AFTER: f64 = 0.2;
 
 fn norm(x: &[f64]) -> f64 {
@@ -259,8 +260,9 @@ pub struct RunMeta {
     pub rate_hz: f64,
 }
 
-/// `summary.json`: the figures `benchmarks.md` asks of every run. Errors are ‖·‖₂ of the TRUE
-/// output error e = h_plant(q) − y_ref (m); inputs in N·m (or N); NaN is written as `null`.
+/// `summary.json`: the figures `docs/benchmark-systems.md` asks of every run. Errors are ‖·‖₂
+/// of the TRUE output error e = h_plant(q) − y_ref (m); inputs in N·m (or N); NaN is written
+/// as `null`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Summary {
     /// Scenario name.

@@ -1,8 +1,9 @@
 //! The in-process simulation: plant and control law in one loop at the control rate, as fast as
 //! the machine goes, recorded to `run.csv`, `summary.json` and `plot.svg`.
 //!
-//! Timing (`benchmarks.md`, conventions of every run): samples at t_k = t0 + k·T (integer ns);
-//! at each sample the plant is measured, the law computes u, and the plant integrates
+//! Timing (`docs/benchmark-systems.md`, "Conventions of every run"): samples at
+//! t_k = t0 + k·T (integer ns); at each sample the plant is measured, the law computes u, and
+//! the plant integrates
 //! [t_k, t_k + T) with u held (zero-order hold, with the scenario's substeps).
 
 use std::path::{Path, PathBuf};

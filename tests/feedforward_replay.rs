@@ -1,6 +1,6 @@
 //! `simulate --controller ff` on B-nominal: the plant equals the model and starts at the
 //! table's initial state, so the open-loop tip error measures how well the table and the
-//! zero-order hold represent u_ff (`benchmarks.md`, conventions of every run).
+//! zero-order hold represent u_ff (`docs/benchmark-systems.md`, "Conventions of every run").
 
 use std::path::PathBuf;
 
@@ -30,7 +30,8 @@ fn run(lookup: LookupPoint) -> f64 {
 fn b_nominal_feedforward_alone_tracks_the_tip_below_a_micrometre_with_the_mid_interval_lookup() {
     let middle = run(LookupPoint::Middle);
     assert!(middle < 1e-6, "max |e| = {middle:e} m");
-    // Reading at t_k delays u_ff by half a sample: tens of micrometres (benchmarks.md: ≈ 8e-5).
+    // Reading at t_k delays u_ff by half a sample: tens of micrometres
+    // (docs/benchmark-systems.md: ≈ 8e-5).
     let start = run(LookupPoint::Start);
     assert!(
         (4e-5..1.6e-4).contains(&start),

@@ -202,7 +202,7 @@ fn the_new_output_of_the_linear_car_has_the_closed_form_coefficients() {
     let lambda = 0.5 * (b + (b * b + 4.0 * a).sqrt());
     assert!(
         (lambda - 3.714).abs() < 1e-3,
-        "benchmarks.md: +3.714, got {lambda}"
+        "docs/benchmark-systems.md: +3.714, got {lambda}"
     );
     for s in [
         &schedule.samples()[0],

@@ -1,4 +1,5 @@
-//! The claims of `benchmarks.md` on the five scenarios at the default 1 kHz: with fb and ff+fb
+//! The claims of `docs/benchmark-systems.md` ("What every run reports") on the five scenarios
+//! at the default 1 kHz: with fb and ff+fb
 //! the TRUE output error stays inside the funnel and every recorded signal stays finite and
 //! bounded, without a single saturated or breached step of the law; under mismatch the
 //! feedforward alone leaves the funnel, and ff+fb has a smaller max ‖e‖, a smaller RMS ‖u_fb‖

@@ -90,7 +90,7 @@ fn the_minimum_phase_law_is_refused_on_a2_and_b_naming_the_failed_assumption() {
     )
     .unwrap();
     let err = setup_error(&s);
-    // B: S + Sᵀ > 0 holds, the saddle of benchmarks.md (+11.686 1/s) is what fails.
+    // B: S + Sᵀ > 0 holds, the saddle of docs/benchmark-systems.md (+11.686 1/s) is what fails.
     assert!(
         err.contains("internal dynamics are unstable") && err.contains("11.686"),
         "{err}"

@@ -2,7 +2,8 @@
 //!
 //! A hold keeps u constant on [t_k, t_k + T). The held value that best represents a smooth
 //! u_ff(t) over the interval is its mean, u_ff(t_k + T/2) + O(T²); reading the table at t_k
-//! instead delays the input by T/2 (`benchmarks.md`: ≈ 8e-5 m of tip error on B-nominal).
+//! instead delays the input by T/2 (`docs/benchmark-systems.md`: ≈ 8e-5 m of tip error on
+//! B-nominal).
 //! [`LookupPoint::Middle`] (the default) reads at t_k + T/2; with the default table period
 //! T/2 that time is a table row and the lookup is exact.
 

@@ -1,5 +1,5 @@
-//! Internal dynamics of a model with position output, in the coordinates of `theory.md` §3
-//! (derivation in `docs/internal-dynamics.md`).
+//! Internal dynamics of a model with position output, in the coordinates of `docs/method.md` §3
+//! (coordinates of the internal dynamics; derivation in `docs/internal-dynamics.md`).
 //!
 //! With K = N − L − M internal degrees of freedom (P = 0: no non-holonomic constraints in the
 //! benchmark class we run), the state (q, v) on the constraint manifold is equivalent to
@@ -10,7 +10,8 @@
 //! η2 = N M(q) v                  velocity level, N ∈ R^{K×N} constant, N [Gᵀ B] = 0
 //! ```
 //!
-//! Both satisfy η'K = 0 (`theory.md` §2): their rates contain neither the multipliers nor u,
+//! Both satisfy η'K = 0 (`docs/method.md` §2, internal dynamics without the DAE): their rates
+//! contain neither the multipliers nor u,
 //!
 //! ```text
 //! η1' = C v
@@ -22,7 +23,7 @@
 //! servo-constraint input exactly, without differentiating M,
 //!
 //! ```text
-//! z' = (η1', C v'),  v' = a0 + W u_ff,  S u_ff = y_ref'' − b       (theory §4, AffineDynamics)
+//! z' = (η1', C v'),  v' = a0 + W u_ff,  S u_ff = y_ref'' − b   (docs/method.md §4, AffineDynamics)
 //! ```
 //!
 //! # Coordinates of the benchmarks
@@ -197,7 +198,7 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         dm * v
     }
 
-    /// Rates (η1', η2') at (q, v): `theory.md` §3, independent of u and of the multipliers.
+    /// Rates (η1', η2') at (q, v): `docs/method.md` §3, independent of u and of the multipliers.
     ///
     /// # Allocation
     /// None.
@@ -274,7 +275,7 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         Err(InternalError::NoConfiguration { residual })
     }
 
-    /// (q, v) from (y, y', η1, η2): `theory.md` §3, q by Newton, v from
+    /// (q, v) from (y, y', η1, η2): `docs/method.md` §3, q by Newton, v from
     /// [G; h'; N M] v = (0, y', η2).
     pub fn recover<const L: usize, const M: usize>(
         &self,

@@ -1,4 +1,5 @@
-//! The internal-dynamics formulas of `theory.md` §3 against a simulated DAE trajectory: the
+//! The internal-dynamics formulas of `docs/method.md` §3 (coordinates of the internal dynamics)
+//! against a simulated DAE trajectory: the
 //! plant's projected RK4 integrates the full model under a time-varying input; along the
 //! trajectory η = (ψ(q), N M v) is differentiated by central differences and compared with the
 //! formulas η1' = C v, η2' = N Ṁ v + N f, which contain neither u nor the multipliers. The

@@ -1,6 +1,7 @@
-//! Fixed-step integrator for the index-3 multibody DAE of `theory.md` §1 (holonomic constraints,
-//! `P = 0`): classical Runge–Kutta of order 4 on the index-1 formulation, followed by projection
-//! onto the position and the velocity constraint. Why this method, and what it achieves on
+//! Fixed-step integrator for the index-3 multibody DAE of `docs/method.md` §1 (system class;
+//! holonomic constraints, `P = 0`): classical Runge–Kutta of order 4 on the index-1
+//! formulation, followed by projection onto the position and the velocity constraint. Why this
+//! method, and what it achieves on
 //! benchmark B, is in `docs/integrator.md`.
 //!
 //! One step of size h from (q, v) with the input u and the extra generalized force `f_ext` held

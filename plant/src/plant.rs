@@ -106,7 +106,7 @@ impl PlantConfig {
 
 /// A multibody plant simulated by [`ProjectedRk4`]: the true model (nominal or perturbed),
 /// disturbance forces switched on at their start times, and seeded Gaussian white noise on the
-/// measured q and y (v is measured exactly, as `benchmarks.md` says).
+/// measured q and y (v is measured exactly, as `docs/benchmark-systems.md` says).
 ///
 /// The disturbances are sampled at the start of each integrator step and held over it, like the
 /// input: a switch-on time off the step grid takes effect at the next grid point.

@@ -1,7 +1,9 @@
-//! Funnel functions ϕ of `theory.md` §1: the prescribed error bound is ‖e(t)‖ < 1/ϕ(t).
+//! Funnel functions ϕ of `docs/method.md` §1 (system class): the prescribed error bound is
+//! ‖e(t)‖ < 1/ϕ(t).
 //!
-//! The exponential family of `benchmarks.md` is 1/ϕ(t) = (ε0 − ε∞) e^{−t/τ} + ε∞. The funnel laws
-//! need ϕ and its first derivatives; they follow from the identity ϕ·(1/ϕ) = 1 by Leibniz' rule,
+//! The exponential family of `docs/benchmark-systems.md` is 1/ϕ(t) = (ε0 − ε∞) e^{−t/τ} + ε∞.
+//! The funnel laws need ϕ and its first derivatives; they follow from the identity ϕ·(1/ϕ) = 1
+//! by Leibniz' rule,
 //! `ϕ⁽ᵏ⁾ = −ϕ Σ_{j<k} C(k, j) ϕ⁽ʲ⁾ ρ⁽ᵏ⁻ʲ⁾` with ρ = 1/ϕ the funnel radius.
 
 use serde::Deserialize;

@@ -165,8 +165,8 @@ fn default_substeps() -> u32 {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FeedbackLaw {
-    /// The relative-degree-2 funnel law on y itself (`theory.md` §5); needs stable internal
-    /// dynamics (A1).
+    /// The relative-degree-2 funnel law on y itself (`docs/method.md` §5, funnel feedback);
+    /// needs stable internal dynamics (A1).
     #[default]
     MinimumPhase,
     /// The law on the new output built from the unstable internal coordinate (A2, B).

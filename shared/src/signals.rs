@@ -5,8 +5,8 @@
 use crate::model::Vector;
 use crate::time::Nanos;
 
-/// What the controller measures at one sample: `benchmarks.md` names q, v and the output y
-/// (the five-bar has a tip sensor; the car's y is h(q)). Possibly noisy.
+/// What the controller measures at one sample: `docs/benchmark-systems.md` names q, v and the
+/// output y (the five-bar has a tip sensor; the car's y is h(q)). Possibly noisy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurement<const N: usize, const M: usize> {
     /// Sample time stamp, on the plant's clock.

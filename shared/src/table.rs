@@ -10,7 +10,7 @@
 //! y_ref and its first two derivatives, the servo-constraint input u_ff, the reference state
 //! (q_ref, v_ref) of the model and the internal coordinates η_ref = (η1, η2) of
 //! `docs/internal-dynamics.md` (E = 2K: position level first, then velocity level). The
-//! feedback needs η_ref (`theory.md` §4–§5).
+//! feedback needs η_ref (`docs/method.md` §4–§5, feedforward and funnel feedback).
 //!
 //! # File format (version 1)
 //!

@@ -1,7 +1,7 @@
 //! The benchmark models checked against independent computations: every analytic derivative
 //! against central finite differences, the Coriolis forces against Lagrange's equations built
 //! from finite differences of M(q), the loop closure of the assembled rest configuration, and
-//! the zero-dynamics eigenvalues of `benchmarks.md`.
+//! the zero-dynamics eigenvalues of `docs/benchmark-systems.md`.
 
 use std::path::PathBuf;
 

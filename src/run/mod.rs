@@ -56,7 +56,7 @@ pub struct RunSettings {
 /// What a real-time run produced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunOutcome {
-    /// The figures of `benchmarks.md`, from the plant's true state.
+    /// The figures of `docs/benchmark-systems.md`, from the plant's true state.
     pub summary: Summary,
     /// Timing of the loop.
     pub timing: TimingReport,

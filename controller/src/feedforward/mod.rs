@@ -1,6 +1,6 @@
 //! The offline feedforward generator: from a scenario's nominal model and reference, the
-//! servo-constraint inverse model (`theory.md` §4, derivation in `docs/feedforward.md`) and the
-//! feedforward table ([`funnelrt_shared::table`]).
+//! servo-constraint inverse model (`docs/method.md` §4, feedforward by servo-constraints;
+//! derivation in `docs/feedforward.md`) and the feedforward table ([`funnelrt_shared::table`]).
 //!
 //! ```no_run
 //! use funnelrt_controller::feedforward::{generate, GeneratorOptions};
@@ -15,9 +15,10 @@
 //!   conditions per [`BoundaryKind`] ([`boundary`]).
 //!
 //! Every table row is then rebuilt from the internal state through the servo-constraint
-//! (q, v, u_ff exact for that state), with the relative-degree checks of `theory.md` §2 (the
-//! chart [G; h'; C] and the gain S invertible: condition numbers below
-//! [`crate::internal::MAX_CONDITION`] at every row, and no sign change of their determinants
+//! (q, v, u_ff exact for that state), with the relative-degree checks of `docs/method.md` §2
+//! (internal dynamics without the DAE; the chart [G; h'; C] and the gain S invertible:
+//! condition numbers below [`crate::internal::MAX_CONDITION`] at every row, and no sign change
+//! of their determinants
 //! between rows, which a singularity crossed between two samples would cause); a violation
 //! names the time and the condition number or the determinants.
 
@@ -43,8 +44,9 @@ pub enum BoundaryKind {
     /// Classical stable inversion on the scenario horizon: start on the (linearized) unstable
     /// manifold of the initial equilibrium, end on the stable manifold of the final one.
     StableInversion,
-    /// `theory.md` §4's simpler choice: η1 prescribed (its rest value) at both ends of the
-    /// horizon extended by `extension` seconds on each side (reference at rest there).
+    /// The simpler choice of `docs/method.md` §4 (feedforward by servo-constraints): η1
+    /// prescribed (its rest value) at both ends of the horizon extended by `extension` seconds
+    /// on each side (reference at rest there).
     PinnedPosition {
         /// Extension on each side (s), ≥ 0.
         extension: f64,

@@ -1,5 +1,5 @@
-//! The funnel gain α(s) = 1/(1 − s) of `theory.md` §5 with a defined sampled-data behaviour at
-//! and beyond the funnel boundary.
+//! The funnel gain α(s) = 1/(1 − s) of `docs/method.md` §5 (funnel feedback) with a defined
+//! sampled-data behaviour at and beyond the funnel boundary.
 //!
 //! In continuous time the funnel variables never reach s = ‖e_k‖² = 1. A sampled law can
 //! measure s ≥ 1 (a sample after an excursion, noise, a model residual): then α would divide by

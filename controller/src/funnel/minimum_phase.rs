@@ -1,5 +1,5 @@
-//! The minimum-phase funnel law for relative degree 2 (`theory.md` §5, Berger–Ilchmann–Ryan
-//! 2021; `docs/funnel-feedback.md` §2):
+//! The minimum-phase funnel law for relative degree 2 (`docs/method.md` §5, funnel
+//! feedback; Berger–Ilchmann–Ryan 2021; `docs/funnel-feedback.md` §2):
 //!
 //! ```text
 //! e = y − y_ref,   e0 = ϕ e,   w = ϕ e' + α(‖e0‖²) e0,   u_fb = −k α(‖w‖²) w

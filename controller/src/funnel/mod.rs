@@ -1,4 +1,5 @@
-//! Funnel feedback laws (`theory.md` §5; derivation and proofs in `docs/funnel-feedback.md`).
+//! Funnel feedback laws (`docs/method.md` §5, funnel feedback; derivation and proofs in
+//! `docs/funnel-feedback.md`).
 //!
 //! - [`minimum_phase`]: the relative-degree-2 law on y (A1).
 //! - [`schedule`] + [`non_minimum_phase`]: the law on a new output built from the unstable

@@ -1,5 +1,6 @@
-//! Benchmark A of `benchmarks.md`: a car driven by a force carries an inclined rail on which a
-//! mass slides, tied to the car by a spring and a damper. Horizontal plane, no constraints.
+//! Benchmark A of `docs/benchmark-systems.md` ("A. Mass on a car"): a car driven by a force
+//! carries an inclined rail on which a mass slides, tied to the car by a spring and a damper.
+//! Horizontal plane, no constraints.
 //!
 //! `q = (x, s)`: car position and slider position along the rail (m).
 //! `M = [[m1 + m2, m2 cos α], [m2 cos α, m2]]`, `f = (0, −k s − d s')`, `B = (1, 0)ᵀ`,
@@ -78,7 +79,7 @@ impl Car {
         Ok(Self { params, mass })
     }
 
-    /// High-frequency gain Γ = (1 − κ cos α)/(m1 + m2 sin²α) of `benchmarks.md`.
+    /// High-frequency gain Γ = (1 − κ cos α)/(m1 + m2 sin²α) of `docs/benchmark-systems.md`.
     pub fn high_frequency_gain(&self) -> f64 {
         let p = &self.params;
         (1.0 - p.kappa * p.alpha.cos()) / (p.m1 + p.m2 * p.alpha.sin().powi(2))

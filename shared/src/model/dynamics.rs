@@ -9,9 +9,11 @@
 //! y'' = h' v' + (h'v)'v = b + S u,   b = h' a0 + (h'v)'v,   S = h' W
 //! ```
 //!
-//! S is the Schur complement of `theory.md` §2, the high-frequency gain of the output y = h(q).
+//! S is the Schur complement of `docs/method.md` §2 (internal dynamics without the DAE), the
+//! high-frequency gain of the output y = h(q).
 //! The plant integrates `v' = a0 + W u`; the servo-constraint inverse model solves
-//! `S u = y_ref'' − b` (`theory.md` §4) — the same numbers, so the two cannot disagree.
+//! `S u = y_ref'' − b` (`docs/method.md` §4, feedforward by servo-constraints) — the same
+//! numbers, so the two cannot disagree.
 //! Only M and A need to be positive definite (Cholesky); S is solved by pivoted elimination.
 
 use nalgebra::Cholesky;

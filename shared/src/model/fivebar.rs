@@ -1,5 +1,6 @@
-//! Benchmark B of `benchmarks.md`: a planar five-bar parallel manipulator whose end point P
-//! carries an elastic tool; the output is the tool tip T. A DAE with one kinematic loop.
+//! Benchmark B of `docs/benchmark-systems.md` ("B. Five-bar linkage carrying an elastic
+//! tool"): a planar five-bar parallel manipulator whose end point P carries an elastic tool; the
+//! output is the tool tip T. A DAE with one kinematic loop.
 //!
 //! `q = (θ1, θ2, φ1, φ2, ψ)`, absolute angles from +x (rad): cranks, distal links, tool.
 //! Cranks (length l1, mass mc) turn about A1 = (−a, 0) and A2 = (a, 0), driven by torques u1, u2;
@@ -177,8 +178,8 @@ impl FiveBar {
     }
 
     /// Inverse kinematics of the linkage: the angles `(θ1, θ2, φ1, φ2)` that put the end point at
-    /// `p` in the assembly mode of `benchmarks.md` (both elbows outward: B1 left of the line
-    /// A1→P, B2 right of A2→P), or `None` when P is out of reach of a leg.
+    /// `p` in the assembly mode of `docs/benchmark-systems.md` (both elbows outward: B1 left of
+    /// the line A1→P, B2 right of A2→P), or `None` when P is out of reach of a leg.
     pub fn linkage_ik(&self, p: DVec2) -> Option<[f64; 4]> {
         let (l1, l2) = (self.params.l1, self.params.l2);
         let mut angles = [0.0; 4];

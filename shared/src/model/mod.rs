@@ -1,4 +1,4 @@
-//! Multibody models in the form of `theory.md` §1:
+//! Multibody models in the form of `docs/method.md` §1 (system class):
 //!
 //! ```text
 //! q' = v
