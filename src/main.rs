@@ -12,6 +12,7 @@ use funnelrt::feedforward::{
     FeedforwardOptions, default_table_path, generate_with_progress, write_plot,
 };
 use funnelrt::run::controller_cli;
+use funnelrt::run::external_plant::PlantSelection;
 use funnelrt::run::plant_cli::{self, PlantChoice};
 use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
 use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
@@ -245,9 +246,14 @@ struct RunArgs {
     /// python/plant_a1.py) on the service prefix printed at start (see --services).
     #[arg(long)]
     external_plant: bool,
-    /// Which plant funnelrt-plant runs: scenario, nominal, perturbed, disturbed, noisy.
-    #[arg(long, value_enum, default_value_t = PlantChoice::Scenario)]
-    plant: PlantChoice,
+    /// Which plant runs behind the controller: scenario, nominal, perturbed, disturbed,
+    /// noisy (our plant process with the scenario's [plant] or one deviation of it alone);
+    /// mujoco (benchmark B simulated by MuJoCo, python/plant_mujoco.py); python (benchmark A
+    /// in Python, python/plant_a1.py); replay:<plant.csv> (our plant process publishing the
+    /// states of a recorded run in order at the rate). The Python plants need python3 with
+    /// `pip install mujoco iceoryx2==0.9.3` (FUNNELRT_PYTHON names another interpreter).
+    #[arg(long, default_value = "scenario")]
+    plant: PlantSelection,
     /// How both processes wait for their deadlines: sleep, spin, hybrid.
     #[arg(long, default_value = "sleep")]
     wait: WaitMode,
@@ -271,7 +277,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         controller: args.controller,
         out,
         external_plant: args.external_plant,
-        plant: args.plant,
+        plant: args.plant.clone(),
         wait: args.wait,
         no_rt: args.no_rt,
         services: args.services.clone(),
@@ -317,7 +323,7 @@ fn default_run() -> anyhow::Result<()> {
         controller,
         out: None,
         external_plant: false,
-        plant: PlantChoice::Scenario,
+        plant: PlantSelection::Ours(PlantChoice::Scenario),
         wait: WaitMode::Sleep,
         no_rt: false,
         services: None,

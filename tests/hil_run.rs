@@ -38,25 +38,13 @@ fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_i
     let choice = best_available_controller(&scenario);
     let dir = common::out_dir("hil_run");
     let (rt, sim) = (dir.join("rt"), dir.join("sim"));
-    let prefix = common::unique_prefix("hil_run");
-
-    let mut run = common::start(
-        common::funnelrt_bin(),
-        &[
-            "run",
-            scenario_path.to_str().unwrap(),
-            "--controller",
-            choice.name(),
-            "--out",
-            rt.to_str().unwrap(),
-            "--services",
-            &prefix,
-            "--wait",
-            "sleep",
-        ],
-    );
     assert!(
-        common::wait_bounded(&mut run, Duration::from_secs(120)),
+        common::run_launcher(
+            &scenario_path,
+            &rt,
+            "hil_run",
+            &["--controller", choice.name()]
+        ),
         "funnelrt run failed"
     );
     let mut simulate = common::start(
@@ -149,20 +137,19 @@ fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_i
     }
 
     // Inside the funnel (the true error), as the controller guarantees.
-    if choice == funnelrt::controllers::ControllerChoice::None {
-        println!("SKIPPED funnel check: no controller in this build keeps B in its funnel");
+    let feedback = if choice == funnelrt::controllers::ControllerChoice::None {
+        Err("no controller in this build keeps B in its funnel".to_owned())
     } else {
+        Ok(())
+    };
+    if common::require("hil_run: funnel check", feedback) {
         // The guarantee needs the loop to run: periods with the controller's safe output (the
         // plant late past the stale limit under machine load) are outside what it covers.
         let controller = common::json(&rt.join("controller.json"));
         let stale = controller["stale_cycles"].as_u64().unwrap();
         let margin = summary["min_margin"].as_f64().unwrap();
-        if stale == 0 {
+        if common::load_guard("hil_run: funnel", "stale cycles", stale, 0) {
             assert!(margin > 0.0, "error left the funnel: min margin {margin}");
-        } else {
-            println!(
-                "funnel not asserted: {stale} stale cycles (machine load); min margin {margin}"
-            );
         }
     }
 }

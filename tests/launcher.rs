@@ -6,8 +6,6 @@
 
 mod common;
 
-use std::time::Duration;
-
 #[test]
 fn the_launcher_alone_runs_both_processes_and_leaves_their_recordings() {
     let dir = common::out_dir("launcher_alone");
@@ -15,20 +13,8 @@ fn the_launcher_alone_runs_both_processes_and_leaves_their_recordings() {
     std::fs::copy(common::funnelrt_bin(), &launcher).expect("copy the launcher");
     let scenario = common::with_horizon("b-mismatch.toml", 0.5, &dir);
     let out = dir.join("out");
-    let prefix = common::unique_prefix("launcher");
-    let mut run = common::start(
-        launcher.to_str().unwrap(),
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--services",
-            &prefix,
-        ],
-    );
     assert!(
-        common::wait_bounded(&mut run, Duration::from_secs(120)),
+        common::run_launcher_with(launcher.to_str().unwrap(), &scenario, &out, "launcher", &[]),
         "`funnelrt run` from a directory without the process binaries failed"
     );
     for file in [

@@ -1,78 +1,137 @@
-//! `funnelrt run` (controller and plant as two processes) of B-mismatch with every controller:
-//! each completes, and the two feedback controllers keep the error inside the funnel.
+//! `funnelrt run` (controller and plant as two processes) of B-mismatch with every controller
+//! behind the scenario's plant, and with ff+fb behind every plant `--plant` offers (our plant
+//! and its variants, MuJoCo, a replayed recording; the Python A1 plant on A1): each completes,
+//! and the feedback controllers keep the error inside the funnel.
 
 mod common;
 
-use std::time::Duration;
+use std::path::{Path, PathBuf};
 
 use funnelrt::controllers::ControllerChoice;
 
-/// Runs B-mismatch with `choice` through the launcher; the run's summary and the controller's
-/// report.
-fn run_b_mismatch(choice: ControllerChoice) -> (serde_json::Value, serde_json::Value) {
-    let dir = common::out_dir(&format!(
-        "run_controllers-{}",
-        choice.name().replace('+', "")
-    ));
-    let prefix = common::unique_prefix(&format!("run_ctl_{}", choice.name().replace('+', "")));
-    let scenario = common::scenario("b-mismatch.toml");
-    let mut run = common::start(
-        common::funnelrt_bin(),
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "--controller",
-            choice.name(),
-            "--out",
-            dir.to_str().unwrap(),
-            "--services",
-            &prefix,
-            "--wait",
-            "sleep",
-        ],
-    );
-    assert!(
-        common::wait_bounded(&mut run, Duration::from_secs(120)),
-        "funnelrt run --controller {choice} failed"
-    );
-    (
-        common::json(&dir.join("summary.json")),
-        common::json(&dir.join("controller.json")),
-    )
+/// Horizon of the runs (s): the reference moves over [1, 2] s, the disturbance starts at 1.5 s.
+const HORIZON: f64 = 2.2;
+
+/// Stale cycles up to which the funnel is still asserted: periods on the safe input (a plant
+/// stalled past the stale limit by machine load) are outside the guarantee; a few isolated ones
+/// (a quiet machine has one or two per run) leave the margin near 0.34.
+const STALE_TOLERATED: u64 = 10;
+
+/// One run through the launcher: its directory, summary and controller report.
+struct Run {
+    dir: PathBuf,
+    summary: serde_json::Value,
+    controller: serde_json::Value,
 }
 
-/// Stale cycles up to which the funnel is still asserted (see the test).
-const STALE_TOLERATED: u64 = 10;
+fn run(scenario: &Path, name: &str, extra: &[&str]) -> Run {
+    let dir = common::out_dir(&format!("run_matrix-{name}"));
+    assert!(
+        common::run_launcher(scenario, &dir, &format!("run_{name}"), extra),
+        "funnelrt run {extra:?} failed (see {})",
+        dir.display()
+    );
+    Run {
+        summary: common::json(&dir.join("summary.json")),
+        controller: common::json(&dir.join("controller.json")),
+        dir,
+    }
+}
+
+/// The run completed; with `funnel`, its min margin is > 0 unless load left too many stale cycles.
+fn check(run: &Run, what: &str, funnel: bool) {
+    assert_eq!(run.summary["completed"], true, "{what}: {}", run.summary);
+    let margin = run.summary["min_margin"].as_f64().unwrap();
+    let stale = run.controller["stale_cycles"].as_u64().unwrap();
+    println!(
+        "{what}: max_e {} min_margin {margin} stale cycles {stale}",
+        run.summary["max_e"]
+    );
+    if funnel
+        && common::load_guard(
+            &format!("run_controllers: funnel of {what}"),
+            "stale cycles",
+            stale,
+            STALE_TOLERATED,
+        )
+    {
+        assert!(margin > 0.0, "{what} left the funnel: min margin {margin}");
+    }
+}
 
 #[test]
 fn run_completes_b_mismatch_with_every_controller_and_the_feedback_ones_stay_in_the_funnel() {
+    let dir = common::out_dir("run_controllers");
+    let scenario = common::with_horizon("b-mismatch.toml", HORIZON, &dir);
     for choice in [
         ControllerChoice::None,
         ControllerChoice::Ff,
         ControllerChoice::Fb,
         ControllerChoice::FfFb,
     ] {
-        let (summary, controller) = run_b_mismatch(choice);
-        assert_eq!(summary["completed"], true, "{choice}: {summary}");
-        assert_eq!(summary["controller"], choice.name());
-        let margin = summary["min_margin"].as_f64().unwrap();
-        let stale = controller["stale_cycles"].as_u64().unwrap();
-        if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
-            // Periods on the safe input (plant stalled past the stale limit by machine load) are
-            // outside the guarantee. A few isolated ones (a quiet machine has one or two per run,
-            // hypervisor steals of ~3 ms) leave the margin near 0.34, so up to STALE_TOLERATED
-            // the funnel is asserted; beyond, the run must still complete and the skip is said.
-            if stale <= STALE_TOLERATED {
-                assert!(
-                    margin > 0.0,
-                    "{choice} left the funnel: min margin {margin}"
-                );
-            } else {
-                common::say(&format!(
-                    "run_controllers: funnel of {choice} not asserted: {stale} stale cycles \
-                     (machine load); min margin {margin}"
-                ));
-            }
+        let r = run(
+            &scenario,
+            &choice.name().replace('+', ""),
+            &["--controller", choice.name()],
+        );
+        assert_eq!(r.summary["controller"], choice.name());
+        check(
+            &r,
+            &format!("b-mismatch {choice}"),
+            matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb),
+        );
+    }
+}
+
+#[test]
+fn run_completes_b_mismatch_ff_fb_behind_every_plant_and_stays_in_the_funnel() {
+    let dir = common::out_dir("run_plants");
+    let scenario = common::with_horizon("b-mismatch.toml", HORIZON, &dir);
+    for plant in ["scenario", "nominal", "perturbed", "disturbed", "noisy"] {
+        let r = run(
+            &scenario,
+            plant,
+            &["--controller", "ff+fb", "--plant", plant],
+        );
+        check(&r, &format!("b-mismatch ff+fb --plant {plant}"), true);
+        if plant == "perturbed" {
+            // A noise-free recording: replayed, the controller sees what it saw.
+            let replay = format!("replay:{}", r.dir.join("plant.csv").display());
+            let rr = run(
+                &scenario,
+                "replay",
+                &["--controller", "ff+fb", "--plant", &replay],
+            );
+            check(&rr, "b-mismatch ff+fb --plant replay", true);
         }
+    }
+    if common::require(
+        "run_controllers: b-mismatch ff+fb --plant mujoco",
+        common::python_imports("iceoryx2, mujoco"),
+    ) {
+        let r = run(
+            &scenario,
+            "mujoco",
+            &["--controller", "ff+fb", "--plant", "mujoco"],
+        );
+        check(&r, "b-mismatch ff+fb --plant mujoco", true);
+        let plant = common::json(&r.dir.join("plant.json"));
+        println!(
+            "MuJoCo step time per period {} us, loop gap max {} m",
+            plant["step_time_us"], plant["loop_gap_max_m"]
+        );
+        assert!(plant["loop_gap_max_m"].as_f64().unwrap() < 1e-6);
+    }
+    if common::require(
+        "run_controllers: a1 ff+fb --plant python",
+        common::python_imports("iceoryx2"),
+    ) {
+        let a1 = common::with_horizon("a1.toml", HORIZON, &dir);
+        let r = run(
+            &a1,
+            "python",
+            &["--controller", "ff+fb", "--plant", "python"],
+        );
+        check(&r, "a1 ff+fb --plant python", true);
     }
 }

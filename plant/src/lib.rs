@@ -6,6 +6,7 @@
 //! - [`initial`]: the initial state a scenario asks for, in the plant's own geometry.
 //! - [`noise`]: the seeded Gaussian generator of the sensor noise.
 //! - [`process`]: the real-time plant process (iceoryx2 ports, wall-clock pacing, faults).
+//! - [`replay`]: a plant that publishes the states of a recorded `plant.csv` in order.
 #![deny(missing_docs)]
 
 pub mod initial;
@@ -13,6 +14,7 @@ pub mod integrator;
 pub mod noise;
 pub mod plant;
 pub mod process;
+pub mod replay;
 
 pub use integrator::{ProjectedRk4, StepError};
 pub use plant::{Plant, PlantConfig, PlantState, SimulatedPlant, Truth};

@@ -9,6 +9,7 @@
 //! to the `funnelrt` executable.
 
 pub mod controller_cli;
+pub mod external_plant;
 pub mod plant_cli;
 pub mod process_args;
 pub mod timing;
@@ -27,7 +28,7 @@ use funnelrt_shared::time::Nanos;
 use crate::controllers::ControllerChoice;
 use crate::plot;
 use crate::record::{Recording, RunMeta, Sample, Summary};
-use plant_cli::PlantChoice;
+use external_plant::{PlantLaunch, PlantSelection};
 use timing::TimingReport;
 
 /// Settings of a real-time run.
@@ -41,8 +42,8 @@ pub struct RunSettings {
     pub out: PathBuf,
     /// Do not start a plant; wait for one that speaks `docs/protocol.md`.
     pub external_plant: bool,
-    /// Which plant `funnelrt-plant` runs.
-    pub plant: PlantChoice,
+    /// Which plant runs behind the controller.
+    pub plant: PlantSelection,
     /// Wait mode of both processes.
     pub wait: WaitMode,
     /// Keep both processes SCHED_OTHER.
@@ -168,10 +169,20 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         );
         None
     } else {
-        let mut plant_cmd = process_command("plant")?;
-        common(&mut plant_cmd, settings.cores.1);
-        plant_cmd.args(["--plant", plant_choice_name(settings.plant)]);
-        Some(spawn(plant_cmd, "plant")?)
+        let mut ours = process_command("plant")?;
+        common(&mut ours, settings.cores.1);
+        let launch = PlantLaunch {
+            scenario_path: &settings.scenario,
+            scenario: &scenario,
+            prefix: &prefix,
+            out,
+            core: settings.cores.1,
+            no_rt: settings.no_rt,
+        };
+        let cmd = external_plant::plant_command(&settings.plant, &launch, ours);
+        Some(external_plant::start(
+            cmd.inspect_err(|_| terminate(&controller))?,
+        )?)
     };
 
     // Bounded wait: the controller ends itself after the horizon (or its own limits); this
@@ -259,16 +270,6 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         controller: controller_json,
         out: out.clone(),
     })
-}
-
-fn plant_choice_name(choice: PlantChoice) -> &'static str {
-    match choice {
-        PlantChoice::Scenario => "scenario",
-        PlantChoice::Nominal => "nominal",
-        PlantChoice::Perturbed => "perturbed",
-        PlantChoice::Disturbed => "disturbed",
-        PlantChoice::Noisy => "noisy",
-    }
 }
 
 /// Writes `run.csv`, `summary.json` and `plot.svg` from the plant's log (true state) — or,

@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use clap::{Parser, ValueEnum};
 use funnelrt_plant::initial::{car_initial, fivebar_initial};
 use funnelrt_plant::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
+use funnelrt_plant::replay::ReplayPlant;
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
-use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::model::{Model, Vector, car, fivebar};
 use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario, System};
 use funnelrt_shared::time::Nanos;
 
@@ -65,6 +66,10 @@ pub struct PlantArgs {
     /// setup when needed].
     #[arg(long)]
     pub table: Option<PathBuf>,
+    /// Replay the states of this recorded plant.csv, in order at the rate, instead of
+    /// simulating (the input is ignored; --plant does not apply).
+    #[arg(long)]
+    pub replay: Option<PathBuf>,
 }
 
 /// Runs the plant process with `args`; the report on success.
@@ -77,17 +82,15 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
         anyhow::bail!("--input-timeout-periods must be at least 1");
     }
     let timing = Timing::of(&scenario);
-    let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
-    let config = PlantProcessConfig {
-        prefix: args.process.services.clone(),
-        wait: args.process.wait,
-        core: args.process.core,
-        fifo_priority: args.process.fifo_priority(),
-        start_timeout: Nanos::from_secs_f64(args.start_timeout),
-        lead,
-        input_delay,
-        out_dir: args.process.out.clone(),
-    };
+    let config = process_config(args, &timing);
+    if let Some(path) = &args.replay {
+        return match &scenario.system {
+            System::Car { .. } => replay::<{ car::N }, { car::M }>(path, &timing, args, &config),
+            System::FiveBar { .. } => {
+                replay::<{ fivebar::N }, { fivebar::M }>(path, &timing, args, &config)
+            }
+        };
+    }
     let mut spec = PlantConfig::from_spec(&scenario.plant);
     let choice = args.plant;
     if !matches!(choice, PlantChoice::Scenario | PlantChoice::Disturbed) {
@@ -128,6 +131,51 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     Ok(report)
 }
 
+fn process_config(args: &PlantArgs, timing: &Timing) -> PlantProcessConfig {
+    let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
+    PlantProcessConfig {
+        prefix: args.process.services.clone(),
+        wait: args.process.wait,
+        core: args.process.core,
+        fifo_priority: args.process.fifo_priority(),
+        start_timeout: Nanos::from_secs_f64(args.start_timeout),
+        lead,
+        input_delay,
+        out_dir: args.process.out.clone(),
+    }
+}
+
+/// The plant process publishing the recorded states of `path` (`--replay`).
+fn replay<const N: usize, const M: usize>(
+    path: &std::path::Path,
+    timing: &Timing,
+    args: &PlantArgs,
+    config: &PlantProcessConfig,
+) -> anyhow::Result<PlantReport> {
+    let file = std::fs::File::open(path)
+        .map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
+    let log = process::PlantLog::<N, M>::read_csv(std::io::BufReader::new(file))
+        .map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
+    let mut plant =
+        ReplayPlant::new(&log).map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
+    let steps = plant.steps().min(timing.steps);
+    Ok(process::run(
+        &mut plant,
+        loop_model::<M>(timing, args),
+        steps as u64,
+        config,
+    )?)
+}
+
+fn loop_model<const M: usize>(timing: &Timing, args: &PlantArgs) -> PlantLoopModel<M> {
+    PlantLoopModel {
+        period: timing.period,
+        input_timeout: timing.period.times(i64::from(args.input_timeout_periods)),
+        safe_input: Vector::<M>::repeat(args.safe_input),
+        input_bound: args.input_bound,
+    }
+}
+
 fn run_model<Mo, const N: usize, const L: usize, const M: usize>(
     plant_model: Mo,
     spec: &PlantConfig,
@@ -149,15 +197,9 @@ where
         },
     )
     .map_err(|e| anyhow::anyhow!("plant initial state: {e}"))?;
-    let model = PlantLoopModel {
-        period: timing.period,
-        input_timeout: timing.period.times(i64::from(args.input_timeout_periods)),
-        safe_input: Vector::<M>::repeat(args.safe_input),
-        input_bound: args.input_bound,
-    };
     Ok(process::run(
         &mut plant,
-        model,
+        loop_model::<M>(timing, args),
         timing.steps as u64,
         config,
     )?)

@@ -200,3 +200,87 @@ pub fn say(line: &str) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
+
+/// Whether this run is CI's (`CI=true`, set by CI and by `.ci/run`): there a missing
+/// prerequisite fails the test instead of skipping it.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// The one rule for a test (or a check in it) whose prerequisite may be missing: `Ok` runs it;
+/// `Err(what is missing)` fails under CI and otherwise skips it with a line on the uncaptured
+/// stderr naming the test and what is missing. Returns whether to run it.
+pub fn require(test: &str, prerequisite: Result<(), String>) -> bool {
+    match prerequisite {
+        Ok(()) => true,
+        Err(missing) => {
+            assert!(
+                !in_ci(),
+                "{test}: prerequisite missing under CI=true: {missing}"
+            );
+            say(&format!("SKIPPED {test}: {missing}"));
+            false
+        }
+    }
+}
+
+/// A machine-load guard: a check that needs an undisturbed loop runs when `disturbances` is at
+/// most `tolerated`; otherwise it is left out with a line on the uncaptured stderr saying how
+/// many there were (never silently). Returns whether to run the check.
+pub fn load_guard(check: &str, what: &str, disturbances: u64, tolerated: u64) -> bool {
+    if disturbances <= tolerated {
+        return true;
+    }
+    say(&format!(
+        "NOT ASSERTED {check}: {disturbances} {what} (machine load; up to {tolerated} tolerated)"
+    ));
+    false
+}
+
+/// `python3` can import `modules` (comma-separated), or what is missing and how to install it.
+pub fn python_imports(modules: &str) -> Result<(), String> {
+    let out = Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .map_err(|e| format!("python3 cannot be started ({e})"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        Err(format!(
+            "python3 cannot import {modules} ({}); install with \
+             `python3 -m pip install mujoco iceoryx2==0.9.3`",
+            stderr.lines().last().unwrap_or("import failed")
+        ))
+    }
+}
+
+/// Runs `funnelrt run SCENARIO --out OUT --services <unique> --wait sleep EXTRA..` and waits
+/// (bounded) for it; whether it exited successfully.
+pub fn run_launcher(scenario: &Path, out: &Path, test: &str, extra: &[&str]) -> bool {
+    run_launcher_with(funnelrt_bin(), scenario, out, test, extra)
+}
+
+/// [`run_launcher`] with the launcher executable `bin`.
+pub fn run_launcher_with(
+    bin: &str,
+    scenario: &Path,
+    out: &Path,
+    test: &str,
+    extra: &[&str],
+) -> bool {
+    let prefix = unique_prefix(test);
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--services",
+        &prefix,
+        "--wait",
+        "sleep",
+    ];
+    args.extend_from_slice(extra);
+    let mut run = start(bin, &args);
+    wait_bounded(&mut run, Duration::from_secs(180))
+}

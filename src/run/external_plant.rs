@@ -1,0 +1,212 @@
+//! Which plant `funnelrt run` starts behind the controller (`--plant`), and how: our plant
+//! process with one of its variants, a recorded run replayed by it, or a plant in Python
+//! (`python/plant_mujoco.py`: benchmark B in MuJoCo; `python/plant_a1.py`: benchmark A). Every
+//! one speaks docs/protocol.md; the controller is not told which it faces.
+
+use std::path::PathBuf;
+use std::process::{Child, Command};
+
+use funnelrt_plant::initial::fivebar_initial;
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::scenario::{InitialState, Scenario, System};
+
+use super::plant_cli::PlantChoice;
+use crate::feedforward::{FeedforwardOptions, initial_state, table_for_run};
+
+/// The Python package versions the Python plants need (the iceoryx2 of the Rust crate).
+pub const PYTHON_INSTALL: &str = "python3 -m pip install mujoco iceoryx2==0.9.3";
+
+/// The plant of a run (`funnelrt run --plant`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PlantSelection {
+    /// Our plant process (`funnelrt plant --plant CHOICE`).
+    Ours(PlantChoice),
+    /// Benchmark B in MuJoCo (`python/plant_mujoco.py`), the scenario's plant.
+    Mujoco,
+    /// Benchmark A in Python (`python/plant_a1.py`).
+    Python,
+    /// Our plant process publishing the states of a recorded `plant.csv` (`--replay`).
+    Replay(PathBuf),
+}
+
+impl std::str::FromStr for PlantSelection {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        use clap::ValueEnum;
+        if let Some(path) = text.strip_prefix("replay:") {
+            if path.is_empty() {
+                return Err("replay: needs a path, e.g. replay:out/b-run/plant.csv".into());
+            }
+            return Ok(Self::Replay(PathBuf::from(path)));
+        }
+        match text {
+            "mujoco" => Ok(Self::Mujoco),
+            "python" => Ok(Self::Python),
+            _ => PlantChoice::from_str(text, false)
+                .map(Self::Ours)
+                .map_err(|_| {
+                    format!(
+                        "`{text}`: allowed are scenario, nominal, perturbed, disturbed, noisy, \
+                     mujoco, python, replay:<plant.csv>"
+                    )
+                }),
+        }
+    }
+}
+
+impl PlantSelection {
+    /// The name as written on the command line.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Ours(choice) => choice_name(*choice).to_owned(),
+            Self::Mujoco => "mujoco".into(),
+            Self::Python => "python".into(),
+            Self::Replay(path) => format!("replay:{}", path.display()),
+        }
+    }
+}
+
+fn choice_name(choice: PlantChoice) -> &'static str {
+    match choice {
+        PlantChoice::Scenario => "scenario",
+        PlantChoice::Nominal => "nominal",
+        PlantChoice::Perturbed => "perturbed",
+        PlantChoice::Disturbed => "disturbed",
+        PlantChoice::Noisy => "noisy",
+    }
+}
+
+/// What a plant command needs from the launcher.
+pub struct PlantLaunch<'a> {
+    /// The scenario file.
+    pub scenario_path: &'a std::path::Path,
+    /// The loaded scenario.
+    pub scenario: &'a Scenario,
+    /// Service prefix.
+    pub prefix: &'a str,
+    /// Output directory.
+    pub out: &'a std::path::Path,
+    /// Core of the plant.
+    pub core: usize,
+    /// Keep the plant SCHED_OTHER (`--no-rt`).
+    pub no_rt: bool,
+}
+
+/// The command that starts `selection`. `ours` is our plant process's command with the
+/// arguments it shares with the controller (scenario, services, out, core, wait).
+pub fn plant_command(
+    selection: &PlantSelection,
+    launch: &PlantLaunch,
+    mut ours: Command,
+) -> anyhow::Result<Command> {
+    match selection {
+        PlantSelection::Ours(choice) => {
+            ours.args(["--plant", choice_name(*choice)]);
+            Ok(ours)
+        }
+        PlantSelection::Replay(path) => {
+            ours.arg("--replay").arg(path);
+            Ok(ours)
+        }
+        PlantSelection::Python => {
+            if !matches!(launch.scenario.system, System::Car { .. }) {
+                anyhow::bail!(
+                    "--plant python is benchmark A (python/plant_a1.py): {} is not a car scenario",
+                    launch.scenario_path.display()
+                );
+            }
+            python_plant(launch, "plant_a1.py", "iceoryx2")
+        }
+        PlantSelection::Mujoco => {
+            let (q0, v0) = fivebar_initial_state(launch)?;
+            let mut cmd = python_plant(launch, "plant_mujoco.py", "iceoryx2, mujoco")?;
+            cmd.arg("--q0").arg(join(&q0)).arg("--v0").arg(join(&v0));
+            Ok(cmd)
+        }
+    }
+}
+
+fn join<const N: usize>(x: &Vector<N>) -> String {
+    x.iter()
+        .map(|v| format!("{v:?}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Where the Python plants are: `FUNNELRT_PYTHON_DIR`, else this source tree's `python/`.
+fn python_dir() -> PathBuf {
+    std::env::var_os("FUNNELRT_PYTHON_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/python")))
+}
+
+/// `python3 SCRIPT SCENARIO --services P --out DIR --core C [--no-rt]`, after checking that the
+/// interpreter (`FUNNELRT_PYTHON`, else `python3`) starts and imports `modules`.
+fn python_plant(launch: &PlantLaunch, script: &str, modules: &str) -> anyhow::Result<Command> {
+    let python = std::env::var("FUNNELRT_PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = python_dir().join(script);
+    if !script.exists() {
+        anyhow::bail!(
+            "{} not found (set FUNNELRT_PYTHON_DIR to the directory of the Python plants)",
+            script.display()
+        );
+    }
+    let probe = Command::new(&python)
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "cannot start `{python}` ({e}): install Python 3.11+ or set FUNNELRT_PYTHON, \
+                 then `{PYTHON_INSTALL}`"
+            )
+        })?;
+    if !probe.status.success() {
+        let why = String::from_utf8_lossy(&probe.stderr);
+        anyhow::bail!(
+            "`{python}` cannot import {modules} ({}): install them with `{PYTHON_INSTALL}`",
+            why.lines().last().unwrap_or("import failed")
+        );
+    }
+    let mut cmd = Command::new(python);
+    cmd.arg(script)
+        .arg(launch.scenario_path)
+        .args(["--services", launch.prefix])
+        .arg("--out")
+        .arg(launch.out)
+        .args(["--core", &launch.core.to_string()]);
+    if launch.no_rt {
+        cmd.arg("--no-rt");
+    }
+    Ok(cmd)
+}
+
+/// The initial state our plant process would start the scenario's five-bar plant from.
+fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vector<5>)> {
+    let scenario = launch.scenario;
+    let System::FiveBar { model, plant, rest } = &scenario.system else {
+        anyhow::bail!(
+            "--plant mujoco is benchmark B (python/plant_mujoco.py): {} is not a five-bar scenario",
+            launch.scenario_path.display()
+        );
+    };
+    let table = if scenario.plant.initial == InitialState::Feedforward {
+        Some(table_for_run(scenario, &FeedforwardOptions::default())?)
+    } else {
+        None
+    };
+    Ok(fivebar_initial(
+        model,
+        plant,
+        rest,
+        &scenario.plant.initial,
+        table.as_deref().map(initial_state),
+    )?)
+}
+
+/// Starts `cmd` as the plant.
+pub fn start(mut cmd: Command) -> anyhow::Result<Child> {
+    cmd.stdin(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| anyhow::anyhow!("cannot start the plant process: {e}"))
+}
