@@ -196,15 +196,15 @@ fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_res
     );
     // The guarantee needs the loop to run: a plant late past the stale limit under machine
     // load gets the safe output (feedback off) for a while, which the funnel does not cover.
-    if episodes.len() == 1 {
+    if common::load_guard(
+        "hil_faults: funnel of the restarted plant",
+        "stale episodes besides the restart's",
+        episodes.len() as u64 - 1,
+        0,
+    ) {
         assert!(
             summary.min_margin > 0.0,
             "the restarted plant left the funnel"
-        );
-    } else {
-        println!(
-            "funnel not asserted for the restarted plant: {} more stale episodes (machine load)",
-            episodes.len() - 1
         );
     }
 }
@@ -422,10 +422,29 @@ fn garbage_on_the_state_channel_is_rejected_counted_and_never_used() {
     ];
     let garbage_seqs: Vec<u64> = (seq..seq + 4).collect();
     seq += 4;
-    for (_, msg) in &garbage {
-        sleep_ms(20);
+    // Each bad message stays the newest state until the controller has rejected it (its
+    // telemetry's reject counter moved): no window of fixed length that a stall could close.
+    let telemetry =
+        services::Latest::<funnelrt_shared::msg::ControllerTelemetry>::open(&node, &prefix)
+            .unwrap();
+    let mut rejected_so_far = 0;
+    let mut read_rejected = || {
+        while let Some(t) = telemetry.newest().unwrap() {
+            rejected_so_far = t.rejected;
+        }
+        rejected_so_far
+    };
+    for (kind, msg) in &garbage {
+        let before = read_rejected();
         tx.send(msg).unwrap();
-        sleep_ms(20);
+        let by = realtime::now() + Nanos(10_000_000_000);
+        while read_rejected() == before {
+            assert!(
+                realtime::now() < by,
+                "the controller did not reject the {kind} state within 10 s"
+            );
+            sleep_ms(1);
+        }
         send_valid(1, &mut seq);
     }
     // Finish the controller's horizon: a valid state at t_end.

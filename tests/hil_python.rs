@@ -2,43 +2,23 @@
 //! with the iceoryx2 package from PyPI, speaking docs/protocol.md) driven by `funnelrt run
 //! --external-plant` with the best controller of this build.
 //!
-//! Skipped, with a message on stderr, where `python3 -c "import iceoryx2"` fails (install it
-//! with `python3 -m pip install iceoryx2==0.9.3`, as `.ci/run` does).
+//! Where `python3 -c "import iceoryx2"` fails it is skipped with a line on stderr, and fails
+//! under CI=true (install it with `python3 -m pip install iceoryx2==0.9.3`, as `.ci/run` does).
 
 mod common;
 
-use std::io::Write as _;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 use funnelrt::run::best_available_controller;
 use funnelrt_shared::scenario::Scenario;
 
-fn python_has_iceoryx2() -> Result<(), String> {
-    let out = Command::new("python3")
-        .args(["-c", "import iceoryx2, tomllib"])
-        .output()
-        .map_err(|e| format!("python3 cannot be started: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        Err(stderr.lines().last().unwrap_or("import failed").to_owned())
-    }
-}
-
 #[test]
 fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() {
-    if let Err(why) = python_has_iceoryx2() {
-        // Written to the process's stderr, not the test's captured output: visible even when
-        // the test passes.
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel: \
-             the Python package iceoryx2 is not importable ({why}); install it with \
-             `python3 -m pip install iceoryx2==0.9.3`"
-        );
+    if !common::require(
+        "the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel",
+        common::python_imports("iceoryx2, tomllib"),
+    ) {
         return;
     }
     let dir = common::out_dir("hil_python");
@@ -126,9 +106,12 @@ fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() 
         controlled * 2 > rows.len(),
         "the controller drives the Python plant"
     );
-    if choice == funnelrt::controllers::ControllerChoice::None {
-        println!("SKIPPED funnel check: no controller in this build");
+    let feedback = if choice == funnelrt::controllers::ControllerChoice::None {
+        Err("no controller in this build".to_owned())
     } else {
+        Ok(())
+    };
+    if common::require("hil_python: funnel check", feedback) {
         let margin = summary["min_margin"].as_f64().unwrap();
         assert!(
             margin > 0.0,
