@@ -249,8 +249,10 @@ struct RunArgs {
     /// Which plant runs behind the controller: scenario, nominal, perturbed, disturbed,
     /// noisy (our plant process with the scenario's [plant] or one deviation of it alone);
     /// mujoco (benchmark B simulated by MuJoCo, python/plant_mujoco.py); python (benchmark A
-    /// in Python, python/plant_a1.py); replay:<plant.csv> (our plant process publishing the
-    /// states of a recorded run in order at the rate). The Python plants need python3 with
+    /// in Python, python/plant_a1.py); replay:<controller.csv|plant.csv> (our plant process
+    /// publishing a recorded run's states in order at the rate: the measured states its law ran
+    /// on, which make the same controller command bit for bit what it commanded, or the true
+    /// states). The Python plants need python3 with
     /// `pip install mujoco iceoryx2==0.9.3` (FUNNELRT_PYTHON names another interpreter).
     #[arg(long, default_value = "scenario")]
     plant: PlantSelection,

@@ -1,7 +1,8 @@
-//! `funnelrt run --plant replay:<plant.csv>`: our plant process publishes the states of a
-//! recorded run in order at the rate, whatever the controller commands. The same controller,
-//! fed the states it once answered, commands what it commanded then, bit for bit: a regression
-//! check for control-law changes that needs no plant.
+//! `funnelrt run --plant replay:<controller.csv>`: our plant process publishes the measured
+//! states a recorded controller ran its law on, in order at the rate, whatever the controller
+//! commands. The same controller, fed the states it once answered, commands what it commanded
+//! then, bit for bit: a regression check for control-law changes that needs no plant. The
+//! recorded run is B-mismatch's scenario plant, sensor noise included.
 
 mod common;
 
@@ -28,7 +29,8 @@ fn commands(dir: &Path) -> BTreeMap<u64, Vec<String>> {
 }
 
 /// The states answered without a gap from state 0: the law's filters see the same sequence
-/// of states in both runs only up to the first state one of them skipped (machine load).
+/// of states in both runs only up to the first state the replaying controller skipped
+/// (machine load).
 fn gapless(commands: &BTreeMap<u64, Vec<String>>) -> u64 {
     (0..).take_while(|k| commands.contains_key(k)).count() as u64
 }
@@ -38,14 +40,13 @@ fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_command
     let dir = common::out_dir("run_replay");
     let scenario = common::with_horizon("b-mismatch.toml", 2.2, &dir);
     let (recorded, replayed) = (dir.join("recorded"), dir.join("replayed"));
-    // A noise-free plant: the recorded true states are the states the controller measured.
     assert!(common::run_launcher(
         &scenario,
         &recorded,
         "replay_rec",
-        &["--controller", "ff+fb", "--plant", "perturbed"]
+        &["--controller", "ff+fb", "--plant", "scenario"]
     ));
-    let replay = format!("replay:{}", recorded.join("plant.csv").display());
+    let replay = format!("replay:{}", recorded.join("controller.csv").display());
     assert!(common::run_launcher(
         &scenario,
         &replayed,
@@ -53,34 +54,25 @@ fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_command
         &["--controller", "ff+fb", "--plant", &replay]
     ));
 
-    let (a, b) = (commands(&recorded), commands(&replayed));
-    let states = common::csv(&recorded.join("plant.csv")).1.len() as u64;
-    let common_prefix = gapless(&a).min(gapless(&b));
-    let mut equal = 0;
-    for k in 0..common_prefix {
-        assert_eq!(a[&k], b[&k], "command answering state {k}");
-        equal += 1;
-    }
-    println!("replay: {equal} of {states} commands equal bit for bit");
-    assert!(equal > 0, "no state answered in both runs");
-    // Every state answered in both runs in order: the whole run compared. Otherwise say how
-    // much of it load left uncompared.
-    common::load_guard(
-        "run_replay: the whole run",
-        "states after the first one skipped by a controller",
-        states - common_prefix,
-        0,
-    );
-    // The replayed plant publishes the recording: its log equals the recorded one state for
-    // state (q, v, y).
-    let (h1, r1) = common::csv(&recorded.join("plant.csv"));
-    let (h2, r2) = common::csv(&replayed.join("plant.csv"));
-    assert_eq!(r1.len(), r2.len());
-    for name in ["q1", "q5", "v3", "y1", "y2"] {
+    // Replayed state i is the i-th state the recorded controller ran its law on.
+    let recorded_commands: Vec<Vec<String>> = commands(&recorded).into_values().collect();
+    let replayed_commands = commands(&replayed);
+    let states = recorded_commands.len() as u64;
+    let compared = gapless(&replayed_commands).min(states);
+    for k in 0..compared {
         assert_eq!(
-            common::column(&h1, &r1, name),
-            common::column(&h2, &r2, name),
-            "replayed {name}"
+            recorded_commands[k as usize], replayed_commands[&k],
+            "command answering replayed state {k}"
         );
     }
+    println!("replay: {compared} of {states} commands equal bit for bit");
+    assert!(compared > 0, "no replayed state answered");
+    // Every replayed state answered in order: the whole run compared. Otherwise say how much
+    // load left uncompared.
+    common::load_guard(
+        "run_replay: the whole run",
+        "states after the first one the replaying controller skipped",
+        states - compared,
+        0,
+    );
 }

@@ -25,7 +25,8 @@ pub enum PlantSelection {
     Mujoco,
     /// Benchmark A in Python (`python/plant_a1.py`).
     Python,
-    /// Our plant process publishing the states of a recorded `plant.csv` (`--replay`).
+    /// Our plant process publishing the states of a recorded `controller.csv` or `plant.csv`
+    /// (`--replay`).
     Replay(PathBuf),
 }
 
@@ -48,7 +49,7 @@ impl std::str::FromStr for PlantSelection {
                 .map_err(|_| {
                     format!(
                         "`{text}`: allowed are scenario, nominal, perturbed, disturbed, noisy, \
-                     mujoco, python, replay:<plant.csv>"
+                     mujoco, python, replay:<controller.csv or plant.csv>"
                     )
                 }),
         }

@@ -66,8 +66,10 @@ pub struct PlantArgs {
     /// setup when needed].
     #[arg(long)]
     pub table: Option<PathBuf>,
-    /// Replay the states of this recorded plant.csv, in order at the rate, instead of
-    /// simulating (the input is ignored; --plant does not apply).
+    /// Replay a recorded run instead of simulating, one state per period whatever the
+    /// controller commands: a plant.csv (its true states) or a controller.csv (the measured
+    /// states its law ran on, in order; reproduces that controller's commands bit for bit).
+    /// --plant does not apply.
     #[arg(long)]
     pub replay: Option<PathBuf>,
 }
@@ -154,10 +156,8 @@ fn replay<const N: usize, const M: usize>(
 ) -> anyhow::Result<PlantReport> {
     let file = std::fs::File::open(path)
         .map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
-    let log = process::PlantLog::<N, M>::read_csv(std::io::BufReader::new(file))
+    let mut plant = ReplayPlant::<N, M>::read_csv(std::io::BufReader::new(file))
         .map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
-    let mut plant =
-        ReplayPlant::new(&log).map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
     let steps = plant.steps().min(timing.steps);
     Ok(process::run(
         &mut plant,
