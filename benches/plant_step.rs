@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{BatchSize, Criterion};
 use funnelrt::record::Recording;
-use funnelrt::simulate::{Timing, run_loop};
+use funnelrt::simulate::run_loop;
 use funnelrt_controller::ZeroInput;
 use funnelrt_plant::initial::{car_initial, fivebar_initial};
 use funnelrt_plant::{Plant, PlantConfig, PlantState, ProjectedRk4, SimulatedPlant};
@@ -23,6 +23,7 @@ use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
 use funnelrt_shared::signals::Measurement;
 use funnelrt_shared::time::Nanos;
+use funnelrt_shared::timing::Timing;
 
 const PERIOD: Nanos = Nanos(1_000_000);
 

@@ -1,80 +1,26 @@
-//! `funnelrt feedforward`, and the feedforward of a `simulate` run.
+//! `funnelrt feedforward`: the table file, its CSV export and its plot.
 //!
 //! The command computes a scenario's feedforward table (`controller::feedforward::generate`),
 //! shows a progress bar while the BVP solves, writes the table (binary, versioned), optionally
 //! its CSV export, and a plot of u_ff(t) next to the table that marks where the reference starts
 //! moving (pre-actuation is what comes before that line).
 //!
-//! For `simulate`, [`table_for_run`] reads a table file (checked against the scenario's model
-//! and reference) or, without one, generates the table in memory at setup.
+//! A run's table (read or generated at setup) is
+//! [`funnelrt_controller::run_table::table_for_run`].
 
 use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Duration;
 
 use funnelrt_controller::feedforward::{
     FeedforwardError, Generated, GeneratorOptions, bvp::Progress, generate,
 };
-use funnelrt_controller::feedforward_law::LookupPoint;
-use funnelrt_shared::model::Vector;
-use funnelrt_shared::scenario::{Scenario, System};
-use funnelrt_shared::table::{FeedforwardTable, Interpolation, Layout, TableError, TableIdentity};
+use funnelrt_shared::scenario::Scenario;
+use funnelrt_shared::table::{FeedforwardTable, Layout};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
 
 use crate::plot::{draw_legend, other};
-
-/// How a run gets and reads its feedforward table.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct FeedforwardOptions {
-    /// Table file to use; `None`: generate it in memory with the default generator options.
-    pub table: Option<PathBuf>,
-    /// Where in the hold interval u_ff is read (default: the middle).
-    pub lookup: LookupPoint,
-    /// Interpolation between table rows (default: linear).
-    pub interpolation: Interpolation,
-}
-
-/// Why a run's feedforward could not be set up.
-#[derive(Debug, thiserror::Error)]
-pub enum FeedforwardSetupError {
-    /// The table file was refused.
-    #[error(transparent)]
-    Table(#[from] TableError),
-    /// The table could not be generated.
-    #[error("generating the feedforward: {0}")]
-    Generate(#[from] FeedforwardError),
-}
-
-/// The table of a run: read from `opts.table` (refused if built for another model, reference or
-/// horizon) or generated now.
-pub fn table_for_run(
-    scenario: &Scenario,
-    opts: &FeedforwardOptions,
-) -> Result<Arc<FeedforwardTable>, FeedforwardSetupError> {
-    let table = match &opts.table {
-        Some(path) => FeedforwardTable::read(path, &TableIdentity::of_scenario(scenario))?,
-        None => generate(scenario, &GeneratorOptions::default(), &mut |_| {})?.table,
-    };
-    match &scenario.system {
-        System::Car { .. } => table.check_dimensions::<2, 1, 2>()?,
-        System::FiveBar { .. } => table.check_dimensions::<5, 2, 2>()?,
-    }
-    Ok(Arc::new(table))
-}
-
-/// The reference state (q, v) of the table's first row: the plant's
-/// `plant.initial.kind = "feedforward"`.
-pub fn initial_state<const N: usize>(table: &FeedforwardTable) -> (Vector<N>, Vector<N>) {
-    let l = table.layout();
-    assert_eq!(l.n, N, "table dimension checked at setup");
-    let row = table.row(0);
-    (
-        Vector::<N>::from_column_slice(&row[l.q()..l.q() + N]),
-        Vector::<N>::from_column_slice(&row[l.v()..l.v() + N]),
-    )
-}
 
 /// Runs the generator with a progress bar on stderr (hidden when stderr is not a terminal).
 pub fn generate_with_progress(

@@ -4,7 +4,6 @@
 //! it; the integration tests drive it directly.
 #![deny(missing_docs)]
 
-pub mod controllers;
 pub mod feedforward;
 pub mod plot;
 pub mod record;

@@ -7,18 +7,17 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
-use funnelrt::controllers::ControllerChoice;
-use funnelrt::feedforward::{
-    FeedforwardOptions, default_table_path, generate_with_progress, write_plot,
-};
-use funnelrt::run::controller_cli;
+use funnelrt::feedforward::{default_table_path, generate_with_progress, write_plot};
 use funnelrt::run::external_plant::PlantSelection;
-use funnelrt::run::plant_cli::{self, PlantChoice};
-use funnelrt::run::{RunSettings, best_available_controller, print_outcome};
+use funnelrt::run::{RunSettings, print_outcome};
 use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::bvp::BvpOptions;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
+use funnelrt_controller::run_table::FeedforwardOptions;
+use funnelrt_controller::{cli as controller_cli, cli::ControllerArgs};
+use funnelrt_plant::cli::{self as plant_cli, PlantArgs, PlantChoice};
 use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::table::Interpolation;
@@ -35,8 +34,8 @@ use funnelrt_shared::table::Interpolation;
                   2 bad usage.\nTheory and methods: docs/ in the repository."
 )]
 struct Cli {
-    /// Without a subcommand: `run scenarios/b-mismatch.toml` with the best controller of this
-    /// build (ff+fb once it exists) and print the summary.
+    /// Without a subcommand: `run scenarios/b-mismatch.toml --controller ff+fb` and print the
+    /// summary.
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -61,8 +60,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a scenario in real time: controller and plant as two processes on two cores.
     ///
-    /// Starts funnelrt-controller pinned to core 0 and funnelrt-plant pinned to core 1 (both
-    /// next to this executable), connected by iceoryx2 shared memory (docs/protocol.md), at the
+    /// Starts this executable's `controller` subcommand pinned to core 0 and its `plant`
+    /// subcommand pinned to core 1, connected by iceoryx2 shared memory (docs/protocol.md), at the
     /// scenario's control rate with absolute deadlines. Waits for the horizon and writes into
     /// the output directory the same run.csv, summary.json and plot.svg as `simulate` (from the
     /// plant's true state), plus
@@ -108,8 +107,8 @@ enum Command {
     RateSweep(RateSweepArgs),
     // The two processes of `run`, each alone (their help is the argument structs' doc): what
     // `run` starts, and what a user starts to pair one with a plant or controller of their own.
-    Controller(controller_cli::ControllerArgs),
-    Plant(plant_cli::PlantArgs),
+    Controller(ControllerArgs),
+    Plant(PlantArgs),
 }
 
 #[derive(Args)]
@@ -302,7 +301,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
 }
 
-/// `funnelrt` without arguments: B-mismatch in real time with the best controller available.
+/// `funnelrt` without arguments: B-mismatch in real time with ff+fb.
 fn default_run() -> anyhow::Result<()> {
     let relative = PathBuf::from("scenarios/b-mismatch.toml");
     let scenario = if relative.exists() {
@@ -313,16 +312,9 @@ fn default_run() -> anyhow::Result<()> {
             "/scenarios/b-mismatch.toml"
         ))
     };
-    let controller = best_available_controller(&Scenario::load(&scenario)?);
-    if controller != ControllerChoice::FfFb {
-        eprintln!(
-            "funnelrt: ff+fb is not available in this build; running with `{controller}`, the \
-             best controller available"
-        );
-    }
     run(&RunArgs {
         scenario,
-        controller,
+        controller: ControllerChoice::FfFb,
         out: None,
         external_plant: false,
         plant: PlantSelection::Ours(PlantChoice::Scenario),

@@ -11,9 +11,9 @@ use std::path::Path;
 use anyhow::Context as _;
 use funnelrt_shared::scenario::Scenario;
 
-use crate::controllers::ControllerChoice;
 use crate::record::Summary;
 use crate::simulate::{SimError, simulate_scenario};
+use funnelrt_controller::choice::ControllerChoice;
 
 /// The scenarios of the comparison, in table order (file stems under `scenarios/`).
 pub const SCENARIOS: [&str; 5] = ["a1", "a2", "a2-mismatch", "b-nominal", "b-mismatch"];

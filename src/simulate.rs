@@ -17,12 +17,12 @@ use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{InitialState, Scenario, System, rest_output};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::FeedforwardTable;
-use funnelrt_shared::time::Nanos;
+use funnelrt_shared::timing::Timing;
 
-use crate::controllers::{ControllerChoice, ControllerError, control_law};
-use crate::feedforward::{FeedforwardOptions, FeedforwardSetupError, initial_state, table_for_run};
 use crate::plot;
 use crate::record::{Recording, RunMeta, Sample, Summary};
+use funnelrt_controller::choice::{ControllerChoice, ControllerError, control_law};
+use funnelrt_controller::run_table::{FeedforwardOptions, FeedforwardSetupError, table_for_run};
 
 /// Why a simulation did not complete.
 #[derive(Debug, thiserror::Error)]
@@ -59,37 +59,6 @@ pub enum SimError {
         /// The underlying error.
         source: std::io::Error,
     },
-}
-
-/// The sample grid of a run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Timing {
-    /// First sample time t0.
-    pub t0: Nanos,
-    /// Control period T.
-    pub period: Nanos,
-    /// Number of hold intervals; samples are k = 0..=steps.
-    pub steps: usize,
-}
-
-impl Timing {
-    /// The grid of a scenario: T = 1/rate rounded to whole ns, as many periods as fit the
-    /// horizon (rounded to the nearest whole number).
-    pub fn of(scenario: &Scenario) -> Self {
-        let [t0, t1] = scenario.horizon;
-        let period = Nanos::from_secs_f64(scenario.control_period());
-        let steps = ((t1 - t0) / period.as_secs_f64()).round() as usize;
-        Self {
-            t0: Nanos::from_secs_f64(t0),
-            period,
-            steps,
-        }
-    }
-
-    /// Number of samples recorded (steps + 1: both ends of the horizon).
-    pub fn samples(&self) -> usize {
-        self.steps + 1
-    }
 }
 
 /// The loop: measure → law → record → step, for every sample of `timing`. Stops at the first
@@ -263,7 +232,7 @@ pub fn simulate_scenario_with(
     let ff = table.as_ref();
     match &scenario.system {
         System::Car { model, plant } => {
-            let initial = car_initial(&scenario.plant.initial, ff.map(|t| initial_state(t)))?;
+            let initial = car_initial(&scenario.plant.initial, ff.map(|t| t.initial_state()))?;
             simulate(
                 scenario,
                 model,
@@ -282,7 +251,7 @@ pub fn simulate_scenario_with(
                 plant,
                 rest,
                 &scenario.plant.initial,
-                ff.map(|t| initial_state(t)),
+                ff.map(|t| t.initial_state()),
             )?;
             simulate(
                 scenario, model, *plant, rest, initial, choice, ff, ff_options, out_dir,

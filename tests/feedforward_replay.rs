@@ -4,10 +4,10 @@
 
 use std::path::PathBuf;
 
-use funnelrt::controllers::ControllerChoice;
-use funnelrt::feedforward::FeedforwardOptions;
 use funnelrt::simulate::simulate_scenario_with;
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward_law::LookupPoint;
+use funnelrt_controller::run_table::FeedforwardOptions;
 use funnelrt_shared::scenario::Scenario;
 
 fn run(lookup: LookupPoint) -> f64 {

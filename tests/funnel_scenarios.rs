@@ -7,9 +7,9 @@
 
 use std::path::{Path, PathBuf};
 
-use funnelrt::controllers::ControllerChoice;
 use funnelrt::record::Summary;
 use funnelrt::simulate::simulate_scenario;
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_shared::scenario::Scenario;
 
 fn scenario(name: &str) -> Scenario {

@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use funnelrt::controllers::ControllerChoice;
 use funnelrt::simulate::simulate_scenario;
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_shared::scenario::Scenario;
 
 fn text(name: &str) -> String {

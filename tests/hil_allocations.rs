@@ -9,7 +9,6 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System as SystemAllocator};
 use std::cell::Cell;
 
-use funnelrt::simulate::Timing;
 use funnelrt_controller::process::{self as ctrl, ControllerLoop, LoopModel};
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
@@ -20,6 +19,7 @@ use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::services::{self, Channel, Sender, Wakeup, WakeupListener};
 use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::time::Nanos;
+use funnelrt_shared::timing::Timing;
 
 struct Counting;
 

@@ -10,8 +10,7 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
-use funnelrt::run::best_available_controller;
-use funnelrt_shared::scenario::Scenario;
+use funnelrt_controller::choice::ControllerChoice;
 
 #[test]
 fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() {
@@ -23,7 +22,7 @@ fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() 
     }
     let dir = common::out_dir("hil_python");
     let scenario = common::with_horizon("a1.toml", 2.0, &dir);
-    let choice = best_available_controller(&Scenario::load(&scenario).unwrap());
+    let choice = ControllerChoice::FfFb;
     let prefix = common::unique_prefix("python");
     let out = dir.join("out");
     let mut run = common::start(
@@ -106,16 +105,9 @@ fn the_python_a1_plant_driven_by_the_rust_controller_tracks_inside_the_funnel() 
         controlled * 2 > rows.len(),
         "the controller drives the Python plant"
     );
-    let feedback = if choice == funnelrt::controllers::ControllerChoice::None {
-        Err("no controller in this build".to_owned())
-    } else {
-        Ok(())
-    };
-    if common::require("hil_python: funnel check", feedback) {
-        let margin = summary["min_margin"].as_f64().unwrap();
-        assert!(
-            margin > 0.0,
-            "the error left the funnel: min margin {margin}"
-        );
-    }
+    let margin = summary["min_margin"].as_f64().unwrap();
+    assert!(
+        margin > 0.0,
+        "the error left the funnel: min margin {margin}"
+    );
 }

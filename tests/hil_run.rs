@@ -13,13 +13,13 @@ mod common;
 
 use std::time::Duration;
 
-use funnelrt::run::best_available_controller;
-use funnelrt::simulate::Timing;
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::process::PlantLog;
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::msg::PlantStatus;
 use funnelrt_shared::scenario::{Scenario, System};
+use funnelrt_shared::timing::Timing;
 
 fn run_csv_outputs(path: &std::path::Path) -> Vec<[f64; 2]> {
     let (header, rows) = common::csv(path);
@@ -35,7 +35,7 @@ fn run_csv_outputs(path: &std::path::Path) -> Vec<[f64; 2]> {
 fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_input_timing() {
     let scenario_path = common::scenario("b-mismatch.toml");
     let scenario = Scenario::load(&scenario_path).unwrap();
-    let choice = best_available_controller(&scenario);
+    let choice = ControllerChoice::FfFb;
     let dir = common::out_dir("hil_run");
     let (rt, sim) = (dir.join("rt"), dir.join("sim"));
     assert!(
@@ -137,19 +137,12 @@ fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_i
     }
 
     // Inside the funnel (the true error), as the controller guarantees.
-    let feedback = if choice == funnelrt::controllers::ControllerChoice::None {
-        Err("no controller in this build keeps B in its funnel".to_owned())
-    } else {
-        Ok(())
-    };
-    if common::require("hil_run: funnel check", feedback) {
-        // The guarantee needs the loop to run: periods with the controller's safe output (the
-        // plant late past the stale limit under machine load) are outside what it covers.
-        let controller = common::json(&rt.join("controller.json"));
-        let stale = controller["stale_cycles"].as_u64().unwrap();
-        let margin = summary["min_margin"].as_f64().unwrap();
-        if common::load_guard("hil_run: funnel", "stale cycles", stale, 0) {
-            assert!(margin > 0.0, "error left the funnel: min margin {margin}");
-        }
+    // The guarantee needs the loop to run: periods with the controller's safe output (the
+    // plant late past the stale limit under machine load) are outside what it covers.
+    let controller = common::json(&rt.join("controller.json"));
+    let stale = controller["stale_cycles"].as_u64().unwrap();
+    let margin = summary["min_margin"].as_f64().unwrap();
+    if common::load_guard("hil_run: funnel", "stale cycles", stale, 0) {
+        assert!(margin > 0.0, "error left the funnel: min margin {margin}");
     }
 }

@@ -7,7 +7,6 @@
 
 mod common;
 
-use funnelrt::feedforward::initial_state;
 use funnelrt_controller::ControlLaw;
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
@@ -42,7 +41,7 @@ fn a_used_law_after_a_plant_restart_commands_what_a_fresh_law_does() {
     };
     let best = common::BestFiveBarLaw::of(&scenario);
     let new_law = || best.build(&scenario);
-    let ff = best.table.as_ref().map(|t| initial_state::<5>(t));
+    let ff = best.table.as_ref().map(|t| t.initial_state::<5>());
     let (q, v) = fivebar_initial(model, plant, rest, &scenario.plant.initial, ff).unwrap();
     let new_plant = || {
         let start = PlantState {

@@ -7,7 +7,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use funnelrt::controllers::ControllerChoice;
+use funnelrt_controller::choice::ControllerChoice;
 
 /// Horizon of the runs (s): the reference moves over [1, 2] s, the disturbance starts at 1.5 s.
 const HORIZON: f64 = 2.2;

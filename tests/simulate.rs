@@ -3,14 +3,15 @@
 
 use std::path::{Path, PathBuf};
 
-use funnelrt::controllers::ControllerChoice;
-use funnelrt::simulate::{SimError, Timing, run_and_record, simulate_scenario};
+use funnelrt::simulate::{SimError, run_and_record, simulate_scenario};
 use funnelrt_controller::ControlLaw;
+use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
+use funnelrt_shared::timing::Timing;
 
 fn scenario(name: &str) -> Scenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml"));
@@ -187,7 +188,7 @@ fn two_runs_of_a_noisy_scenario_give_byte_identical_recordings() {
 #[test]
 fn a_feedforward_initial_state_from_a_missing_table_file_is_refused_clearly() {
     let s = scenario("b-nominal");
-    let opts = funnelrt::feedforward::FeedforwardOptions {
+    let opts = funnelrt_controller::run_table::FeedforwardOptions {
         table: Some(std::path::PathBuf::from("/nonexistent/b.fft")),
         ..Default::default()
     };

@@ -5,12 +5,13 @@
 use std::path::PathBuf;
 
 use funnelrt::record::Recording;
-use funnelrt::simulate::{Timing, run_loop};
+use funnelrt::simulate::run_loop;
 use funnelrt_controller::ZeroInput;
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::timing::Timing;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;

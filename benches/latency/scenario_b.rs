@@ -5,10 +5,9 @@
 
 use std::sync::Arc;
 
-use funnelrt::controllers::{ControllerChoice, control_law};
-use funnelrt::feedforward::{FeedforwardOptions, initial_state, table_for_run};
-use funnelrt::run::best_available_controller;
 use funnelrt_controller::ControlLaw;
+use funnelrt_controller::choice::{ControllerChoice, control_law};
+use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
@@ -45,7 +44,7 @@ impl B {
         let sc = Scenario::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let table = table_for_run(&sc, &FeedforwardOptions::default())
             .map_err(|e| format!("{SCENARIO}: {e}"))?;
-        let choice = best_available_controller(&sc);
+        let choice = ControllerChoice::FfFb;
         Ok(Self { sc, table, choice })
     }
 
@@ -81,7 +80,7 @@ impl B {
     /// The plant's initial state (the table's first row for `kind = "feedforward"`).
     pub fn initial(&self) -> Result<PlantState<N>, String> {
         let (model, rest, plant) = self.fivebar()?;
-        let ff = Some(initial_state::<N>(&self.table));
+        let ff = Some(self.table.initial_state::<N>());
         let (q, v) = fivebar_initial(model, plant, rest, &self.sc.plant.initial, ff)
             .map_err(|e| e.to_string())?;
         Ok(PlantState {

@@ -4,11 +4,14 @@
 //! Every law implements [`ControlLaw`]: a measurement in, a command out, no transport in sight.
 #![deny(missing_docs)]
 
+pub mod choice;
+pub mod cli;
 pub mod feedforward;
 pub mod feedforward_law;
 pub mod funnel;
 pub mod internal;
 pub mod process;
+pub mod run_table;
 
 use funnelrt_shared::signals::{Command, Measurement};
 

@@ -9,6 +9,7 @@
 //! - [`replay`]: a plant that publishes the states of a recorded `plant.csv` in order.
 #![deny(missing_docs)]
 
+pub mod cli;
 pub mod initial;
 pub mod integrator;
 pub mod noise;

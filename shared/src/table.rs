@@ -557,6 +557,29 @@ impl FeedforwardTable {
         }
     }
 
+    /// Checks that the table has the dimensions of the scenario's model.
+    pub fn check_scenario_dimensions(&self, scenario: &Scenario) -> Result<(), TableError> {
+        match &scenario.system {
+            System::Car { .. } => self.check_dimensions::<2, 1, 2>(),
+            System::FiveBar { .. } => self.check_dimensions::<5, 2, 2>(),
+        }
+    }
+
+    /// The reference state (q, v) of the first row: the plant's
+    /// `plant.initial.kind = "feedforward"`.
+    ///
+    /// # Panics
+    /// If the table's n is not `N` (call [`Self::check_dimensions`] once first).
+    pub fn initial_state<const N: usize>(&self) -> (Vector<N>, Vector<N>) {
+        let l = self.layout;
+        assert_eq!(l.n, N, "table dimension checked at setup");
+        let row = self.row(0);
+        (
+            Vector::<N>::from_column_slice(&row[l.q()..l.q() + N]),
+            Vector::<N>::from_column_slice(&row[l.v()..l.v() + N]),
+        )
+    }
+
     /// Row `i` in typed form. Call [`Self::check_dimensions`] once first.
     ///
     /// # Allocation
@@ -866,6 +889,14 @@ impl FeedforwardTable {
             file: path.to_owned(),
             io,
         })
+    }
+
+    /// Reads the table file of a run of `scenario`: refused if it was built for another model,
+    /// reference or horizon, or has other dimensions than the scenario's model.
+    pub fn read_for_scenario(path: &Path, scenario: &Scenario) -> Result<Self, TableError> {
+        let table = Self::read(path, &TableIdentity::of_scenario(scenario))?;
+        table.check_scenario_dimensions(scenario)?;
+        Ok(table)
     }
 
     /// Reads a table file and checks it against the identity the scenario expects.

@@ -1,5 +1,5 @@
 //! The real-time controller process (`funnelrt-controller --help`); logic in
-//! `funnelrt::run::controller_cli`.
+//! `funnelrt_controller::cli`.
 fn main() -> std::process::ExitCode {
-    funnelrt::run::controller_cli::main()
+    funnelrt_controller::cli::main()
 }

@@ -1,4 +1,4 @@
-//! The real-time plant process (`funnelrt-plant --help`); logic in `funnelrt::run::plant_cli`.
+//! The real-time plant process (`funnelrt-plant --help`); logic in `funnelrt_plant::cli`.
 fn main() -> std::process::ExitCode {
-    funnelrt::run::plant_cli::main()
+    funnelrt_plant::cli::main()
 }

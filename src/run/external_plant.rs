@@ -10,8 +10,8 @@ use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
 
-use super::plant_cli::PlantChoice;
-use crate::feedforward::{FeedforwardOptions, initial_state, table_for_run};
+use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
+use funnelrt_plant::cli::PlantChoice;
 
 /// The Python package versions the Python plants need (the iceoryx2 of the Rust crate).
 pub const PYTHON_INSTALL: &str = "python3 -m pip install mujoco iceoryx2==0.9.3";
@@ -201,7 +201,7 @@ fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vec
         plant,
         rest,
         &scenario.plant.initial,
-        table.as_deref().map(initial_state),
+        table.as_deref().map(|t| t.initial_state()),
     )?)
 }
 

@@ -1,22 +1,22 @@
-//! `funnelrt run`: the two-process real-time run. Starts `funnelrt-controller` pinned to core 0
-//! and `funnelrt-plant` pinned to core 1 (the binaries next to `funnelrt`), with service names
-//! of their own, waits for the horizon, and turns their logs into the same `run.csv`,
-//! `summary.json` and `plot.svg` as `simulate` (via [`crate::record`] and [`crate::plot`]) plus
-//! `timing.json`.
+//! `funnelrt run`: the two-process real-time run. Solves the feedforward table once (when the
+//! law or the plant's initial state needs it) and writes it into the output directory, starts
+//! this executable's `controller` subcommand pinned to core 0 and its `plant` subcommand pinned
+//! to core 1 (`funnelrt_controller::cli`, `funnelrt_plant::cli`), both with `--table` and
+//! service names of their own, waits for the horizon, and turns their logs into the same
+//! `run.csv`, `summary.json` and `plot.svg` as `simulate` (via [`crate::record`] and
+//! [`crate::plot`]) plus `timing.json`.
 //!
-//! The processes are separate binaries rather than hidden subcommands so that each has its own
-//! `--help`, its own exit code and a name in `ps`; `funnelrt run` and the tests find them next
-//! to the `funnelrt` executable.
+//! Each process is a subcommand with its own `--help` and exit code, so `cargo run` (which
+//! builds only `funnelrt`) is enough to start a run.
 
-pub mod controller_cli;
 pub mod external_plant;
-pub mod plant_cli;
-pub mod process_args;
 pub mod timing;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
+use funnelrt_controller::choice::ControllerChoice;
+use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
 use funnelrt_plant::process::PlantLog;
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::{Model, Vector};
@@ -25,7 +25,6 @@ use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
 use funnelrt_shared::time::Nanos;
 
-use crate::controllers::ControllerChoice;
 use crate::plot;
 use crate::record::{Recording, RunMeta, Sample, Summary};
 use external_plant::{PlantLaunch, PlantSelection};
@@ -67,39 +66,33 @@ pub struct RunOutcome {
     pub out: PathBuf,
 }
 
-/// The best controller this build can set up for `scenario`: the first of ff+fb, fb, ff, none
-/// whose law can be built.
-pub fn best_available_controller(scenario: &Scenario) -> ControllerChoice {
-    fn probe<Mo, const N: usize, const L: usize, const M: usize>(
-        scenario: &Scenario,
-        model: &Mo,
-        rest: &Vector<N>,
-        choice: ControllerChoice,
-    ) -> bool
-    where
-        Mo: Model<N, L, M> + funnelrt_controller::funnel::setup::InternalModel<N> + Clone + 'static,
-    {
-        // Probed without a table: "needs the feedforward table" means the law exists.
-        let reference = scenario.reference(rest_output(model, rest));
-        let options = crate::feedforward::FeedforwardOptions::default();
-        matches!(
-            crate::controllers::control_law(choice, scenario, model, &reference, None, &options),
-            Ok(_) | Err(crate::controllers::ControllerError::NoFeedforward(_))
-        )
+/// The file in the output directory that holds the run's feedforward table.
+pub const TABLE_FILE: &str = "feedforward.fft";
+
+/// Solves the run's feedforward table, once, when the law or the plant's initial state needs
+/// it, and writes it to `out/feedforward.fft` for both processes; `None` when neither needs it.
+fn solve_table_once(
+    scenario: &Scenario,
+    settings: &RunSettings,
+    out: &Path,
+) -> anyhow::Result<Option<PathBuf>> {
+    let plant_needs = !settings.external_plant
+        && scenario.plant.initial == funnelrt_shared::scenario::InitialState::Feedforward;
+    if !(settings.controller.needs_table() || plant_needs) {
+        return Ok(None);
     }
-    let order = [
-        ControllerChoice::FfFb,
-        ControllerChoice::Fb,
-        ControllerChoice::Ff,
-        ControllerChoice::None,
-    ];
-    order
-        .into_iter()
-        .find(|&choice| match &scenario.system {
-            System::Car { model, .. } => probe(scenario, model, &Vector::zeros(), choice),
-            System::FiveBar { model, rest, .. } => probe(scenario, model, rest, choice),
-        })
-        .unwrap_or(ControllerChoice::None)
+    let started = std::time::Instant::now();
+    let table = table_for_run(scenario, &FeedforwardOptions::default())?;
+    let path = out.join(TABLE_FILE);
+    table.write(&path)?;
+    eprintln!(
+        "funnelrt run: solved the feedforward table once ({} rows, {:.2} s), passed to both \
+         processes as {}",
+        table.len(),
+        started.elapsed().as_secs_f64(),
+        path.display()
+    );
+    Ok(Some(path))
 }
 
 /// A command that starts this executable's `role` subcommand (`controller` or `plant`): the
@@ -137,6 +130,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         "plant.json",
         "controller.csv",
         "controller.json",
+        TABLE_FILE,
     ] {
         let _ = std::fs::remove_file(out.join(stale));
     }
@@ -146,6 +140,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
     realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
 
+    let table = solve_table_once(&scenario, settings, out)?;
     let common = |cmd: &mut Command, core: usize| {
         cmd.arg(&settings.scenario)
             .args(["--services", &prefix])
@@ -155,6 +150,9 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
             .args(["--wait", &settings.wait.to_string()]);
         if settings.no_rt {
             cmd.arg("--no-rt");
+        }
+        if let Some(table) = &table {
+            cmd.arg("--table").arg(table);
         }
     };
     let mut ctrl_cmd = process_command("controller")?;

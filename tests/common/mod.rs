@@ -143,12 +143,11 @@ pub fn column<'a>(header: &[String], rows: &'a [Vec<String>], name: &str) -> Vec
     rows.iter().map(|r| r[i].as_str()).collect()
 }
 
-/// The best law of this build for a five-bar scenario, set up as `funnelrt run` sets it up
-/// without `--table`: the feedforward table generated in memory, the reference from the rest
-/// configuration.
+/// The ff+fb law for a five-bar scenario, set up as `funnelrt run` sets it up: the
+/// feedforward table generated once, the reference from the rest configuration.
 pub struct BestFiveBarLaw {
-    /// The law chosen (ff+fb when the build has it).
-    pub choice: funnelrt::controllers::ControllerChoice,
+    /// The law chosen (ff+fb).
+    pub choice: funnelrt_controller::choice::ControllerChoice,
     /// Its feedforward table, if it uses one.
     pub table: Option<std::sync::Arc<funnelrt_shared::table::FeedforwardTable>>,
     /// The reference the law tracks.
@@ -162,10 +161,11 @@ impl BestFiveBarLaw {
         let System::FiveBar { model, rest, .. } = &scenario.system else {
             panic!("{} is not a five-bar scenario", scenario.name);
         };
-        let choice = funnelrt::run::best_available_controller(scenario);
-        let options = funnelrt::feedforward::FeedforwardOptions::default();
+        let choice = funnelrt_controller::choice::ControllerChoice::FfFb;
+        let options = funnelrt_controller::run_table::FeedforwardOptions::default();
         let table = choice.needs_table().then(|| {
-            funnelrt::feedforward::table_for_run(scenario, &options).expect("feedforward table")
+            funnelrt_controller::run_table::table_for_run(scenario, &options)
+                .expect("feedforward table")
         });
         Self {
             choice,
@@ -182,13 +182,13 @@ impl BestFiveBarLaw {
         let funnelrt_shared::scenario::System::FiveBar { model, .. } = &scenario.system else {
             panic!("{} is not a five-bar scenario", scenario.name);
         };
-        funnelrt::controllers::control_law(
+        funnelrt_controller::choice::control_law(
             self.choice,
             scenario,
             model,
             &self.reference,
             self.table.as_ref(),
-            &funnelrt::feedforward::FeedforwardOptions::default(),
+            &funnelrt_controller::run_table::FeedforwardOptions::default(),
         )
         .expect("law")
     }

@@ -1,21 +1,21 @@
 //! The `--controller` choice and the one place that turns it into a control law.
 //!
 //! To add a controller: add its arm to [`control_law`] (it gets the scenario, the nominal model
-//! and the reference, and returns a boxed [`ControlLaw`]). The runner, the recording and the CLI
-//! need no change.
+//! and the reference, and returns a boxed [`ControlLaw`]). `simulate`, the controller process,
+//! the recording and the command lines need no change.
 
 use std::sync::Arc;
 
-use funnelrt_controller::feedforward_law::FeedforwardLaw;
-use funnelrt_controller::funnel::WithFeedforward;
-use funnelrt_controller::funnel::setup::{FeedbackSetupError, InternalModel, funnel_feedback};
-use funnelrt_controller::{ControlLaw, ZeroInput};
+use crate::feedforward_law::FeedforwardLaw;
+use crate::funnel::WithFeedforward;
+use crate::funnel::setup::{FeedbackSetupError, InternalModel, funnel_feedback};
+use crate::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::table::{FeedforwardTable, TableError};
 
-use crate::feedforward::FeedforwardOptions;
+use crate::run_table::FeedforwardOptions;
 
 /// Which controller drives the plant (`--controller`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]

@@ -1,18 +1,20 @@
-//! `funnelrt-controller`: the controller process's command line. Loads the scenario, builds the
-//! law with [`crate::controllers::control_law`] (the same one `simulate` uses) against the
-//! NOMINAL model, and runs [`funnelrt_controller::process::run`].
+//! `funnelrt-controller`: the controller process's command line and setup. Loads the scenario,
+//! gets the feedforward table (the `--table` file, or generated here when the process is started
+//! alone without one), builds the law with [`crate::choice::control_law`] (the same one
+//! `simulate` uses) against the NOMINAL model, and runs [`crate::process::run`].
 
 use std::path::PathBuf;
 
 use clap::Parser;
-use funnelrt_controller::process::{self, ControllerReport, LoopModel, ProcessConfig};
 use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::process_args::ProcessArgs;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::timing::Timing;
 
-use super::process_args::ProcessArgs;
-use crate::controllers::{ControllerChoice, control_law};
-use crate::feedforward::{FeedforwardOptions, table_for_run};
-use crate::simulate::Timing;
+use crate::choice::{ControllerChoice, control_law};
+use crate::funnel::setup::InternalModel;
+use crate::process::{self, ControllerReport, LoopModel, ProcessConfig};
+use crate::run_table::{FeedforwardOptions, table_for_run};
 
 /// The real-time controller process of funnelrt (`funnelrt controller` or the binary
 /// `funnelrt-controller`; normally started by `funnelrt run`).
@@ -49,7 +51,8 @@ pub struct ControllerArgs {
     /// Give up when no plant state arrived within this many seconds.
     #[arg(long, default_value_t = 30.0)]
     pub first_state_timeout: f64,
-    /// Feedforward table file (from `funnelrt feedforward`) [default: computed at setup].
+    /// Feedforward table file (from `funnelrt feedforward`; `funnelrt run` passes the one it
+    /// solved) [default: solved here at setup, when the law needs one].
     #[arg(long)]
     pub table: Option<PathBuf>,
 }
@@ -98,7 +101,7 @@ fn run_model<Mo, const N: usize, const L: usize, const M: usize>(
     config: &ProcessConfig,
 ) -> anyhow::Result<ControllerReport>
 where
-    Mo: Model<N, L, M> + funnelrt_controller::funnel::setup::InternalModel<N> + Clone + 'static,
+    Mo: Model<N, L, M> + InternalModel<N> + Clone + 'static,
 {
     let reference = scenario.reference(rest_output(model, rest));
     let ff_options = FeedforwardOptions {
@@ -106,6 +109,9 @@ where
         ..FeedforwardOptions::default()
     };
     let table = if args.controller.needs_table() {
+        if ff_options.table.is_none() {
+            eprintln!("funnelrt-controller: no --table given: solving the feedforward table here");
+        }
         Some(table_for_run(scenario, &ff_options)?)
     } else {
         None

@@ -1,11 +1,11 @@
-//! The real-time options both process binaries take, declared once and flattened into their
+//! The real-time options both process command lines take, declared once and flattened into their
 //! command lines (`funnelrt run` passes the same flags to both).
 
 use std::path::PathBuf;
 
+use crate::realtime::WaitMode;
+use crate::services::DEFAULT_PREFIX;
 use clap::Args;
-use funnelrt_shared::realtime::WaitMode;
-use funnelrt_shared::services::DEFAULT_PREFIX;
 
 /// Services, output directory, core, waiting and scheduling of one process.
 #[derive(Args, Debug)]

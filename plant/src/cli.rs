@@ -1,20 +1,22 @@
-//! `funnelrt-plant`: the plant process's command line. Loads the scenario, builds the chosen
-//! plant (the controller is not told which), and hands it to [`funnelrt_plant::process::run`].
+//! `funnelrt-plant`: the plant process's command line and setup. Loads the scenario, builds the
+//! chosen plant (the controller is not told which) and its initial state, and hands it to
+//! [`crate::process::run`]. The plant never solves the feedforward: a scenario that starts on
+//! the table's initial state reads the `--table` file (`funnelrt run` passes the one it solved).
 
 use std::path::PathBuf;
 
 use clap::{Parser, ValueEnum};
-use funnelrt_plant::initial::{car_initial, fivebar_initial};
-use funnelrt_plant::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
-use funnelrt_plant::replay::ReplayPlant;
-use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::{Model, Vector, car, fivebar};
+use funnelrt_shared::process_args::ProcessArgs;
 use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario, System};
+use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::time::Nanos;
+use funnelrt_shared::timing::Timing;
 
-use super::process_args::ProcessArgs;
-use crate::feedforward::{FeedforwardOptions, initial_state, table_for_run};
-use crate::simulate::Timing;
+use crate::initial::{car_initial, fivebar_initial};
+use crate::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
+use crate::replay::ReplayPlant;
+use crate::{PlantConfig, PlantState, SimulatedPlant};
 
 /// Which plant runs behind the controller.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -62,8 +64,8 @@ pub struct PlantArgs {
     /// Give up when no controller input arrived within this many seconds.
     #[arg(long, default_value_t = 30.0)]
     pub start_timeout: f64,
-    /// Feedforward table file, for `plant.initial.kind = "feedforward"` [default: computed at
-    /// setup when needed].
+    /// Feedforward table file (from `funnelrt feedforward`), read only when the scenario's
+    /// `plant.initial.kind = "feedforward"` (its first row is the initial state); required then.
     #[arg(long)]
     pub table: Option<PathBuf>,
     /// Replay a recorded run instead of simulating, one state per period whatever the
@@ -103,19 +105,24 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     }
     let nominal_params = !matches!(choice, PlantChoice::Scenario | PlantChoice::Perturbed);
     let table = if scenario.plant.initial == InitialState::Feedforward {
-        let ff_options = FeedforwardOptions {
-            table: args.table.clone(),
-            ..FeedforwardOptions::default()
-        };
-        Some(table_for_run(&scenario, &ff_options)?)
+        let path = args.table.as_ref().ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: plant.initial.kind = \"feedforward\" needs --table FILE (from `funnelrt \
+                 feedforward`; `funnelrt run` passes its own)",
+                args.scenario.display()
+            )
+        })?;
+        Some(FeedforwardTable::read_for_scenario(path, &scenario)?)
     } else {
         None
     };
     let report = match &scenario.system {
         System::Car { model, plant } => {
             let plant_model = if nominal_params { *model } else { *plant };
-            let initial =
-                car_initial(&scenario.plant.initial, table.as_deref().map(initial_state))?;
+            let initial = car_initial(
+                &scenario.plant.initial,
+                table.as_ref().map(|t| t.initial_state()),
+            )?;
             run_model(plant_model, &spec, initial, &timing, args, &config)?
         }
         System::FiveBar { model, plant, rest } => {
@@ -125,7 +132,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
                 &plant_model,
                 rest,
                 &scenario.plant.initial,
-                table.as_deref().map(initial_state),
+                table.as_ref().map(|t| t.initial_state()),
             )?;
             run_model(plant_model, &spec, initial, &timing, args, &config)?
         }
