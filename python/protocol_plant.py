@@ -59,7 +59,7 @@ def import_iceoryx2(program: str):
 
 
 class PlantState(ctypes.Structure):
-    """Rust `funnelrt_shared::msg::PlantState` (248 bytes)."""
+    """Rust `funnelrt_shared::msg::StateMsg` (248 bytes)."""
 
     _fields_ = [
         ("schema_version", ctypes.c_uint32),

@@ -14,7 +14,7 @@ use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{PlantState as StateMsg, SCHEMA_VERSION};
+use funnelrt_shared::msg::{SCHEMA_VERSION, StateMsg};
 use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::services::{self, Channel, Sender, Wakeup, WakeupListener};
 use funnelrt_shared::signals::ControlStatus;
@@ -229,7 +229,7 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
     }
     let reject_allocs = allocations() - before;
 
-    let counters = *ctrl_loop.counters();
+    let counters = ctrl_loop.counters();
     println!(
         "controller law {choice}: allocations in 1000 closed-loop cycles {closed}, in 100 stale \
          cycles {stale_allocs}, in 100 rejecting cycles {reject_allocs}, in 100 state-triggered \

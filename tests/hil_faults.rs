@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use funnelrt_plant::process::PlantLog;
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{NO_SEQ, PlantState as StateMsg, PlantStatus};
+use funnelrt_shared::msg::{NO_SEQ, PlantStatus, StateMsg};
 use funnelrt_shared::realtime;
 use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::services::{self, Sender};

@@ -1,8 +1,8 @@
 //! The payload sizes every round-trip row carries, so that the baselines move the same bytes
 //! as funnelrt: the plant-state message one way, the control-input message back.
 
-/// Bytes of funnelrt's plant-state message ([`funnelrt_shared::msg::PlantState`]).
-pub const STATE_BYTES: usize = size_of::<funnelrt_shared::msg::PlantState>();
+/// Bytes of funnelrt's plant-state message ([`funnelrt_shared::msg::StateMsg`]).
+pub const STATE_BYTES: usize = size_of::<funnelrt_shared::msg::StateMsg>();
 /// Bytes of funnelrt's control-input message ([`funnelrt_shared::msg::ControlInput`]).
 pub const INPUT_BYTES: usize = size_of::<funnelrt_shared::msg::ControlInput>();
 

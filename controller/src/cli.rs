@@ -70,17 +70,13 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<ControllerReport> {
         anyhow::bail!("--max-seconds must be > 0");
     }
     let config = ProcessConfig {
-        prefix: args.process.services.clone(),
-        wait: args.process.wait,
-        core: args.process.core,
-        fifo_priority: args.process.fifo_priority(),
+        runtime: args.process.runtime(),
         max_cycles: process::cycles_for(max_seconds, timing.period, 0.0),
         first_state_timeout_cycles: process::cycles_for(
             args.first_state_timeout,
             timing.period,
             0.0,
         ),
-        out_dir: args.process.out.clone(),
     };
     match &scenario.system {
         System::Car { model, .. } => {

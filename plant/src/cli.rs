@@ -143,14 +143,10 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
 fn process_config(args: &PlantArgs, timing: &Timing) -> PlantProcessConfig {
     let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
     PlantProcessConfig {
-        prefix: args.process.services.clone(),
-        wait: args.process.wait,
-        core: args.process.core,
-        fifo_priority: args.process.fifo_priority(),
+        runtime: args.process.runtime(),
         start_timeout: Nanos::from_secs_f64(args.start_timeout),
         lead,
         input_delay,
-        out_dir: args.process.out.clone(),
     }
 }
 

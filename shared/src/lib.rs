@@ -9,6 +9,7 @@ pub mod alloc_count;
 pub mod funnel;
 pub mod model;
 pub mod msg;
+pub mod process;
 pub mod process_args;
 pub mod realtime;
 pub mod recording;

@@ -8,7 +8,7 @@
 //! written down in `docs/protocol.md` for peers in other languages, and the compile-time
 //! assertions at the end of this file keep this code and that document in step.
 //!
-//! nalgebra types are converted at the edge ([`PlantState::measurement`],
+//! nalgebra types are converted at the edge ([`StateMsg::measurement`],
 //! [`ControlInput::from_command`]); a law never sees these structs.
 
 use core::mem::{offset_of, size_of};
@@ -31,7 +31,7 @@ pub const NO_SEQ: u64 = u64::MAX;
 // SAFETY: `Nanos` is `#[repr(transparent)]` over an `i64`: plain data, no pointers.
 unsafe impl ZeroCopySend for Nanos {}
 
-/// Status bits of the plant process, published in [`PlantState::status`].
+/// Status bits of the plant process, published in [`StateMsg::status`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub struct PlantStatus(pub u32);
 
@@ -62,11 +62,13 @@ impl PlantStatus {
 }
 
 /// The plant's measured state after one step, published every step (service
-/// [`crate::services::Channel::PlantState`]). 248 bytes, alignment 8.
+/// [`crate::services::Channel::PlantState`]). 248 bytes, alignment 8. The wire message, named
+/// apart from the plant's true state `funnelrt_plant::PlantState`; its iceoryx2 type name
+/// stays `funnelrt::PlantState.v1` (the schema did not change).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("funnelrt::PlantState.v1")]
-pub struct PlantState {
+pub struct StateMsg {
     /// Must equal [`SCHEMA_VERSION`].
     pub schema_version: u32,
     /// [`PlantStatus`] bits of the step that ended at `t`.
@@ -106,7 +108,7 @@ pub struct ControlInput {
     pub schema_version: u32,
     /// [`ControlStatus`] bits of the step that produced it.
     pub status: u32,
-    /// Random id of this controller process run (see [`PlantState::session`]).
+    /// Random id of this controller process run (see [`StateMsg::session`]).
     pub session: u64,
     /// Cycle number in this session.
     pub seq: u64,
@@ -247,7 +249,7 @@ fn unpack<const K: usize, const CAP: usize>(a: &[f64; CAP]) -> Vector<K> {
     Vector::<K>::from_column_slice(&a[..K])
 }
 
-impl PlantState {
+impl StateMsg {
     /// A state message from the plant's measurement of an `N`-coordinate, `M`-output model.
     ///
     /// # Allocation
@@ -425,21 +427,21 @@ impl SeqGuard {
 // The layout of docs/protocol.md, checked at compile time.
 const _: () = {
     assert!(size_of::<Nanos>() == 8);
-    assert!(size_of::<PlantState>() == 248);
-    assert!(align_of::<PlantState>() == 8);
-    assert!(offset_of!(PlantState, schema_version) == 0);
-    assert!(offset_of!(PlantState, status) == 4);
-    assert!(offset_of!(PlantState, session) == 8);
-    assert!(offset_of!(PlantState, seq) == 16);
-    assert!(offset_of!(PlantState, t) == 24);
-    assert!(offset_of!(PlantState, stamp) == 32);
-    assert!(offset_of!(PlantState, input_seq) == 40);
-    assert!(offset_of!(PlantState, n) == 48);
-    assert!(offset_of!(PlantState, m) == 52);
-    assert!(offset_of!(PlantState, q) == 56);
-    assert!(offset_of!(PlantState, v) == 120);
-    assert!(offset_of!(PlantState, y) == 184);
-    assert!(offset_of!(PlantState, u) == 216);
+    assert!(size_of::<StateMsg>() == 248);
+    assert!(align_of::<StateMsg>() == 8);
+    assert!(offset_of!(StateMsg, schema_version) == 0);
+    assert!(offset_of!(StateMsg, status) == 4);
+    assert!(offset_of!(StateMsg, session) == 8);
+    assert!(offset_of!(StateMsg, seq) == 16);
+    assert!(offset_of!(StateMsg, t) == 24);
+    assert!(offset_of!(StateMsg, stamp) == 32);
+    assert!(offset_of!(StateMsg, input_seq) == 40);
+    assert!(offset_of!(StateMsg, n) == 48);
+    assert!(offset_of!(StateMsg, m) == 52);
+    assert!(offset_of!(StateMsg, q) == 56);
+    assert!(offset_of!(StateMsg, v) == 120);
+    assert!(offset_of!(StateMsg, y) == 184);
+    assert!(offset_of!(StateMsg, u) == 216);
 
     assert!(size_of::<ControlInput>() == 160);
     assert!(align_of::<ControlInput>() == 8);

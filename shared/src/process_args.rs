@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use crate::process::RuntimeConfig;
 use crate::realtime::WaitMode;
 use crate::services::DEFAULT_PREFIX;
 use clap::Args;
@@ -34,5 +35,16 @@ impl ProcessArgs {
     /// The SCHED_FIFO priority to ask for, `None` with `--no-rt`.
     pub fn fifo_priority(&self) -> Option<i32> {
         (!self.no_rt).then_some(self.priority)
+    }
+
+    /// The runtime configuration these options say.
+    pub fn runtime(&self) -> RuntimeConfig {
+        RuntimeConfig {
+            prefix: self.services.clone(),
+            wait: self.wait,
+            core: self.core,
+            fifo_priority: self.fifo_priority(),
+            out_dir: self.out.clone(),
+        }
     }
 }

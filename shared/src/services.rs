@@ -20,7 +20,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::msg::{ControlInput, ControllerTelemetry, PlantState};
+use crate::msg::{ControlInput, ControllerTelemetry, StateMsg};
 use crate::time::Nanos;
 
 /// The iceoryx2 service type of every channel: inter-process, shared memory.
@@ -32,7 +32,7 @@ pub const DEFAULT_PREFIX: &str = "funnelrt";
 /// The three publish-subscribe channels of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Channel {
-    /// Plant → controller: [`PlantState`], every plant step.
+    /// Plant → controller: [`StateMsg`], every plant step.
     PlantState,
     /// Controller → plant: [`ControlInput`], every controller cycle.
     ControlInput,
@@ -67,7 +67,7 @@ pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
     const CHANNEL: Channel;
 }
 
-impl ChannelPayload for PlantState {
+impl ChannelPayload for StateMsg {
     const CHANNEL: Channel = Channel::PlantState;
 }
 impl ChannelPayload for ControlInput {

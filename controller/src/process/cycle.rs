@@ -4,10 +4,8 @@
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{
-    ControlInput, ControllerTelemetry, NO_SEQ, PlantState, REJECT_KINDS, Reject, SeqGuard,
-    SeqVerdict,
-};
+use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, NO_SEQ, REJECT_KINDS, StateMsg};
+use funnelrt_shared::process::{Inbox, Received};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::services::{Latest, Sender};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
@@ -71,14 +69,13 @@ impl Counters {
 pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> {
     model: LoopModel<M>,
     law: &'a mut L,
-    state_rx: Latest<PlantState>,
+    inbox: Inbox<StateMsg>,
     input_tx: Sender<ControlInput>,
     telemetry_tx: Sender<ControllerTelemetry>,
     session: u64,
-    guard: SeqGuard,
     meas: Measurement<N, M>,
     command: Command<M>,
-    last_state: Option<PlantState>,
+    last_state: Option<StateMsg>,
     stale: bool,
     done: bool,
     previous_wake: Option<Nanos>,
@@ -104,7 +101,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         model: LoopModel<M>,
         law: &'a mut L,
         ports: (
-            Latest<PlantState>,
+            Latest<StateMsg>,
             Sender<ControlInput>,
             Sender<ControllerTelemetry>,
         ),
@@ -120,11 +117,10 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         Self {
             model,
             law,
-            state_rx,
+            inbox: Inbox::new(state_rx),
             input_tx,
             telemetry_tx,
             session,
-            guard: SeqGuard::default(),
             meas: Measurement::default(),
             command,
             last_state: None,
@@ -137,31 +133,17 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         }
     }
 
-    /// Reads the newest state and returns it if it is valid and new; counts rejections.
-    fn fresh_state(&mut self) -> Option<PlantState> {
-        let msg = match self.state_rx.newest() {
-            Ok(Some(msg)) => msg,
-            Ok(None) => return None,
-            Err(_) => {
-                self.counters.io_faults += 1;
-                return None;
-            }
-        };
-        if let Err(reject) = msg.check::<N, M>(self.model.state_bound) {
-            self.counters.rejected[reject as usize] += 1;
-            return None;
-        }
-        match self.guard.accept(msg.session, msg.seq) {
-            SeqVerdict::Newer => Some(msg),
-            SeqVerdict::NewSession => {
+    /// Reads the newest state and returns it if it is valid and new (the inbox counts
+    /// rejections).
+    fn fresh_state(&mut self) -> Option<StateMsg> {
+        let bound = self.model.state_bound;
+        match self.inbox.receive(|msg| msg.check::<N, M>(bound)) {
+            Received::Newer(msg) => Some(msg),
+            Received::NewSession(msg) => {
                 self.counters.sessions += 1;
                 Some(msg)
             }
-            SeqVerdict::Same => None,
-            SeqVerdict::Backwards => {
-                self.counters.rejected[Reject::SeqBackwards as usize] += 1;
-                None
-            }
+            Received::Nothing | Received::Rejected(_) => None,
         }
     }
 
@@ -195,7 +177,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// The cycle after the state was read: law or stale handling, input, telemetry, log row.
     fn run_cycle(
         &mut self,
-        fresh: Option<PlantState>,
+        fresh: Option<StateMsg>,
         deadline: Nanos,
         wake: Nanos,
         now: impl Fn() -> Nanos,
@@ -327,8 +309,12 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     }
 
     /// The counters so far.
-    pub fn counters(&self) -> &Counters {
-        &self.counters
+    pub fn counters(&self) -> Counters {
+        Counters {
+            rejected: self.inbox.rejected(),
+            io_faults: self.counters.io_faults + self.inbox.io_faults(),
+            ..self.counters
+        }
     }
 
     /// The per-cycle log.

@@ -16,11 +16,13 @@
 mod cycle;
 mod record;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, PlantState};
-use funnelrt_shared::realtime::{self, WaitMode};
-use funnelrt_shared::recording::{RecordingError, write_recording};
+use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, StateMsg};
+use funnelrt_shared::process::ProcessError;
+use funnelrt_shared::process::{RuntimeConfig, open_node};
+use funnelrt_shared::realtime;
+use funnelrt_shared::recording::write_recording;
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
@@ -32,39 +34,18 @@ use crate::ControlLaw;
 /// How the controller process runs (from its command line).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ProcessConfig {
-    /// Service prefix shared with the plant.
-    pub prefix: String,
-    /// How to wait for each deadline.
-    pub wait: WaitMode,
-    /// Core to pin to (None: not pinned).
-    pub core: Option<usize>,
-    /// Ask for SCHED_FIFO (and mlockall) at this priority; None: stay SCHED_OTHER.
-    pub fifo_priority: Option<i32>,
+    /// Services, core, scheduling, waiting and output directory (`controller.csv`,
+    /// `controller.json`).
+    pub runtime: RuntimeConfig,
     /// Upper bound on the cycles run (the log is preallocated for it).
     pub max_cycles: u64,
     /// Give up when no state arrived within this many cycles from the start.
     pub first_state_timeout_cycles: u64,
-    /// Directory for `controller.csv` and `controller.json` (None: no files).
-    pub out_dir: Option<PathBuf>,
-}
-
-/// Why the controller process could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum ProcessError {
-    /// A port could not be opened.
-    #[error(transparent)]
-    Setup(#[from] SetupError),
-    /// A setting could not be applied.
-    #[error("{0}")]
-    Config(String),
-    /// A log file could not be written.
-    #[error(transparent)]
-    Output(RecordingError),
 }
 
 /// The controller's ports: state in, input out, telemetry out.
 pub type ControllerPorts = (
-    Latest<PlantState>,
+    Latest<StateMsg>,
     Sender<ControlInput>,
     Sender<ControllerTelemetry>,
 );
@@ -75,10 +56,9 @@ pub fn open_ports(
     node_name: &str,
     prefix: &str,
 ) -> Result<(iceoryx2::node::Node<services::Ipc>, ControllerPorts), SetupError> {
-    services::cleanup_dead_nodes();
-    let node = services::create_node(node_name)?;
+    let node = open_node(node_name)?;
     let ports = (
-        Latest::<PlantState>::open(&node, prefix)?,
+        Latest::<StateMsg>::open(&node, prefix)?,
         Sender::<ControlInput>::open(&node, prefix)?,
         Sender::<ControllerTelemetry>::open(&node, prefix)?,
     );
@@ -93,7 +73,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
     config: &ProcessConfig,
 ) -> Result<ControllerReport, ProcessError> {
     realtime::install_termination_handler().map_err(ProcessError::Config)?;
-    let (_node, ports) = open_ports("funnelrt_controller", &config.prefix)?;
+    let (_node, ports) = open_ports("funnelrt_controller", &config.runtime.prefix)?;
     let period = model.period;
     let mut lp = ControllerLoop::new(
         model,
@@ -103,10 +83,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
         config.max_cycles as usize,
     );
 
-    let rt_warnings = realtime::prepare(config.core, config.fifo_priority, config.wait);
-    for w in &rt_warnings {
-        eprintln!("funnelrt-controller: warning: {w}");
-    }
+    let rt_warnings = config.runtime.prepare("funnelrt-controller");
 
     let start = realtime::now() + period;
     let mut deadline = start;
@@ -126,7 +103,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
             end_reason = "no plant state arrived within the first-state timeout";
             break;
         }
-        let wake = realtime::wait_until(deadline, config.wait);
+        let wake = realtime::wait_until(deadline, config.runtime.wait);
         if wake < deadline {
             // Woken early by a signal: go round and look at the flag.
             continue;
@@ -150,14 +127,14 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
 
     let report = ControllerReport::new(
         period,
-        lp.counters(),
+        &lp.counters(),
         lp.log().dropped(),
         lp.stale_log(),
         completed,
         end_reason,
         rt_warnings,
     );
-    if let Some(dir) = &config.out_dir {
+    if let Some(dir) = &config.runtime.out_dir {
         write_outputs(dir, lp.log(), &report)?;
     }
     Ok(report)

@@ -27,11 +27,12 @@
 mod record;
 mod step;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use funnelrt_shared::msg::{ControlInput, PlantState as StateMsg, PlantStatus};
+use funnelrt_shared::msg::{ControlInput, PlantStatus, StateMsg};
+use funnelrt_shared::process::{ProcessError, RuntimeConfig, open_node};
 use funnelrt_shared::realtime::{self, WaitMode};
-use funnelrt_shared::recording::{RecordingError, write_recording};
+use funnelrt_shared::recording::write_recording;
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
@@ -43,22 +44,14 @@ use crate::Plant;
 /// How the plant process runs (from its command line).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlantProcessConfig {
-    /// Service prefix shared with the controller.
-    pub prefix: String,
-    /// How to wait for each instant.
-    pub wait: WaitMode,
-    /// Core to pin to (None: not pinned).
-    pub core: Option<usize>,
-    /// Ask for SCHED_FIFO (and mlockall) at this priority; None: stay SCHED_OTHER.
-    pub fifo_priority: Option<i32>,
+    /// Services, core, scheduling, waiting and output directory (`plant.csv`, `plant.json`).
+    pub runtime: RuntimeConfig,
     /// Give up when no controller input arrived within this time from the start.
     pub start_timeout: Nanos,
     /// How long before a controller deadline the state is published.
     pub lead: Nanos,
     /// How long after a controller deadline the input is read.
     pub input_delay: Nanos,
-    /// Directory for `plant.csv` and `plant.json` (None: no files).
-    pub out_dir: Option<PathBuf>,
 }
 
 impl PlantProcessConfig {
@@ -70,20 +63,6 @@ impl PlantProcessConfig {
     }
 }
 
-/// Why the plant process could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum PlantProcessError {
-    /// A port could not be opened.
-    #[error(transparent)]
-    Setup(#[from] SetupError),
-    /// A setting could not be applied.
-    #[error("{0}")]
-    Config(String),
-    /// A log file could not be written.
-    #[error(transparent)]
-    Output(RecordingError),
-}
-
 /// The plant's ports: state out, input in.
 pub type PlantPorts = (Sender<StateMsg>, Latest<ControlInput>);
 
@@ -93,8 +72,7 @@ pub fn open_ports(
     node_name: &str,
     prefix: &str,
 ) -> Result<(iceoryx2::node::Node<services::Ipc>, PlantPorts), SetupError> {
-    services::cleanup_dead_nodes();
-    let node = services::create_node(node_name)?;
+    let node = open_node(node_name)?;
     let ports = (
         Sender::<StateMsg>::open(&node, prefix)?,
         Latest::<ControlInput>::open(&node, prefix)?,
@@ -103,15 +81,15 @@ pub fn open_ports(
 }
 
 /// Runs `plant` for `steps` hold intervals in real time (publishing steps + 1 states), then
-/// writes `plant.csv` and `plant.json` into `config.out_dir` — also when it stops early.
+/// writes `plant.csv` and `plant.json` into `config.runtime.out_dir` — also when it stops early.
 pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     plant: &mut P,
     model: PlantLoopModel<M>,
     steps: u64,
     config: &PlantProcessConfig,
-) -> Result<PlantReport, PlantProcessError> {
-    realtime::install_termination_handler().map_err(PlantProcessError::Config)?;
-    let (_node, ports) = open_ports("funnelrt_plant", &config.prefix)?;
+) -> Result<PlantReport, ProcessError> {
+    realtime::install_termination_handler().map_err(ProcessError::Config)?;
+    let (_node, ports) = open_ports("funnelrt_plant", &config.runtime.prefix)?;
     let period = model.period;
     let mut lp = PlantLoop::new(
         model,
@@ -120,107 +98,122 @@ pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         realtime::session_id(),
         steps as usize + 1,
     );
+    let rt_warnings = config.runtime.prepare("funnelrt-plant");
 
-    let rt_warnings = realtime::prepare(config.core, config.fifo_priority, config.wait);
-    for w in &rt_warnings {
-        eprintln!("funnelrt-plant: warning: {w}");
-    }
-
-    // Wait for the controller (bounded), then align to its deadline grid.
-    let give_up = realtime::now() + config.start_timeout;
-    let mut first_publish = None;
-    while realtime::now() < give_up && !realtime::termination_requested() {
-        lp.poll_input(realtime::now());
-        if let Some(input) = lp.input() {
-            let now = realtime::now();
-            let behind = (now - input.deadline).0.max(0);
-            let n = behind / period.0 + 2;
-            first_publish = Some(input.deadline + period.times(n) - config.lead);
-            break;
-        }
-        realtime::wait_until(realtime::now() + Nanos(1_000_000), WaitMode::Sleep);
-    }
-
-    let mut overruns = 0;
-    let mut first_safe_after_contact = None;
-    let mut had_input = false;
-    let mut completed = false;
-    let end_reason = match first_publish {
+    let mut periods = Periods::default();
+    let end_reason = match wait_for_controller(&mut lp, config) {
         None if realtime::termination_requested() => "termination signal".to_owned(),
         None => "no controller input arrived within the start timeout".to_owned(),
-        Some(first) => {
-            let mut p0 = first;
-            let mut sessions = lp.counters().sessions;
-            let mut reason = "horizon integrated".to_owned();
-            for k in 0..=steps {
-                let intended = p0 + period.times(k as i64);
-                realtime::wait_until(intended, config.wait);
-                if realtime::termination_requested() {
-                    reason = "termination signal".into();
-                    break;
-                }
-                let published = lp.publish_state(k, realtime::now);
-                if published - intended > Nanos(period.0 / 4) {
-                    overruns += 1;
-                }
-                let read_at = intended + config.lead + config.input_delay;
-                realtime::wait_until(read_at, config.wait);
-                if realtime::termination_requested() {
-                    reason = "termination signal".into();
-                    break;
-                }
-                match lp.apply_and_step(published, realtime::now(), k < steps) {
-                    Ok(status) => {
-                        if status.contains(PlantStatus::SAFE_INPUT) {
-                            if had_input && first_safe_after_contact.is_none() {
-                                first_safe_after_contact = Some(k);
-                            }
-                        } else {
-                            had_input = true;
-                        }
-                    }
-                    Err(e) => {
-                        reason = format!("plant step {k} failed: {e}");
-                        break;
-                    }
-                }
-                if k == steps {
-                    completed = true;
-                }
-                // A restarted controller has a grid of its own: re-align to it from the next
-                // period on (the simulated time stays on its grid; one wall-clock period
-                // stretches).
-                if lp.counters().sessions != sessions {
-                    sessions = lp.counters().sessions;
-                    if let Some(input) = lp.input() {
-                        let now = realtime::now();
-                        let behind = (now - input.deadline).0.max(0);
-                        let mut next =
-                            input.deadline + period.times(behind / period.0 + 1) - config.lead;
-                        if next <= now {
-                            next = next + period;
-                        }
-                        p0 = next - period.times(k as i64 + 1);
-                    }
-                }
-            }
-            reason
-        }
+        Some(first) => run_periods(&mut lp, config, steps, first, &mut periods),
     };
 
     let report = PlantReport::new(
         period,
-        lp.counters(),
-        overruns,
-        first_safe_after_contact,
-        completed,
+        &lp.counters(),
+        periods.overruns,
+        periods.first_safe_after_contact,
+        periods.completed,
         &end_reason,
         rt_warnings,
     );
-    if let Some(dir) = &config.out_dir {
+    if let Some(dir) = &config.runtime.out_dir {
         write_outputs(dir, lp.log(), &report)?;
     }
     Ok(report)
+}
+
+/// The first time on the controller's deadline grid `deadline + j·period` that is at least
+/// `ahead` periods past the period `now` falls in (`now` before `deadline` counts as in the
+/// first period).
+fn grid_after(deadline: Nanos, now: Nanos, period: Nanos, ahead: i64) -> Nanos {
+    let behind = (now - deadline).0.max(0);
+    deadline + period.times(behind / period.0 + ahead)
+}
+
+/// Waits (bounded by the start timeout, and by a termination signal) for the controller's
+/// first input; the time to publish state 0, aligned to its deadline grid, or `None`.
+fn wait_for_controller<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
+    lp: &mut PlantLoop<'_, N, M, P>,
+    config: &PlantProcessConfig,
+) -> Option<Nanos> {
+    let give_up = realtime::now() + config.start_timeout;
+    while realtime::now() < give_up && !realtime::termination_requested() {
+        lp.poll_input(realtime::now());
+        if let Some(input) = lp.input() {
+            let period = lp.period();
+            return Some(grid_after(input.deadline, realtime::now(), period, 2) - config.lead);
+        }
+        realtime::wait_until(realtime::now() + Nanos(1_000_000), WaitMode::Sleep);
+    }
+    None
+}
+
+/// What the periods of a plant run counted.
+#[derive(Default)]
+struct Periods {
+    /// Publications later than a quarter period after their intended time.
+    overruns: u64,
+    /// The first period on the safe input after the controller had been heard.
+    first_safe_after_contact: Option<u64>,
+    /// The last period (state at the horizon's end) was reached.
+    completed: bool,
+}
+
+/// Runs the periods 0..=steps from the first publication time `first` (re-aligning to a
+/// restarted controller's grid); the end reason.
+fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
+    lp: &mut PlantLoop<'_, N, M, P>,
+    config: &PlantProcessConfig,
+    steps: u64,
+    first: Nanos,
+    periods: &mut Periods,
+) -> String {
+    let period = lp.period();
+    let wait = config.runtime.wait;
+    let mut had_input = false;
+    let mut p0 = first;
+    let mut sessions = lp.counters().sessions;
+    for k in 0..=steps {
+        let intended = p0 + period.times(k as i64);
+        realtime::wait_until(intended, wait);
+        if realtime::termination_requested() {
+            return "termination signal".into();
+        }
+        let published = lp.publish_state(k, realtime::now);
+        if published - intended > Nanos(period.0 / 4) {
+            periods.overruns += 1;
+        }
+        realtime::wait_until(intended + config.lead + config.input_delay, wait);
+        if realtime::termination_requested() {
+            return "termination signal".into();
+        }
+        match lp.apply_and_step(published, realtime::now(), k < steps) {
+            Ok(status) if status.contains(PlantStatus::SAFE_INPUT) => {
+                if had_input && periods.first_safe_after_contact.is_none() {
+                    periods.first_safe_after_contact = Some(k);
+                }
+            }
+            Ok(_) => had_input = true,
+            Err(e) => return format!("plant step {k} failed: {e}"),
+        }
+        if k == steps {
+            periods.completed = true;
+        }
+        // A restarted controller has a grid of its own: re-align to it from the next period on
+        // (the simulated time stays on its grid; one wall-clock period stretches).
+        if lp.counters().sessions != sessions {
+            sessions = lp.counters().sessions;
+            if let Some(input) = lp.input() {
+                let now = realtime::now();
+                let mut next = grid_after(input.deadline, now, period, 1) - config.lead;
+                if next <= now {
+                    next = next + period;
+                }
+                p0 = next - period.times(k as i64 + 1);
+            }
+        }
+    }
+    "horizon integrated".into()
 }
 
 /// Writes `plant.csv` and `plant.json` into `dir` (created if missing).
@@ -228,7 +221,7 @@ pub fn write_outputs<const N: usize, const M: usize>(
     dir: &Path,
     log: &PlantLog<N, M>,
     report: &PlantReport,
-) -> Result<(), PlantProcessError> {
+) -> Result<(), ProcessError> {
     write_recording(dir, "plant", |mut w| log.write_csv(&mut w), report)
-        .map_err(PlantProcessError::Output)
+        .map_err(ProcessError::Output)
 }

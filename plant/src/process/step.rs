@@ -2,11 +2,9 @@
 //! record, integrate one hold interval.
 
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{
-    ControlInput, NO_SEQ, PlantState as StateMsg, PlantStatus, REJECT_KINDS, Reject, SeqGuard,
-    SeqVerdict,
-};
-use funnelrt_shared::services::{Latest, Sender};
+use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, REJECT_KINDS, Reject, StateMsg};
+use funnelrt_shared::process::{Inbox, Received};
+use funnelrt_shared::services::Sender;
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
 
@@ -49,9 +47,8 @@ pub struct PlantLoop<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized
     model: PlantLoopModel<M>,
     plant: &'a mut P,
     state_tx: Sender<StateMsg>,
-    input_rx: Latest<ControlInput>,
+    inbox: Inbox<ControlInput>,
     session: u64,
-    guard: SeqGuard,
     meas: Measurement<N, M>,
     input: Option<ControlInput>,
     input_arrival: Nanos,
@@ -76,9 +73,8 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
             model,
             plant,
             state_tx,
-            input_rx,
+            inbox: Inbox::new(input_rx),
             session,
-            guard: SeqGuard::default(),
             meas: Measurement::default(),
             input: None,
             input_arrival: Nanos::ZERO,
@@ -95,20 +91,9 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
     /// # Allocation
     /// None.
     pub fn poll_input(&mut self, now: Nanos) -> Option<Reject> {
-        let msg = match self.input_rx.newest() {
-            Ok(Some(msg)) => msg,
-            Ok(None) => return None,
-            Err(_) => {
-                self.counters.io_faults += 1;
-                return None;
-            }
-        };
-        if let Err(reject) = msg.check::<M>(self.model.input_bound) {
-            self.counters.rejected[reject as usize] += 1;
-            return Some(reject);
-        }
-        match self.guard.accept(msg.session, msg.seq) {
-            SeqVerdict::Newer | SeqVerdict::NewSession => {
+        let bound = self.model.input_bound;
+        match self.inbox.receive(|msg| msg.check::<M>(bound)) {
+            Received::Newer(msg) | Received::NewSession(msg) => {
                 if self.input.is_none_or(|i| i.session != msg.session) {
                     self.counters.sessions += 1;
                 }
@@ -116,12 +101,14 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
                 self.input_arrival = now;
                 None
             }
-            SeqVerdict::Same => None,
-            SeqVerdict::Backwards => {
-                self.counters.rejected[Reject::SeqBackwards as usize] += 1;
-                Some(Reject::SeqBackwards)
-            }
+            Received::Nothing => None,
+            Received::Rejected(reject) => Some(reject),
         }
+    }
+
+    /// The hold interval T.
+    pub fn period(&self) -> Nanos {
+        self.model.period
     }
 
     /// The newest accepted input, if any.
@@ -224,8 +211,12 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
     }
 
     /// The counters so far.
-    pub fn counters(&self) -> &PlantCounters {
-        &self.counters
+    pub fn counters(&self) -> PlantCounters {
+        PlantCounters {
+            rejected: self.inbox.rejected(),
+            io_faults: self.counters.io_faults + self.inbox.io_faults(),
+            ..self.counters
+        }
     }
 
     /// The per-step log.
