@@ -345,11 +345,6 @@ impl ControlInput {
         check_values(&self.u[..M], bound)
     }
 
-    /// The total input u as a vector.
-    pub fn input<const M: usize>(&self) -> Vector<M> {
-        unpack(&self.u)
-    }
-
     /// The command it carries (u, u_ff, u_fb, status).
     pub fn command<const M: usize>(&self) -> Command<M> {
         Command {

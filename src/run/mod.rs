@@ -116,10 +116,8 @@ fn terminate(child: &Child) {
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
 }
 
-/// Runs the scenario in real time and writes the recording; see the module docs.
-pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
-    let scenario = Scenario::load(&settings.scenario)?;
-    let out = &settings.out;
+/// Creates the output directory and removes what an earlier run left in it.
+fn clear_outputs(out: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(out)?;
     for stale in [
         "run.csv",
@@ -134,32 +132,35 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     ] {
         let _ = std::fs::remove_file(out.join(stale));
     }
-    let prefix = settings
-        .services
-        .clone()
-        .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
-    realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(())
+}
 
-    let table = solve_table_once(&scenario, settings, out)?;
+/// Starts the controller process and, unless the plant is external, the plant process, with
+/// the same scenario, services, output directory, waiting, scheduling and table.
+fn start_processes(
+    settings: &RunSettings,
+    prefix: &str,
+    table: Option<&Path>,
+) -> anyhow::Result<(Child, Option<Child>)> {
     let common = |cmd: &mut Command, core: usize| {
         cmd.arg(&settings.scenario)
-            .args(["--services", &prefix])
+            .args(["--services", prefix])
             .arg("--out")
-            .arg(out)
+            .arg(&settings.out)
             .args(["--core", &core.to_string()])
             .args(["--wait", &settings.wait.to_string()]);
         if settings.no_rt {
             cmd.arg("--no-rt");
         }
-        if let Some(table) = &table {
+        if let Some(table) = table {
             cmd.arg("--table").arg(table);
         }
     };
     let mut ctrl_cmd = process_command("controller")?;
     common(&mut ctrl_cmd, settings.cores.0);
     ctrl_cmd.args(["--controller", settings.controller.name()]);
-    let mut controller = spawn(ctrl_cmd, "controller")?;
-    let mut plant = if settings.external_plant {
+    let controller = spawn(ctrl_cmd, "controller")?;
+    let plant = if settings.external_plant {
         eprintln!(
             "funnelrt run: waiting for an external plant on service prefix `{prefix}` \
              (docs/protocol.md), e.g.\n  python3 python/plant_a1.py {} --services {prefix}",
@@ -182,6 +183,21 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
             cmd.inspect_err(|_| terminate(&controller))?,
         )?)
     };
+    Ok((controller, plant))
+}
+
+/// Runs the scenario in real time and writes the recording; see the module docs.
+pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
+    let scenario = Scenario::load(&settings.scenario)?;
+    let out = &settings.out;
+    clear_outputs(out)?;
+    let prefix = settings
+        .services
+        .clone()
+        .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
+    realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
+    let table = solve_table_once(&scenario, settings, out)?;
+    let (mut controller, mut plant) = start_processes(settings, &prefix, table.as_deref())?;
 
     // Bounded wait: the controller ends itself after the horizon (or its own limits); this
     // bound only catches a hung child.
