@@ -139,6 +139,7 @@ fn clear_outputs(out: &Path) -> anyhow::Result<()> {
 /// the same scenario, services, output directory, waiting, scheduling and table.
 fn start_processes(
     settings: &RunSettings,
+    scenario: &Scenario,
     prefix: &str,
     table: Option<&Path>,
 ) -> anyhow::Result<(Child, Option<Child>)> {
@@ -172,9 +173,9 @@ fn start_processes(
         common(&mut ours, settings.cores.1);
         let launch = PlantLaunch {
             scenario_path: &settings.scenario,
-            scenario: &scenario,
-            prefix: &prefix,
-            out,
+            scenario,
+            prefix,
+            out: &settings.out,
             core: settings.cores.1,
             no_rt: settings.no_rt,
         };
@@ -197,7 +198,8 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
     realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
     let table = solve_table_once(&scenario, settings, out)?;
-    let (mut controller, mut plant) = start_processes(settings, &prefix, table.as_deref())?;
+    let (mut controller, mut plant) =
+        start_processes(settings, &scenario, &prefix, table.as_deref())?;
 
     // Bounded wait: the controller ends itself after the horizon (or its own limits); this
     // bound only catches a hung child.

@@ -273,7 +273,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             period: self.previous_wake.map_or(Nanos::ZERO, |p| wake - p),
             deadline_misses: self.counters.deadline_misses,
             stale_cycles: self.counters.stale_cycles,
-            rejected: self.counters.rejected_total(),
+            rejected: self.inbox.rejected().iter().sum(),
             ..ControllerTelemetry::default()
         };
         telemetry.e[..M].copy_from_slice(e.as_slice());
