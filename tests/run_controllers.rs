@@ -121,6 +121,15 @@ fn run_completes_b_mismatch_ff_fb_behind_every_plant_and_stays_in_the_funnel() {
             plant["step_time_us"], plant["loop_gap_max_m"]
         );
         assert!(plant["loop_gap_max_m"].as_f64().unwrap() < 1e-6);
+        // B-nominal starts on the table's initial state (moving, some velocities negative): the
+        // launcher hands MuJoCo the state from the table it solved once.
+        let nominal = common::with_horizon("b-nominal.toml", HORIZON, &dir);
+        let r = run(
+            &nominal,
+            "mujoco-nominal",
+            &["--controller", "ff+fb", "--plant", "mujoco"],
+        );
+        check(&r, "b-nominal ff+fb --plant mujoco", true);
     }
     if common::require(
         "run_controllers: a1 ff+fb --plant python",

@@ -9,8 +9,8 @@ use std::process::{Child, Command};
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
+use funnelrt_shared::table::FeedforwardTable;
 
-use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
 use funnelrt_plant::cli::PlantChoice;
 
 /// The Python package versions the Python plants need (the iceoryx2 of the Rust crate).
@@ -92,6 +92,9 @@ pub struct PlantLaunch<'a> {
     pub core: usize,
     /// Keep the plant SCHED_OTHER (`--no-rt`).
     pub no_rt: bool,
+    /// The run's feedforward table file, solved once by the launcher (a plant that starts on the
+    /// table's initial state takes it from there).
+    pub table: Option<&'a std::path::Path>,
 }
 
 /// The command that starts `selection`. `ours` is our plant process's command with the
@@ -122,7 +125,9 @@ pub fn plant_command(
         PlantSelection::Mujoco => {
             let (q0, v0) = fivebar_initial_state(launch)?;
             let mut cmd = python_plant(launch, "plant_mujoco.py", "iceoryx2, mujoco")?;
-            cmd.arg("--q0").arg(join(&q0)).arg("--v0").arg(join(&v0));
+            // `--opt=value`: a value that starts with a minus sign is not taken for an option.
+            cmd.arg(format!("--q0={}", join(&q0)))
+                .arg(format!("--v0={}", join(&v0)));
             Ok(cmd)
         }
     }
@@ -191,17 +196,23 @@ fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vec
             launch.scenario_path.display()
         );
     };
-    let table = if scenario.plant.initial == InitialState::Feedforward {
-        Some(table_for_run(scenario, &FeedforwardOptions::default())?)
-    } else {
-        None
+    let table = match (&scenario.plant.initial, launch.table) {
+        (InitialState::Feedforward, Some(path)) => {
+            Some(FeedforwardTable::read_for_scenario(path, scenario)?)
+        }
+        (InitialState::Feedforward, None) => {
+            anyhow::bail!(
+                "the plant starts on the feedforward's initial state and the run has no table"
+            )
+        }
+        _ => None,
     };
     Ok(fivebar_initial(
         model,
         plant,
         rest,
         &scenario.plant.initial,
-        table.as_deref().map(|t| t.initial_state()),
+        table.as_ref().map(|t| t.initial_state()),
     )?)
 }
 

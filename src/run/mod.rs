@@ -178,6 +178,7 @@ fn start_processes(
             out: &settings.out,
             core: settings.cores.1,
             no_rt: settings.no_rt,
+            table,
         };
         let cmd = external_plant::plant_command(&settings.plant, &launch, ours);
         Some(external_plant::start(
