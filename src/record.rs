@@ -227,6 +227,8 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             max_gv: self.max_gv,
             gain_saturations: self.saturated_steps,
             funnel_breaches: self.breach_steps,
+            first_breach: None,
+            certificate: None,
             completed: true,
             error: None,
         }
@@ -297,6 +299,12 @@ pub struct Summary {
     pub gain_saturations: u64,
     /// Control steps whose status had `FUNNEL_BREACH` (ϕ‖e‖ ≥ 1 measured by the law).
     pub funnel_breaches: u64,
+    /// The first control step at which the law measured one of its own funnel variables on or
+    /// outside its funnel (time, level, |e|); set by the runner from the law.
+    pub first_breach: Option<funnelrt_controller::funnel::FirstBreach>,
+    /// The law's setup certificate (a-priori level bounds, sampled-data criterion), if it has
+    /// one; set by the runner from the law.
+    pub certificate: Option<serde_json::Value>,
     /// Whether the run reached the end of its horizon.
     pub completed: bool,
     /// Why it stopped early, if it did.

@@ -38,9 +38,10 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    /// True when the run completed with the true error inside the funnel throughout.
+    /// True when the run completed with the true error inside the funnel throughout and the
+    /// law never measured any of its own levels on or outside its funnel.
     pub fn holds_funnel(&self) -> bool {
-        matches!(&self.result, Ok(s) if s.completed && s.min_margin > 0.0)
+        matches!(&self.result, Ok(s) if s.completed && s.min_margin > 0.0 && s.first_breach.is_none())
     }
 }
 
@@ -69,7 +70,7 @@ fn e(x: f64) -> String {
 fn row(o: &Outcome, plot: Option<&str>) -> String {
     match &o.result {
         Ok(s) => format!(
-            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} / {} |{}\n",
+            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} / {} | {} |{}\n",
             o.scenario,
             o.controller,
             e(s.max_e),
@@ -85,6 +86,10 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
             s.deadline_misses,
             s.gain_saturations,
             s.funnel_breaches,
+            s.first_breach.map_or("–".to_owned(), |b| format!(
+                "t = {:.3} s, {} ({:.2})",
+                b.t, b.level, b.value
+            )),
             plot.map(|p| format!(" [plot]({p}) |")).unwrap_or_default(),
         ),
         Err(msg) => format!(
@@ -96,7 +101,7 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
 
 const HEADER: &str = "| scenario | controller | max ‖e‖ (m) | RMS ‖e‖ (m) | min margin | max ‖u‖ | \
 max ‖u_fb‖ | max ‖u_fb‖ t>0.2 s | RMS ‖u_fb‖ | max ‖g‖ (m) | max ‖Gv‖ (m/s) | rate (Hz) | \
-deadline misses | saturated / breach steps |";
+deadline misses | saturated / breach steps | first breach of a level |";
 
 /// Runs every scenario of `scenario_dir` × {ff, fb, ff+fb} into `work/<scenario>-<controller>`,
 /// copies each plot to `out/results/<scenario>-<controller>.svg` and writes `out/results.md`.
@@ -110,7 +115,7 @@ pub fn write_results(
     let plots = out.join("results");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let mut outcomes = Vec::new();
-    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(15));
+    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(16));
     for name in SCENARIOS {
         let scenario = Scenario::load(scenario_dir.join(format!("{name}.toml")))?;
         for choice in CONTROLLERS {
@@ -138,8 +143,10 @@ pub fn write_results(
          `docs/funnel-feedback.md`, the feedforward in `docs/feedforward.md`. Inputs in N (A) or\n\
          N·m (B).\n\
          Deadline misses are 0 by construction in-process (no wall clock). The last columns count the\n\
-         control steps in which the law reported `GAIN_SATURATED` (α at its cap) and `FUNNEL_BREACH`\n\
-         (ϕ‖e‖ ≥ 1 measured on one of its funnel variables).\n\n\
+         control steps in which the law reported `GAIN_SATURATED` (a level beyond its gain's linear\n\
+         point or cap) and `FUNNEL_BREACH` (|e_k| ≥ 1 measured on one of its funnel variables), and\n\
+         the first such breach (time, level, |e|). A run holds the funnel when the true error stays\n\
+         inside it AND no level of the law is ever breached.\n\n\
          ## The comparison at the scenario rates\n\n{table}"
     )?;
     writeln!(
@@ -151,8 +158,9 @@ pub fn write_results(
     )?;
     writeln!(
         doc,
-        "{}\nWhat breaks below the lowest rate (the per-sample cap of α, the hold delay) is \
-         measured and explained in `docs/funnel-feedback.md` §6.",
+        "{}\nThe lowest admissible rate computed at setup from the sampled-data criterion is in\n\
+         the certificate of every run (`summary.json`, key `certificate`); the criterion and what\n\
+         breaks below it are in `docs/funnel-feedback.md` §6.",
         sweep_summary(&sweep)
     )?;
     std::fs::write(out.join("results.md"), doc)
@@ -183,7 +191,7 @@ pub fn rate_sweep(
 
 /// The sweep as a Markdown table.
 pub fn sweep_table(outcomes: &[Outcome]) -> String {
-    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(14));
+    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(15));
     for o in outcomes {
         t.push_str(&row(o, None));
     }

@@ -129,6 +129,8 @@ pub fn run_and_record<const N: usize, const M: usize>(
         rate_hz: scenario.control.rate_hz,
     };
     let mut summary = rec.summary(&meta, 0);
+    summary.first_breach = law.first_breach();
+    summary.certificate = law.certificate();
     if let Err((t, error)) = &outcome {
         summary.completed = false;
         summary.error = Some(format!("plant step at t = {t} s failed: {error}"));

@@ -8,7 +8,9 @@ use std::sync::Arc;
 
 use crate::feedforward_law::FeedforwardLaw;
 use crate::funnel::WithFeedforward;
-use crate::funnel::setup::{FeedbackSetupError, InternalModel, funnel_feedback};
+use crate::funnel::setup::{
+    FeedbackSetupError, InternalModel, funnel_feedback, funnel_feedback_with,
+};
 use crate::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
@@ -121,7 +123,7 @@ where
             let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
             Ok(Box::new(WithFeedforward {
                 feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
-                feedback: funnel_feedback(scenario, model, reference, table)?,
+                feedback: funnel_feedback_with(scenario, model, reference, table, true)?,
             }))
         }
     }

@@ -32,6 +32,18 @@ pub trait ControlLaw<const N: usize, const M: usize> {
     fn gains(&self, out: &mut [f64]) {
         let _ = out;
     }
+
+    /// The first step at which the law measured one of its own funnel variables on or outside
+    /// its funnel, if any (read after a run). The default reports none.
+    fn first_breach(&self) -> Option<funnel::FirstBreach> {
+        None
+    }
+
+    /// The law's setup certificate (`docs/funnel-feedback.md`: the a-priori level bounds and the
+    /// sampled-data criterion with their slacks), for recordings. The default has none.
+    fn certificate(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// The zero input (`--controller none`): the plant runs open loop.

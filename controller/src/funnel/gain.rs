@@ -93,6 +93,83 @@ impl FunnelGain {
     }
 }
 
+/// The gain function A(e) = e/(1 − e²) = α(e²) e of a chain's top level, for a sampled law
+/// (`docs/funnel-feedback.md` §6). Per sample the top level moves by e ← e − T ω k A(e) + drift,
+/// whose local factor is 1 − T ω k A′(e), A′(e) = (1 + e²)/(1 − e²)². Inside the *linear point*
+/// e* (where T ω k A′(e*) reaches the contraction limit) the gain is the continuous-time A; beyond,
+/// A continues along its tangent at e*, so the sampled top level contracts at every value
+/// (factor ≥ 1 − limit) instead of flipping sign per sample. Beyond e* the step reports
+/// [`ControlStatus::GAIN_SATURATED`], at |e| ≥ 1 also [`ControlStatus::FUNNEL_BREACH`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TopLevelGain {
+    linear_point: f64,
+    value: f64,
+    slope: f64,
+}
+
+/// A(e) = e/(1 − e²), the chain's gain function (`docs/funnel-feedback.md` §4).
+pub fn chain_gain(e: f64) -> f64 {
+    e / (1.0 - e * e)
+}
+
+/// A′(e) = (1 + e²)/(1 − e²)², its derivative.
+pub fn chain_gain_slope(e: f64) -> f64 {
+    let d = 1.0 - e * e;
+    (1.0 + e * e) / (d * d)
+}
+
+/// The e in [0, 1) with A′(e) = `slope` (≥ 1; A′ is increasing on [0, 1)), by bisection.
+pub fn chain_gain_slope_inverse(slope: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chain_gain_slope(mid) < slope {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+impl TopLevelGain {
+    /// The top-level gain that follows A up to the linear point e* in (0, 1).
+    pub fn new(linear_point: f64) -> Self {
+        debug_assert!(linear_point > 0.0 && linear_point < 1.0);
+        Self {
+            linear_point,
+            value: chain_gain(linear_point),
+            slope: chain_gain_slope(linear_point),
+        }
+    }
+
+    /// The linear point e*.
+    pub fn linear_point(&self) -> f64 {
+        self.linear_point
+    }
+
+    /// The gain function at e (odd, increasing, finite for finite e; 0 with the breach flagged
+    /// for NaN).
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn scaled(&self, e: f64, status: &mut ControlStatus) -> f64 {
+        let a = e.abs();
+        if a <= self.linear_point {
+            return chain_gain(e);
+        }
+        status.insert(ControlStatus::GAIN_SATURATED);
+        if a >= 1.0 || a.is_nan() {
+            status.insert(ControlStatus::FUNNEL_BREACH);
+        }
+        if e.is_nan() {
+            return 0.0;
+        }
+        e.signum() * (self.value + self.slope * (a - self.linear_point))
+    }
+}
+
 /// How often the boundary behaviour of [`FunnelGain`] was used: warning counters in the manner of
 /// MuJoCo's `mjData.warning`, read after a run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -162,5 +239,56 @@ mod tests {
             (x.norm() - 100.0 * edge).abs() < 1e-12
                 && (x.normalize() - v.normalize()).norm() < 1e-12
         );
+    }
+
+    #[test]
+    fn the_top_level_gain_follows_a_inside_and_its_tangent_beyond_the_linear_point() {
+        let g = TopLevelGain::new(0.6);
+        let mut st = ControlStatus::OK;
+        assert_eq!(g.scaled(0.3, &mut st), chain_gain(0.3));
+        assert_eq!(st, ControlStatus::OK);
+        // Slope beyond e* by a difference quotient equals A'(e*); continuous at e*.
+        let h = 1e-6;
+        let slope = (g.scaled(0.9 + h, &mut st) - g.scaled(0.9 - h, &mut st)) / (2.0 * h);
+        assert!((slope - chain_gain_slope(0.6)).abs() < 1e-6, "{slope}");
+        let jump = g.scaled(0.6 + 1e-12, &mut st) - g.scaled(0.6, &mut st);
+        assert!(jump.abs() < 1e-9);
+        assert!(st.contains(ControlStatus::GAIN_SATURATED));
+        assert!(!st.contains(ControlStatus::FUNNEL_BREACH));
+        assert_eq!(g.scaled(-2.0, &mut st), -g.scaled(2.0, &mut st));
+        assert!(st.contains(ControlStatus::FUNNEL_BREACH));
+        assert_eq!(g.scaled(f64::NAN, &mut st), 0.0);
+        // A' by central differences, and its inverse.
+        let e = 0.7;
+        let fd = (chain_gain(e + h) - chain_gain(e - h)) / (2.0 * h);
+        assert!((fd - chain_gain_slope(e)).abs() < 1e-6);
+        assert!((chain_gain_slope_inverse(chain_gain_slope(e)) - e).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_sampled_top_level_settles_with_the_linear_continuation_and_flips_without_it() {
+        // e <- e - T w k A(e) + drift per sample: the operating point where T w k A(e) = drift.
+        // At T w k = 0.6 (B at 80 Hz) with drift 0.6 * 1.2 the point e = A^-1(1.2) = 0.63 has
+        // local factor 1 - 0.6 A'(0.63) = -1.29: the pure A oscillates with growing amplitude;
+        // the top-level gain with its linear point at T w k A'(e*) = 1.5 settles.
+        let (twk, drift) = (0.6, 0.6 * 1.2);
+        let top = TopLevelGain::new(chain_gain_slope_inverse(1.5 / twk));
+        let mut st = ControlStatus::OK;
+        let (mut pure, mut sampled) = (0.0f64, 0.0f64);
+        let mut pure_swing = 0.0f64;
+        for n in 0..400 {
+            let next = pure - twk * chain_gain(pure.clamp(-0.999, 0.999)) + drift;
+            if n > 300 {
+                pure_swing = pure_swing.max((next - pure).abs());
+            }
+            pure = next.clamp(-0.999, 0.999);
+            sampled += -twk * top.scaled(sampled, &mut st) + drift;
+        }
+        let residual = -twk * top.scaled(sampled, &mut st) + drift;
+        assert!(
+            residual.abs() < 1e-12,
+            "sampled top level still moves by {residual}"
+        );
+        assert!(pure_swing > 0.1, "pure A settled (swing {pure_swing})");
     }
 }

@@ -95,6 +95,7 @@ pub struct MinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize
     counters: FunnelCounters,
     /// Squared norms of the funnel variables of the last step, (ϕ²‖e‖², ‖w‖²).
     last_levels: [f64; 2],
+    first_breach: Option<super::FirstBreach>,
 }
 
 impl<Mo, const N: usize, const L: usize, const M: usize> MinimumPhaseFunnel<Mo, N, L, M>
@@ -118,6 +119,7 @@ where
             alpha,
             counters: FunnelCounters::default(),
             last_levels: [0.0; 2],
+            first_breach: None,
         }
     }
 
@@ -153,9 +155,20 @@ where
     /// # Allocation
     /// None.
     fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
-        let mut counters = self.counters;
-        *out = feedback_command(meas, &mut counters, |status| self.feedback(meas, status));
-        self.counters = counters;
+        *out = feedback_command(meas, |status| self.feedback(meas, status));
+        self.counters.record(out.status);
+        if self.first_breach.is_none() && out.status.contains(ControlStatus::FUNNEL_BREACH) {
+            let [e0, w] = self.last_levels;
+            self.first_breach = Some(super::FirstBreach::of_levels(
+                meas.t.as_secs_f64(),
+                &["e0", "w"],
+                &[e0.sqrt(), w.sqrt()],
+            ));
+        }
+    }
+
+    fn first_breach(&self) -> Option<super::FirstBreach> {
+        self.first_breach
     }
 
     /// α(ϕ²‖e‖²) and α(‖w‖²) of the last step (saturated like the law).

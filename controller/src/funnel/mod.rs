@@ -7,6 +7,7 @@
 //! - [`gain`]: α(s) = 1/(1 − s) with its defined behaviour at the funnel boundary.
 //! - [`WithFeedforward`]: u = u_ff + u_fb from a feedforward law and a feedback law.
 
+pub mod certificate;
 pub mod gain;
 pub mod minimum_phase;
 pub mod non_minimum_phase;
@@ -16,16 +17,48 @@ pub mod setup;
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
 
-use gain::FunnelCounters;
-
 use crate::ControlLaw;
 
+/// The first control step at which the law measured one of its funnel variables on or outside
+/// its funnel (|e_k| ≥ 1): the time and the level (the law's own name for it, e.g. `chi e1`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FirstBreach {
+    /// Sample time (s).
+    pub t: f64,
+    /// The level.
+    pub level: &'static str,
+    /// |e| of that level there.
+    pub value: f64,
+}
+
+impl FirstBreach {
+    /// The breach at `t` of the level with the largest |e| among `values` (named by `names`).
+    pub fn of_levels(t: f64, names: &[&'static str], values: &[f64]) -> Self {
+        let (i, value) =
+            values
+                .iter()
+                .copied()
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |best, (i, v)| {
+                    if v > best.1 || v.is_nan() {
+                        (i, v)
+                    } else {
+                        best
+                    }
+                });
+        Self {
+            t,
+            level: names[i],
+            value,
+        }
+    }
+}
+
 /// The command of a feedback law: `law` computes u_fb from a finite measurement (flagging into
-/// the status); a non-finite measurement gives u_fb = 0 and `BAD_MEASUREMENT`. The status is
-/// counted.
+/// the status); a non-finite measurement gives u_fb = 0 and `BAD_MEASUREMENT`. The caller counts
+/// the status.
 pub(crate) fn feedback_command<const N: usize, const M: usize>(
     meas: &Measurement<N, M>,
-    counters: &mut FunnelCounters,
     law: impl FnOnce(&mut ControlStatus) -> Vector<M>,
 ) -> Command<M> {
     let mut status = ControlStatus::OK;
@@ -41,7 +74,6 @@ pub(crate) fn feedback_command<const N: usize, const M: usize>(
         status.insert(ControlStatus::BAD_MEASUREMENT);
         Vector::<M>::zeros()
     };
-    counters.record(status);
     Command {
         u: u_fb,
         u_ff: Vector::<M>::zeros(),
@@ -85,5 +117,13 @@ where
     /// The feedback law's gains (the feedforward has none).
     fn gains(&self, out: &mut [f64]) {
         self.feedback.gains(out);
+    }
+
+    fn first_breach(&self) -> Option<FirstBreach> {
+        self.feedback.first_breach()
+    }
+
+    fn certificate(&self) -> Option<serde_json::Value> {
+        self.feedback.certificate()
     }
 }

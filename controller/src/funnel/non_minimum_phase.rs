@@ -27,26 +27,55 @@ use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::ControlSpec;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
 
-use super::feedback_command;
-use super::gain::{FunnelCounters, FunnelGain};
+use super::certificate::Certificate;
+use super::gain::{
+    FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
+};
 use super::schedule::NewOutputSchedule;
+use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
 use crate::internal::InternalCoordinates;
 
-/// Largest per-sample gain T ω k α of the top level: e ← e (1 − T ω k α) flips sign beyond 2.
-/// Measured on B-mismatch (`docs/funnel-feedback.md` §6): a limit of 1 loses the funnel at 70 Hz,
-/// 2 holds it down to 60 Hz, 4 and no limit lose it at 70 Hz.
-pub const PER_SAMPLE_GAIN_LIMIT: f64 = 2.0;
+/// Largest local per-sample gain T ω k A′(e) the sampled top level may have
+/// (`docs/funnel-feedback.md` §6): the local factor 1 − T ω k A′(e) stays in [−0.5, 1), so the
+/// top level contracts by at least half per sample around any operating point; the other half of
+/// the stability interval (T ω k A′ < 2) is the margin for the drift between samples (the input
+/// is held while the lower levels and the funnel move).
+pub const CONTRACTION_LIMIT: f64 = 1.5;
 
-/// The constants of the chain: time scale, gain and the funnel sizes of the new outputs.
+/// Range |e| ≤ ē_top of the top level on which the sampled law must keep the continuous-time
+/// gain function A (the barrier): the lowest admissible rate is where the linear point e* of
+/// [`TopLevelGain`] reaches ē_top (or the level the feedforward demand needs, if higher). A
+/// design value, not a proven bound (`docs/funnel-feedback.md` §6): with 0.5 (71 Hz on B) the
+/// criterion was optimistic for fb on B-mismatch (top level breached at 80 Hz), with 0.6
+/// (107 Hz) it is conservative for fb and ff+fb there.
+pub const TOP_LEVEL_RANGE: f64 = 0.6;
+
+/// Why the chain cannot be sampled at the scenario's rate.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "the sampled top level needs T * time_scale * gain < {CONTRACTION_LIMIT} (no contraction even \
+     at e = 0 otherwise; here {product:.3}); lowest admissible rate {lowest_rate_hz:.1} Hz"
+)]
+pub struct SampledCriterionError {
+    /// T ω k.
+    pub product: f64,
+    /// The lowest admissible rate without feedforward demand, ω k A′(ē_top)/limit (Hz).
+    pub lowest_rate_hz: f64,
+}
+
+/// The constants of the chain: time scale, gains, the sampled-data criterion and the funnel
+/// sizes of the new outputs. Immutable after setup.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChainDesign {
     /// Time scale ω (1/s).
     pub omega: f64,
     /// Top-level gain k (dimensionless).
     pub gain: f64,
-    /// α with its saturation.
+    /// α of the lower levels (no rate-dependent cap: saturation only at `alpha_max`).
     pub alpha: FunnelGain,
+    /// The top level's gain function with its linear point from the sampled criterion.
+    pub top: TopLevelGain,
     /// Design bound ē0 on the χ-chain's level 0.
     pub level0_bound: f64,
     /// Funnel radius of each c_jᵀδy per unit radius of y (dimensionless).
@@ -63,19 +92,24 @@ impl ChainDesign {
     /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5): with R the recovery
     /// factor, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖, each of the M new components is given radius
     /// ρ_y/(R √M), and |p̂ᵀδy| = |χ' − λχ − r̂|/|p| ≤ ρχ (ω(1 + α(ē0²) ē0) + λ ē0)/|p| + |r̂|/|p|
-    /// while |e0| ≤ ē0 and |e1| < 1.
+    /// while |e0| ≤ ē0 and |e1| < 1. The top level's linear point solves
+    /// T ω k A′(e*) = [`CONTRACTION_LIMIT`] (`docs/funnel-feedback.md` §6).
     pub fn new<const M: usize>(
         schedule: &NewOutputSchedule<M>,
         spec: &ControlSpec,
         sample_period: f64,
-    ) -> Self {
+    ) -> Result<Self, SampledCriterionError> {
         let (omega, gain, level0_bound) = (spec.time_scale, spec.gain, spec.level0_bound);
-        // Sampled top level: e ← e (1 − T ω k α) per sample; α is capped where T ω k α reaches
-        // the per-sample limit (docs/funnel-feedback.md §6).
-        let alpha = FunnelGain::new(
-            spec.alpha_max
-                .min(PER_SAMPLE_GAIN_LIMIT / (sample_period * omega * gain)),
-        );
+        let product = sample_period * omega * gain;
+        let lowest_admissible_rate =
+            omega * gain * chain_gain_slope(TOP_LEVEL_RANGE) / CONTRACTION_LIMIT;
+        if product >= CONTRACTION_LIMIT || product.is_nan() {
+            return Err(SampledCriterionError {
+                product,
+                lowest_rate_hz: lowest_admissible_rate,
+            });
+        }
+        let top = TopLevelGain::new(chain_gain_slope_inverse(CONTRACTION_LIMIT / product));
         let per_component = 1.0 / (schedule.recovery * (M as f64).sqrt());
         let e0 = level0_bound;
         let worst = schedule
@@ -83,16 +117,17 @@ impl ChainDesign {
             .iter()
             .map(|s| s.p.norm() / (omega * (1.0 + e0 / (1.0 - e0 * e0)) + s.lambda.max(0.0) * e0))
             .fold(f64::INFINITY, f64::min);
-        Self {
+        Ok(Self {
             omega,
             gain,
-            alpha,
+            alpha: FunnelGain::new(spec.alpha_max),
+            top,
             level0_bound,
             scale_other: per_component,
             scale_chi: per_component * worst,
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
-        }
+        })
     }
 }
 
@@ -107,18 +142,60 @@ pub struct ChainLevels {
     pub other_levels: [f64; 2],
 }
 
-/// The non-minimum-phase funnel law for one internal degree of freedom.
+impl ChainLevels {
+    /// Names of the levels in the order of [`Self::magnitudes`].
+    pub const NAMES: [&'static str; 5] = ["chi e0", "chi e1", "chi e2", "c e0", "c e1"];
+
+    /// |e| of every level, in the order of [`Self::NAMES`].
+    pub fn magnitudes(&self) -> [f64; 5] {
+        let [a, b, c] = self.chi_levels;
+        let [d, e] = self.other_levels;
+        [a.abs(), b.abs(), c.abs(), d, e]
+    }
+}
+
+/// What is fixed after setup: the nominal kinematics, the internal coordinates, the schedule
+/// along the reference, the funnel and the chain design. Borrowed immutably by the step.
+#[derive(Clone, Debug)]
+pub struct NonMinimumPhaseParams<Mo, const N: usize, const L: usize, const M: usize> {
+    /// The nominal model (only h'(q) is used online).
+    pub model: Mo,
+    /// η1 = C q − c.
+    pub coords: InternalCoordinates<N, 1>,
+    /// The new output along the reference.
+    pub schedule: NewOutputSchedule<M>,
+    /// The funnel of the original output.
+    pub funnel: ExponentialFunnel,
+    /// Gains, sampled-data criterion and funnel sizes.
+    pub design: ChainDesign,
+    /// What setup computed and checked for this scenario (reported, not used by the step).
+    pub certificate: Certificate,
+}
+
+/// What the step changes: the observer and filter states, the warning counters, the last
+/// levels and the first breach.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NonMinimumPhaseState {
+    /// Warning counters.
+    pub counters: FunnelCounters,
+    /// The funnel variables of the last step.
+    pub last: ChainLevels,
+    /// Rate observer of ν.
+    pub observer: RateObserver,
+    /// Low-pass of the model residual of χ'.
+    pub residual: LowPass,
+    /// The first step at which a level was measured on or outside its funnel.
+    pub first_breach: Option<FirstBreach>,
+}
+
+/// The non-minimum-phase funnel law for one internal degree of freedom: immutable parameters
+/// and a small state (`shared/style.md` §1).
 #[derive(Clone, Debug)]
 pub struct NonMinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize> {
-    model: Mo,
-    coords: InternalCoordinates<N, 1>,
-    schedule: NewOutputSchedule<M>,
-    funnel: ExponentialFunnel,
-    design: ChainDesign,
-    counters: FunnelCounters,
-    last: ChainLevels,
-    observer: RateObserver,
-    residual: LowPass,
+    /// Fixed after setup.
+    pub params: NonMinimumPhaseParams<Mo, N, L, M>,
+    /// Changed by every step.
+    pub state: NonMinimumPhaseState,
 }
 
 impl<Mo, const N: usize, const L: usize, const M: usize> NonMinimumPhaseFunnel<Mo, N, L, M>
@@ -126,51 +203,61 @@ where
     Mo: Model<N, L, M>,
 {
     /// The law for the schedule built along the reference (model: h'(q) only online).
-    pub fn new(
-        model: Mo,
-        coords: InternalCoordinates<N, 1>,
-        schedule: NewOutputSchedule<M>,
-        funnel: ExponentialFunnel,
-        design: ChainDesign,
-    ) -> Self {
+    pub fn new(params: NonMinimumPhaseParams<Mo, N, L, M>) -> Self {
+        let d = params.design;
         Self {
-            model,
-            coords,
-            schedule,
-            funnel,
-            design,
-            counters: FunnelCounters::default(),
-            last: ChainLevels::default(),
-            observer: RateObserver::new(design.rate_time_constant),
-            residual: LowPass::new(design.residual_time_constant),
+            params,
+            state: NonMinimumPhaseState {
+                counters: FunnelCounters::default(),
+                last: ChainLevels::default(),
+                observer: RateObserver::new(d.rate_time_constant),
+                residual: LowPass::new(d.residual_time_constant),
+                first_breach: None,
+            },
         }
-    }
-
-    /// The chain design in use.
-    pub fn design(&self) -> &ChainDesign {
-        &self.design
-    }
-
-    /// The schedule in use.
-    pub fn schedule(&self) -> &NewOutputSchedule<M> {
-        &self.schedule
     }
 
     /// How often the boundary behaviour was used so far.
     pub fn counters(&self) -> FunnelCounters {
-        self.counters
+        self.state.counters
     }
+}
 
-    /// The funnel variables of the last step.
-    pub fn last_levels(&self) -> ChainLevels {
-        self.last
+impl<Mo, const N: usize, const L: usize, const M: usize> NonMinimumPhaseParams<Mo, N, L, M>
+where
+    Mo: Model<N, L, M>,
+{
+    /// One step of the law: the command for `meas` into `out`, the state advanced.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn step(
+        &self,
+        state: &mut NonMinimumPhaseState,
+        meas: &Measurement<N, M>,
+        out: &mut Command<M>,
+    ) {
+        *out = feedback_command(meas, |status| self.feedback(state, meas, status));
+        state.counters.record(out.status);
+        if state.first_breach.is_none() && out.status.contains(ControlStatus::FUNNEL_BREACH) {
+            state.first_breach = Some(FirstBreach::of_levels(
+                meas.t.as_secs_f64(),
+                &ChainLevels::NAMES,
+                &state.last.magnitudes(),
+            ));
+        }
     }
 
     /// u_fb for the measurement, status bits into `status`.
     ///
     /// # Allocation
     /// None.
-    pub fn feedback(&mut self, meas: &Measurement<N, M>, status: &mut ControlStatus) -> Vector<M> {
+    pub fn feedback(
+        &self,
+        state: &mut NonMinimumPhaseState,
+        meas: &Measurement<N, M>,
+        status: &mut ControlStatus,
+    ) -> Vector<M> {
         let t = meas.t.as_secs_f64();
         let s = self.schedule.at(t, status);
         let d = &self.design;
@@ -183,14 +270,14 @@ where
         // ν = δz' − hᵀδy' is the only part of χ whose rate needs accelerations: its rate comes
         // from the measured velocities through the derivative filter.
         let nu = ddz - s.h.dot(&ddy);
-        let dnu = self.observer.rate(t, nu);
+        let dnu = state.observer.rate(t, nu);
         let chi = s.l1 * dz + nu + s.k.dot(&dy);
         // χ' from the measurements, and its model-based part λχ + pᵀδy (exact for the
         // linearization): their difference is the model residual r, of which the law uses the
         // low-pass part r̂ (time constant τ_r) — see docs/funnel-feedback.md §4.
         let chi1_measured = s.dl1 * dz + s.l1 * ddz + dnu + s.dk.dot(&dy) + s.k.dot(&ddy);
         let chi1_model = s.lambda * chi + s.p.dot(&dy);
-        let residual = self.residual.filter(t, chi1_measured - chi1_model);
+        let residual = state.residual.filter(t, chi1_measured - chi1_model);
         let chi1 = chi1_model + residual;
         let chi2 = s.dlambda * chi + s.lambda * chi1 + s.dp.dot(&dy) + s.p.dot(&ddy);
         let rho = self.funnel.radius(t);
@@ -201,7 +288,7 @@ where
         let e0 = phi * chi;
         let e1 = phi * chi1 / w + d.alpha.scaled(e0, status);
         let e2 = phi * chi2 / w2 + d.alpha.scaled(e1, status);
-        v[M - 1] = w3 / phi * d.gain * d.alpha.scaled(e2, status);
+        v[M - 1] = w3 / phi * d.gain * d.top.scaled(e2, status);
 
         let phi = 1.0 / (d.scale_other * rho);
         let mut other = [0.0f64; 2];
@@ -209,10 +296,10 @@ where
             let c = self.schedule.directions.row(j).transpose();
             let e0 = phi * c.dot(&dy);
             let e1 = phi * c.dot(&ddy) / w + d.alpha.scaled(e0, status);
-            v[j] = w2 / phi * d.gain * d.alpha.scaled(e1, status);
+            v[j] = w2 / phi * d.gain * d.top.scaled(e1, status);
             other = [other[0].max(e0.abs()), other[1].max(e1.abs())];
         }
-        self.last = ChainLevels {
+        state.last = ChainLevels {
             chi,
             chi_levels: [e0, e1, e2],
             other_levels: other,
@@ -300,16 +387,35 @@ where
     /// # Allocation
     /// None.
     fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
-        let mut counters = self.counters;
-        *out = feedback_command(meas, &mut counters, |status| self.feedback(meas, status));
-        self.counters = counters;
+        self.params.step(&mut self.state, meas, out);
     }
 
-    /// α(e0²), α(e1²), α(e2²) of the χ-chain of the last step (saturated like the law).
+    /// A(e)/e of the χ-chain's levels of the last step: α(e0²), α(e1²) and the top level's
+    /// (sampled) gain (saturated like the law).
     fn gains(&self, out: &mut [f64]) {
         let mut ignored = ControlStatus::OK;
-        for (slot, e) in out.iter_mut().zip(self.last.chi_levels) {
-            *slot = self.design.alpha.eval(e * e, &mut ignored);
+        let d = &self.params.design;
+        let [e0, e1, e2] = self.state.last.chi_levels;
+        let top = if e2 == 0.0 {
+            1.0
+        } else {
+            d.top.scaled(e2, &mut ignored) / e2
+        };
+        let values = [
+            d.alpha.eval(e0 * e0, &mut ignored),
+            d.alpha.eval(e1 * e1, &mut ignored),
+            top,
+        ];
+        for (slot, a) in out.iter_mut().zip(values) {
+            *slot = a;
         }
+    }
+
+    fn first_breach(&self) -> Option<FirstBreach> {
+        self.state.first_breach
+    }
+
+    fn certificate(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(&self.params.certificate).ok()
     }
 }

@@ -10,9 +10,12 @@ use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
+use super::certificate::{Certificate, SampledCriterion};
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
-use super::non_minimum_phase::{ChainDesign, NonMinimumPhaseFunnel};
+use super::non_minimum_phase::{
+    ChainDesign, NonMinimumPhaseFunnel, NonMinimumPhaseParams, SampledCriterionError,
+};
 use super::schedule::{NewOutputSchedule, ScheduleError};
 use crate::ControlLaw;
 use crate::internal::{InternalCoordinates, ZeroDynamics};
@@ -58,19 +61,18 @@ pub enum FeedbackSetupError {
         /// What fails.
         source: ScheduleError,
     },
-    /// The per-sample gain limit T ω k α ≤ 2 leaves α no room (cap below 1.25).
+    /// The sampled top level cannot contract at the scenario's rate (`docs/funnel-feedback.md` §6).
     #[error(
-        "{file}: control.rate_hz = {rate_hz}: the sampled funnel law needs T * time_scale * gain <= 1.6 \
-         (here {product:.3}: the per-sample cap 2/(T w k) of alpha would be below 1.25); raise \
-         control.rate_hz or lower control.time_scale / control.gain"
+        "{file}: control.rate_hz = {rate_hz}: {source}; raise control.rate_hz or lower \
+         control.time_scale / control.gain"
     )]
     RateTooLow {
         /// The scenario file.
         file: String,
         /// The control rate (Hz).
         rate_hz: f64,
-        /// T ω k.
-        product: f64,
+        /// The criterion that fails.
+        source: SampledCriterionError,
     },
 }
 
@@ -116,6 +118,20 @@ where
             Self::NonMinimumPhase(l) => l.gains(out),
         }
     }
+
+    fn first_breach(&self) -> Option<super::FirstBreach> {
+        match self {
+            Self::MinimumPhase(l) => l.first_breach(),
+            Self::NonMinimumPhase(l) => l.first_breach(),
+        }
+    }
+
+    fn certificate(&self) -> Option<serde_json::Value> {
+        match self {
+            Self::MinimumPhase(l) => l.certificate(),
+            Self::NonMinimumPhase(l) => l.certificate(),
+        }
+    }
 }
 
 /// The rows of a table in typed form (setup only).
@@ -130,12 +146,29 @@ fn rows<const N: usize, const M: usize>(
 
 /// Builds and checks the scenario's funnel feedback against the nominal `model`, along the
 /// reference of the feedforward `table` (its reference state is where the assumptions are
-/// checked and, for the non-minimum-phase law, the new output is built).
+/// checked and, for the non-minimum-phase law, the new output is built), for a law that runs
+/// without the feedforward (its certificate counts the feedforward input as demand on the top
+/// levels; see [`funnel_feedback_with`]).
 pub fn funnel_feedback<Mo, const N: usize, const L: usize, const M: usize>(
     scenario: &Scenario,
     model: &Mo,
     reference: &Reference<M>,
     table: &FeedforwardTable,
+) -> Result<FunnelFeedback<Mo, N, L, M>, FeedbackSetupError>
+where
+    Mo: Model<N, L, M> + InternalModel<N> + Clone,
+{
+    funnel_feedback_with(scenario, model, reference, table, false)
+}
+
+/// [`funnel_feedback`] for a law that runs alone (`with_feedforward = false`) or next to the
+/// table's feedforward (`true`): the two differ only in the setup certificate.
+pub fn funnel_feedback_with<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    reference: &Reference<M>,
+    table: &FeedforwardTable,
+    with_feedforward: bool,
 ) -> Result<FunnelFeedback<Mo, N, L, M>, FeedbackSetupError>
 where
     Mo: Model<N, L, M> + InternalModel<N> + Clone,
@@ -180,14 +213,6 @@ where
             )))
         }
         FeedbackLaw::NonMinimumPhase => {
-            let product = period * c.time_scale * c.gain;
-            if product > 1.6 {
-                return Err(FeedbackSetupError::RateTooLow {
-                    file,
-                    rate_hz: c.rate_hz,
-                    product,
-                });
-            }
             let schedule =
                 NewOutputSchedule::build(&zd, &rows, table.sample_period()).map_err(|source| {
                     FeedbackSetupError::Schedule {
@@ -195,15 +220,32 @@ where
                         source,
                     }
                 })?;
-            let design = ChainDesign::new(&schedule, c, period);
-            Ok(FunnelFeedback::NonMinimumPhase(Box::new(
-                NonMinimumPhaseFunnel::new(
-                    model.clone(),
-                    model.internal_coordinates(),
-                    schedule,
-                    scenario.funnel,
-                    design,
+            let design = ChainDesign::new(&schedule, c, period).map_err(|source| {
+                FeedbackSetupError::RateTooLow {
+                    file: file.clone(),
+                    rate_hz: c.rate_hz,
+                    source,
+                }
+            })?;
+            let certificate = Certificate {
+                sampled: SampledCriterion::evaluate(
+                    &design,
+                    &schedule,
+                    &scenario.funnel,
+                    &rows,
+                    c.rate_hz,
+                    with_feedforward,
                 ),
+            };
+            Ok(FunnelFeedback::NonMinimumPhase(Box::new(
+                NonMinimumPhaseFunnel::new(NonMinimumPhaseParams {
+                    model: model.clone(),
+                    coords: model.internal_coordinates(),
+                    schedule,
+                    funnel: scenario.funnel,
+                    design,
+                    certificate,
+                }),
             )))
         }
     }
