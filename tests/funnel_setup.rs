@@ -118,3 +118,45 @@ fn a_control_rate_too_low_for_the_gains_is_refused_naming_the_rate() {
         "{err}"
     );
 }
+
+#[test]
+fn a_funnel_that_shrinks_too_fast_for_the_level_lemma_is_refused_naming_the_fields() {
+    let s = with_control("b-mismatch", "tau = 0.2", "tau = 0.0005").unwrap();
+    let err = setup_error(&s);
+    assert!(
+        err.contains("a-priori level bounds")
+            && err.contains("control.time_scale")
+            && err.contains("[funnel] tau")
+            && err.contains("b-mismatch.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_certificate_of_b_mismatch_reports_the_level_bounds_and_the_sampled_criterion() {
+    let s = Scenario::parse(&text("b-mismatch"), Path::new("b-mismatch.toml")).unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("funnel-setup-certificate");
+    let summary = simulate_scenario(&s, ControllerChoice::FfFb, &dir).unwrap();
+    let c = summary.certificate.expect("certificate");
+    let levels = &c["levels"];
+    // mu = (eps0 - eps_inf)/(tau eps0)/omega = 0.018/(0.2 * 0.02)/12.
+    assert!((levels["mu"].as_f64().unwrap() - 0.375).abs() < 1e-12);
+    for (bound, slack) in [("level0", "level0_slack"), ("level1", "level1_slack")] {
+        let (b, sl) = (
+            levels[bound].as_f64().unwrap(),
+            levels[slack].as_f64().unwrap(),
+        );
+        assert!(
+            b > 0.618 && b < 0.999 && (sl - 0.05).abs() < 1e-9,
+            "{bound} {b} slack {sl}"
+        );
+    }
+    let lowest = c["sampled"]["lowest_admissible_rate_hz"].as_f64().unwrap();
+    // 12 * 4 * A'(0.6) / 1.5 with A'(e) = (1 + e^2)/(1 - e^2)^2.
+    assert!(
+        (lowest - 48.0 * (1.36 / 0.64f64.powi(2)) / 1.5).abs() < 1e-9,
+        "{lowest}"
+    );
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(text.contains("\"certificate\"") && text.contains("level1_slack"));
+}

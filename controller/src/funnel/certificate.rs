@@ -5,7 +5,7 @@
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::table::TableSample;
 
-use super::gain::chain_gain_slope;
+use super::gain::{chain_gain, chain_gain_slope, first_reaching};
 use super::non_minimum_phase::{CONTRACTION_LIMIT, ChainDesign, TOP_LEVEL_RANGE};
 use super::schedule::NewOutputSchedule;
 
@@ -18,9 +18,110 @@ pub fn chain_gain_inverse(a: f64) -> f64 {
     }
 }
 
+/// Margin every condition of the level lemma must hold by (`docs/funnel-feedback.md` §5a).
+pub const LEMMA_MARGIN: f64 = 0.05;
+
+/// sup_t ϕ′(t)/ϕ(t) of the exponential funnel ϕ = 1/ρ, ρ = (ε0 − ε∞) e^{−t/τ} + ε∞ (1/s):
+/// ϕ′/ϕ = −ρ′/ρ decreases in t, so the supremum is its value at t = 0, (ε0 − ε∞)/(τ ε0). The
+/// new outputs' funnels are constant multiples of ϕ and share it.
+pub fn funnel_growth_rate(funnel: &ExponentialFunnel) -> f64 {
+    (funnel.eps0 - funnel.eps_inf) / (funnel.tau * funnel.eps0)
+}
+
+/// Slack of condition C0 of the lemma at ē0: A(ē0) − μ̄ ē0 − 1 (μ̄ = sup ϕ′/ϕ / ω). Positive:
+/// |e0| ≤ ē0 is invariant whenever |e1| < 1.
+pub fn level0_slack(bound: f64, mu: f64) -> f64 {
+    chain_gain(bound) - mu * bound - 1.0
+}
+
+/// Slack of condition C1 at (ē0, ē1): A(ē1) − 1 − μ̄ (ē1 + A(ē0)) − A′(ē0)(ē1 + μ̄ ē0 + A(ē0)).
+/// Positive: |e1| ≤ ē1 is invariant whenever |e2| < 1 and |e0| ≤ ē0.
+pub fn level1_slack(bound0: f64, bound1: f64, mu: f64) -> f64 {
+    let a0 = chain_gain(bound0);
+    chain_gain(bound1)
+        - 1.0
+        - mu * (bound1 + a0)
+        - chain_gain_slope(bound0) * (bound1 + mu * bound0 + a0)
+}
+
+/// The smallest bound in (0, 1) whose slack reaches `margin` (the slacks increase with the bound
+/// towards +∞ at 1).
+fn smallest_bound(margin: f64, slack: impl Fn(f64) -> f64) -> f64 {
+    first_reaching(margin, slack)
+}
+
+/// The a-priori bounds of the lower levels (`docs/funnel-feedback.md` §5a) for one scenario.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LevelBounds {
+    /// μ̄ = sup ϕ′/ϕ / ω (dimensionless, scaled time).
+    pub mu: f64,
+    /// The scenario's `level0_bound` (the ē0 that sizes the χ funnel).
+    pub level0_design: f64,
+    /// Slack of C0 at the design value (negative: the lemma does not give it).
+    pub level0_design_slack: f64,
+    /// ē0 of the lemma: the design value if C0 holds there with the margin, else the smallest
+    /// bound that does. Level 0 of every chain stays within it while level 1 stays in (−1, 1).
+    pub level0: f64,
+    /// Slack of C0 at ē0.
+    pub level0_slack: f64,
+    /// ē1: the smallest bound of the χ chain's level 1 with C1 slack ≥ [`LEMMA_MARGIN`]; level 1
+    /// stays within it while |e0| ≤ ē0 and the top level stays in (−1, 1).
+    pub level1: f64,
+    /// Slack of C1 at (ē0, ē1).
+    pub level1_slack: f64,
+    /// The radius of y the lemma certifies, per unit ρ_y (plus the residual term of (5.2)):
+    /// √((M − 1 + f²)/M), f = the χ funnel's sizing at the design ē0 over that at the lemma's
+    /// ē0. 1 when the design value satisfies C0.
+    pub certified_radius_factor: f64,
+}
+
+impl LevelBounds {
+    /// The bounds for the scenario's design ē0, the funnel and ω; `sizing(ē0)` is the χ
+    /// funnel's radius factor of [`ChainDesign::chi_bound_factor`](super::non_minimum_phase::ChainDesign::chi_bound_factor), `outputs` = M.
+    pub fn evaluate(
+        level0_design: f64,
+        funnel: &ExponentialFunnel,
+        omega: f64,
+        outputs: usize,
+        sizing: impl Fn(f64) -> f64,
+    ) -> Self {
+        let mu = funnel_growth_rate(funnel) / omega;
+        let design_slack = level0_slack(level0_design, mu);
+        let level0 = if design_slack >= LEMMA_MARGIN {
+            level0_design
+        } else {
+            smallest_bound(LEMMA_MARGIN, |b| level0_slack(b, mu))
+        };
+        let level1 = smallest_bound(LEMMA_MARGIN, |b| level1_slack(level0, b, mu));
+        let f = sizing(level0_design) / sizing(level0);
+        let m = outputs as f64;
+        Self {
+            mu,
+            level0_design,
+            level0_design_slack: design_slack,
+            level0,
+            level0_slack: level0_slack(level0, mu),
+            level1,
+            level1_slack: level1_slack(level0, level1, mu),
+            certified_radius_factor: ((m - 1.0 + f * f) / m).sqrt(),
+        }
+    }
+
+    /// True when the lemma leaves the top level room: ē0 and ē1 below [`LEVEL_BOUND_LIMIT`].
+    pub fn feasible(&self) -> bool {
+        self.level0 < LEVEL_BOUND_LIMIT && self.level1 < LEVEL_BOUND_LIMIT
+    }
+}
+
+/// Largest a-priori bound setup accepts: beyond it the level is at the boundary numerically
+/// (α > 500) and the bound says nothing.
+pub const LEVEL_BOUND_LIMIT: f64 = 0.999;
+
 /// Everything setup computed and checked for the non-minimum-phase law of one scenario.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Certificate {
+    /// The a-priori bounds of the lower levels with the slacks of their conditions.
+    pub levels: LevelBounds,
     /// The sampled-data criterion of the top levels.
     pub sampled: SampledCriterion,
 }
@@ -126,7 +227,6 @@ impl SampledCriterion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::funnel::gain::chain_gain;
 
     #[test]
     fn the_inverse_gain_function_inverts_a() {

@@ -118,18 +118,24 @@ pub fn chain_gain_slope(e: f64) -> f64 {
     (1.0 + e * e) / (d * d)
 }
 
-/// The e in [0, 1) with A′(e) = `slope` (≥ 1; A′ is increasing on [0, 1)), by bisection.
+/// The e in [0, 1) with A′(e) = `slope` (≥ 1; A′ is increasing on [0, 1)).
 pub fn chain_gain_slope_inverse(slope: f64) -> f64 {
+    first_reaching(slope, chain_gain_slope)
+}
+
+/// The smallest e in [0, 1) at which the increasing `f` reaches `target` (1 if it never does),
+/// by bisection to round-off.
+pub fn first_reaching(target: f64, f: impl Fn(f64) -> f64) -> f64 {
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
-        if chain_gain_slope(mid) < slope {
+        if f(mid) < target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    lo
+    hi
 }
 
 impl TopLevelGain {

@@ -111,12 +111,7 @@ impl ChainDesign {
         }
         let top = TopLevelGain::new(chain_gain_slope_inverse(CONTRACTION_LIMIT / product));
         let per_component = 1.0 / (schedule.recovery * (M as f64).sqrt());
-        let e0 = level0_bound;
-        let worst = schedule
-            .samples()
-            .iter()
-            .map(|s| s.p.norm() / (omega * (1.0 + e0 / (1.0 - e0 * e0)) + s.lambda.max(0.0) * e0))
-            .fold(f64::INFINITY, f64::min);
+        let worst = Self::chi_bound_factor(schedule, omega, level0_bound);
         Ok(Self {
             omega,
             gain,
@@ -128,6 +123,23 @@ impl ChainDesign {
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
         })
+    }
+}
+
+impl ChainDesign {
+    /// min_t |p| / (ω (1 + A(ē0)) + λ⁺ ē0): the radius of χ per unit radius of p̂ᵀδy that
+    /// keeps |p̂ᵀδy| inside it while |e0| ≤ ē0 and |e1| < 1 (§5).
+    pub fn chi_bound_factor<const M: usize>(
+        schedule: &NewOutputSchedule<M>,
+        omega: f64,
+        level0_bound: f64,
+    ) -> f64 {
+        let e0 = level0_bound;
+        schedule
+            .samples()
+            .iter()
+            .map(|s| s.p.norm() / (omega * (1.0 + e0 / (1.0 - e0 * e0)) + s.lambda.max(0.0) * e0))
+            .fold(f64::INFINITY, f64::min)
     }
 }
 

@@ -10,7 +10,9 @@ use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
-use super::certificate::{Certificate, SampledCriterion};
+use super::certificate::{
+    Certificate, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
+};
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
 use super::non_minimum_phase::{
@@ -73,6 +75,20 @@ pub enum FeedbackSetupError {
         rate_hz: f64,
         /// The criterion that fails.
         source: SampledCriterionError,
+    },
+    /// A condition of the level lemma (`docs/funnel-feedback.md` §5a) fails for the scenario.
+    #[error(
+        "{file}: the a-priori level bounds leave the top level no room: e0 <= {:.4}, e1 <= {:.4} \
+         (limit {LEVEL_BOUND_LIMIT}; conditions C0, C1 with margin {LEMMA_MARGIN} for \
+         mu = sup(phi'/phi)/time_scale = {:.3} from [funnel] and control.time_scale); raise \
+         control.time_scale or [funnel] tau",
+        levels.level0, levels.level1, levels.mu
+    )]
+    LevelBound {
+        /// The scenario file.
+        file: String,
+        /// The bounds and slacks computed.
+        levels: LevelBounds,
     },
 }
 
@@ -227,7 +243,15 @@ where
                     source,
                 }
             })?;
+            let levels =
+                LevelBounds::evaluate(c.level0_bound, &scenario.funnel, c.time_scale, M, |e0| {
+                    ChainDesign::chi_bound_factor(&schedule, c.time_scale, e0)
+                });
+            if !levels.feasible() {
+                return Err(FeedbackSetupError::LevelBound { file, levels });
+            }
             let certificate = Certificate {
+                levels,
                 sampled: SampledCriterion::evaluate(
                     &design,
                     &schedule,
