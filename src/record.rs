@@ -186,6 +186,7 @@ impl<const N: usize, const M: usize> Recording<N, M> {
     /// as given (0 in-process).
     pub fn summary(&self, meta: &RunMeta, deadline_misses: u64) -> Summary {
         let (mut max_e, mut sum_e2, mut min_margin) = (0.0_f64, 0.0, f64::INFINITY);
+        let mut first_exit = None;
         let (mut max_u, mut max_ufb, mut max_ufb_late, mut sum_ufb2) = (0.0_f64, 0.0_f64, 0.0, 0.0);
         let rows = self.rows();
         for k in 0..rows {
@@ -197,6 +198,9 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             max_e = nan_max(max_e, e);
             sum_e2 += e * e;
             let margin = 1.0 - e / radius;
+            if first_exit.is_none() && (margin <= 0.0 || margin.is_nan()) {
+                first_exit = Some(t);
+            }
             min_margin = if margin.is_nan() {
                 f64::NAN
             } else {
@@ -227,6 +231,7 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             max_gv: self.max_gv,
             gain_saturations: self.saturated_steps,
             funnel_breaches: self.breach_steps,
+            first_exit,
             first_breach: None,
             certificate: None,
             completed: true,
@@ -299,6 +304,9 @@ pub struct Summary {
     pub gain_saturations: u64,
     /// Control steps whose status had `FUNNEL_BREACH` (ϕ‖e‖ ≥ 1 measured by the law).
     pub funnel_breaches: u64,
+    /// The first sample time (s) at which the true error was on or outside the funnel
+    /// (margin ≤ 0 or NaN), if any.
+    pub first_exit: Option<f64>,
     /// The first control step at which the law measured one of its own funnel variables on or
     /// outside its funnel (time, level, |e|); set by the runner from the law.
     pub first_breach: Option<funnelrt_controller::funnel::FirstBreach>,

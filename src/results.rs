@@ -70,7 +70,7 @@ fn e(x: f64) -> String {
 fn row(o: &Outcome, plot: Option<&str>) -> String {
     match &o.result {
         Ok(s) => format!(
-            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} / {} | {} |{}\n",
+            "| {} | {} | {} | {} | {:+.3} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} / {} | {} | {} |{}\n",
             o.scenario,
             o.controller,
             e(s.max_e),
@@ -86,6 +86,7 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
             s.deadline_misses,
             s.gain_saturations,
             s.funnel_breaches,
+            s.first_exit.map_or("–".to_owned(), |t| format!("{t:.3}")),
             s.first_breach.map_or("–".to_owned(), |b| format!(
                 "t = {:.3} s, {} ({:.2})",
                 b.t, b.level, b.value
@@ -101,7 +102,7 @@ fn row(o: &Outcome, plot: Option<&str>) -> String {
 
 const HEADER: &str = "| scenario | controller | max ‖e‖ (m) | RMS ‖e‖ (m) | min margin | max ‖u‖ | \
 max ‖u_fb‖ | max ‖u_fb‖ t>0.2 s | RMS ‖u_fb‖ | max ‖g‖ (m) | max ‖Gv‖ (m/s) | rate (Hz) | \
-deadline misses | saturated / breach steps | first breach of a level |";
+deadline misses | saturated / breach steps | first exit of ‖e‖ (s) | first breach of a level |";
 
 /// Runs every scenario of `scenario_dir` × {ff, fb, ff+fb} into `work/<scenario>-<controller>`,
 /// copies each plot to `out/results/<scenario>-<controller>.svg` and writes `out/results.md`.
@@ -115,7 +116,7 @@ pub fn write_results(
     let plots = out.join("results");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let mut outcomes = Vec::new();
-    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(16));
+    let mut table = format!("{HEADER} plot |\n|{}\n", "---|".repeat(17));
     for name in SCENARIOS {
         let scenario = Scenario::load(scenario_dir.join(format!("{name}.toml")))?;
         for choice in CONTROLLERS {
@@ -145,7 +146,8 @@ pub fn write_results(
          Deadline misses are 0 by construction in-process (no wall clock). The last columns count the\n\
          control steps in which the law reported `GAIN_SATURATED` (a level beyond its gain's linear\n\
          point or cap) and `FUNNEL_BREACH` (|e_k| ≥ 1 measured on one of its funnel variables), and\n\
-         the first such breach (time, level, |e|). A run holds the funnel when the true error stays\n\
+         the first such breach (time, level, |e|); \"first exit\" is the first time the TRUE error was on\n\
+         or outside the funnel. A run holds the funnel when the true error stays\n\
          inside it AND no level of the law is ever breached.\n\n\
          ## The comparison at the scenario rates\n\n{table}"
     )?;
@@ -191,7 +193,7 @@ pub fn rate_sweep(
 
 /// The sweep as a Markdown table.
 pub fn sweep_table(outcomes: &[Outcome]) -> String {
-    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(15));
+    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(16));
     for o in outcomes {
         t.push_str(&row(o, None));
     }

@@ -98,7 +98,8 @@ impl FunnelGain {
 /// whose local factor is 1 − T ω k A′(e), A′(e) = (1 + e²)/(1 − e²)². Inside the *linear point*
 /// e* (where T ω k A′(e*) reaches the contraction limit) the gain is the continuous-time A; beyond,
 /// A continues along its tangent at e*, so the sampled top level contracts at every value
-/// (factor ≥ 1 − limit) instead of flipping sign per sample. Beyond e* the step reports
+/// (factor ≥ 1 − limit) instead of flipping sign per sample; beyond |e| = 1 (a breach) it
+/// stays at its boundary value, so the input is bounded. Beyond e* the step reports
 /// [`ControlStatus::GAIN_SATURATED`], at |e| ≥ 1 also [`ControlStatus::FUNNEL_BREACH`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TopLevelGain {
@@ -172,7 +173,9 @@ impl TopLevelGain {
         if e.is_nan() {
             return 0.0;
         }
-        e.signum() * (self.value + self.slope * (a - self.linear_point))
+        // Beyond the boundary (a measured breach, outside every guarantee) the value stays at
+        // its boundary value: the input stays bounded whatever the measurement.
+        e.signum() * (self.value + self.slope * (a.min(1.0) - self.linear_point))
     }
 }
 
@@ -263,6 +266,11 @@ mod tests {
         assert!(!st.contains(ControlStatus::FUNNEL_BREACH));
         assert_eq!(g.scaled(-2.0, &mut st), -g.scaled(2.0, &mut st));
         assert!(st.contains(ControlStatus::FUNNEL_BREACH));
+        assert_eq!(
+            g.scaled(1e300, &mut st),
+            g.scaled(1.0, &mut st),
+            "bounded beyond 1"
+        );
         assert_eq!(g.scaled(f64::NAN, &mut st), 0.0);
         // A' by central differences, and its inverse.
         let e = 0.7;
