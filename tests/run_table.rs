@@ -52,3 +52,38 @@ fn run_of_b_nominal_solves_the_table_once_and_both_processes_read_that_file() {
         true
     );
 }
+
+#[test]
+fn run_of_a2_starts_the_plant_process_on_the_state_simulate_starts_from() {
+    // A2's [plant] initial = feedforward: the table's state at t = 0 is not at rest (the BVP
+    // horizon begins before the motion). Through `funnelrt run` the plant process reads it from
+    // the launcher's --table file; `simulate` solves the table in-process: same first state.
+    let dir = common::out_dir("run_table_a2");
+    let scenario = common::with_horizon("a2.toml", 3.0, &dir);
+    assert!(
+        common::run_launcher(
+            &scenario,
+            &dir.join("rt"),
+            "run_table_a2",
+            &["--controller", "ff", "--no-rt"]
+        ),
+        "funnelrt run failed"
+    );
+    let sim = common::funnelrt(&[
+        "simulate",
+        scenario.to_str().unwrap(),
+        "--controller",
+        "ff",
+        "--out",
+        dir.join("sim").to_str().unwrap(),
+    ]);
+    assert!(sim.status.success(), "{}", common::text(&sim.stderr));
+    let (ph, prow) = common::csv(&dir.join("rt/plant.csv"));
+    let (sh, srow) = common::csv(&dir.join("sim/run.csv"));
+    for name in ["q1", "q2", "v1", "v2"] {
+        let rt: f64 = common::column(&ph, &prow, name)[0].parse().unwrap();
+        let sim: f64 = common::column(&sh, &srow, name)[0].parse().unwrap();
+        assert_eq!(rt, sim, "{name}(0): run {rt}, simulate {sim}");
+        assert!(rt != 0.0, "{name}(0) is the table's state, not rest");
+    }
+}
