@@ -5,6 +5,7 @@
 #![deny(missing_docs)]
 
 pub mod feedforward;
+pub mod monitor;
 pub mod plot;
 pub mod record;
 pub mod results;

@@ -105,6 +105,19 @@ enum Command {
     /// docs/benchmark-systems.md figures per run and the lowest rate that held the funnel.
     #[command(verbatim_doc_comment)]
     RateSweep(RateSweepArgs),
+    /// Watch a running run live: |e| against the funnel, margins, gains, timing, faults.
+    ///
+    /// Reads the controller's telemetry and the plant's state channel of a run started with
+    /// `funnelrt run` (a reader only: the loop does not wait for it; attach and detach at any
+    /// time). Shows |e| against the funnel over the last 5 s (log scale), the minimum margin
+    /// so far, the law's gains, deadline misses, stale cycles, rejected states, the status
+    /// bits of the controller and the plant, and a wake-up lateness histogram. Ends when the
+    /// run ends (no telemetry for --idle seconds), on q, Esc or Ctrl-C.
+    ///   --plain       one `key=value` line per 100 ms on stdout instead of the screen
+    ///   --csv FILE    every telemetry sample seen, one row each (columns: docs/monitoring.md)
+    /// Without --services it attaches to the only running run, or lists the running ones.
+    #[command(verbatim_doc_comment)]
+    Monitor(MonitorArgs),
     // The two processes of `run`, each alone (their help is the argument structs' doc): what
     // `run` starts, and what a user starts to pair one with a plant or controller of their own.
     Controller(ControllerArgs),
@@ -122,6 +135,42 @@ struct ResultsArgs {
     /// Directory for the individual runs.
     #[arg(long, default_value = "out/results")]
     work: PathBuf,
+}
+
+#[derive(Args)]
+struct MonitorArgs {
+    /// Service prefix of the run (printed by `funnelrt run` at start) [default: the only
+    /// running run].
+    #[arg(long)]
+    services: Option<String>,
+    /// One line per 100 ms on stdout (for logs and pipes) instead of the terminal screen.
+    #[arg(long)]
+    plain: bool,
+    /// Record every telemetry sample seen into this CSV file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// End after this many seconds without telemetry (the run is over).
+    #[arg(long, default_value_t = 2.0)]
+    idle: f64,
+}
+
+fn monitor(args: &MonitorArgs) -> anyhow::Result<()> {
+    if !(args.idle.is_finite() && args.idle > 0.0 && args.idle <= 3600.0) {
+        anyhow::bail!("--idle {}: allowed 0 to 3600 (s)", args.idle);
+    }
+    let view = funnelrt::monitor::run(&funnelrt::monitor::MonitorOptions {
+        prefix: args.services.clone(),
+        plain: args.plain,
+        csv: args.csv.clone(),
+        idle: std::time::Duration::from_secs_f64(args.idle),
+    })?;
+    eprintln!(
+        "funnelrt monitor: {} telemetry samples seen, {} missed ({:.1} % seen)",
+        view.received,
+        view.missed,
+        100.0 * view.coverage()
+    );
+    Ok(())
 }
 
 #[derive(Args)]
@@ -431,6 +480,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => run(args),
         Some(Command::Results(args)) => results(args),
         Some(Command::RateSweep(args)) => rate_sweep(args),
+        Some(Command::Monitor(args)) => monitor(args),
         None => default_run(),
     };
     match result {

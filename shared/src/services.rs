@@ -55,6 +55,17 @@ impl Channel {
         format!("{prefix}/{}", self.suffix())
     }
 
+    /// The largest subscriber buffer of the channel: 1 (latest value) for the loop's two
+    /// channels; [`settings::TELEMETRY_BUFFER_SIZE`] for the telemetry, whose readers (a
+    /// monitor, a recorder) want every sample and may be descheduled for a while. The
+    /// publisher's cost per send does not depend on it (safe overflow drops the oldest).
+    pub fn subscriber_max_buffer_size(self) -> usize {
+        match self {
+            Channel::PlantState | Channel::ControlInput => settings::SUBSCRIBER_MAX_BUFFER_SIZE,
+            Channel::Telemetry => settings::TELEMETRY_BUFFER_SIZE,
+        }
+    }
+
     /// The name of the event service that announces a new sample on this channel.
     pub fn event_name(self, prefix: &str) -> String {
         format!("{prefix}/{}/ready", self.suffix())
@@ -83,6 +94,9 @@ pub mod settings {
     pub const HISTORY_SIZE: usize = 1;
     /// Samples a subscriber buffers; with safe overflow the oldest is replaced.
     pub const SUBSCRIBER_MAX_BUFFER_SIZE: usize = 1;
+    /// Samples a telemetry subscriber may buffer: 256 ms at 1 kHz, 25.6 ms at 10 kHz, so a
+    /// reader polling every millisecond sees every sample unless it is held off that long.
+    pub const TELEMETRY_BUFFER_SIZE: usize = 256;
     /// Publishers per channel: the live one plus a restarted one whose dead predecessor has not
     /// been cleaned up yet.
     pub const MAX_PUBLISHERS: usize = 2;
@@ -159,19 +173,61 @@ pub fn open_channel<T: ChannelPayload>(
     node: &Node<Ipc>,
     prefix: &str,
 ) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
+    channel_builder::<T>(node, prefix, true)
+}
+
+/// The service of `T` under `prefix` with the settings of [`settings`]: opened or created
+/// (`create`), or only opened.
+fn channel_builder<T: ChannelPayload>(
+    node: &Node<Ipc>,
+    prefix: &str,
+    create: bool,
+) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
     let name = T::CHANNEL.service_name(prefix);
     let service_name =
         ServiceName::new(&name).map_err(|e| SetupError::new("service name", &name, e))?;
-    node.service_builder(&service_name)
+    let builder = node
+        .service_builder(&service_name)
         .publish_subscribe::<T>()
         .history_size(settings::HISTORY_SIZE)
-        .subscriber_max_buffer_size(settings::SUBSCRIBER_MAX_BUFFER_SIZE)
+        .subscriber_max_buffer_size(T::CHANNEL.subscriber_max_buffer_size())
         .enable_safe_overflow(true)
         .max_publishers(settings::MAX_PUBLISHERS)
         .max_subscribers(settings::MAX_SUBSCRIBERS)
-        .max_nodes(settings::MAX_NODES)
-        .open_or_create()
-        .map_err(|e| SetupError::new("publish-subscribe service", &name, e))
+        .max_nodes(settings::MAX_NODES);
+    let what = "publish-subscribe service";
+    if create {
+        builder
+            .open_or_create()
+            .map_err(|e| SetupError::new(what, &name, e))
+    } else {
+        builder.open().map_err(|e| SetupError::new(what, &name, e))
+    }
+}
+
+/// The prefixes of the runs whose telemetry service exists and has a live node (iceoryx2
+/// service discovery, `Service::list`), sorted. Services of dead runs are left out.
+pub fn running_prefixes() -> Result<Vec<String>, SetupError> {
+    quiet();
+    let suffix = format!("/{}", Channel::Telemetry.suffix());
+    let mut prefixes = Vec::new();
+    Ipc::list(Config::global_config(), |service| {
+        let name = service.static_details.name().to_string();
+        let alive = service
+            .dynamic_details
+            .as_ref()
+            .is_some_and(|d| d.nodes.iter().any(|n| matches!(n, NodeState::Alive(_))));
+        if let Some(prefix) = name.strip_suffix(&suffix)
+            && alive
+        {
+            prefixes.push(prefix.to_owned());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| SetupError::new("service list", "", e))?;
+    prefixes.sort();
+    prefixes.dedup();
+    Ok(prefixes)
 }
 
 /// Opens (or creates) the event service announcing new samples of `channel`.
@@ -218,6 +274,21 @@ impl<T: ChannelPayload> Sender<T> {
     }
 }
 
+/// A subscriber on the channel of `T` under `prefix` with a buffer of `buffer` samples; the
+/// service is opened or created (`create`), or only opened.
+fn subscribe<T: ChannelPayload>(
+    node: &Node<Ipc>,
+    prefix: &str,
+    create: bool,
+    buffer: usize,
+) -> Result<Subscriber<Ipc, T, ()>, SetupError> {
+    channel_builder::<T>(node, prefix, create)?
+        .subscriber_builder()
+        .buffer_size(buffer)
+        .create()
+        .map_err(|e| SetupError::new("subscriber", &T::CHANNEL.service_name(prefix), e))
+}
+
 /// The receiving end of a channel, latest-value semantics.
 pub struct Latest<T: ChannelPayload> {
     subscriber: Subscriber<Ipc, T, ()>,
@@ -226,12 +297,14 @@ pub struct Latest<T: ChannelPayload> {
 impl<T: ChannelPayload> Latest<T> {
     /// Creates the subscriber on `node` for the channel of `T` under `prefix`.
     pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
-        let service = open_channel::<T>(node, prefix)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(settings::SUBSCRIBER_MAX_BUFFER_SIZE)
-            .create()
-            .map_err(|e| SetupError::new("subscriber", &T::CHANNEL.service_name(prefix), e))?;
+        let subscriber = subscribe::<T>(node, prefix, true, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
+        Ok(Self { subscriber })
+    }
+
+    /// As [`Self::open`], on an existing channel only: for readers
+    /// outside the loop, which must not create the services of a run that is not there.
+    pub fn open_existing(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
+        let subscriber = subscribe::<T>(node, prefix, false, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
         Ok(Self { subscriber })
     }
 
@@ -246,6 +319,31 @@ impl<T: ChannelPayload> Latest<T> {
     /// # Allocation
     /// None (iceoryx2 0.9.3 `receive`).
     pub fn newest(&self) -> Result<Option<T>, IoFault> {
+        match self.subscriber.receive() {
+            Ok(sample) => Ok(sample.map(|s| *s.payload())),
+            Err(_) => Err(IoFault),
+        }
+    }
+}
+
+/// A reader of every sample of a channel in order, up to the channel's buffer
+/// ([`Channel::subscriber_max_buffer_size`]), on an existing channel only (it fails when the
+/// channel does not exist): for readers outside the loop, such as `funnelrt monitor`.
+pub struct Backlog<T: ChannelPayload> {
+    subscriber: Subscriber<Ipc, T, ()>,
+}
+
+impl<T: ChannelPayload> Backlog<T> {
+    /// Creates the subscriber with the channel's largest buffer; fails when the channel does
+    /// not exist (no run on `prefix`).
+    pub fn attach(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
+        let buffer = T::CHANNEL.subscriber_max_buffer_size();
+        let subscriber = subscribe::<T>(node, prefix, false, buffer)?;
+        Ok(Self { subscriber })
+    }
+
+    /// The oldest sample not yet read, `None` when there is none.
+    pub fn next(&self) -> Result<Option<T>, IoFault> {
         match self.subscriber.receive() {
             Ok(sample) => Ok(sample.map(|s| *s.payload())),
             Err(_) => Err(IoFault),

@@ -198,6 +198,9 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         .clone()
         .unwrap_or_else(|| format!("funnelrt/run{}", std::process::id()));
     realtime::install_termination_handler().map_err(|e| anyhow::anyhow!(e))?;
+    eprintln!(
+        "funnelrt run: service prefix `{prefix}`; watch it with\n  funnelrt monitor --services {prefix}"
+    );
     let table = solve_table_once(&scenario, settings, out)?;
     let (mut controller, mut plant) =
         start_processes(settings, &scenario, &prefix, table.as_deref())?;
