@@ -313,6 +313,10 @@ struct RunArgs {
     /// Service name prefix [default: funnelrt/run<pid>].
     #[arg(long)]
     services: Option<String>,
+    /// When the plant or the controller dies, keep the other one running (to restart the dead
+    /// one by hand on the same --services) instead of ending it a few periods later.
+    #[arg(long)]
+    wait_for_restart: bool,
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -332,6 +336,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         no_rt: args.no_rt,
         services: args.services.clone(),
         cores: (0, 1),
+        wait_for_restart: args.wait_for_restart,
     };
     let outcome = funnelrt::run::run(&settings)
         .with_context(|| format!("running {} in real time", args.scenario.display()))?;
@@ -370,6 +375,7 @@ fn default_run() -> anyhow::Result<()> {
         wait: WaitMode::Sleep,
         no_rt: false,
         services: None,
+        wait_for_restart: false,
     })
 }
 

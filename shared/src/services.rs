@@ -26,6 +26,9 @@ use crate::time::Nanos;
 /// The iceoryx2 service type of every channel: inter-process, shared memory.
 pub type Ipc = ipc::Service;
 
+/// A node of [`Ipc`], for users of this module that do not depend on iceoryx2 themselves.
+pub type IpcNode = Node<Ipc>;
+
 /// The default service prefix; tests and parallel runs pass their own (`--services`).
 pub const DEFAULT_PREFIX: &str = "funnelrt";
 

@@ -11,9 +11,10 @@
 
 pub mod external_plant;
 pub mod timing;
+pub mod watch;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
@@ -51,6 +52,9 @@ pub struct RunSettings {
     pub services: Option<String>,
     /// Cores of the controller and the plant.
     pub cores: (usize, usize),
+    /// When one process dies, keep the other running (for a restarted peer) instead of
+    /// ending it after [`watch::GRACE_PERIODS`].
+    pub wait_for_restart: bool,
 }
 
 /// What a real-time run produced.
@@ -210,8 +214,34 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     let horizon = scenario.horizon[1] - scenario.horizon[0];
     let give_up = realtime::now() + Nanos::from_secs_f64(horizon + 90.0);
     let mut signalled = false;
-    let (mut ctrl_status, mut plant_status) = (None, None);
+    let (mut ctrl_status, mut plant_status): (Option<ExitStatus>, Option<ExitStatus>) =
+        (None, None);
+    let mut watch = watch::Watch::new(&prefix);
+    let grace = Nanos::from_secs_f64(scenario.control_period()).times(watch::GRACE_PERIODS);
+    let mut death: Option<(String, Nanos)> = None;
     while ctrl_status.is_none() || (plant.is_some() && plant_status.is_none()) {
+        watch.poll();
+        // One child died while the other runs: say so now, end the survivor after the grace.
+        let died = match (ctrl_status, plant_status) {
+            (Some(s), None) if !s.success() && plant.is_some() => Some(("controller", s)),
+            (None, Some(s)) if !s.success() => Some(("plant", s)),
+            _ => None,
+        };
+        if let (None, Some((role, status))) = (&death, died) {
+            let cause = watch.death(role, status);
+            eprintln!("funnelrt run: {cause}");
+            death = Some((cause, realtime::now() + grace));
+        }
+        let survivor_due = death
+            .as_ref()
+            .is_some_and(|(_, at)| !settings.wait_for_restart && realtime::now() > *at);
+        if survivor_due && !signalled {
+            terminate(&controller);
+            if let Some(p) = &plant {
+                terminate(p);
+            }
+            signalled = true;
+        }
         if (realtime::termination_requested() || realtime::now() > give_up) && !signalled {
             terminate(&controller);
             if let Some(p) = &plant {
@@ -270,7 +300,9 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     let plant_ok = plant_status.is_none_or(|s| s.success());
     if !(ctrl_ok && plant_ok) || signalled {
         summary.completed = false;
-        summary.error = Some(if signalled {
+        summary.error = Some(if let Some((cause, _)) = &death {
+            format!("{cause} (see controller.json, plant.json)")
+        } else if signalled {
             "stopped by a signal or the launcher's time bound".into()
         } else {
             format!(

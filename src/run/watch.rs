@@ -1,0 +1,105 @@
+//! The launcher's watch over its two children: when one dies before the other, it is said at
+//! once with the cause and the run's time and cycle ("plant killed by SIGKILL at t = 1.74 s
+//! (cycle 1745)"), and the survivor is ended after a grace of a few periods (the controller
+//! needs its stale timeout to go safe and record it) unless the user waits for a restart.
+//!
+//! The time and cycle come from the controller's telemetry, read as a monitor reads it (a
+//! latest-value subscriber on the existing channel, opened once the controller created it).
+
+use std::os::unix::process::ExitStatusExt as _;
+use std::process::ExitStatus;
+
+use funnelrt_shared::msg::ControllerTelemetry;
+use funnelrt_shared::services::{self, IpcNode, Latest};
+
+/// Periods the survivor gets after a death before the launcher ends it: the controller's
+/// default stale timeout (3) plus 5, so its safe episode is in its recording.
+pub const GRACE_PERIODS: i64 = 8;
+
+/// What the launcher knows of the run's progress.
+pub struct Watch {
+    prefix: String,
+    ports: Option<(IpcNode, Latest<ControllerTelemetry>)>,
+    last: Option<ControllerTelemetry>,
+}
+
+impl Watch {
+    /// A watch over the run on `prefix`; nothing is opened yet.
+    pub fn new(prefix: &str) -> Self {
+        Self {
+            prefix: prefix.to_owned(),
+            ports: None,
+            last: None,
+        }
+    }
+
+    /// Takes the newest telemetry sample (opening the channel once it exists).
+    pub fn poll(&mut self) {
+        if self.ports.is_none() {
+            self.ports = services::create_node("funnelrt_launcher")
+                .ok()
+                .and_then(|node| {
+                    let rx =
+                        Latest::<ControllerTelemetry>::open_existing(&node, &self.prefix).ok()?;
+                    Some((node, rx))
+                });
+        }
+        if let Some((_, rx)) = &self.ports
+            && let Ok(Some(sample)) = rx.newest()
+        {
+            self.last = Some(sample);
+        }
+    }
+
+    /// "`role` killed by SIGKILL at t = 1.74 s (cycle 1745)", from the newest telemetry.
+    pub fn death(&self, role: &str, status: ExitStatus) -> String {
+        let when = self
+            .last
+            .map_or(" before the controller's first cycle".into(), |s| {
+                format!(" at t = {:.2} s (cycle {})", s.t.as_secs_f64(), s.seq)
+            });
+        format!("{role} {}{when}", exit_cause(status))
+    }
+}
+
+/// How a process ended, in words: "killed by SIGKILL", "exited with code 1".
+pub fn exit_cause(status: ExitStatus) -> String {
+    if let Some(signal) = status.signal() {
+        let name = match signal {
+            libc::SIGKILL => "SIGKILL".into(),
+            libc::SIGTERM => "SIGTERM".into(),
+            libc::SIGINT => "SIGINT".into(),
+            libc::SIGSEGV => "SIGSEGV".into(),
+            libc::SIGABRT => "SIGABRT".into(),
+            libc::SIGBUS => "SIGBUS".into(),
+            libc::SIGFPE => "SIGFPE".into(),
+            libc::SIGILL => "SIGILL".into(),
+            other => format!("signal {other}"),
+        };
+        format!("killed by {name}")
+    } else {
+        match status.code() {
+            Some(0) => "exited normally".into(),
+            Some(code) => format!("exited with code {code}"),
+            None => "ended".into(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn causes_name_the_signal_or_the_exit_code() {
+        assert_eq!(
+            exit_cause(ExitStatus::from_raw(libc::SIGKILL)),
+            "killed by SIGKILL"
+        );
+        assert_eq!(
+            exit_cause(ExitStatus::from_raw(1 << 8)),
+            "exited with code 1"
+        );
+        assert_eq!(exit_cause(ExitStatus::from_raw(0)), "exited normally");
+    }
+}
