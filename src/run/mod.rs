@@ -227,7 +227,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
             (None, Some(s)) if !s.success() => Some(("plant", s)),
             _ => None,
         };
-        if let (None, Some((role, status))) = (&death, died) {
+        if let (None, Some((role, status)), false) = (&death, died, signalled) {
             let cause = watch.death(role, status);
             eprintln!("funnelrt run: {cause}");
             death = Some((cause, realtime::now() + grace));
