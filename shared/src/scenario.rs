@@ -66,12 +66,13 @@ pub fn check_nonnegative(field: &'static str, value: f64) -> Result<(), ParamErr
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("{}: cannot read: {source}", file.display())]
+    #[error("{}: cannot read: {error}", file.display())]
     Io {
         /// The scenario file.
         file: PathBuf,
-        /// The underlying I/O error.
-        source: std::io::Error,
+        /// The underlying I/O error (in the message, not a separate cause, so that a report
+        /// of the error chain says it once).
+        error: std::io::Error,
     },
     /// The file is not valid TOML or does not match the schema (unknown or missing field, wrong
     /// type); the message carries the line and the key.
@@ -83,23 +84,46 @@ pub enum ScenarioError {
         message: String,
     },
     /// A number outside its allowed range.
-    #[error("{}: {source}", file.display())]
+    #[error("{}: {param}", file.display())]
     Range {
         /// The scenario file.
         file: PathBuf,
-        /// The field, its value and the allowed range.
-        source: ParamError,
+        /// The field, its value and the allowed range (in the message, not a separate cause,
+        /// so that a report of the error chain says it once).
+        param: ParamError,
     },
 }
 
 /// The models a scenario can name in its `model` field.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ModelKind {
     /// Benchmark A, the mass on a car.
     Car,
     /// Benchmark B, the five-bar carrying an elastic tool.
     Fivebar,
+}
+
+/// From a string only, so that a table or a number in `model` is reported as "expected a
+/// string, one of `car`, `fivebar`" (serde's derived enum accepts a one-key table and then
+/// says "wanted exactly 1 element, more than 1 element").
+impl<'de> Deserialize<'de> for ModelKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Name;
+        impl serde::de::Visitor<'_> for Name {
+            type Value = ModelKind;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a string, one of `car`, `fivebar`")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ModelKind, E> {
+                match v {
+                    "car" => Ok(ModelKind::Car),
+                    "fivebar" => Ok(ModelKind::Fivebar),
+                    other => Err(E::invalid_value(serde::de::Unexpected::Str(other), &self)),
+                }
+            }
+        }
+        d.deserialize_str(Name)
+    }
 }
 
 #[derive(Deserialize)]
@@ -400,7 +424,7 @@ impl Scenario {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
             file: path.to_owned(),
-            source,
+            error: source,
         })?;
         Self::parse(&text, path)
     }
@@ -414,7 +438,7 @@ impl Scenario {
         };
         let range_err = |source: ParamError| ScenarioError::Range {
             file: file.clone(),
-            source,
+            param: source,
         };
         let raw: RawScenario = toml::from_str(text).map_err(|e| parse_err(e.to_string()))?;
 

@@ -151,7 +151,37 @@ pub fn create_node(name: &str) -> Result<Node<Ipc>, SetupError> {
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| SetupError::new("node", name, e))
+        .map_err(|e| {
+            let mut err = SetupError::new("node", name, e);
+            if let Some(hint) = foreign_root_hint() {
+                err.detail.push_str(&hint);
+            }
+            err
+        })
+}
+
+/// Why node creation fails for a user who cannot write iceoryx2's root directory (another user,
+/// typically root, ran funnelrt first and created it with mode 0750), and the fix; `None`
+/// when the directory is missing or writable.
+fn foreign_root_hint() -> Option<String> {
+    use std::os::unix::ffi::OsStrExt as _;
+    use std::os::unix::fs::MetadataExt as _;
+    let root = Config::global_config().global.root_path().to_string();
+    let meta = std::fs::metadata(&root).ok()?;
+    let c_root = std::ffi::CString::new(std::path::Path::new(&root).as_os_str().as_bytes()).ok()?;
+    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
+    if unsafe { libc::access(c_root.as_ptr(), libc::W_OK | libc::X_OK) } == 0 {
+        return None;
+    }
+    // SAFETY: plain syscall.
+    let me = unsafe { libc::geteuid() };
+    Some(format!(
+        " (iceoryx2's directory {root} belongs to uid {} with mode {:o}, and this user (uid \
+         {me}) cannot write it: another user ran funnelrt first. Run funnelrt as that user, \
+         or, while no run is active, remove {root} as that user (e.g. `sudo rm -rf {root}`))",
+        meta.uid(),
+        meta.mode() & 0o7777
+    ))
 }
 
 /// Removes the shared-memory resources of nodes whose process died (SIGKILL, crash), so that a

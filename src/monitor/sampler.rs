@@ -52,10 +52,12 @@ pub fn start(
     let (tx, rx) = mpsc::channel();
     let (ready_tx, ready_rx) = mpsc::channel();
     let prefix = prefix.to_owned();
+    let thread_prefix = prefix.clone();
     // The iceoryx2 ports stay in the thread that uses them.
     let handle = std::thread::Builder::new()
         .name("monitor-reader".into())
         .spawn(move || {
+            let prefix = thread_prefix;
             let ports = services::create_node("funnelrt_monitor").and_then(|node| {
                 let telemetry = Backlog::<ControllerTelemetry>::attach(&node, &prefix)?;
                 let plant = Latest::<StateMsg>::open_existing(&node, &prefix).ok();
@@ -76,18 +78,12 @@ pub fn start(
         Ok(Err(e)) => {
             let _ = handle.join();
             Err(anyhow::anyhow!(
-                "cannot attach to the run on service prefix `{}`: {e} (is it running? \
-                 `funnelrt monitor` without --services lists the running runs)",
-                prefix_of(&e.name)
+                "cannot attach to the run on service prefix `{prefix}`: {e} (is it running? \
+                 `funnelrt monitor` without --services lists the running runs)"
             ))
         }
         Err(_) => anyhow::bail!("the monitor's reading thread ended before attaching"),
     }
-}
-
-/// The run prefix of a service name (the part before the channel suffix).
-fn prefix_of(service: &str) -> &str {
-    service.rsplit_once('/').map_or(service, |(p, _)| p)
 }
 
 fn read(
