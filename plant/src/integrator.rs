@@ -8,7 +8,7 @@
 //! constant (zero-order hold):
 //!
 //! ```text
-//! 1. RK4 on  q' = v,  v' = a0(q, v) + W(q, v) u      (AffineDynamics: λ eliminated, G v' = −(Gv)'v)
+//! 1. RK4 on  q' = v,  v' = a0(q, v) + W(q, v) u      (λ eliminated, G v' = −(Gv)'v)
 //! 2. q ← q − Gᵀ (G Gᵀ)⁻¹ g(q)                         Gauss–Newton, until ‖g‖∞ ≤ tol_q
 //! 3. v ← v − M⁻¹Gᵀ (G M⁻¹ Gᵀ)⁻¹ G v                   M-orthogonal (exact, linear)
 //! ```
@@ -19,7 +19,7 @@
 //! The velocity projection in the metric of M removes the constraint-violating part with the
 //! least change of kinetic energy.
 
-use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError};
+use funnelrt_shared::model::dynamics::{DynamicsError, constrained_acceleration};
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use nalgebra::Cholesky;
 
@@ -73,7 +73,7 @@ impl ProjectedRk4 {
     /// On error the state is unchanged.
     ///
     /// # Allocation
-    /// None: four `AffineDynamics` evaluations and the projections on stack matrices; the
+    /// None: four `constrained_acceleration` evaluations and the projections on stack matrices; the
     /// number of iterations is bounded by `max_projection_iterations`.
     #[allow(clippy::too_many_arguments)]
     pub fn step<const N: usize, const L: usize, const M: usize>(
@@ -92,7 +92,7 @@ impl ProjectedRk4 {
             return Err(StepError::NonFiniteState);
         }
         let accel = |q: &Vector<N>, v: &Vector<N>| -> Result<Vector<N>, StepError> {
-            Ok(AffineDynamics::evaluate(model, q, v, f_ext)?.acceleration(u))
+            Ok(constrained_acceleration(model, q, v, u, f_ext)?)
         };
         let (q0, v0) = (*q, *v);
         let half = 0.5 * h;

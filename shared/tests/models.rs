@@ -5,7 +5,8 @@
 
 use std::path::PathBuf;
 
-use funnelrt_shared::model::dynamics::AffineDynamics;
+use funnelrt_shared::model::dynamics::{AffineDynamics, constrained_acceleration};
+use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::model::linalg::solve_vector;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::{Scenario, System};
@@ -150,6 +151,51 @@ fn fivebar_derivatives_and_forces_agree_with_finite_differences() {
     check_derivatives(&model, &q0, &v);
     let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
     check_derivatives(&model, &q, &v);
+}
+
+/// Gravity enters the five-bar's forces through the precomputed levers: with g ≠ 0 the
+/// static forces must still be −∂V/∂q of the potential summed from the bodies' positions.
+#[test]
+fn fivebar_in_a_vertical_plane_has_forces_that_agree_with_its_potential() {
+    let (nominal, q0) = fivebar();
+    let mut params = nominal.params;
+    params.g = 9.81;
+    let model = FiveBar::new(params, nominal.delta0).unwrap();
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    check_derivatives(&model, &q, &Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3));
+}
+
+/// The five-bar's one-pass `dynamics_terms` (one sin/cos per angle) equals its separate
+/// evaluations to the last bit, and the plant's `constrained_acceleration` equals
+/// `AffineDynamics` to round-off.
+#[test]
+fn fivebar_dynamics_terms_equal_the_separate_evaluations() {
+    let (model, q0) = fivebar();
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    let v = Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3);
+    let (mut m1, mut f1, mut g1, mut c1) = (
+        Matrix::<5, 5>::zeros(),
+        Vector::<5>::zeros(),
+        Matrix::<2, 5>::zeros(),
+        Vector::<2>::zeros(),
+    );
+    model.dynamics_terms(&q, &v, &mut m1, &mut f1, &mut g1, &mut c1);
+    let (mut m2, mut f2, mut g2, mut c2) = (m1 * 0.0, f1 * 0.0, g1 * 0.0, c1 * 0.0);
+    model.mass_matrix(&q, &mut m2);
+    model.forces(&q, &v, &mut f2);
+    model.constraint_jacobian(&q, &mut g2);
+    model.constraint_curvature(&q, &v, &mut c2);
+    assert_eq!((m1, f1, g1, c1), (m2, f2, g2, c2));
+    let u = Vector::<2>::new(0.03, -0.02);
+    let f_ext = Vector::<5>::new(0.01, 0.0, 0.0, 0.0, 0.0);
+    let affine = AffineDynamics::evaluate(&model, &q, &v, &f_ext)
+        .unwrap()
+        .acceleration(&u);
+    let direct = constrained_acceleration(&model, &q, &v, &u, &f_ext).unwrap();
+    assert!(
+        (affine - direct).norm() < 1e-13 * affine.norm(),
+        "{affine} vs {direct}"
+    );
 }
 
 #[test]

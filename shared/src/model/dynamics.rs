@@ -11,9 +11,11 @@
 //!
 //! S is the Schur complement of `docs/method.md` §2 (internal dynamics without the DAE), the
 //! high-frequency gain of the output y = h(q).
-//! The plant integrates `v' = a0 + W u`; the servo-constraint inverse model solves
-//! `S u = y_ref'' − b` (`docs/method.md` §4, feedforward by servo-constraints) — the same
-//! numbers, so the two cannot disagree.
+//! The servo-constraint inverse model solves `S u = y_ref'' − b` (`docs/method.md` §4,
+//! feedforward by servo-constraints). The plant integrates the same `v' = a0 + W u` through
+//! [`constrained_acceleration`], which forms it for one given u (`v' = M⁻¹(r + Gᵀλ)`,
+//! `r = f + B u`, `λ = A⁻¹(−(Gv)'v − G M⁻¹ r)`) without the output terms and the columns of W:
+//! the same equations, equal to round-off.
 //! Only M and A need to be positive definite (Cholesky); S is solved by pivoted elimination.
 
 use nalgebra::Cholesky;
@@ -68,11 +70,8 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
         let mut b = Matrix::<N, M>::zeros();
         let mut h_jac = Matrix::<M, N>::zeros();
         let mut h_curv = Vector::<M>::zeros();
-        model.mass_matrix(q, &mut mass);
-        model.forces(q, v, &mut f);
+        model.dynamics_terms(q, v, &mut mass, &mut f, &mut g_jac, &mut g_curv);
         f += f_ext;
-        model.constraint_jacobian(q, &mut g_jac);
-        model.constraint_curvature(q, v, &mut g_curv);
         model.input_matrix(q, &mut b);
         model.output_jacobian(q, &mut h_jac);
         model.output_curvature(q, v, &mut h_curv);
@@ -96,7 +95,8 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
         })
     }
 
-    /// Accelerations v' for input u.
+    /// Accelerations v' for input u (the plant's own evaluation is
+    /// [`constrained_acceleration`]).
     pub fn acceleration(&self, u: &Vector<M>) -> Vector<N> {
         self.a0 + self.w * u
     }
@@ -106,4 +106,34 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
     pub fn servo_input(&self, y_dd: &Vector<M>) -> Option<Vector<M>> {
         solve_vector(&self.gain, &(y_dd - self.output_drift))
     }
+}
+
+/// The accelerations v' of the constrained dynamics at (q, v) for one input u and extra force
+/// `f_ext`: what the plant integrates, equal to `AffineDynamics::evaluate(..).acceleration(u)`
+/// to round-off at less than half its cost (no output Jacobian and curvature, no solve per
+/// input column).
+///
+/// # Allocation
+/// None: two Cholesky factorizations of N×N and L×L stack matrices.
+pub fn constrained_acceleration<const N: usize, const L: usize, const M: usize>(
+    model: &impl Model<N, L, M>,
+    q: &Vector<N>,
+    v: &Vector<N>,
+    u: &Vector<M>,
+    f_ext: &Vector<N>,
+) -> Result<Vector<N>, DynamicsError> {
+    let mut mass = Matrix::<N, N>::zeros();
+    let mut r = Vector::<N>::zeros();
+    let mut g_jac = Matrix::<L, N>::zeros();
+    let mut g_curv = Vector::<L>::zeros();
+    let mut b = Matrix::<N, M>::zeros();
+    model.dynamics_terms(q, v, &mut mass, &mut r, &mut g_jac, &mut g_curv);
+    model.input_matrix(q, &mut b);
+    r += f_ext + b * u;
+    let mass_chol = Cholesky::new(mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
+    let minv_r = mass_chol.solve(&r);
+    let minv_gt = mass_chol.solve(&g_jac.transpose());
+    let a_chol = Cholesky::new(g_jac * minv_gt).ok_or(DynamicsError::ConstraintsSingular)?;
+    let lambda = a_chol.solve(&(-g_curv - g_jac * minv_r));
+    Ok(minv_r + minv_gt * lambda)
 }

@@ -12,7 +12,7 @@
 use glam::DVec2;
 use serde::Deserialize;
 
-use super::planar::{AngleChain, put2};
+use super::planar::{AngleChain, AngleInertia, put2, unit_vectors};
 use super::{Matrix, Model, Vector};
 use crate::scenario::{ParamError, check_nonnegative, check_positive};
 
@@ -99,6 +99,9 @@ pub struct FiveBar {
     /// joint: perturbed plants keep the nominal value.
     pub delta0: f64,
     bodies: [Body; 5],
+    /// The bodies' inertia in absolute angles, from which M(q) and f(q, v) follow with one
+    /// sin/cos per angle.
+    inertia: AngleInertia<N>,
     /// Loop closure P1 − P2.
     closure: AngleChain<N>,
     /// Tool tip T.
@@ -161,10 +164,13 @@ impl FiveBar {
             coef: closure_coef,
         };
         let tip = p2.extended(PSI, p.tool_length);
+        let inertia =
+            AngleInertia::of_bodies(bodies.iter().map(|b| (&b.com, b.mass, b.angle, b.inertia)));
         Ok(Self {
             params,
             delta0,
             bodies,
+            inertia,
             closure,
             tip,
             end_point: p2,
@@ -257,38 +263,43 @@ impl FiveBar {
         self.tip.position(q)
     }
 
-    /// Spring torque acting on the tool, −k(ψ − φ2 − δ0) − d(ψ' − φ2') (N·m).
-    fn spring_torque(&self, q: &Vector<N>, v: &Vector<N>) -> f64 {
+    /// Adds the spring-damper torque τ = −k(ψ − φ2 − δ0) − d(ψ' − φ2') (N·m): +τ on the tool,
+    /// −τ on distal link 2.
+    fn add_spring_torque(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
         let deflection = q[idx::PSI] - q[idx::PHI2] - self.delta0;
         let rate = v[idx::PSI] - v[idx::PHI2];
-        -self.params.k * deflection - self.params.d * rate
+        let tau = -self.params.k * deflection - self.params.d * rate;
+        out[idx::PSI] += tau;
+        out[idx::PHI2] -= tau;
     }
 }
 
 impl Model<N, L, M> for FiveBar {
     fn mass_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, N>) {
-        out.fill(0.0);
-        let mut jac = Matrix::<2, N>::zeros();
-        for body in &self.bodies {
-            body.com.jacobian(q, &mut jac);
-            *out += body.mass * jac.transpose() * jac;
-            out[(body.angle, body.angle)] += body.inertia;
-        }
+        self.inertia.mass_matrix(&unit_vectors(q), out);
     }
 
     fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        out.fill(0.0);
-        let mut jac = Matrix::<2, N>::zeros();
-        for body in &self.bodies {
-            body.com.jacobian(q, &mut jac);
-            // Kane: −m Jᵀ (J' v) for the velocity-quadratic part, −m g Jᵀ e_y for gravity.
-            let accel = body.com.curvature(q, v) + DVec2::new(0.0, self.params.g);
-            let force = nalgebra::Vector2::new(accel.x, accel.y) * (-body.mass);
-            *out += jac.transpose() * force;
-        }
-        let tau = self.spring_torque(q, v);
-        out[idx::PSI] += tau;
-        out[idx::PHI2] -= tau;
+        self.inertia.forces(&unit_vectors(q), v, self.params.g, out);
+        self.add_spring_torque(q, v, out);
+    }
+
+    /// One sin/cos per angle for all four terms.
+    fn dynamics_terms(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        mass: &mut Matrix<N, N>,
+        forces: &mut Vector<N>,
+        g_jac: &mut Matrix<L, N>,
+        g_curv: &mut Vector<L>,
+    ) {
+        let e = unit_vectors(q);
+        self.inertia.mass_matrix(&e, mass);
+        self.inertia.forces(&e, v, self.params.g, forces);
+        self.add_spring_torque(q, v, forces);
+        self.closure.jacobian_from(&e, g_jac);
+        put2(g_curv, 0, self.closure.curvature_from(&e, v));
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {

@@ -55,6 +55,24 @@ pub trait Model<const N: usize, const L: usize, const M: usize, const P: usize =
     fn output_jacobian(&self, q: &Vector<N>, out: &mut Matrix<M, N>);
     /// Velocity-quadratic term (∂(h'(q) v)/∂q) v of the output acceleration.
     fn output_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<M>);
+    /// M(q), f(q, v), G(q) and the constraint curvature (∂(G v)/∂q) v at one state in one
+    /// call: what the constrained dynamics needs at every integrator stage. The default calls
+    /// the four methods; a model whose terms share work (the five-bar's sin and cos of each
+    /// angle) overrides it.
+    fn dynamics_terms(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        mass: &mut Matrix<N, N>,
+        forces: &mut Vector<N>,
+        g_jac: &mut Matrix<L, N>,
+        g_curv: &mut Vector<L>,
+    ) {
+        self.mass_matrix(q, mass);
+        self.forces(q, v, forces);
+        self.constraint_jacobian(q, g_jac);
+        self.constraint_curvature(q, v, g_curv);
+    }
     /// Total mechanical energy (kinetic plus potential, including springs) in J; conserved
     /// when dampers and inputs are zero. Used to check integrators.
     fn energy(&self, q: &Vector<N>, v: &Vector<N>) -> f64;

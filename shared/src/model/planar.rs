@@ -55,6 +55,22 @@ impl<const N: usize> AngleChain<N> {
         })
     }
 
+    /// [`Self::jacobian`] from the unit vectors `e` of [`unit_vectors`] (no sin/cos).
+    pub fn jacobian_from(&self, e: &[DVec2; N], out: &mut Matrix<2, N>) {
+        out.fill(0.0);
+        for (i, c) in self.levers() {
+            let d = c * e[i].perp();
+            out[(0, i)] = d.x;
+            out[(1, i)] = d.y;
+        }
+    }
+
+    /// [`Self::curvature`] from the unit vectors `e` of [`unit_vectors`] (no sin/cos).
+    pub fn curvature_from(&self, e: &[DVec2; N], v: &Vector<N>) -> DVec2 {
+        self.levers()
+            .fold(DVec2::ZERO, |a, (i, c)| a - c * v[i] * v[i] * e[i])
+    }
+
     /// The chain translated by `offset`.
     pub fn shifted(&self, offset: DVec2) -> Self {
         Self {
@@ -70,6 +86,87 @@ impl<const N: usize> AngleChain<N> {
         Self {
             base: self.base,
             coef,
+        }
+    }
+}
+
+/// The unit vectors e(qᵢ) = (cos qᵢ, sin qᵢ) of every angle coordinate: the one place the
+/// dynamics evaluates sin and cos.
+pub fn unit_vectors<const N: usize>(q: &Vector<N>) -> [DVec2; N] {
+    std::array::from_fn(|i| DVec2::from_angle(q[i]))
+}
+
+/// The inertia of rigid bodies whose centres of mass are [`AngleChain`]s, reduced to constants.
+///
+/// Body b's centre-of-mass Jacobian has columns `c_bi e⊥(qᵢ)`, so its share of the mass matrix
+/// `m_b JᵀJ` has entries `m_b c_bi c_bj cos(qᵢ − qⱼ)`. Summed over the bodies,
+///
+/// ```text
+/// M(q)ᵢⱼ = Kᵢⱼ (e(qᵢ)·e(qⱼ)) + δᵢⱼ Iᵢ,            Kᵢⱼ = Σ_b m_b c_bi c_bj
+/// f(q, v)ᵢ = Σⱼ Kᵢⱼ vⱼ² (e⊥(qᵢ)·e(qⱼ)) − g cos qᵢ Σ_b m_b c_bi
+/// ```
+///
+/// (Kane: `f = −Σ_b m_b Jᵀ (J'v + g e_y)`, with `J'v = −Σⱼ c_bj vⱼ² e(qⱼ)`), where Iᵢ sums the
+/// central inertias of the bodies whose orientation is angle i. K and the gravity levers are
+/// fixed when the model is built; an evaluation then needs one sin/cos per angle and no
+/// per-body Jacobian products.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AngleInertia<const N: usize> {
+    /// Kᵢⱼ = Σ_b m_b c_bi c_bj (kg·m²).
+    coupling: [[f64; N]; N],
+    /// Σ_b m_b c_bi (kg·m), the lever of gravity on angle i.
+    gravity_lever: [f64; N],
+    /// Central inertia Iᵢ of the bodies oriented by angle i (kg·m²).
+    rotational: [f64; N],
+}
+
+impl<const N: usize> AngleInertia<N> {
+    /// The inertia of bodies given as (centre of mass, mass in kg, index of the angle that is
+    /// the body's orientation, central inertia in kg·m²).
+    pub fn of_bodies<'a>(
+        bodies: impl Iterator<Item = (&'a AngleChain<N>, f64, usize, f64)>,
+    ) -> Self {
+        let mut out = Self {
+            coupling: [[0.0; N]; N],
+            gravity_lever: [0.0; N],
+            rotational: [0.0; N],
+        };
+        for (com, mass, angle, inertia) in bodies {
+            for i in 0..N {
+                out.gravity_lever[i] += mass * com.coef[i];
+                for j in 0..N {
+                    out.coupling[i][j] += mass * com.coef[i] * com.coef[j];
+                }
+            }
+            out.rotational[angle] += inertia;
+        }
+        out
+    }
+
+    /// M(q) from the unit vectors `e` of [`unit_vectors`].
+    pub fn mass_matrix(&self, e: &[DVec2; N], out: &mut Matrix<N, N>) {
+        for i in 0..N {
+            for j in i..N {
+                let m = self.coupling[i][j] * e[i].dot(e[j]);
+                out[(i, j)] = m;
+                out[(j, i)] = m;
+            }
+            out[(i, i)] += self.rotational[i];
+        }
+    }
+
+    /// f(q, v): velocity-quadratic and gravity (g along −y, m/s²) forces, from the unit
+    /// vectors `e` of [`unit_vectors`].
+    pub fn forces(&self, e: &[DVec2; N], v: &Vector<N>, g: f64, out: &mut Vector<N>) {
+        for i in 0..N {
+            let perp = e[i].perp();
+            let mut f = -g * e[i].x * self.gravity_lever[i];
+            for j in 0..N {
+                if j != i {
+                    f += self.coupling[i][j] * v[j] * v[j] * perp.dot(e[j]);
+                }
+            }
+            out[i] = f;
         }
     }
 }
