@@ -1,7 +1,7 @@
 //! `funnelrt results` and `funnelrt rate-sweep`: the three-way comparison of
-//! `docs/benchmark-systems.md` (every scenario × {ff, fb, ff+fb}) written as a Markdown table
-//! with the plots beside it, and the control-rate sweep that finds the lowest rate at which the
-//! feedback still holds the
+//! `docs/benchmark-systems.md` (every scenario × {ff, fb, ff+fb}, and the ff+lqr baseline of
+//! `docs/lqr.md`) written as a Markdown table with the plots beside it, and the control-rate
+//! sweep that finds the lowest rate at which the feedback still holds the
 //! funnel. Both only run [`simulate_scenario`] and read its [`Summary`]: every figure is
 //! measured by the same recording as a single `funnelrt simulate`.
 
@@ -18,10 +18,11 @@ use funnelrt_controller::choice::ControllerChoice;
 /// The scenarios of the comparison, in table order (file stems under `scenarios/`).
 pub const SCENARIOS: [&str; 5] = ["a1", "a2", "a2-mismatch", "b-nominal", "b-mismatch"];
 /// The controllers of the comparison.
-pub const CONTROLLERS: [ControllerChoice; 3] = [
+pub const CONTROLLERS: [ControllerChoice; 4] = [
     ControllerChoice::Ff,
     ControllerChoice::Fb,
     ControllerChoice::FfFb,
+    ControllerChoice::FfLqr,
 ];
 
 /// One run of the comparison or the sweep: its summary, or why it could not be set up.

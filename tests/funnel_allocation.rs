@@ -1,5 +1,6 @@
 //! One controller step allocates nothing: the ff+fb law of B-mismatch (table lookup, new-output
-//! schedule lookup, rate observer, funnel chain) and the minimum-phase law of A1, over every
+//! schedule lookup, rate observer, funnel chain), its ff+lqr baseline (table lookup, gain
+//! lookup, integrator) and the minimum-phase law of A1, over every
 //! sample of their horizons and beyond, including a non-finite measurement and errors outside
 //! the funnel, under the counting global allocator (`funnelrt_shared::alloc_count`, per
 //! thread).
@@ -12,6 +13,7 @@ use funnelrt_controller::feedforward::{GeneratorOptions, generate};
 use funnelrt_controller::feedforward_law::{FeedforwardLaw, LookupPoint};
 use funnelrt_controller::funnel::WithFeedforward;
 use funnelrt_controller::funnel::setup::funnel_feedback;
+use funnelrt_controller::lqr::{LqrFeedback, LqrParams};
 use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
@@ -91,6 +93,46 @@ fn the_ff_plus_fb_step_of_b_mismatch_allocates_nothing() {
     }
     let v = std::hint::black_box(vec![1u8; 16]);
     assert!(allocations() > 0, "the counter counts: {v:?}");
+}
+
+#[test]
+fn the_ff_plus_lqr_step_of_b_mismatch_allocates_nothing() {
+    let s = scenario("b-mismatch");
+    let table = Arc::new(
+        generate(&s, &GeneratorOptions::default(), &mut |_| {})
+            .unwrap()
+            .table,
+    );
+    let System::FiveBar { model, .. } = &s.system else {
+        panic!("five-bar scenario")
+    };
+    let period = s.control_period();
+    let params = LqrParams::new(
+        model,
+        table.clone(),
+        period,
+        LookupPoint::Middle.offset(period),
+        Interpolation::Linear,
+        &s.control.lqr,
+    )
+    .unwrap();
+    let mut law = WithFeedforward {
+        feedforward: FeedforwardLaw::<2>::new(
+            table.clone(),
+            period,
+            LookupPoint::Middle,
+            Interpolation::Linear,
+        )
+        .unwrap(),
+        feedback: LqrFeedback::new(Arc::new(params)),
+    };
+    for offset in [1e-4, 0.05] {
+        let counted = allocations_over_run(model, &table, period, offset, &mut law);
+        assert_eq!(
+            counted, 0,
+            "heap allocations in the steps (output offset {offset} m)"
+        );
+    }
 }
 
 #[test]

@@ -11,6 +11,7 @@ use crate::funnel::WithFeedforward;
 use crate::funnel::setup::{
     FeedbackSetupError, InternalModel, funnel_feedback, funnel_feedback_with,
 };
+use crate::lqr::{LqrFeedback, LqrParams, LqrSetupError};
 use crate::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
@@ -33,6 +34,9 @@ pub enum ControllerChoice {
     /// Feedforward plus funnel feedback.
     #[value(name = "ff+fb")]
     FfFb,
+    /// Feedforward plus a time-varying LQR on the state error (the baseline, `docs/lqr.md`).
+    #[value(name = "ff+lqr")]
+    FfLqr,
 }
 
 impl ControllerChoice {
@@ -43,6 +47,7 @@ impl ControllerChoice {
             Self::Ff => "ff",
             Self::Fb => "fb",
             Self::FfFb => "ff+fb",
+            Self::FfLqr => "ff+lqr",
         }
     }
 }
@@ -65,6 +70,9 @@ pub enum ControllerError {
     /// The funnel feedback could not be set up (its assumptions fail along the reference).
     #[error(transparent)]
     Feedback(#[from] FeedbackSetupError),
+    /// The LQR could not be set up.
+    #[error(transparent)]
+    Lqr(#[from] LqrSetupError),
 }
 
 impl ControllerChoice {
@@ -124,6 +132,22 @@ where
             Ok(Box::new(WithFeedforward {
                 feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
                 feedback: funnel_feedback_with(scenario, model, reference, table, true)?,
+            }))
+        }
+        ControllerChoice::FfLqr => {
+            let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
+            let period = scenario.control_period();
+            let params = LqrParams::new(
+                model,
+                Arc::clone(table),
+                period,
+                ff_options.lookup.offset(period),
+                ff_options.interpolation,
+                &scenario.control.lqr,
+            )?;
+            Ok(Box::new(WithFeedforward {
+                feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
+                feedback: LqrFeedback::new(Arc::new(params)),
             }))
         }
     }

@@ -1,5 +1,5 @@
-//! funnelrt controller: the control laws (feedforward table lookup, funnel feedback), the
-//! offline feedforward generator and the fixed-rate controller process.
+//! funnelrt controller: the control laws (feedforward table lookup, funnel feedback, the LQR
+//! baseline), the offline feedforward generator and the fixed-rate controller process.
 //!
 //! Every law implements [`ControlLaw`]: a measurement in, a command out, no transport in sight.
 #![deny(missing_docs)]
@@ -10,6 +10,7 @@ pub mod feedforward;
 pub mod feedforward_law;
 pub mod funnel;
 pub mod internal;
+pub mod lqr;
 pub mod process;
 pub mod run_table;
 

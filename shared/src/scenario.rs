@@ -232,6 +232,73 @@ pub struct ControlSpec {
     /// rate (s). Default 0.05.
     #[serde(default = "default_residual_time_constant")]
     pub residual_time_constant: f64,
+    /// Weights of the `ff+lqr` baseline (`[control.lqr]`, `docs/lqr.md`).
+    #[serde(default)]
+    pub lqr: LqrWeights,
+}
+
+/// Weights of the time-varying LQR of the `ff+lqr` baseline (`[control.lqr]`): the stage cost
+/// is `w_y ‖h'(q_ref) δq‖² + w_q ‖δq‖² + w_v ‖δv‖² + w_i ‖ξ‖² + w_u ‖u_fb‖²` per control
+/// period, δ the state error from the table's (q_ref, v_ref) in coordinates consistent with the
+/// loop closure, ξ the integral of the measured output error (`docs/lqr.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqrWeights {
+    /// w_y on the output error h'(q_ref) δq (1/m²), ≥ 0. Default 1e5 (the defaults were chosen
+    /// on B-mismatch, `docs/lqr.md`).
+    #[serde(default = "default_lqr_output")]
+    pub output_weight: f64,
+    /// w_q on every coordinate error (1/rad² or 1/m²), ≥ 0. Default 1.
+    #[serde(default = "default_lqr_position")]
+    pub position_weight: f64,
+    /// w_v on every velocity error (1/(rad/s)² or 1/(m/s)²), ≥ 0. Default 0.01.
+    #[serde(default = "default_lqr_velocity")]
+    pub velocity_weight: f64,
+    /// w_i on the integral of the output error ξ = ∫(y − y_ref) (1/(m·s)²), ≥ 0. Default 1e9.
+    #[serde(default = "default_lqr_integral")]
+    pub integral_weight: f64,
+    /// w_u on the feedback input (1/(N·m)² or 1/N²), > 0. Default 1.
+    #[serde(default = "default_lqr_input")]
+    pub input_weight: f64,
+}
+
+fn default_lqr_output() -> f64 {
+    1e5
+}
+fn default_lqr_position() -> f64 {
+    1.0
+}
+fn default_lqr_velocity() -> f64 {
+    0.01
+}
+fn default_lqr_integral() -> f64 {
+    1e9
+}
+fn default_lqr_input() -> f64 {
+    1.0
+}
+
+impl Default for LqrWeights {
+    fn default() -> Self {
+        Self {
+            output_weight: default_lqr_output(),
+            position_weight: default_lqr_position(),
+            velocity_weight: default_lqr_velocity(),
+            integral_weight: default_lqr_integral(),
+            input_weight: default_lqr_input(),
+        }
+    }
+}
+
+impl LqrWeights {
+    /// Checks every weight; errors name the field relative to `[control.lqr]`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_nonnegative("output_weight", self.output_weight)?;
+        check_nonnegative("position_weight", self.position_weight)?;
+        check_nonnegative("velocity_weight", self.velocity_weight)?;
+        check_nonnegative("integral_weight", self.integral_weight)?;
+        check_positive("input_weight", self.input_weight)
+    }
 }
 
 fn default_rate() -> f64 {
@@ -267,6 +334,7 @@ impl Default for ControlSpec {
             level0_bound: default_level0_bound(),
             rate_time_constant: default_rate_time_constant(),
             residual_time_constant: default_residual_time_constant(),
+            lqr: LqrWeights::default(),
         }
     }
 }
@@ -278,6 +346,7 @@ impl ControlSpec {
         check_positive("time_scale", self.time_scale)?;
         check_positive("rate_time_constant", self.rate_time_constant)?;
         check_positive("residual_time_constant", self.residual_time_constant)?;
+        self.lqr.validate().map_err(|e| e.in_section("lqr"))?;
         if !(self.alpha_max.is_finite() && self.alpha_max > 1.0) {
             return Err(ParamError::new(
                 "alpha_max",

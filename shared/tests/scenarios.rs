@@ -111,3 +111,26 @@ fn a_missing_file_is_named() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_zero_lqr_input_weight_names_the_file_the_field_and_the_range() {
+    let msg = error_of(&a1_with(
+        "[control]",
+        "[control.lqr]\ninput_weight = 0.0\n\n[control]",
+    ));
+    // TOML puts a `[control.lqr]` table before `[control]` into the same `control` table.
+    assert!(
+        msg.contains("broken.toml")
+            && msg.contains("control.lqr.input_weight")
+            && msg.contains("> 0"),
+        "{msg}"
+    );
+    let msg = error_of(&a1_with(
+        "[control]",
+        "[control.lqr]\nintegral_weight = -1.0\n\n[control]",
+    ));
+    assert!(
+        msg.contains("control.lqr.integral_weight") && msg.contains(">= 0"),
+        "{msg}"
+    );
+}
