@@ -80,6 +80,10 @@ pub struct PlantConfig {
     pub disturbances: Vec<Disturbance>,
     /// Measurement noise.
     pub noise: NoiseSpec,
+    /// Measurement delay in control samples (calls of `measure`).
+    pub delay_samples: u32,
+    /// Actuator limit: each input is clamped to [−limit, limit] (N·m or N).
+    pub input_limit: Option<f64>,
 }
 
 impl PlantConfig {
@@ -90,6 +94,8 @@ impl PlantConfig {
             substeps: spec.substeps,
             disturbances: spec.disturbances.clone(),
             noise: spec.noise,
+            delay_samples: spec.delay_samples,
+            input_limit: spec.input_limit,
         }
     }
 
@@ -100,6 +106,8 @@ impl PlantConfig {
             substeps,
             disturbances: Vec::new(),
             noise: NoiseSpec::default(),
+            delay_samples: 0,
+            input_limit: None,
         }
     }
 }
@@ -118,6 +126,12 @@ pub struct SimulatedPlant<Mo, const N: usize, const L: usize, const M: usize> {
     disturbances: Vec<SwitchedForce>,
     noise_spec: NoiseSpec,
     noise: GaussianNoise,
+    input_limit: Option<f64>,
+    /// The last d + 1 measurements (q, v, y); `delayed_next` is the slot the next one goes to.
+    delayed: Vec<Measurement<N, M>>,
+    delayed_next: usize,
+    /// Measurements taken so far, capped at d + 1 (before that the oldest one is repeated).
+    delayed_filled: usize,
     state: PlantState<N>,
 }
 
@@ -151,6 +165,10 @@ impl<Mo: Model<N, L, M>, const N: usize, const L: usize, const M: usize>
             disturbances,
             noise_spec: config.noise,
             noise: GaussianNoise::new(config.noise.seed),
+            input_limit: config.input_limit,
+            delayed: vec![Measurement::default(); config.delay_samples as usize + 1],
+            delayed_next: 0,
+            delayed_filled: 0,
             state: initial,
         };
         plant.set_state(initial)?;
@@ -191,7 +209,18 @@ impl<Mo: Model<N, L, M>, const N: usize, const L: usize, const M: usize> Plant<N
         Ok(())
     }
 
+    /// With an actuator limit, each input is clamped to it (a NaN stays NaN and is refused).
     fn step(&mut self, u: &Vector<M>, hold: Nanos) -> Result<(), StepError> {
+        let u = &match self.input_limit {
+            Some(limit) => u.map(|x| {
+                if x.is_nan() {
+                    x
+                } else {
+                    x.clamp(-limit, limit)
+                }
+            }),
+            None => *u,
+        };
         let (mut q, mut v) = (self.state.q, self.state.v);
         let substeps = i64::from(self.substeps);
         let h = hold.as_secs_f64() / substeps as f64;
@@ -211,12 +240,18 @@ impl<Mo: Model<N, L, M>, const N: usize, const L: usize, const M: usize> Plant<N
 
     /// A channel whose standard deviation is 0 is exact and draws no noise (the draws would
     /// cost more than the rest of the measurement), so its noise stream goes to the others.
+    /// With a delay of d samples, q, v and y are those measured d calls earlier (the first
+    /// measurement until d have been taken); t is always the current time.
     fn measure(&mut self, out: &mut Measurement<N, M>) {
         out.t = self.state.t;
         out.v = self.state.v;
         out.q = self.state.q;
         self.model.output(&self.state.q, &mut out.y);
-        let (q_std, y_std) = (self.noise_spec.q_std, self.noise_spec.y_std);
+        let (q_std, v_std, y_std) = (
+            self.noise_spec.q_std,
+            self.noise_spec.v_std,
+            self.noise_spec.y_std,
+        );
         if q_std > 0.0 {
             for q in out.q.iter_mut() {
                 *q += q_std * self.noise.standard_normal();
@@ -226,6 +261,25 @@ impl<Mo: Model<N, L, M>, const N: usize, const L: usize, const M: usize> Plant<N
             for y in out.y.iter_mut() {
                 *y += y_std * self.noise.standard_normal();
             }
+        }
+        if v_std > 0.0 {
+            for v in out.v.iter_mut() {
+                *v += v_std * self.noise.standard_normal();
+            }
+        }
+        let ring = self.delayed.len();
+        if ring > 1 {
+            self.delayed[self.delayed_next] = *out;
+            self.delayed_filled = (self.delayed_filled + 1).min(ring);
+            let oldest = if self.delayed_filled < ring {
+                0
+            } else {
+                (self.delayed_next + 1) % ring
+            };
+            self.delayed_next = (self.delayed_next + 1) % ring;
+            let t = out.t;
+            *out = self.delayed[oldest];
+            out.t = t;
         }
     }
 

@@ -208,3 +208,91 @@ fn the_time_advances_by_exactly_the_hold_interval() {
     }
     assert_eq!(plant.state().t, Nanos(1_000_000_000));
 }
+
+/// A moving five-bar plant (cranks driven) with `config`, from rest.
+fn driven(config: &PlantConfig) -> SimulatedPlant<FiveBar, 5, 2, 2> {
+    let (model, _, rest, _) = mismatch();
+    SimulatedPlant::new(model, config, at_rest(rest)).unwrap()
+}
+
+#[test]
+fn a_delay_of_d_samples_reports_the_state_of_d_samples_earlier_stamped_now() {
+    let u = Vector::<2>::new(0.05, -0.03);
+    let mut exact = driven(&PlantConfig::ideal(1));
+    let delayed_config = PlantConfig {
+        delay_samples: 3,
+        ..PlantConfig::ideal(1)
+    };
+    let mut delayed = driven(&delayed_config);
+    let (mut m_exact, mut m_delayed) = (Measurement::default(), Measurement::default());
+    let mut history = Vec::new();
+    for k in 0..50 {
+        exact.measure(&mut m_exact);
+        delayed.measure(&mut m_delayed);
+        history.push(m_exact);
+        let want = history[k.max(3) - 3];
+        assert_eq!(
+            m_delayed.t, m_exact.t,
+            "sample {k}: stamped with the current time"
+        );
+        assert_eq!(
+            (m_delayed.q, m_delayed.v, m_delayed.y),
+            (want.q, want.v, want.y),
+            "sample {k}"
+        );
+        exact.step(&u, T).unwrap();
+        delayed.step(&u, T).unwrap();
+    }
+    assert_ne!(m_delayed.q, m_exact.q, "the state moved");
+}
+
+#[test]
+fn an_actuator_limit_clamps_every_input_in_the_plant() {
+    let limited_config = PlantConfig {
+        input_limit: Some(0.02),
+        ..PlantConfig::ideal(1)
+    };
+    let mut limited = driven(&limited_config);
+    let mut clamped = driven(&PlantConfig::ideal(1));
+    for _ in 0..100 {
+        limited.step(&Vector::<2>::new(0.5, -0.01), T).unwrap();
+        clamped.step(&Vector::<2>::new(0.02, -0.01), T).unwrap();
+    }
+    assert_eq!(limited.state(), clamped.state());
+    assert!(limited.state().v.norm() > 0.0, "it moved");
+    assert!(matches!(
+        limited.step(&Vector::<2>::new(f64::NAN, 0.0), T),
+        Err(StepError::NonFiniteInput)
+    ));
+}
+
+#[test]
+fn velocity_noise_has_its_standard_deviation_and_is_drawn_after_q_and_y() {
+    let config = |v_std: f64| PlantConfig {
+        noise: NoiseSpec {
+            seed: 7,
+            q_std: 1e-5,
+            y_std: 1e-5,
+            v_std,
+        },
+        ..PlantConfig::ideal(1)
+    };
+    let (model, _, rest, _) = mismatch();
+    let mut noisy = SimulatedPlant::new(model, &config(1e-4), at_rest(rest)).unwrap();
+    let mut exact_v = SimulatedPlant::new(model, &config(0.0), at_rest(rest)).unwrap();
+    let n = 4000;
+    let (mut m, mut m0) = (Measurement::default(), Measurement::default());
+    let mut sum_sq = 0.0;
+    for k in 0..n {
+        noisy.measure(&mut m);
+        exact_v.measure(&mut m0);
+        if k == 0 {
+            // The v draws follow the q and y draws: v_std = 0 keeps earlier seeds' streams.
+            assert_eq!((m.q, m.y), (m0.q, m0.y), "q and y of the first sample");
+        }
+        assert_eq!(m0.v, exact_v.state().v);
+        sum_sq += (m.v - noisy.state().v).norm_squared() / 5.0;
+    }
+    let std_v = (sum_sq / n as f64).sqrt();
+    assert!((std_v / 1e-4 - 1.0).abs() < 0.05, "v noise std {std_v:e}");
+}

@@ -179,6 +179,9 @@ struct RawPlant {
     noise: NoiseSpec,
     #[serde(default = "default_substeps")]
     substeps: u32,
+    #[serde(default)]
+    delay_samples: u32,
+    input_limit: Option<f64>,
 }
 
 fn default_substeps() -> u32 {
@@ -408,6 +411,10 @@ pub struct NoiseSpec {
     /// On every measured output coordinate y (m).
     #[serde(default)]
     pub y_std: f64,
+    /// On every measured velocity v (rad/s or m/s); 0 (the default) measures v exactly, as
+    /// `docs/benchmark-systems.md` assumes.
+    #[serde(default)]
+    pub v_std: f64,
 }
 
 /// What the plant does that the controller's model does not know.
@@ -421,7 +428,16 @@ pub struct PlantSpec {
     pub noise: NoiseSpec,
     /// Integrator steps per control period (≥ 1).
     pub substeps: u32,
+    /// Measurement delay d in control samples (0 to [`MAX_DELAY_SAMPLES`]): the sensors report
+    /// the q, v and y of d samples earlier, stamped with the current time. Default 0.
+    pub delay_samples: u32,
+    /// Actuator limit u_max (N·m or N, > 0): the plant applies each input clamped to
+    /// [−u_max, u_max]. Default none.
+    pub input_limit: Option<f64>,
 }
+
+/// The largest measurement delay a scenario may ask for (samples).
+pub const MAX_DELAY_SAMPLES: u32 = 100;
 
 /// The model of a scenario: the controller's nominal one and the plant's true one.
 // Built once at setup and matched on to pick the generic code path; its size does not matter.
@@ -546,6 +562,18 @@ impl Scenario {
             .map_err(|e| range_err(e.in_section("plant.noise")))?;
         check_nonnegative("y_std", raw.plant.noise.y_std)
             .map_err(|e| range_err(e.in_section("plant.noise")))?;
+        check_nonnegative("v_std", raw.plant.noise.v_std)
+            .map_err(|e| range_err(e.in_section("plant.noise")))?;
+        if raw.plant.delay_samples > MAX_DELAY_SAMPLES {
+            return Err(range_err(ParamError::new(
+                "plant.delay_samples",
+                f64::from(raw.plant.delay_samples),
+                "0 to 100 (control samples)",
+            )));
+        }
+        if let Some(limit) = raw.plant.input_limit {
+            check_positive("input_limit", limit).map_err(|e| range_err(e.in_section("plant")))?;
+        }
 
         // The plant's parameters are the nominal ones with the `[plant.params]` entries replaced.
         let mut plant_table = raw.params.clone();
@@ -710,6 +738,8 @@ impl Scenario {
                 disturbances: raw.plant.disturbance,
                 noise: raw.plant.noise,
                 substeps: raw.plant.substeps,
+                delay_samples: raw.plant.delay_samples,
+                input_limit: raw.plant.input_limit,
             },
         })
     }

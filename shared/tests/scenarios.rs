@@ -134,3 +134,39 @@ fn a_zero_lqr_input_weight_names_the_file_the_field_and_the_range() {
         "{msg}"
     );
 }
+
+#[test]
+fn bad_noise_delay_and_input_limit_values_name_the_file_the_field_and_the_range() {
+    let cases = [
+        ("[plant.noise]\nv_std = -1e-4", "plant.noise.v_std", ">= 0"),
+        ("delay_samples = 101", "plant.delay_samples", "0 to 100"),
+        ("input_limit = 0.0", "plant.input_limit", "> 0"),
+    ];
+    for (line, field, range) in cases {
+        let text = if line.starts_with('[') {
+            a1_with(
+                "initial = { kind = \"rest\" }",
+                &format!("initial = {{ kind = \"rest\" }}\n{line}"),
+            )
+        } else {
+            a1_with(
+                "initial = { kind = \"rest\" }",
+                &format!("{line}\ninitial = {{ kind = \"rest\" }}"),
+            )
+        };
+        let msg = error_of(&text);
+        assert!(
+            msg.contains("broken.toml") && msg.contains(field) && msg.contains(range),
+            "{field}: {msg}"
+        );
+    }
+    let ok = a1_with(
+        "initial = { kind = \"rest\" }",
+        "delay_samples = 1\ninput_limit = 0.05\ninitial = { kind = \"rest\" }",
+    );
+    let s = Scenario::parse(&ok, Path::new("scenarios/ok.toml")).unwrap();
+    assert_eq!(
+        (s.plant.delay_samples, s.plant.input_limit),
+        (1, Some(0.05))
+    );
+}
