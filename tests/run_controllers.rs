@@ -1,7 +1,7 @@
 //! `funnelrt run` (controller and plant as two processes) of B-mismatch with every controller
-//! behind the scenario's plant, and with ff+fb behind every plant `--plant` offers (our plant
-//! and its variants, MuJoCo, a replayed recording; the Python A1 plant on A1): each completes,
-//! and the feedback controllers keep the error inside the funnel.
+//! behind the scenario's plant (the ff+lqr baseline included), and with ff+fb behind every plant
+//! `--plant` offers (our plant and its variants, MuJoCo, a replayed recording; the Python A1
+//! plant on A1): each completes, and the funnel controllers keep the error inside the funnel.
 
 mod common;
 
@@ -68,6 +68,7 @@ fn run_completes_b_mismatch_with_every_controller_and_the_feedback_ones_stay_in_
         ControllerChoice::Ff,
         ControllerChoice::Fb,
         ControllerChoice::FfFb,
+        ControllerChoice::FfLqr,
     ] {
         let r = run(
             &scenario,
