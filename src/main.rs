@@ -90,8 +90,9 @@ enum Command {
     Feedforward(FeedforwardArgs),
     /// Run the three-way comparison and write docs/results.md with the plots beside it.
     ///
-    /// Simulates scenarios/{a1,a2,a2-mismatch,b-nominal,b-mismatch}.toml with ff, fb and
-    /// ff+fb at their scenario rates, then the B-mismatch control-rate sweep, and writes
+    /// Simulates scenarios/{a1,a2,a2-mismatch,b-nominal,b-mismatch}.toml with ff, fb, ff+fb
+    /// and the ff+lqr baseline at their scenario rates, then the B-mismatch control-rate
+    /// sweep, and writes
     ///   OUT/results.md         the docs/benchmark-systems.md table (max |e|, RMS |e|, min margin,
     ///                          max |u|, max |u_fb|, max |u_fb| after 0.2 s, RMS |u_fb|,
     ///                          max |g|, max |Gv|, rate, deadline misses) and the sweep
@@ -262,7 +263,8 @@ enum InterpolationArg {
 struct SimulateArgs {
     /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
     scenario: PathBuf,
-    /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb.
+    /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb, ff+lqr
+    /// (feedforward plus the LQR baseline, docs/lqr.md).
     #[arg(long, value_enum, default_value_t = ControllerChoice::None)]
     controller: ControllerChoice,
     /// Output directory [default: out/<scenario name>-<controller>].
@@ -284,7 +286,8 @@ struct SimulateArgs {
 struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
     scenario: PathBuf,
-    /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb.
+    /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb, ff+lqr
+    /// (feedforward plus the LQR baseline, docs/lqr.md).
     #[arg(long, value_enum, default_value_t = ControllerChoice::FfFb)]
     controller: ControllerChoice,
     /// Output directory [default: out/<scenario name>-<controller>-rt].

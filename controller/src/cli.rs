@@ -30,7 +30,7 @@ use crate::run_table::{FeedforwardOptions, table_for_run};
 pub struct ControllerArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    /// Controller: none (zero input), ff, fb, ff+fb.
+    /// Controller: none (zero input), ff, fb, ff+fb, ff+lqr.
     #[arg(long, value_enum, default_value_t = ControllerChoice::None)]
     pub controller: ControllerChoice,
     /// Services, output (controller.csv, controller.json), core and scheduling.
