@@ -159,12 +159,14 @@ mod tests {
                 .unwrap();
             a.swap(k, p);
             b.swap(k, p);
-            for r in k + 1..n {
-                let f = a[r][k] / a[k][k];
-                for c in k..n {
-                    a[r][c] -= f * a[k][c];
+            let (top, below) = a.split_at_mut(k + 1);
+            let pivot_row = &top[k];
+            for (i, row) in below.iter_mut().enumerate() {
+                let f = row[k] / pivot_row[k];
+                for (x, p) in row[k..].iter_mut().zip(&pivot_row[k..]) {
+                    *x -= f * p;
                 }
-                b[r] -= f * b[k];
+                b[k + 1 + i] -= f * b[k];
             }
         }
         let mut x = vec![0.0; n];
