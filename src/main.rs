@@ -307,8 +307,10 @@ struct RunArgs {
     /// `pip install mujoco iceoryx2==0.9.3` (FUNNELRT_PYTHON names another interpreter).
     #[arg(long, default_value = "scenario")]
     plant: PlantSelection,
-    /// How both processes wait for their deadlines: sleep, spin, hybrid.
-    #[arg(long, default_value = "sleep")]
+    /// How both processes wait for their deadlines: sleep, spin, hybrid (sleep to
+    /// min(80 us, T/10) before each deadline, then spin; docs/benchmarks.md measures why it is
+    /// the default).
+    #[arg(long, default_value = "hybrid")]
     wait: WaitMode,
     /// Keep both processes SCHED_OTHER, without mlockall.
     #[arg(long)]
@@ -375,7 +377,7 @@ fn default_run() -> anyhow::Result<()> {
         out: None,
         external_plant: false,
         plant: PlantSelection::Ours(PlantChoice::Scenario),
-        wait: WaitMode::Sleep,
+        wait: WaitMode::Hybrid,
         no_rt: false,
         services: None,
         wait_for_restart: false,

@@ -94,7 +94,7 @@ fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
     let mut deadline = start;
     let mut prev_wake: Option<i64> = None;
     while deadline < end {
-        let wake = realtime::wait_until(Nanos(deadline), spec.mode).0;
+        let wake = realtime::wait_until(Nanos(deadline), spec.mode, Nanos(spec.period_ns)).0;
         let late = wake - deadline;
         stats::record(&mut lateness, late);
         if deadline >= tail_from {

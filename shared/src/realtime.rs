@@ -33,12 +33,32 @@ pub enum WaitMode {
     /// Busy-wait on the clock: the lowest lateness, one core fully used. Never combined with
     /// SCHED_FIFO ([`elevate`] refuses).
     Spin,
-    /// Sleep to [`HYBRID_SPIN`] before the deadline, then spin the rest.
+    /// Sleep to [`hybrid_spin`] before the deadline, then spin the rest.
     Hybrid,
 }
 
-/// How long [`WaitMode::Hybrid`] spins before a deadline.
-pub const HYBRID_SPIN: Nanos = Nanos(80_000);
+/// The longest [`WaitMode::Hybrid`] spins before a deadline: 80 µs covers the p99 wake-up
+/// lateness of `clock_nanosleep` under SCHED_FIFO on this VM (tens of µs, docs/benchmarks.md),
+/// so the spin absorbs the kernel's lateness at 1 kHz for 8 % of a core.
+pub const HYBRID_SPIN_MAX: Nanos = Nanos(80_000);
+
+/// The share of a period [`WaitMode::Hybrid`] may spin before one deadline, as a divisor of
+/// the period: at most T/10. The plant waits twice per period, so its spin is at most 20 % of a
+/// core and the controller's 10 %, at every rate; a fixed 80 µs would spin 80 % of a 10 kHz
+/// period (160 % for the plant, i.e. always) and leave the other workers of a shared core, and
+/// the other process's wake-ups, too little.
+pub const HYBRID_SPIN_PERIOD_DIVISOR: i64 = 10;
+
+/// How long [`WaitMode::Hybrid`] spins before each deadline of a loop with `period`:
+/// min([`HYBRID_SPIN_MAX`], T / [`HYBRID_SPIN_PERIOD_DIVISOR`]), never negative.
+pub fn hybrid_spin(period: Nanos) -> Nanos {
+    Nanos(
+        HYBRID_SPIN_MAX
+            .0
+            .min(period.0 / HYBRID_SPIN_PERIOD_DIVISOR)
+            .max(0),
+    )
+}
 
 impl std::str::FromStr for WaitMode {
     type Err = String;
@@ -90,16 +110,17 @@ fn spin_until(deadline: Nanos) {
 }
 
 /// Waits until the absolute time `deadline` on [`now`]'s clock and returns the wake-up time.
-/// A deadline in the past returns at once. A termination signal ends the wait early.
+/// `period` is the loop's period, which sizes the hybrid spin ([`hybrid_spin`]). A deadline in
+/// the past returns at once. A termination signal ends the wait early.
 ///
 /// # Allocation
 /// None.
-pub fn wait_until(deadline: Nanos, mode: WaitMode) -> Nanos {
+pub fn wait_until(deadline: Nanos, mode: WaitMode, period: Nanos) -> Nanos {
     match mode {
         WaitMode::Sleep => sleep_until(deadline),
         WaitMode::Spin => spin_until(deadline),
         WaitMode::Hybrid => {
-            sleep_until(deadline - HYBRID_SPIN);
+            sleep_until(deadline - hybrid_spin(period));
             spin_until(deadline);
         }
     }
@@ -233,4 +254,30 @@ pub fn session_id() -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     (z ^ (z >> 31)).max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hybrid_spin_is_80_us_at_1_khz_and_a_tenth_of_the_period_above() {
+        assert_eq!(hybrid_spin(Nanos(1_000_000)), Nanos(80_000));
+        assert_eq!(hybrid_spin(Nanos(800_000)), Nanos(80_000));
+        assert_eq!(hybrid_spin(Nanos(100_000)), Nanos(10_000));
+        assert_eq!(hybrid_spin(Nanos(10_000)), Nanos(1_000));
+        assert_eq!(hybrid_spin(Nanos(0)), Nanos(0));
+    }
+
+    #[test]
+    fn a_hybrid_wait_never_wakes_before_its_deadline() {
+        for period in [Nanos(1_000_000), Nanos(100_000)] {
+            let mut deadline = now() + period;
+            for _ in 0..20 {
+                let wake = wait_until(deadline, WaitMode::Hybrid, period);
+                assert!(wake >= deadline, "woke {} ns early", (deadline - wake).0);
+                deadline = deadline + period;
+            }
+        }
+    }
 }

@@ -103,7 +103,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
             end_reason = "no plant state arrived within the first-state timeout";
             break;
         }
-        let wake = realtime::wait_until(deadline, config.runtime.wait);
+        let wake = realtime::wait_until(deadline, config.runtime.wait, period);
         if wake < deadline {
             // Woken early by a signal: go round and look at the flag.
             continue;

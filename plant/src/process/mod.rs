@@ -143,7 +143,11 @@ fn wait_for_controller<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
             let period = lp.period();
             return Some(grid_after(input.deadline, realtime::now(), period, 2) - config.lead);
         }
-        realtime::wait_until(realtime::now() + Nanos(1_000_000), WaitMode::Sleep);
+        realtime::wait_until(
+            realtime::now() + Nanos(1_000_000),
+            WaitMode::Sleep,
+            Nanos(1_000_000),
+        );
     }
     None
 }
@@ -175,7 +179,7 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     let mut sessions = lp.counters().sessions;
     for k in 0..=steps {
         let intended = p0 + period.times(k as i64);
-        realtime::wait_until(intended, wait);
+        realtime::wait_until(intended, wait, period);
         if realtime::termination_requested() {
             return "termination signal".into();
         }
@@ -183,7 +187,7 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         if published - intended > Nanos(period.0 / 4) {
             periods.overruns += 1;
         }
-        realtime::wait_until(intended + config.lead + config.input_delay, wait);
+        realtime::wait_until(intended + config.lead + config.input_delay, wait, period);
         if realtime::termination_requested() {
             return "termination signal".into();
         }
