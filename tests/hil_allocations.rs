@@ -128,6 +128,7 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
         LoopModel {
             period: timing.period,
             stale_periods: 3,
+            stale_grace_periods: 3,
             safe_input: Vector::zeros(),
             state_bound: 1e3,
             reference,

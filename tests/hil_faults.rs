@@ -64,6 +64,10 @@ fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_res
         ctrl_dir.to_str().unwrap(),
         "--stale-periods",
         "3",
+        // The safe input at once: this test checks it from the first stale cycle on (the
+        // open-loop grace period has a test of its own, tests/hil_stale_grace.rs).
+        "--stale-grace-periods",
+        "0",
         "--max-seconds",
         "30",
     ];

@@ -72,6 +72,7 @@ fn controller_loop_model(b: &B) -> Result<LoopModel<2>, String> {
     Ok(LoopModel {
         period: b.period(),
         stale_periods: u32::MAX,
+        stale_grace_periods: 0,
         safe_input: Vector::zeros(),
         state_bound: 1e6,
         reference: b.sc.reference(rest_output(model, rest)),

@@ -20,9 +20,10 @@ use crate::run_table::{FeedforwardOptions, table_for_run};
 /// `funnelrt-controller`; normally started by `funnelrt run`).
 ///
 /// Wakes at absolute deadlines start + k·T (T from the scenario's control.rate_hz), reads the
-/// newest plant state, runs the law and publishes the input and telemetry. A stale or missing
-/// state (no new valid state for more than --stale-periods periods) commands the safe input
-/// with the feedback off; bad states are rejected and counted. Ends after answering the state
+/// newest plant state, runs the law and publishes the input and telemetry. A stale state (no
+/// new valid state for more than --stale-periods periods) commands the feedforward alone at the
+/// predicted time for --stale-grace-periods periods, then the safe input with the feedback off
+/// (a missing first state: the safe input); bad states are rejected and counted. Ends after answering the state
 /// at the horizon's end (or at --max-seconds, or on SIGINT/SIGTERM) and writes controller.csv
 /// and controller.json into --out.
 #[derive(Parser, Debug)]
@@ -39,6 +40,13 @@ pub struct ControllerArgs {
     /// The state is stale after this many periods without a new valid one.
     #[arg(long, default_value_t = 3)]
     pub stale_periods: u32,
+    /// After the state went stale, command the feedforward at the predicted time open loop
+    /// (feedback off) for this many periods before the safe input (0..=1000; 0 = the safe
+    /// input at once; laws without a feedforward go safe at once). The default 10 covers the
+    /// stalls of a few ms seen on this VM, over which the feedforward kept the error 5x closer
+    /// to an undisturbed run than the safe input (docs/benchmarks.md, "Stale state").
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(0..=1000))]
+    pub stale_grace_periods: u32,
     /// The safe input (every actuator; N or N·m).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub safe_input: f64,
@@ -123,6 +131,7 @@ where
     let loop_model = LoopModel {
         period: timing.period,
         stale_periods: args.stale_periods,
+        stale_grace_periods: args.stale_grace_periods,
         safe_input: Vector::<M>::repeat(args.safe_input),
         state_bound: args.state_bound,
         reference,

@@ -11,6 +11,7 @@ use std::sync::Arc;
 
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, Interpolation, TableError};
+use funnelrt_shared::time::Nanos;
 
 use crate::ControlLaw;
 
@@ -74,11 +75,18 @@ impl<const N: usize, const M: usize> ControlLaw<N, M> for FeedforwardLaw<M> {
     /// # Allocation
     /// None: one stencil and M weighted sums.
     fn step(&mut self, meas: &Measurement<N, M>, out: &mut Command<M>) {
-        let t = meas.t.as_secs_f64() + self.offset;
+        <Self as ControlLaw<N, M>>::feedforward_at(self, meas.t, out);
+    }
+
+    /// # Allocation
+    /// None, as [`ControlLaw::step`].
+    fn feedforward_at(&mut self, t: Nanos, out: &mut Command<M>) -> bool {
+        let t = t.as_secs_f64() + self.offset;
         let status = self.table.u_ff_at(t, self.interpolation, &mut out.u_ff);
         out.u_fb.fill(0.0);
         out.u = out.u_ff;
         // Finite: tables are checked for non-finite numbers when built or read.
         out.status = status;
+        true
     }
 }

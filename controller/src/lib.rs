@@ -15,6 +15,7 @@ pub mod process;
 pub mod run_table;
 
 use funnelrt_shared::signals::{Command, Measurement};
+use funnelrt_shared::time::Nanos;
 
 /// A sampled control law for an `N`-coordinate, `M`-input model.
 pub trait ControlLaw<const N: usize, const M: usize> {
@@ -44,6 +45,18 @@ pub trait ControlLaw<const N: usize, const M: usize> {
     /// sampled-data criterion with their slacks), for recordings. The default has none.
     fn certificate(&self) -> Option<serde_json::Value> {
         None
+    }
+
+    /// Writes the open-loop command for the hold interval that starts at the simulated time
+    /// `t`, the law's feedforward alone with the feedback off, and returns true; a law without
+    /// a feedforward writes nothing and returns false (the default). The controller process
+    /// commands it while the state is stale, for the stale grace period (`--stale-grace-periods`).
+    ///
+    /// # Allocation
+    /// None.
+    fn feedforward_at(&mut self, t: Nanos, out: &mut Command<M>) -> bool {
+        let _ = (t, out);
+        false
     }
 }
 

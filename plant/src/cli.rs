@@ -14,7 +14,7 @@ use funnelrt_shared::time::Nanos;
 use funnelrt_shared::timing::Timing;
 
 use crate::initial::{car_initial, fivebar_initial};
-use crate::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport};
+use crate::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport, Stall};
 use crate::replay::ReplayPlant;
 use crate::{PlantConfig, PlantState, SimulatedPlant};
 
@@ -74,6 +74,14 @@ pub struct PlantArgs {
     /// --plant does not apply.
     #[arg(long)]
     pub replay: Option<PathBuf>,
+    /// Fault injection: stop publishing states at this simulated time (s, within the horizon)
+    /// for --stall-periods periods, integrating on with the newest input held, as a lost
+    /// sensor link would; tests and measures the controller's stale handling.
+    #[arg(long, requires = "stall_periods")]
+    pub stall_at: Option<f64>,
+    /// Length of the --stall-at stall in periods (1..=100000).
+    #[arg(long, requires = "stall_at", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub stall_periods: Option<u64>,
 }
 
 /// Runs the plant process with `args`; the report on success.
@@ -86,7 +94,7 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
         anyhow::bail!("--input-timeout-periods must be at least 1");
     }
     let timing = Timing::of(&scenario);
-    let config = process_config(args, &timing);
+    let config = process_config(args, &timing)?;
     if let Some(path) = &args.replay {
         return match &scenario.system {
             System::Car { .. } => replay::<{ car::N }, { car::M }>(path, &timing, args, &config),
@@ -140,14 +148,34 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     Ok(report)
 }
 
-fn process_config(args: &PlantArgs, timing: &Timing) -> PlantProcessConfig {
+fn process_config(args: &PlantArgs, timing: &Timing) -> anyhow::Result<PlantProcessConfig> {
     let (lead, input_delay) = PlantProcessConfig::default_phases(timing.period);
-    PlantProcessConfig {
+    let stall = match (args.stall_at, args.stall_periods) {
+        (Some(at), Some(periods)) => {
+            let k = (at - timing.t0.as_secs_f64()) / timing.period.as_secs_f64();
+            let last = timing.steps as f64 - periods as f64;
+            if !(k.is_finite() && k >= 0.0 && k.round() <= last) {
+                anyhow::bail!(
+                    "--stall-at {at} with --stall-periods {periods}: allowed {} to {} s (the \
+                     stall ends before the horizon's last state)",
+                    timing.t0.as_secs_f64(),
+                    timing.t0.as_secs_f64() + last * timing.period.as_secs_f64()
+                );
+            }
+            Some(Stall {
+                first: k.round() as u64,
+                periods,
+            })
+        }
+        _ => None,
+    };
+    Ok(PlantProcessConfig {
         runtime: args.process.runtime(),
         start_timeout: Nanos::from_secs_f64(args.start_timeout),
         lead,
         input_delay,
-    }
+        stall,
+    })
 }
 
 /// The plant process publishing the recorded states of `path` (`--replay`).

@@ -47,6 +47,10 @@ impl ControlStatus {
     pub const STALE_MEASUREMENT: Self = Self(1 << 3);
     /// The funnel gain reached its saturation limit.
     pub const GAIN_SATURATED: Self = Self(1 << 4);
+    /// The measurement was stale and, within the stale grace period, the law's feedforward at
+    /// the predicted time was commanded open loop (feedback off) instead of the safe input;
+    /// set together with [`Self::STALE_MEASUREMENT`].
+    pub const OPEN_LOOP: Self = Self(1 << 5);
 
     /// True when every bit of `other` is set.
     pub fn contains(self, other: Self) -> bool {

@@ -16,6 +16,7 @@ pub mod setup;
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::time::Nanos;
 
 use crate::ControlLaw;
 
@@ -125,5 +126,10 @@ where
 
     fn certificate(&self) -> Option<serde_json::Value> {
         self.feedback.certificate()
+    }
+
+    /// The feedforward law's open-loop command.
+    fn feedforward_at(&mut self, t: Nanos, out: &mut Command<M>) -> bool {
+        self.feedforward.feedforward_at(t, out)
     }
 }

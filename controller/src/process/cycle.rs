@@ -23,6 +23,10 @@ pub struct LoopModel<const M: usize> {
     /// publication stamp against the controller's wake-up, both on this host's
     /// CLOCK_MONOTONIC).
     pub stale_periods: u32,
+    /// For this many periods after a state became stale, the law's feedforward at the
+    /// predicted time is commanded open loop (status [`ControlStatus::OPEN_LOOP`]) before the
+    /// safe input; 0 = the safe input at once. Laws without a feedforward go safe at once.
+    pub stale_grace_periods: u32,
     /// The input commanded while the state is stale or missing (feedback off).
     pub safe_input: Vector<M>,
     /// States with any |q|, |v| or |y| entry beyond this are rejected as out of range.
@@ -42,8 +46,10 @@ pub struct Counters {
     pub cycles: u64,
     /// Cycles that ran the law on a new state.
     pub law_cycles: u64,
-    /// Cycles that commanded the safe input because the state was stale (after first contact).
+    /// Cycles with a stale state after first contact (open loop or the safe input).
     pub stale_cycles: u64,
+    /// Of the stale cycles, those that commanded the feedforward open loop (grace period).
+    pub open_loop_cycles: u64,
     /// Cycles before the first state arrived (safe input, not a fault).
     pub waiting_cycles: u64,
     /// Cycles whose input was published after the next deadline, plus deadlines skipped
@@ -151,8 +157,10 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// allocation proof can drive it).
     ///
     /// New valid state → the law runs on it. Newest state older than `stale_periods` periods
-    /// (or none yet) → the safe input with feedback off, status
-    /// [`ControlStatus::STALE_MEASUREMENT`]. In between, the previous command is held.
+    /// → for `stale_grace_periods` more periods the law's feedforward at the predicted time
+    /// (open loop, [`ControlStatus::OPEN_LOOP`]), then the safe input with feedback off; no
+    /// state yet → the safe input; both with status [`ControlStatus::STALE_MEASUREMENT`]. In
+    /// between, the previous command is held.
     ///
     /// # Allocation
     /// None: the ports, the law and the preallocated logs only.
@@ -207,12 +215,19 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                 Some(last) => wake - last.stamp > max_age,
             };
             if missing {
-                self.command = Command {
-                    u: self.model.safe_input,
-                    u_ff: Vector::zeros(),
-                    u_fb: Vector::zeros(),
-                    status: ControlStatus::STALE_MEASUREMENT,
-                };
+                let open_loop = self
+                    .last_state
+                    .is_some_and(|last| self.open_loop(last, deadline, wake - last.stamp));
+                if open_loop {
+                    self.counters.open_loop_cycles += 1;
+                } else {
+                    self.command = Command {
+                        u: self.model.safe_input,
+                        u_ff: Vector::zeros(),
+                        u_fb: Vector::zeros(),
+                        status: ControlStatus::STALE_MEASUREMENT,
+                    };
+                }
                 match self.last_state {
                     None => self.counters.waiting_cycles += 1,
                     Some(last) => {
@@ -301,6 +316,29 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             law_ran,
             done: self.done,
         }
+    }
+
+    /// Within the stale grace period (the newest state, `age` old, stale for at most
+    /// `stale_grace_periods` periods), writes the law's feedforward for the interval the
+    /// input at `deadline` will be held over into the command and returns true; false after
+    /// it, or when the law has no feedforward. The predicted time is the last state's plus
+    /// the whole periods since it was published (each state is published a fixed phase before
+    /// the deadline that answers it, `docs/protocol.md`).
+    fn open_loop(&mut self, last: StateMsg, deadline: Nanos, age: Nanos) -> bool {
+        let period = self.model.period;
+        let limit = i64::from(self.model.stale_periods) + i64::from(self.model.stale_grace_periods);
+        if age > period.times(limit) {
+            return false;
+        }
+        let ahead = (deadline - last.stamp).0 as f64 / period.0 as f64;
+        let predicted = last.t + period.times(ahead.round() as i64);
+        if !self.law.feedforward_at(predicted, &mut self.command) {
+            return false;
+        }
+        self.command.u_fb = Vector::zeros();
+        self.command.status.insert(ControlStatus::STALE_MEASUREMENT);
+        self.command.status.insert(ControlStatus::OPEN_LOOP);
+        true
     }
 
     /// Counts `n` deadlines the caller's loop skipped because it woke more than a period late.

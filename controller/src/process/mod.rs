@@ -8,9 +8,10 @@
 //! ever arrived within the first-state timeout, or on SIGINT/SIGTERM; the logs are written
 //! after it in every case.
 //!
-//! Faults have defined outcomes: a stale or missing state (no new valid state for more than
-//! `stale_periods` periods) makes the controller command the safe input with the feedback off
-//! and record a stale episode; a non-finite, out-of-range, wrong-schema or backwards state is
+//! Faults have defined outcomes: a stale state (no new valid state for more than
+//! `stale_periods` periods) makes the controller record a stale episode and command the
+//! feedforward alone at the predicted time for `stale_grace_periods` periods, then the safe
+//! input with the feedback off (before the first state: the safe input); a non-finite, out-of-range, wrong-schema or backwards state is
 //! rejected and counted, never passed to the law.
 
 mod cycle;

@@ -218,8 +218,10 @@ pub struct ControllerReport {
     pub law_cycles: u64,
     /// Cycles before the first state (safe input).
     pub waiting_cycles: u64,
-    /// Cycles with a stale state after first contact (safe input).
+    /// Cycles with a stale state after first contact (open loop or the safe input).
     pub stale_cycles: u64,
+    /// Of the stale cycles, those that commanded the feedforward open loop (grace period).
+    pub open_loop_cycles: u64,
     /// Inputs published after the next deadline.
     pub deadline_misses: u64,
     /// Rejected states by reason.
@@ -262,6 +264,7 @@ impl ControllerReport {
             law_cycles: counters.law_cycles,
             waiting_cycles: counters.waiting_cycles,
             stale_cycles: counters.stale_cycles,
+            open_loop_cycles: counters.open_loop_cycles,
             deadline_misses: counters.deadline_misses,
             rejected,
             plant_sessions: counters.sessions,
@@ -281,7 +284,7 @@ impl ControllerReport {
         for ep in self.stale_episodes.iter().take(SHOWN) {
             let late = (ep.detected_at - ep.last_state_stamp).0 as f64 / self.period_ns as f64;
             lines.push(format!(
-                "plant state stale after state {} : safe input from cycle {} ({late:.1} periods \
+                "plant state stale after state {} : stale handling (open loop, then the safe input) from cycle {} ({late:.1} periods \
                  after that state was published){}",
                 ep.last_state_seq,
                 ep.detected_cycle,

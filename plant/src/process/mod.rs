@@ -52,6 +52,26 @@ pub struct PlantProcessConfig {
     pub lead: Nanos,
     /// How long after a controller deadline the input is read.
     pub input_delay: Nanos,
+    /// A fault injected on purpose: periods whose state is not published.
+    pub stall: Option<Stall>,
+}
+
+/// A stall of the plant's publishing, injected to test the controller's stale-state handling:
+/// for `periods` periods from period `first` the plant integrates on (the physics goes on,
+/// with the newest input held) but publishes no state, as a lost sensor link would.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stall {
+    /// The first period (state index) not published.
+    pub first: u64,
+    /// How many consecutive periods are not published.
+    pub periods: u64,
+}
+
+impl Stall {
+    /// True when the state of period `k` is withheld.
+    pub fn withholds(&self, k: u64) -> bool {
+        k >= self.first && k - self.first < self.periods
+    }
 }
 
 impl PlantProcessConfig {
@@ -182,6 +202,13 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         realtime::wait_until(intended, wait, period);
         if realtime::termination_requested() {
             return "termination signal".into();
+        }
+        if config.stall.is_some_and(|s| s.withholds(k)) {
+            realtime::wait_until(intended + config.lead + config.input_delay, wait, period);
+            match lp.apply_and_step(intended, realtime::now(), k < steps) {
+                Ok(_) => continue,
+                Err(e) => return format!("plant step {k} failed: {e}"),
+            }
         }
         let published = lp.publish_state(k, realtime::now);
         if published - intended > Nanos(period.0 / 4) {

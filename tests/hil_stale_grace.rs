@@ -1,0 +1,126 @@
+//! The stale grace period with the real binaries over iceoryx2: the plant withholds ten states
+//! (`--stall-at`, `--stall-periods`), the controller (`--stale-grace-periods 3`) commands the
+//! feedforward at the predicted time open loop for the grace period, exactly the table's
+//! u_ff(t + T/2) with the feedback off, then the safe input until states come back, and the run
+//! completes.
+
+mod common;
+
+use std::time::Duration;
+
+use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::scenario::Scenario;
+use funnelrt_shared::signals::ControlStatus;
+
+const PERIOD_NS: i64 = 1_000_000;
+const GRACE: i64 = 3;
+const STALE: i64 = 3;
+
+#[test]
+fn a_stalled_plant_gets_the_feedforward_for_the_grace_period_then_the_safe_input() {
+    let dir = common::out_dir("hil_stale_grace");
+    let scenario_path = common::scenario("b-mismatch.toml");
+    let scenario = Scenario::load(&scenario_path).unwrap();
+    let options = FeedforwardOptions::default();
+    let table = table_for_run(&scenario, &options).expect("feedforward table");
+    let table_path = dir.join("feedforward.fft");
+    table.write(&table_path).unwrap();
+    let prefix = common::unique_prefix("stale_grace");
+    let (sc, tp, out) = (
+        scenario_path.to_str().unwrap(),
+        table_path.to_str().unwrap(),
+        dir.to_str().unwrap(),
+    );
+    // Scenario, services, output directory and table: the same for both processes.
+    let both = [sc, "--services", &prefix, "--out", out, "--table", tp];
+    let (stale, grace) = (STALE.to_string(), GRACE.to_string());
+    let plant_args = [&both[..], &["--stall-at", "1.1", "--stall-periods", "10"]].concat();
+    let ctrl_args = [
+        &both[..],
+        &[
+            "--controller",
+            "ff+fb",
+            "--stale-periods",
+            &stale,
+            "--stale-grace-periods",
+            &grace,
+            "--max-seconds",
+            "30",
+        ],
+    ]
+    .concat();
+    let mut plant = common::start(common::plant_bin(), &plant_args);
+    let mut controller = common::start(common::controller_bin(), &ctrl_args);
+    assert!(
+        common::wait_bounded(&mut controller, Duration::from_secs(60)),
+        "the controller did not complete"
+    );
+    assert!(
+        common::wait_bounded(&mut plant, Duration::from_secs(60)),
+        "the plant did not complete"
+    );
+    let report = common::json(&dir.join("controller.json"));
+    assert_eq!(report["completed"], true, "the run completes");
+    assert_eq!(common::json(&dir.join("plant.json"))["completed"], true);
+
+    let (header, rows) = common::csv(&dir.join("controller.csv"));
+    let col = |name: &str| common::column(&header, &rows, name);
+    let (deadline, state_seq, state_t, stamp, status) = (
+        col("deadline_ns"),
+        col("state_seq"),
+        col("state_t_ns"),
+        col("state_stamp_ns"),
+        col("status"),
+    );
+    let (u1, u2, ufb1, ufb2) = (col("u1"), col("u2"), col("ufb1"), col("ufb2"));
+    let num = |s: &str| s.parse::<f64>().unwrap();
+    // The last state before the stall: seq 1099 (t = 1.099 s); the next one answered is 1110.
+    let last = (0..rows.len())
+        .find(|&i| state_seq[i] == "1099")
+        .expect("state 1099 answered");
+    let back = (0..rows.len())
+        .find(|&i| state_seq[i] == "1110")
+        .expect("state 1110 answered after the stall");
+    let (t_last, stamp_last) = (num(state_t[last]) as i64, num(stamp[last]) as i64);
+    let (mut open_loop, mut safe) = (0, 0);
+    let mut u_ff = Vector::<2>::zeros();
+    for i in last + 1..back {
+        let s = ControlStatus(status[i].parse().unwrap());
+        let age = num(deadline[i]) as i64 - stamp_last;
+        if s.contains(ControlStatus::OPEN_LOOP) {
+            assert!(s.contains(ControlStatus::STALE_MEASUREMENT));
+            // Stale (older than 3 periods) and within the grace (at most 3 + 3 periods).
+            assert!(age > STALE * PERIOD_NS && age <= (STALE + GRACE + 1) * PERIOD_NS);
+            let periods = (age as f64 / PERIOD_NS as f64).round() as i64;
+            let t = (t_last + periods * PERIOD_NS) as f64 * 1e-9 + 0.5e-3;
+            table.u_ff_at(t, options.interpolation, &mut u_ff);
+            assert_eq!(
+                (num(u1[i]), num(u2[i])),
+                (u_ff[0], u_ff[1]),
+                "row {i}: u = the table's u_ff at t = {t} s"
+            );
+            assert_eq!((num(ufb1[i]), num(ufb2[i])), (0.0, 0.0), "feedback off");
+            assert_eq!(safe, 0, "row {i}: open loop after the safe input");
+            open_loop += 1;
+        } else if s.contains(ControlStatus::STALE_MEASUREMENT) {
+            assert!(
+                age > (STALE + GRACE) * PERIOD_NS,
+                "row {i}: safe within the grace"
+            );
+            assert_eq!(
+                (num(u1[i]), num(u2[i])),
+                (0.0, 0.0),
+                "row {i}: the safe input"
+            );
+            safe += 1;
+        }
+    }
+    println!("stall of 10 periods: {open_loop} open-loop cycles, then {safe} on the safe input");
+    assert!(
+        (1..=GRACE + 1).contains(&open_loop),
+        "{open_loop} open-loop cycles"
+    );
+    assert!(safe >= 1, "the safe input after the grace period");
+    assert!(report["open_loop_cycles"].as_u64().unwrap() >= open_loop as u64);
+}
