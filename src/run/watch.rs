@@ -13,8 +13,9 @@ use funnelrt_shared::msg::ControllerTelemetry;
 use funnelrt_shared::services::{self, IpcNode, Latest};
 
 /// Periods the survivor gets after a death before the launcher ends it: the controller's
-/// default stale timeout (3) plus 5, so its safe episode is in its recording.
-pub const GRACE_PERIODS: i64 = 8;
+/// default stale timeout (3) and open-loop grace (`--stale-grace-periods`, 10) plus 5, so its
+/// safe episode is in its recording.
+pub const GRACE_PERIODS: i64 = 18;
 
 /// What the launcher knows of the run's progress.
 pub struct Watch {
