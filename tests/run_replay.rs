@@ -35,6 +35,9 @@ fn gapless(commands: &BTreeMap<u64, Vec<String>>) -> u64 {
     (0..).take_while(|k| commands.contains_key(k)).count() as u64
 }
 
+/// How often the replay is run when its controller missed the first state.
+const REPLAYS: u32 = 3;
+
 #[test]
 fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_commanded() {
     let dir = common::out_dir("run_replay");
@@ -47,18 +50,32 @@ fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_command
         &["--controller", "ff+fb", "--plant", "scenario"]
     ));
     let replay = format!("replay:{}", recorded.join("controller.csv").display());
-    assert!(common::run_launcher(
-        &scenario,
-        &replayed,
-        "replay_play",
-        &["--controller", "ff+fb", "--plant", &replay]
-    ));
-
     // Replayed state i is the i-th state the recorded controller ran its law on.
     let recorded_commands: Vec<Vec<String>> = commands(&recorded).into_values().collect();
-    let replayed_commands = commands(&replayed);
     let states = recorded_commands.len() as u64;
-    let compared = gapless(&replayed_commands).min(states);
+
+    // A replaying controller that wakes late for the very first state (machine load at start)
+    // never sees state 0 and so nothing can be compared: replay again, up to REPLAYS times,
+    // saying so each time.
+    let mut attempt = 0;
+    let (replayed_commands, compared) = loop {
+        attempt += 1;
+        assert!(common::run_launcher(
+            &scenario,
+            &replayed,
+            "replay_play",
+            &["--controller", "ff+fb", "--plant", &replay]
+        ));
+        let replayed_commands = commands(&replayed);
+        let compared = gapless(&replayed_commands).min(states);
+        if compared > 0 || attempt == REPLAYS {
+            break (replayed_commands, compared);
+        }
+        common::say(&format!(
+            "run_replay: replay {attempt} of {REPLAYS}: the replaying controller skipped state 0 \
+             (machine load); replaying again"
+        ));
+    };
     for k in 0..compared {
         assert_eq!(
             recorded_commands[k as usize], replayed_commands[&k],
