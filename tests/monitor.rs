@@ -36,17 +36,7 @@ fn the_monitor_records_the_telemetry_of_the_span_it_was_attached() {
     let scenario = common::with_horizon("b-mismatch.toml", 3.0, &dir);
     let out = dir.join("run");
     let prefix = common::unique_prefix("monitor");
-    let mut run = common::start(
-        common::funnelrt_bin(),
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--services",
-            &prefix,
-        ],
-    );
+    let mut run = common::start_launcher(common::funnelrt_bin(), &scenario, &out, &prefix, &[]);
     let csv = dir.join("telemetry.csv");
     let monitor = monitor_until_the_run_ends(&prefix, &csv);
     assert!(

@@ -270,17 +270,28 @@ pub fn run_launcher_with(
     extra: &[&str],
 ) -> bool {
     let prefix = unique_prefix(test);
+    let mut args = vec!["--wait", "sleep"];
+    args.extend_from_slice(extra);
+    let mut run = start_launcher(bin, scenario, out, &prefix, &args);
+    wait_bounded(&mut run, Duration::from_secs(180))
+}
+
+/// Starts `BIN run SCENARIO --out OUT --services PREFIX EXTRA..` without waiting for it.
+pub fn start_launcher(
+    bin: &str,
+    scenario: &Path,
+    out: &Path,
+    prefix: &str,
+    extra: &[&str],
+) -> Child {
     let mut args = vec![
         "run",
         scenario.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--services",
-        &prefix,
-        "--wait",
-        "sleep",
+        prefix,
     ];
     args.extend_from_slice(extra);
-    let mut run = start(bin, &args);
-    wait_bounded(&mut run, Duration::from_secs(180))
+    start(bin, &args)
 }
