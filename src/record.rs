@@ -16,7 +16,10 @@ use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus};
 use serde::Serialize;
 
-/// One control sample as the recording stores it.
+/// One control sample as the recording stores it. The recording judges the run by the TRUE
+/// output against the reference at t_k, a figure no law can compute (it sees only the
+/// measurement, possibly noisy or delayed); the error the law itself measured travels in the
+/// command's [`Tracking`](funnelrt_shared::signals::Tracking) to the telemetry.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample<'a, const N: usize, const M: usize> {
     /// Sample time t_k (s).

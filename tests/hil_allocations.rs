@@ -121,7 +121,7 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
 
     // Controller side, in this process, with the best law of this build.
     let best = common::BestFiveBarLaw::of(&scenario);
-    let (choice, reference) = (best.choice, best.reference);
+    let choice = best.choice;
     let mut law = best.build(&scenario);
     let (_ctrl_node, ctrl_ports) = ctrl::open_ports("alloc_controller", &prefix).unwrap();
     let mut ctrl_loop = ControllerLoop::new(
@@ -131,8 +131,6 @@ fn controller_and_plant_loop_bodies_with_ipc_allocate_nothing_per_cycle() {
             stale_grace_periods: 3,
             safe_input: Vector::zeros(),
             state_bound: 1e3,
-            reference,
-            funnel: scenario.funnel,
             t_end: Nanos(i64::MAX),
         },
         law.as_mut(),

@@ -15,7 +15,6 @@ use funnelrt_controller::process::{ControllerLoop, LoopModel};
 use funnelrt_plant::process::{PlantLoop, PlantLoopModel};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::realtime;
-use funnelrt_shared::scenario::rest_output;
 use funnelrt_shared::services::{Channel, Wakeup, WakeupListener};
 use funnelrt_shared::time::Nanos;
 use hdrhistogram::Histogram;
@@ -67,18 +66,15 @@ fn plant_loop_model(b: &B) -> PlantLoopModel<2> {
 }
 
 /// The controller loop's fixed part for B: states never stale, the run never done.
-fn controller_loop_model(b: &B) -> Result<LoopModel<2>, String> {
-    let (model, rest, _) = b.fivebar()?;
-    Ok(LoopModel {
+fn controller_loop_model(b: &B) -> LoopModel<2> {
+    LoopModel {
         period: b.period(),
         stale_periods: u32::MAX,
         stale_grace_periods: 0,
         safe_input: Vector::zeros(),
         state_bound: 1e6,
-        reference: b.sc.reference(rest_output(model, rest)),
-        funnel: b.sc.funnel,
         t_end: Nanos(i64::MAX),
-    })
+    }
 }
 
 /// The measuring (plant) side on `spec.ping_core`; the peer runs [`controller`].
@@ -220,7 +216,7 @@ pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String>
     let (node, ports) =
         funnelrt_controller::process::open_ports("bench_controller", prefix).map_err(err)?;
     let session = realtime::session_id();
-    let mut lp = ControllerLoop::new(controller_loop_model(&b)?, law.as_mut(), ports, session, 16);
+    let mut lp = ControllerLoop::new(controller_loop_model(&b), law.as_mut(), ports, session, 16);
     let end = sys::now_ns() + limit_ns;
     let alive = || !realtime::termination_requested() && sys::now_ns() < end;
     match mode {
@@ -270,7 +266,7 @@ pub fn costs(b: &B, secs: f64) -> Result<Vec<Row>, String> {
         16,
     );
     let mut lp = ControllerLoop::new(
-        controller_loop_model(b)?,
+        controller_loop_model(b),
         law.as_mut(),
         cports,
         realtime::session_id(),

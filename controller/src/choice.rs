@@ -13,6 +13,7 @@ use crate::funnel::setup::{
 };
 use crate::input_limit::InputLimited;
 use crate::lqr::{LqrFeedback, LqrParams, LqrSetupError};
+use crate::tracked::Tracked;
 use crate::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
@@ -100,6 +101,20 @@ fn feedforward_law<const M: usize>(
     )?)
 }
 
+/// A law without a funnel of its own, with the scenario's reference and funnel its tracking
+/// error is reported against (the funnel laws compute theirs in their step).
+fn tracked<L, const M: usize>(
+    law: L,
+    scenario: &Scenario,
+    reference: &Reference<M>,
+) -> Tracked<L, M> {
+    Tracked {
+        law,
+        reference: *reference,
+        funnel: scenario.funnel,
+    }
+}
+
 /// A control law set up once and instantiated fresh for each run: `funnelrt sweep` sets every
 /// controller up once for the nominal model and gives each draw its own copy, in the state the
 /// setup left it (no step taken). Shared by reference across the sweep's threads.
@@ -148,10 +163,12 @@ where
     Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
 {
     let law: Box<dyn LawPrototype<N, M>> = match choice {
-        ControllerChoice::None => Box::new(ZeroInput),
-        ControllerChoice::Ff => {
-            Box::new(feedforward_law(choice, scenario, feedforward, ff_options)?)
-        }
+        ControllerChoice::None => Box::new(tracked(ZeroInput, scenario, reference)),
+        ControllerChoice::Ff => Box::new(tracked(
+            feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
+            scenario,
+            reference,
+        )),
         ControllerChoice::Fb => {
             let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
             Box::new(funnel_feedback(scenario, model, reference, table)?)
@@ -174,10 +191,11 @@ where
                 ff_options.interpolation,
                 &scenario.control.lqr,
             )?;
-            Box::new(WithFeedforward {
+            let law = WithFeedforward {
                 feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
                 feedback: LqrFeedback::new(Arc::new(params)),
-            })
+            };
+            Box::new(tracked(law, scenario, reference))
         }
     };
     Ok(match scenario.plant.input_limit {

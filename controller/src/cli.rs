@@ -130,8 +130,6 @@ where
         stale_grace_periods: args.stale_grace_periods,
         safe_input: Vector::<M>::repeat(args.safe_input),
         state_bound: args.state_bound,
-        reference,
-        funnel: scenario.funnel,
         t_end: timing.t0 + timing.period.times(timing.steps as i64),
     };
     Ok(process::run(loop_model, law.as_mut(), config)?)

@@ -85,6 +85,8 @@ impl<const M: usize> FeedforwardLaw<M> {
         out.u = out.u_ff;
         // Finite: tables are checked for non-finite numbers when built or read.
         out.status = status;
+        // Replayed, not measured: no tracking error of its own (`Tracked` adds it in a run).
+        out.tracking = None;
     }
 }
 

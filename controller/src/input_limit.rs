@@ -14,7 +14,6 @@ use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
 use funnelrt_shared::time::Nanos;
 
 use crate::ControlLaw;
-use crate::funnel::FirstBreach;
 
 /// Clamps every input of `command` to [−limit, limit] (a NaN stays NaN, for the plant to refuse),
 /// keeps the split u = u_ff + u_fb with the clamp charged to the feedback part, and sets
@@ -57,17 +56,7 @@ impl<const N: usize, const M: usize> ControlLaw<N, M> for InputLimited<N, M> {
         }
     }
 
-    fn gains(&self, out: &mut [f64]) {
-        self.law.gains(out);
-    }
-
-    fn first_breach(&self) -> Option<FirstBreach> {
-        self.law.first_breach()
-    }
-
-    fn certificate(&self) -> Option<serde_json::Value> {
-        self.law.certificate()
-    }
+    delegate_law_queries!(law);
 
     /// The law's open-loop command, clamped like every other.
     fn feedforward_at(&mut self, t: Nanos, out: &mut Command<M>) -> bool {
@@ -103,7 +92,7 @@ mod tests {
                 u: self.u_ff + self.u_fb,
                 u_ff: self.u_ff,
                 u_fb: self.u_fb,
-                status: ControlStatus::OK,
+                ..Command::default()
             };
         }
         fn input_clamped(&mut self, applied: &Command<2>) {

@@ -4,6 +4,24 @@
 //! Every law implements [`ControlLaw`]: a measurement in, a command out, no transport in sight.
 #![deny(missing_docs)]
 
+/// The read-only queries of [`ControlLaw`] (gains, first breach, certificate) answered by the
+/// law in field `$inner`: for the wrappers that change a law's command, not what it reports.
+macro_rules! delegate_law_queries {
+    ($inner:ident) => {
+        fn gains(&self, out: &mut [f64]) {
+            self.$inner.gains(out);
+        }
+
+        fn first_breach(&self) -> Option<$crate::funnel::FirstBreach> {
+            self.$inner.first_breach()
+        }
+
+        fn certificate(&self) -> Option<serde_json::Value> {
+            self.$inner.certificate()
+        }
+    };
+}
+
 pub mod choice;
 pub mod cli;
 pub mod feedforward;
@@ -15,6 +33,7 @@ pub mod lqr;
 pub mod mismatch;
 pub mod process;
 pub mod run_table;
+pub mod tracked;
 
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;

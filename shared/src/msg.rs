@@ -352,13 +352,15 @@ impl ControlInput {
         check_values(&self.u[..M], bound)
     }
 
-    /// The command it carries (u, u_ff, u_fb, status).
+    /// The command it carries (u, u_ff, u_fb, status; the tracking error stays with the
+    /// controller's telemetry).
     pub fn command<const M: usize>(&self) -> Command<M> {
         Command {
             u: unpack(&self.u),
             u_ff: unpack(&self.u_ff),
             u_fb: unpack(&self.u_fb),
             status: ControlStatus(self.status),
+            tracking: None,
         }
     }
 }

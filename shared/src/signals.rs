@@ -66,6 +66,19 @@ impl ControlStatus {
     }
 }
 
+/// The tracking error a law measured and the funnel radius it holds that error to, both at the
+/// measurement's time: computed once, by the law, and carried with its command to the
+/// telemetry, the monitor and the controller's log (`docs/protocol.md`, telemetry).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tracking<const M: usize> {
+    /// e = y − y_ref as the law measured it (m): the funnel laws report the error their
+    /// funnel acts on (the non-minimum-phase law: the filtered tip sensor against its
+    /// reference output), the others the measured output against the reference.
+    pub e: Vector<M>,
+    /// Funnel radius 1/ϕ(t), the ‖e‖ allowed at the measurement's time (m).
+    pub funnel: f64,
+}
+
 /// What the controller commands for one hold interval, split into its parts for the recording.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Command<const M: usize> {
@@ -77,6 +90,10 @@ pub struct Command<const M: usize> {
     pub u_fb: Vector<M>,
     /// Status bits of the step that produced it.
     pub status: ControlStatus,
+    /// The error and funnel radius of the measurement the command answers; `None` when no
+    /// law evaluated one (the safe input, a non-finite measurement, the plant's copy of an
+    /// input, which carries only u).
+    pub tracking: Option<Tracking<M>>,
 }
 
 impl<const M: usize> Default for Command<M> {
@@ -86,6 +103,7 @@ impl<const M: usize> Default for Command<M> {
             u_ff: Vector::zeros(),
             u_fb: Vector::zeros(),
             status: ControlStatus::OK,
+            tracking: None,
         }
     }
 }

@@ -487,7 +487,7 @@ fn recording_from_controller<const N: usize, const M: usize>(
                 u: Vector::<M>::from_column_slice(&num(&uc)),
                 u_ff: Vector::<M>::from_column_slice(&num(&ffc)),
                 u_fb: Vector::<M>::from_column_slice(&num(&fbc)),
-                status: Default::default(),
+                ..Default::default()
             },
         ));
     }

@@ -17,7 +17,7 @@ use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::dynamics::AffineDynamics;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::reference::Reference;
-use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
 use super::feedback_command;
 use super::gain::{FunnelCounters, FunnelGain};
@@ -176,7 +176,8 @@ where
         }
     }
 
-    /// u_fb for measured (t, q, v, y), status bits into `status`, the levels into `state`.
+    /// u_fb and the tracking error for measured (t, q, v, y), status bits into `status`, the
+    /// levels into `state`.
     ///
     /// # Allocation
     /// None.
@@ -185,18 +186,20 @@ where
         state: &mut MinimumPhaseState,
         meas: &Measurement<N, M>,
         status: &mut ControlStatus,
-    ) -> Vector<M> {
+    ) -> (Vector<M>, Option<Tracking<M>>) {
         let t = meas.t.as_secs_f64();
         let r = self.reference.evaluate(t);
         let mut h_jac = Matrix::<M, N>::zeros();
         self.model.output_jacobian(&meas.q, &mut h_jac);
         let e = meas.y - r[0];
         let de = h_jac * meas.v - r[1];
-        let phi = 1.0 / self.funnel.radius(t);
+        let radius = self.funnel.radius(t);
+        let phi = 1.0 / radius;
         let e0 = e * phi;
         let w = de * phi + self.alpha.scaled_vector(&e0, status);
         state.last_levels = [e0.norm_squared(), w.norm_squared()];
-        self.alpha.scaled_vector(&w, status) * -self.gain
+        let u_fb = self.alpha.scaled_vector(&w, status) * -self.gain;
+        (u_fb, Some(Tracking { e, funnel: radius }))
     }
 }
 

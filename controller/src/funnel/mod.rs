@@ -16,7 +16,7 @@ pub mod schedule;
 pub mod setup;
 
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 use funnelrt_shared::time::Nanos;
 
 use crate::ControlLaw;
@@ -56,12 +56,12 @@ impl FirstBreach {
     }
 }
 
-/// The command of a feedback law: `law` computes u_fb from a finite measurement (flagging into
-/// the status); a non-finite measurement gives u_fb = 0 and `BAD_MEASUREMENT`. The caller counts
-/// the status.
+/// The command of a feedback law: `law` computes u_fb and, if it holds a funnel, the tracking
+/// error and radius from a finite measurement (flagging into the status); a non-finite
+/// measurement gives u_fb = 0, no tracking and `BAD_MEASUREMENT`. The caller counts the status.
 pub(crate) fn feedback_command<const N: usize, const M: usize>(
     meas: &Measurement<N, M>,
-    law: impl FnOnce(&mut ControlStatus) -> Vector<M>,
+    law: impl FnOnce(&mut ControlStatus) -> (Vector<M>, Option<Tracking<M>>),
 ) -> Command<M> {
     let mut status = ControlStatus::OK;
     let finite = meas
@@ -70,22 +70,23 @@ pub(crate) fn feedback_command<const N: usize, const M: usize>(
         .chain(meas.v.iter())
         .chain(meas.y.iter())
         .all(|x| x.is_finite());
-    let u_fb = if finite {
+    let (u_fb, tracking) = if finite {
         law(&mut status)
     } else {
         status.insert(ControlStatus::BAD_MEASUREMENT);
-        Vector::<M>::zeros()
+        (Vector::<M>::zeros(), None)
     };
     Command {
         u: u_fb,
         u_ff: Vector::<M>::zeros(),
         u_fb,
         status,
+        tracking,
     }
 }
 
 /// The two-degrees-of-freedom controller `ff+fb`: both laws see the same measurement, the
-/// command is the sum, the status the union of both. It adds no parameters or state of its own:
+/// command is the sum, the status the union of both, the tracking error the feedback law's. It adds no parameters or state of its own:
 /// the split into an immutable part and a state part (`shared/style.md` §1) is the one of the
 /// two laws it holds.
 #[derive(Clone, Debug)]
@@ -115,21 +116,12 @@ where
             u_ff: ff.u,
             u_fb: fb.u,
             status,
+            tracking: fb.tracking.or(ff.tracking),
         };
     }
 
-    /// The feedback law's gains (the feedforward has none).
-    fn gains(&self, out: &mut [f64]) {
-        self.feedback.gains(out);
-    }
-
-    fn first_breach(&self) -> Option<FirstBreach> {
-        self.feedback.first_breach()
-    }
-
-    fn certificate(&self) -> Option<serde_json::Value> {
-        self.feedback.certificate()
-    }
+    // The gains, first breach and certificate are the feedback law's (the feedforward has none).
+    delegate_law_queries!(feedback);
 
     /// The feedforward law's open-loop command.
     fn feedforward_at(&mut self, t: Nanos, out: &mut Command<M>) -> bool {

@@ -33,7 +33,7 @@ use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::dynamics::AffineDynamics;
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::scenario::ControlSpec;
-use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
 use super::certificate::Certificate;
 use super::gain::{
@@ -276,7 +276,9 @@ where
         }
     }
 
-    /// u_fb for the measurement, status bits into `status`.
+    /// u_fb and the tracking error for the measurement (the error the funnel acts on: the
+    /// filtered tip sensor against the reference output, with y's funnel radius), status bits
+    /// into `status`.
     ///
     /// # Allocation
     /// None.
@@ -285,7 +287,7 @@ where
         state: &mut NonMinimumPhaseState<M>,
         meas: &Measurement<N, M>,
         status: &mut ControlStatus,
-    ) -> Vector<M> {
+    ) -> (Vector<M>, Option<Tracking<M>>) {
         let t = meas.t.as_secs_f64();
         let s = self.schedule.at(t, status);
         let d = &self.design;
@@ -333,7 +335,11 @@ where
             chi_levels: [e0, e1, e2],
             other_levels: other,
         };
-        -(s.gain_inv * cmd)
+        let tracking = Tracking {
+            e: dev.y[0],
+            funnel: rho,
+        };
+        (-(s.gain_inv * cmd), Some(tracking))
     }
 }
 

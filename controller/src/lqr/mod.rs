@@ -279,7 +279,8 @@ impl<const N: usize, const M: usize> LqrParams<N, M> {
             let u = -(k.q * dq + k.v * (meas.v - v_ref) + k.integral * *integral);
             *increment = e_y * self.period;
             *integral += *increment;
-            u
+            // No funnel of its own: the tracking error is added by `Tracked` around ff+lqr.
+            (u, None)
         });
         state.counters.record(out.status);
     }

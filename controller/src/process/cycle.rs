@@ -2,13 +2,11 @@
 //!
 //! The transport ends here: the law only ever sees a [`Measurement`] and writes a [`Command`].
 
-use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, NO_SEQ, REJECT_KINDS, StateMsg};
 use funnelrt_shared::process::{Inbox, Received};
-use funnelrt_shared::reference::Reference;
 use funnelrt_shared::services::{Latest, Sender};
-use funnelrt_shared::signals::{Command, ControlStatus, Measurement};
+use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 use funnelrt_shared::time::Nanos;
 
 use super::record::{CycleLog, CycleRecord, StaleEpisode, StaleLog};
@@ -31,10 +29,6 @@ pub struct LoopModel<const M: usize> {
     pub safe_input: Vector<M>,
     /// States with any |q|, |v| or |y| entry beyond this are rejected as out of range.
     pub state_bound: f64,
-    /// The reference, for the telemetry's error.
-    pub reference: Reference<M>,
-    /// The funnel, for the telemetry's bound.
-    pub funnel: ExponentialFunnel,
     /// The loop is done once it answered a state with `t ≥ t_end`.
     pub t_end: Nanos,
 }
@@ -289,9 +283,8 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         } else {
             self.command = Command {
                 u: self.model.safe_input,
-                u_ff: Vector::zeros(),
-                u_fb: Vector::zeros(),
                 status: ControlStatus::STALE_MEASUREMENT,
+                ..Command::default()
             };
         }
         match self.last_state {
@@ -337,8 +330,8 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         input.stamp
     }
 
-    /// Sends the cycle's telemetry; returns the measured ‖e‖ and the funnel radius at the
-    /// answered state's time (both NaN without a state) for the log.
+    /// Sends the cycle's telemetry; returns ‖e‖ and the funnel radius of the answered state as
+    /// the law computed them (the command's tracking; both NaN without a state) for the log.
     fn publish_telemetry(
         &mut self,
         cycle: u64,
@@ -347,14 +340,15 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         wake: Nanos,
         publish: Nanos,
     ) -> (f64, f64) {
-        let ts = answered.t.as_secs_f64();
-        let y_ref = self.model.reference.evaluate(ts)[0];
-        let e = self.meas.y - y_ref;
-        let (e_norm, funnel) = if answered.seq == NO_SEQ {
-            (f64::NAN, f64::NAN)
-        } else {
-            (e.norm(), self.model.funnel.radius(ts))
-        };
+        let tracking = self
+            .command
+            .tracking
+            .filter(|_| answered.seq != NO_SEQ)
+            .unwrap_or(Tracking {
+                e: Vector::repeat(f64::NAN),
+                funnel: f64::NAN,
+            });
+        let (e, e_norm, funnel) = (tracking.e, tracking.e.norm(), tracking.funnel);
         let mut telemetry = ControllerTelemetry {
             status: self.command.status.0,
             session: self.session,

@@ -170,6 +170,7 @@ pub fn read_plant_csv<const N: usize, const M: usize>(
                 u_ff,
                 u_fb,
                 status: ControlStatus(int(f[at])? as u32),
+                tracking: None,
             },
         });
     }
