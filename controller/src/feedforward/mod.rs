@@ -29,7 +29,7 @@ pub mod forward;
 
 use std::time::Instant;
 
-use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{Scenario, System, rest_output};
 use funnelrt_shared::table::{FeedforwardTable, GeneratorInfo, TableIdentity, TableSample};
@@ -227,7 +227,7 @@ where
         t: f64,
         z: &Vector<D>,
         f: &Vector<D>,
-    ) -> Result<(funnelrt_shared::model::Matrix<D, D>, usize), InternalError> {
+    ) -> Result<(Matrix<D, D>, usize), InternalError> {
         let yref = reference_sample(&self.reference, t);
         let eta1 = z.fixed_rows::<K>(0).into_owned();
         let eta1_d = z.fixed_rows::<K>(K).into_owned();
@@ -323,6 +323,8 @@ pub fn generate(
 }
 
 /// The generator for one model; D = 2K is the internal state dimension (and the η columns).
+/// Three phases: the internal equilibria at the horizon's ends ([`Inversion::ends`]), the
+/// internal state on the table grid (forward integration or the BVP), the table rows from it.
 #[allow(clippy::too_many_arguments)]
 pub fn generate_for<
     Mdl,
@@ -346,214 +348,30 @@ pub fn generate_for<
 where
     Mdl: Model<N, L, M>,
 {
-    let dynamics = ZeroDynamics::new(model, coords);
     let [t0, t1] = horizon;
-    let rest_sample = |y: Vector<M>| [y, Vector::<M>::zeros(), Vector::<M>::zeros()];
-    let y_start = reference.evaluate(t0)[0];
-    let y_end = reference.evaluate(t1)[0];
-    let (eta_a, q_a) = dynamics.equilibrium(&y_start, &q_rest).map_err(|source| {
-        FeedforwardError::Equilibrium {
-            which: "start",
-            source,
-        }
-    })?;
-    let (eta_b, q_b) =
-        dynamics
-            .equilibrium(&y_end, &q_a)
-            .map_err(|source| FeedforwardError::Equilibrium {
-                which: "end",
-                source,
-            })?;
-    let z_state = |eta: &Vector<K>| {
-        let mut z = Vector::<D>::zeros();
-        z.fixed_rows_mut::<K>(0).copy_from(eta);
-        z
+    let inversion = Inversion {
+        dynamics: ZeroDynamics::new(model, coords),
+        reference,
+        t0,
+        period,
+        steps: ((t1 - t0) / period).round() as usize,
     };
-    let (z_a, z_b) = (z_state(&eta_a), z_state(&eta_b));
-    let jac_err = |which| move |source| FeedforwardError::Equilibrium { which, source };
-    let a_start = dynamics
-        .state_jacobian(&rest_sample(y_start), &z_a, &q_a)
-        .map_err(jac_err("start"))?;
-    let a_end = dynamics
-        .state_jacobian(&rest_sample(y_end), &z_b, &q_b)
-        .map_err(jac_err("end"))?;
+    let ends = inversion.ends::<D>(horizon, q_rest)?;
     let split_a =
-        Splitting::of(&a_start).ok_or(FeedforwardError::NoSplitting { which: "start" })?;
+        Splitting::of(&ends.jacobian[0]).ok_or(FeedforwardError::NoSplitting { which: "start" })?;
     let eigenvalues_start = (D == 2).then(|| {
-        let a2 = funnelrt_shared::model::Matrix::<2, 2>::from_fn(|r, c| a_start[(r, c)]);
+        let a2 = Matrix::<2, 2>::from_fn(|r, c| ends.jacobian[0][(r, c)]);
         real_eigenvalues_2x2(&a2)
     });
-    let steps = ((t1 - t0) / period).round() as usize;
-    let grid = |i: usize| t0 + i as f64 * period;
     let started = Instant::now();
-
-    // Internal state z at every table time.
     let (states, mut report) = if split_a.unstable == 0 {
-        let mut q_last = q_a;
-        let mut rate = |t: f64, z: &Vector<D>| {
-            dynamics
-                .rate(&reference_sample(&reference, t), z, &q_last)
-                .map(|(dz, s)| {
-                    q_last = s.q;
-                    dz
-                })
-                .map_err(|e| (t, e))
-        };
-        let coarse = forward::rk4(&mut rate, t0, z_a, period, steps, 1)
-            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
-        let fine = forward::rk4(&mut rate, t0, z_a, period, steps, 2)
-            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
-        let error = coarse
-            .iter()
-            .zip(&fine)
-            .map(|(c, f)| (c - f).amax() / (1.0 + f.amax()))
-            .fold(0.0, f64::max);
-        (
-            coarse,
-            GeneratorReport {
-                method: "forward-rk4",
-                boundary: String::new(),
-                rms_residual: error,
-                newton_residual: 0.0,
-                nodes: steps + 1,
-                newton_iterations: 0,
-                rate_evaluations: 12 * steps,
-                solve_seconds: 0.0,
-                eigenvalues_start: None,
-                unstable: 0,
-                max_gain_condition: 0.0,
-                max_chart_condition: 0.0,
-            },
-        )
+        inversion.forward_states(&ends)?
     } else {
-        let split_b =
-            Splitting::of(&a_end).ok_or(FeedforwardError::NoSplitting { which: "end" })?;
-        let (ta, tb, bc) = match opts.boundary {
-            BoundaryKind::StableInversion => {
-                let rows = |p: &funnelrt_shared::model::Matrix<D, D>, rank, z: &Vector<D>| {
-                    row_basis(p, rank)
-                        .into_iter()
-                        .map(|row| BoundaryRow {
-                            row,
-                            value: row.dot(z),
-                        })
-                        .collect::<Vec<_>>()
-                };
-                (
-                    t0,
-                    t1,
-                    BoundaryConditions {
-                        left: rows(&split_a.stable_projector, D - split_a.unstable, &z_a),
-                        right: rows(&split_b.unstable_projector, split_b.unstable, &z_b),
-                    },
-                )
-            }
-            BoundaryKind::PinnedPosition { extension } => {
-                let pins = |eta: &Vector<K>| {
-                    (0..K)
-                        .map(|k| {
-                            let mut row = Vector::<D>::zeros();
-                            row[k] = 1.0;
-                            BoundaryRow { row, value: eta[k] }
-                        })
-                        .collect::<Vec<_>>()
-                };
-                (
-                    t0 - extension,
-                    t1 + extension,
-                    BoundaryConditions {
-                        left: pins(&eta_a),
-                        right: pins(&eta_b),
-                    },
-                )
-            }
-        };
-        let intervals = ((tb - ta) / opts.initial_spacing).ceil().max(2.0) as usize;
-        let mesh: Vec<f64> = (0..=intervals)
-            .map(|i| ta + (tb - ta) * i as f64 / intervals as f64)
-            .collect();
-        let guess: Vec<Vector<D>> = mesh
-            .iter()
-            .map(|&t| {
-                let w = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
-                z_a * (1.0 - w) + z_b * w
-            })
-            .collect();
-        let mut system = ServoBvp {
-            dynamics,
-            reference,
-            q_last: q_a,
-        };
-        let sol = bvp::solve(&mut system, &bc, mesh, guess, &opts.bvp, progress)?;
-        let states = (0..=steps).map(|i| sol.eval(grid(i)).0).collect();
-        (
-            states,
-            GeneratorReport {
-                method: "bvp-lobatto3a",
-                boundary: opts.boundary.name(),
-                rms_residual: sol.rms_residual,
-                newton_residual: sol.newton_residual,
-                nodes: sol.t.len(),
-                newton_iterations: sol.newton_iterations,
-                rate_evaluations: sol.rate_evaluations,
-                solve_seconds: 0.0,
-                eigenvalues_start: None,
-                unstable: split_a.unstable,
-                max_gain_condition: 0.0,
-                max_chart_condition: 0.0,
-            },
-        )
+        inversion.bvp_states(&ends, &split_a, horizon, opts, progress)?
     };
     report.solve_seconds = started.elapsed().as_secs_f64();
     report.eigenvalues_start = eigenvalues_start.flatten();
-
-    // Table rows: the servo state of every internal state, with the relative-degree checks.
-    let mut samples: Vec<TableSample<N, M, D>> = Vec::with_capacity(steps + 1);
-    let mut q_last = q_a;
-    let mut previous: Option<(f64, f64, f64)> = None;
-    for (i, z) in states.iter().enumerate() {
-        let t = grid(i);
-        let yref = reference_sample(&reference, t);
-        let eta1 = z.fixed_rows::<K>(0).into_owned();
-        let eta1_d = z.fixed_rows::<K>(K).into_owned();
-        let s = dynamics
-            .servo_state(&yref, &eta1, &eta1_d, &q_last, true)
-            .map_err(|source| FeedforwardError::RelativeDegree { t, source })?;
-        q_last = s.q;
-        if let Some((t_before, chart_before, gain_before)) = previous {
-            for (matrix, before, after) in [
-                ("S", gain_before, s.gain_determinant),
-                ("[G; h'; C]", chart_before, s.chart_determinant),
-            ] {
-                if before * after <= 0.0 {
-                    return Err(FeedforwardError::SingularCrossing {
-                        matrix,
-                        t_before,
-                        t_after: t,
-                        det_before: before,
-                        det_after: after,
-                    });
-                }
-            }
-        }
-        previous = Some((t, s.chart_determinant, s.gain_determinant));
-        report.max_gain_condition = report.max_gain_condition.max(s.gain_condition);
-        report.max_chart_condition = report.max_chart_condition.max(s.chart_condition);
-        let (e1, e2) = coords.eta(model, &s.q, &s.v);
-        let mut eta = Vector::<D>::zeros();
-        eta.fixed_rows_mut::<K>(0).copy_from(&e1);
-        eta.fixed_rows_mut::<K>(K).copy_from(&e2);
-        samples.push(TableSample {
-            t,
-            y: yref[0],
-            dy: yref[1],
-            ddy: yref[2],
-            u_ff: s.u,
-            q: s.q,
-            v: s.v,
-            eta,
-        });
-    }
+    let samples = inversion.rows(&states, ends.q[0], &mut report)?;
     let info = GeneratorInfo {
         method: report.method.into(),
         boundary: report.boundary.clone(),
@@ -562,4 +380,277 @@ where
     };
     let table = FeedforwardTable::from_samples(scenario_name, identity, period, info, &samples);
     Ok(Generated { table, report })
+}
+
+/// The internal equilibria at the start and the end of the horizon and the internal dynamics
+/// linearized there (index 0 start, 1 end).
+struct Ends<const N: usize, const K: usize, const D: usize> {
+    /// η1 of the equilibrium.
+    eta: [Vector<K>; 2],
+    /// Its configuration.
+    q: [Vector<N>; 2],
+    /// Its internal state z = (η1, 0).
+    z: [Vector<D>; 2],
+    /// ∂z'/∂z there.
+    jacobian: [Matrix<D, D>; 2],
+}
+
+/// One generator run's fixed parts: the internal dynamics driven by the reference, and the
+/// table grid t0 + i·period, i = 0..=steps.
+struct Inversion<'a, Mdl, const N: usize, const L: usize, const M: usize, const K: usize> {
+    dynamics: ZeroDynamics<'a, Mdl, N, L, M, K>,
+    reference: Reference<M>,
+    t0: f64,
+    period: f64,
+    steps: usize,
+}
+
+impl<Mdl, const N: usize, const L: usize, const M: usize, const K: usize>
+    Inversion<'_, Mdl, N, L, M, K>
+where
+    Mdl: Model<N, L, M>,
+{
+    /// Time of grid row `i`.
+    fn grid(&self, i: usize) -> f64 {
+        self.t0 + i as f64 * self.period
+    }
+
+    /// The equilibria at y_ref(t0) (Newton from `q_rest`) and y_ref(t1) (from the first) and
+    /// the Jacobians of the internal dynamics at rest there.
+    fn ends<const D: usize>(
+        &self,
+        [t0, t1]: [f64; 2],
+        q_rest: Vector<N>,
+    ) -> Result<Ends<N, K, D>, FeedforwardError> {
+        let rest_sample = |y: Vector<M>| [y, Vector::<M>::zeros(), Vector::<M>::zeros()];
+        let y_start = self.reference.evaluate(t0)[0];
+        let y_end = self.reference.evaluate(t1)[0];
+        let failed = |which| move |source| FeedforwardError::Equilibrium { which, source };
+        let (eta_a, q_a) = self
+            .dynamics
+            .equilibrium(&y_start, &q_rest)
+            .map_err(failed("start"))?;
+        let (eta_b, q_b) = self
+            .dynamics
+            .equilibrium(&y_end, &q_a)
+            .map_err(failed("end"))?;
+        let z_state = |eta: &Vector<K>| {
+            let mut z = Vector::<D>::zeros();
+            z.fixed_rows_mut::<K>(0).copy_from(eta);
+            z
+        };
+        let (z_a, z_b) = (z_state(&eta_a), z_state(&eta_b));
+        let a_start = self
+            .dynamics
+            .state_jacobian(&rest_sample(y_start), &z_a, &q_a)
+            .map_err(failed("start"))?;
+        let a_end = self
+            .dynamics
+            .state_jacobian(&rest_sample(y_end), &z_b, &q_b)
+            .map_err(failed("end"))?;
+        Ok(Ends {
+            eta: [eta_a, eta_b],
+            q: [q_a, q_b],
+            z: [z_a, z_b],
+            jacobian: [a_start, a_end],
+        })
+    }
+
+    /// Minimum phase: the internal state by RK4 forward from the start equilibrium, its error
+    /// estimated against a run at half the step.
+    fn forward_states<const D: usize>(
+        &self,
+        ends: &Ends<N, K, D>,
+    ) -> Result<(Vec<Vector<D>>, GeneratorReport), FeedforwardError> {
+        let mut q_last = ends.q[0];
+        let mut rate = |t: f64, z: &Vector<D>| {
+            self.dynamics
+                .rate(&reference_sample(&self.reference, t), z, &q_last)
+                .map(|(dz, s)| {
+                    q_last = s.q;
+                    dz
+                })
+                .map_err(|e| (t, e))
+        };
+        let (t0, h, steps) = (self.t0, self.period, self.steps);
+        let coarse = forward::rk4(&mut rate, t0, ends.z[0], h, steps, 1)
+            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
+        let fine = forward::rk4(&mut rate, t0, ends.z[0], h, steps, 2)
+            .map_err(|(t, source)| FeedforwardError::Forward { t, source })?;
+        let error = coarse
+            .iter()
+            .zip(&fine)
+            .map(|(c, f)| (c - f).amax() / (1.0 + f.amax()))
+            .fold(0.0, f64::max);
+        let report = GeneratorReport {
+            method: "forward-rk4",
+            boundary: String::new(),
+            rms_residual: error,
+            newton_residual: 0.0,
+            nodes: steps + 1,
+            newton_iterations: 0,
+            rate_evaluations: 12 * steps,
+            solve_seconds: 0.0,
+            eigenvalues_start: None,
+            unstable: 0,
+            max_gain_condition: 0.0,
+            max_chart_condition: 0.0,
+        };
+        Ok((coarse, report))
+    }
+
+    /// Non-minimum phase: the internal state from the collocation BVP with the boundary
+    /// conditions of `opts.boundary`, sampled on the grid.
+    fn bvp_states<const D: usize>(
+        &self,
+        ends: &Ends<N, K, D>,
+        split_a: &Splitting<D>,
+        horizon: [f64; 2],
+        opts: &GeneratorOptions,
+        progress: &mut dyn FnMut(&bvp::Progress),
+    ) -> Result<(Vec<Vector<D>>, GeneratorReport), FeedforwardError> {
+        let split_b = Splitting::of(&ends.jacobian[1])
+            .ok_or(FeedforwardError::NoSplitting { which: "end" })?;
+        let ([ta, tb], bc) = boundary_conditions(opts.boundary, ends, split_a, &split_b, horizon);
+        let intervals = ((tb - ta) / opts.initial_spacing).ceil().max(2.0) as usize;
+        let mesh: Vec<f64> = (0..=intervals)
+            .map(|i| ta + (tb - ta) * i as f64 / intervals as f64)
+            .collect();
+        let [z_a, z_b] = ends.z;
+        let guess: Vec<Vector<D>> = mesh
+            .iter()
+            .map(|&t| {
+                let w = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+                z_a * (1.0 - w) + z_b * w
+            })
+            .collect();
+        let mut system = ServoBvp {
+            dynamics: self.dynamics,
+            reference: self.reference,
+            q_last: ends.q[0],
+        };
+        let sol = bvp::solve(&mut system, &bc, mesh, guess, &opts.bvp, progress)?;
+        let states = (0..=self.steps).map(|i| sol.eval(self.grid(i)).0).collect();
+        let report = GeneratorReport {
+            method: "bvp-lobatto3a",
+            boundary: opts.boundary.name(),
+            rms_residual: sol.rms_residual,
+            newton_residual: sol.newton_residual,
+            nodes: sol.t.len(),
+            newton_iterations: sol.newton_iterations,
+            rate_evaluations: sol.rate_evaluations,
+            solve_seconds: 0.0,
+            eigenvalues_start: None,
+            unstable: split_a.unstable,
+            max_gain_condition: 0.0,
+            max_chart_condition: 0.0,
+        };
+        Ok((states, report))
+    }
+
+    /// Table rows: the servo state of every internal state (Newton warm-started from the row
+    /// before, the first from `q_start`), with the relative-degree checks; the largest
+    /// condition numbers go into `report`.
+    fn rows<const D: usize>(
+        &self,
+        states: &[Vector<D>],
+        q_start: Vector<N>,
+        report: &mut GeneratorReport,
+    ) -> Result<Vec<TableSample<N, M, D>>, FeedforwardError> {
+        let (model, coords) = (self.dynamics.model, &self.dynamics.coords);
+        let mut samples: Vec<TableSample<N, M, D>> = Vec::with_capacity(states.len());
+        let mut q_last = q_start;
+        let mut previous: Option<(f64, f64, f64)> = None;
+        for (i, z) in states.iter().enumerate() {
+            let t = self.grid(i);
+            let yref = reference_sample(&self.reference, t);
+            let eta1 = z.fixed_rows::<K>(0).into_owned();
+            let eta1_d = z.fixed_rows::<K>(K).into_owned();
+            let s = self
+                .dynamics
+                .servo_state(&yref, &eta1, &eta1_d, &q_last, true)
+                .map_err(|source| FeedforwardError::RelativeDegree { t, source })?;
+            q_last = s.q;
+            if let Some((t_before, chart_before, gain_before)) = previous {
+                for (matrix, before, after) in [
+                    ("S", gain_before, s.gain_determinant),
+                    ("[G; h'; C]", chart_before, s.chart_determinant),
+                ] {
+                    if before * after <= 0.0 {
+                        return Err(FeedforwardError::SingularCrossing {
+                            matrix,
+                            t_before,
+                            t_after: t,
+                            det_before: before,
+                            det_after: after,
+                        });
+                    }
+                }
+            }
+            previous = Some((t, s.chart_determinant, s.gain_determinant));
+            report.max_gain_condition = report.max_gain_condition.max(s.gain_condition);
+            report.max_chart_condition = report.max_chart_condition.max(s.chart_condition);
+            let (e1, e2) = coords.eta(model, &s.q, &s.v);
+            let mut eta = Vector::<D>::zeros();
+            eta.fixed_rows_mut::<K>(0).copy_from(&e1);
+            eta.fixed_rows_mut::<K>(K).copy_from(&e2);
+            samples.push(TableSample {
+                t,
+                y: yref[0],
+                dy: yref[1],
+                ddy: yref[2],
+                u_ff: s.u,
+                q: s.q,
+                v: s.v,
+                eta,
+            });
+        }
+        Ok(samples)
+    }
+}
+
+/// The BVP's interval [t_a, t_b] and boundary conditions for `kind`: stable inversion on the
+/// horizon (start on the unstable manifold's complement at the start, end on the stable
+/// one's), or η1 pinned at both ends of the extended horizon.
+fn boundary_conditions<const N: usize, const K: usize, const D: usize>(
+    kind: BoundaryKind,
+    ends: &Ends<N, K, D>,
+    split_a: &Splitting<D>,
+    split_b: &Splitting<D>,
+    [t0, t1]: [f64; 2],
+) -> ([f64; 2], BoundaryConditions<D>) {
+    match kind {
+        BoundaryKind::StableInversion => {
+            let rows = |p: &Matrix<D, D>, rank, z: &Vector<D>| {
+                row_basis(p, rank)
+                    .into_iter()
+                    .map(|row| BoundaryRow {
+                        row,
+                        value: row.dot(z),
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let bc = BoundaryConditions {
+                left: rows(&split_a.stable_projector, D - split_a.unstable, &ends.z[0]),
+                right: rows(&split_b.unstable_projector, split_b.unstable, &ends.z[1]),
+            };
+            ([t0, t1], bc)
+        }
+        BoundaryKind::PinnedPosition { extension } => {
+            let pins = |eta: &Vector<K>| {
+                (0..K)
+                    .map(|k| {
+                        let mut row = Vector::<D>::zeros();
+                        row[k] = 1.0;
+                        BoundaryRow { row, value: eta[k] }
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let bc = BoundaryConditions {
+                left: pins(&ends.eta[0]),
+                right: pins(&ends.eta[1]),
+            };
+            ([t0 - extension, t1 + extension], bc)
+        }
+    }
 }
