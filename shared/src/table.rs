@@ -702,42 +702,19 @@ impl FeedforwardTable {
         out
     }
 
-    /// Parses file contents; `file` is only used in messages.
+    /// Parses file contents; `file` is only used in messages. The checks in order: the prefix
+    /// (magic, version, header length), the header (TOML; corruption when it does not parse
+    /// and the checksum fails), the length and checksum, the header against itself, the data.
     pub fn from_bytes(bytes: &[u8], file: &Path) -> Result<Self, TableError> {
-        let file_buf = file.to_owned();
-        let short = |expected: u64| TableError::WrongLength {
-            file: file_buf.clone(),
-            expected,
-            found: bytes.len() as u64,
-        };
-        if bytes.len() < 16 {
-            return if bytes.len() >= 8 && bytes[..8] != MAGIC {
-                Err(TableError::BadMagic { file: file_buf })
-            } else {
-                Err(short(16))
-            };
-        }
-        if bytes[..8] != MAGIC {
-            return Err(TableError::BadMagic { file: file_buf });
-        }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version != FORMAT_VERSION {
-            return Err(TableError::UnsupportedVersion {
-                file: file_buf,
-                found: version,
-            });
-        }
-        let header_len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
-        if bytes.len() < 16 + header_len + 8 {
-            return Err(short(16 + header_len as u64 + 8));
-        }
+        let header_len = check_prefix(bytes, file)?;
         // The checksum covers the header too: check it before trusting the header.
         let body_end = bytes.len() - 8;
         let stored = u64::from_le_bytes(bytes[body_end..].try_into().expect("8 bytes"));
         let computed = Fnv64::default().bytes(&bytes[..body_end]).finish();
-        let bad_header = |message: String| TableError::BadHeader {
-            file: file_buf.clone(),
-            message,
+        let corrupt = || TableError::Corrupt {
+            file: file.to_owned(),
+            stored,
+            computed,
         };
         let header = std::str::from_utf8(&bytes[16..16 + header_len])
             .map_err(|e| e.to_string())
@@ -745,71 +722,29 @@ impl FeedforwardTable {
         let header = match header {
             Ok(h) => h,
             // A header that does not parse in a file whose checksum fails is corruption.
-            Err(_) if stored != computed => {
-                return Err(TableError::Corrupt {
-                    file: file_buf,
-                    stored,
-                    computed,
-                });
-            }
-            Err(message) => return Err(bad_header(message)),
+            Err(_) if stored != computed => return Err(corrupt()),
+            Err(message) => return Err(bad_header(file, message)),
         };
         let layout = Layout {
             m: header.outputs as usize,
             n: header.coordinates as usize,
             e: header.internal as usize,
         };
-        let cols = layout.columns();
-        let expected_len = 16 + header_len as u64 + 8 * cols as u64 * header.samples + 8;
+        let expected_len =
+            16 + header_len as u64 + 8 * layout.columns() as u64 * header.samples + 8;
         if bytes.len() as u64 != expected_len {
-            return Err(short(expected_len));
+            return Err(wrong_length(file, bytes, expected_len));
         }
         if stored != computed {
-            return Err(TableError::Corrupt {
-                file: file_buf,
-                stored,
-                computed,
-            });
+            return Err(corrupt());
         }
-        if header.format_version != FORMAT_VERSION {
-            return Err(bad_header(format!(
-                "format_version = {} in the header, {version} in the prefix",
-                header.format_version
-            )));
-        }
-        if header.columns != layout.column_names() {
-            return Err(bad_header(format!(
-                "columns {:?} do not match M = {}, N = {}, E = {}",
-                header.columns, layout.m, layout.n, layout.e
-            )));
-        }
-        if !(header.sample_period.is_finite() && header.sample_period > 0.0) {
-            return Err(bad_header(format!(
-                "sample_period = {}: allowed > 0 (s)",
-                header.sample_period
-            )));
-        }
-        let data: Vec<f64> = bytes[16 + header_len..body_end]
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect();
-        if let Some(k) = data.iter().position(|x| !x.is_finite()) {
-            return Err(TableError::NonFinite {
-                file: file_buf,
-                row: k / cols,
-                column: header.columns[k % cols].clone(),
-                value: data[k],
-            });
-        }
-        let times_ok = (0..header.samples as usize).all(|i| {
-            let want = header.identity.horizon[0] + i as f64 * header.sample_period;
-            (data[i * cols] - want).abs() <= 1e-9 * header.sample_period.max(1.0)
-        });
-        if !times_ok {
-            return Err(bad_header(
-                "the t column is not the uniform grid horizon[0] + i * sample_period".into(),
-            ));
-        }
+        check_header(&header, &layout, file)?;
+        let data = table_data(
+            &bytes[16 + header_len..body_end],
+            &header,
+            layout.columns(),
+            file,
+        )?;
         Ok(Self {
             header,
             layout,
@@ -856,6 +791,116 @@ impl FeedforwardTable {
             w.write_all(b"\n").map_err(io)?;
         }
         w.flush().map_err(io)
+    }
+}
+
+/// The 16-byte prefix: magic, format version, header length; returns the header length once
+/// the file is long enough to hold the header and the checksum.
+fn check_prefix(bytes: &[u8], file: &Path) -> Result<usize, TableError> {
+    if bytes.len() < 16 {
+        return if bytes.len() >= 8 && bytes[..8] != MAGIC {
+            Err(TableError::BadMagic {
+                file: file.to_owned(),
+            })
+        } else {
+            Err(wrong_length(file, bytes, 16))
+        };
+    }
+    if bytes[..8] != MAGIC {
+        return Err(TableError::BadMagic {
+            file: file.to_owned(),
+        });
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(TableError::UnsupportedVersion {
+            file: file.to_owned(),
+            found: version,
+        });
+    }
+    let header_len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
+    if bytes.len() < 16 + header_len + 8 {
+        return Err(wrong_length(file, bytes, 16 + header_len as u64 + 8));
+    }
+    Ok(header_len)
+}
+
+/// The header against itself: its format version (the prefix's), its column names (the
+/// layout's), its sample period (> 0).
+fn check_header(header: &TableHeader, layout: &Layout, file: &Path) -> Result<(), TableError> {
+    if header.format_version != FORMAT_VERSION {
+        return Err(bad_header(
+            file,
+            format!(
+                "format_version = {} in the header, {FORMAT_VERSION} in the prefix",
+                header.format_version
+            ),
+        ));
+    }
+    if header.columns != layout.column_names() {
+        return Err(bad_header(
+            file,
+            format!(
+                "columns {:?} do not match M = {}, N = {}, E = {}",
+                header.columns, layout.m, layout.n, layout.e
+            ),
+        ));
+    }
+    if !(header.sample_period.is_finite() && header.sample_period > 0.0) {
+        return Err(bad_header(
+            file,
+            format!("sample_period = {}: allowed > 0 (s)", header.sample_period),
+        ));
+    }
+    Ok(())
+}
+
+/// The data block as numbers, every one finite, the t column the uniform grid of the header.
+fn table_data(
+    block: &[u8],
+    header: &TableHeader,
+    cols: usize,
+    file: &Path,
+) -> Result<Vec<f64>, TableError> {
+    let data: Vec<f64> = block
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    if let Some(k) = data.iter().position(|x| !x.is_finite()) {
+        return Err(TableError::NonFinite {
+            file: file.to_owned(),
+            row: k / cols,
+            column: header.columns[k % cols].clone(),
+            value: data[k],
+        });
+    }
+    let times_ok = (0..header.samples as usize).all(|i| {
+        let want = header.identity.horizon[0] + i as f64 * header.sample_period;
+        (data[i * cols] - want).abs() <= 1e-9 * header.sample_period.max(1.0)
+    });
+    if !times_ok {
+        return Err(bad_header(
+            file,
+            "the t column is not the uniform grid horizon[0] + i * sample_period".into(),
+        ));
+    }
+    Ok(data)
+}
+
+/// The file is not `expected` bytes long.
+fn wrong_length(file: &Path, bytes: &[u8], expected: u64) -> TableError {
+    TableError::WrongLength {
+        file: file.to_owned(),
+        expected,
+        found: bytes.len() as u64,
+    }
+}
+
+/// The header is inconsistent: `message` says how.
+fn bad_header(file: &Path, message: String) -> TableError {
+    TableError::BadHeader {
+        file: file.to_owned(),
+        message,
     }
 }
 
