@@ -107,6 +107,43 @@ pub struct SweepSpec {
     plant_params: toml::Table,
 }
 
+/// The disturbance range of section `section`: coordinates of the model, a non-negative
+/// amplitude, an ordered start interval.
+fn check_disturbance(
+    d: &DisturbanceRange,
+    system: &System,
+    section: &str,
+) -> Result<(), ParamError> {
+    let n = match system {
+        System::Car { .. } => crate::model::car::N,
+        System::FiveBar { .. } => crate::model::fivebar::N,
+    };
+    if d.coordinates.is_empty() {
+        return Err(ParamError::new(
+            format!("{section}.coordinates"),
+            0.0,
+            "at least one coordinate index",
+        ));
+    }
+    if let Some(&bad) = d.coordinates.iter().find(|&&c| c >= n) {
+        return Err(ParamError::new(
+            format!("{section}.coordinates"),
+            bad as f64,
+            "coordinate indices 0..n-1 of the model",
+        ));
+    }
+    check_nonnegative("amplitude", d.amplitude).map_err(|e| e.in_section(section))?;
+    let [a, b] = d.t_start;
+    if !(a.is_finite() && b.is_finite() && a <= b) {
+        return Err(ParamError::new(
+            format!("{section}.t_start[1]"),
+            b,
+            "finite, t_start[0] <= t_start[1] (s)",
+        ));
+    }
+    Ok(())
+}
+
 /// A plant parameter as a number (the model decoders accept integers for floats too).
 fn number(value: &toml::Value) -> Option<f64> {
     value
@@ -116,7 +153,7 @@ fn number(value: &toml::Value) -> Option<f64> {
 
 impl SweepSpec {
     /// Validates `raw` against the scenario's nominal `params`, the plant's `plant_params`, the
-    /// model (`system`, `n` coordinates); errors name `file`.
+    /// model (`system`); errors name `file`.
     pub(crate) fn parse(
         raw: RawSweep,
         params: &toml::Table,
@@ -124,23 +161,12 @@ impl SweepSpec {
         system: &System,
         file: &Path,
     ) -> Result<Self, ScenarioError> {
-        let range_err = |param: ParamError| ScenarioError::Range {
-            file: file.to_owned(),
-            param,
-        };
-        let parse_err = |message: String| ScenarioError::Parse {
-            file: file.to_owned(),
-            message,
-        };
         if raw.moderate.is_none() && raw.wide.is_none() {
-            return Err(parse_err(
-                "[sweep]: needs [sweep.moderate] or [sweep.wide] (or both)".into(),
-            ));
+            return Err(ScenarioError::Parse {
+                file: file.to_owned(),
+                message: "[sweep]: needs [sweep.moderate] or [sweep.wide] (or both)".into(),
+            });
         }
-        let n = match system {
-            System::Car { .. } => crate::model::car::N,
-            System::FiveBar { .. } => crate::model::fivebar::N,
-        };
         let mut spec = Self {
             moderate: None,
             wide: None,
@@ -151,81 +177,80 @@ impl SweepSpec {
             (RangeSet::Wide, raw.wide),
         ] {
             let Some(raw) = raw else { continue };
-            let section = format!("sweep.{}", set.name());
-            let mut ranges = Vec::new();
-            for (key, &relative) in &raw.params {
-                let nominal = params.get(key).and_then(number).ok_or_else(|| {
-                    parse_err(format!(
-                        "{section}.params.{key}: not a parameter of [params] (allowed: {})",
-                        params.keys().cloned().collect::<Vec<_>>().join(", ")
-                    ))
-                })?;
-                if !(0.0..=1.0).contains(&relative) {
-                    return Err(range_err(ParamError::new(
-                        format!("{section}.params.{key}"),
-                        relative,
-                        "0 to 1 (relative half-width r: drawn from nominal*[1 - r, 1 + r])",
-                    )));
-                }
-                ranges.push(ParamRange {
-                    key: key.clone(),
-                    nominal,
-                    relative,
-                });
-            }
-            // Each end of each range must give a valid model (others at the plant's values).
-            for range in &ranges {
-                for sign in [-1.0, 1.0] {
-                    let value = range.nominal * (1.0 + sign * range.relative);
-                    spec.plant_system(system, &[(range.key.as_str(), value)])
-                        .map_err(|e| {
-                            range_err(ParamError {
-                                field: format!("{section}.params.{}", range.key),
-                                value: range.relative,
-                                allowed: e.allowed,
-                            })
-                        })?;
-                }
-            }
-            if let Some(d) = &raw.disturbance {
-                if d.coordinates.is_empty() {
-                    return Err(range_err(ParamError::new(
-                        format!("{section}.disturbance.coordinates"),
-                        0.0,
-                        "at least one coordinate index",
-                    )));
-                }
-                if let Some(&bad) = d.coordinates.iter().find(|&&c| c >= n) {
-                    return Err(range_err(ParamError::new(
-                        format!("{section}.disturbance.coordinates"),
-                        bad as f64,
-                        "coordinate indices 0..n-1 of the model",
-                    )));
-                }
-                check_nonnegative("amplitude", d.amplitude)
-                    .map_err(|e| range_err(e.in_section(&format!("{section}.disturbance"))))?;
-                let [a, b] = d.t_start;
-                if !(a.is_finite() && b.is_finite() && a <= b) {
-                    return Err(range_err(ParamError::new(
-                        format!("{section}.disturbance.t_start[1]"),
-                        b,
-                        "finite, t_start[0] <= t_start[1] (s)",
-                    )));
-                }
-            }
-            check_nonnegative("initial_offset", raw.initial_offset)
-                .map_err(|e| range_err(e.in_section(&section)))?;
-            let validated = SweepRanges {
-                params: ranges,
-                disturbance: raw.disturbance,
-                initial_offset: raw.initial_offset,
-            };
+            let validated = spec.parse_ranges(set, raw, params, system, file)?;
             match set {
                 RangeSet::Moderate => spec.moderate = Some(validated),
                 RangeSet::Wide => spec.wide = Some(validated),
             }
         }
         Ok(spec)
+    }
+
+    /// One range set `[sweep.<set>]`: every parameter a parameter of `[params]` with a
+    /// half-width in [0, 1] whose both ends give a valid plant, the disturbance and the initial
+    /// offset in range.
+    fn parse_ranges(
+        &self,
+        set: RangeSet,
+        raw: RawRanges,
+        params: &toml::Table,
+        system: &System,
+        file: &Path,
+    ) -> Result<SweepRanges, ScenarioError> {
+        let range_err = |param: ParamError| ScenarioError::Range {
+            file: file.to_owned(),
+            param,
+        };
+        let section = format!("sweep.{}", set.name());
+        let mut ranges = Vec::new();
+        for (key, &relative) in &raw.params {
+            let nominal = params
+                .get(key)
+                .and_then(number)
+                .ok_or_else(|| ScenarioError::Parse {
+                    file: file.to_owned(),
+                    message: format!(
+                        "{section}.params.{key}: not a parameter of [params] (allowed: {})",
+                        params.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                })?;
+            if !(0.0..=1.0).contains(&relative) {
+                return Err(range_err(ParamError::new(
+                    format!("{section}.params.{key}"),
+                    relative,
+                    "0 to 1 (relative half-width r: drawn from nominal*[1 - r, 1 + r])",
+                )));
+            }
+            ranges.push(ParamRange {
+                key: key.clone(),
+                nominal,
+                relative,
+            });
+        }
+        // Each end of each range must give a valid model (others at the plant's values).
+        for range in &ranges {
+            for sign in [-1.0, 1.0] {
+                let value = range.nominal * (1.0 + sign * range.relative);
+                self.plant_system(system, &[(range.key.as_str(), value)])
+                    .map_err(|e| {
+                        range_err(ParamError {
+                            field: format!("{section}.params.{}", range.key),
+                            value: range.relative,
+                            allowed: e.allowed,
+                        })
+                    })?;
+            }
+        }
+        if let Some(d) = &raw.disturbance {
+            check_disturbance(d, system, &format!("{section}.disturbance")).map_err(range_err)?;
+        }
+        check_nonnegative("initial_offset", raw.initial_offset)
+            .map_err(|e| range_err(e.in_section(&section)))?;
+        Ok(SweepRanges {
+            params: ranges,
+            disturbance: raw.disturbance,
+            initial_offset: raw.initial_offset,
+        })
     }
 
     /// The range set `set`, if the section has it.
