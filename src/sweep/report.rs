@@ -263,18 +263,43 @@ fn third(value: f64, nominal: f64, relative: f64) -> usize {
     }
 }
 
-/// The Markdown of the sweep's block (without the markers).
+/// The Markdown of the sweep's block (without the markers): the command, the ranges and the
+/// summary per controller, where the failures lie (by third of each range; the span of the
+/// failing draws), the lost loops, the worst failing draws, the plot.
 pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
-    let planar = result.planar;
     let mut s = String::new();
     let w = &mut s;
-    let names: Vec<&str> = result.controllers.iter().map(|c| c.name()).collect();
     let keys: Vec<&str> = result
         .ranges
         .params
         .iter()
         .map(|p| p.key.as_str())
         .collect();
+    summary_section(w, result);
+    if !keys.is_empty() {
+        held_by_third(w, result, &keys);
+    }
+    lost_loops(w, result);
+    if !keys.is_empty() {
+        failure_span(w, result);
+    }
+    worst_draws(w, result, &keys);
+    if let Some(plot) = plot {
+        writeln!(
+            w,
+            "\n![held fraction against the mismatch and min margins, {} {}]({plot})",
+            result.scenario,
+            result.set.name()
+        )
+        .unwrap();
+    }
+    s
+}
+
+/// The heading, the command, the ranges, one summary row per controller and the winner.
+fn summary_section(w: &mut String, result: &SweepResult) {
+    let names: Vec<&str> = result.controllers.iter().map(|c| c.name()).collect();
+    let planar = result.planar;
     writeln!(
         w,
         "### {}, {} ranges: {} draws\n",
@@ -330,46 +355,50 @@ pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
         )
         .unwrap();
     }
-    // Where the failures lie: held fraction per third of each parameter's range.
-    if !result.ranges.params.is_empty() {
-        writeln!(
-            w,
-            "\nHeld fraction by third of each parameter's range (low / middle / high):\n"
-        )
-        .unwrap();
-        writeln!(w, "| controller | {} |", keys.join(" | ")).unwrap();
-        writeln!(w, "|---|{}", "---|".repeat(keys.len())).unwrap();
-        for &c in &result.controllers {
-            let cells: Vec<String> = result
-                .ranges
-                .params
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    (0..3)
-                        .map(|t| {
-                            let (mut n, mut h) = (0usize, 0usize);
-                            for r in rows_of(result, c) {
-                                let v = result.draws[r.draw].params[i];
-                                if third(v, p.nominal, p.relative) == t {
-                                    n += 1;
-                                    h += usize::from(r.outcome.held);
-                                }
+}
+
+/// Held fraction per third of each parameter's range (low / middle / high).
+fn held_by_third(w: &mut String, result: &SweepResult, keys: &[&str]) {
+    writeln!(
+        w,
+        "\nHeld fraction by third of each parameter's range (low / middle / high):\n"
+    )
+    .unwrap();
+    writeln!(w, "| controller | {} |", keys.join(" | ")).unwrap();
+    writeln!(w, "|---|{}", "---|".repeat(keys.len())).unwrap();
+    for &c in &result.controllers {
+        let cells: Vec<String> = result
+            .ranges
+            .params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                (0..3)
+                    .map(|t| {
+                        let (mut n, mut h) = (0usize, 0usize);
+                        for r in rows_of(result, c) {
+                            let v = result.draws[r.draw].params[i];
+                            if third(v, p.nominal, p.relative) == t {
+                                n += 1;
+                                h += usize::from(r.outcome.held);
                             }
-                            if n == 0 {
-                                "–".to_owned()
-                            } else {
-                                format!("{:.0}", 100.0 * h as f64 / n as f64)
-                            }
-                        })
-                        .collect::<Vec<_>>()
-                        .join(" / ")
-                })
-                .collect();
-            writeln!(w, "| {c} | {} |", cells.join(" | ")).unwrap();
-        }
+                        }
+                        if n == 0 {
+                            "–".to_owned()
+                        } else {
+                            format!("{:.0}", 100.0 * h as f64 / n as f64)
+                        }
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            })
+            .collect();
+        writeln!(w, "| {c} | {} |", cells.join(" | ")).unwrap();
     }
-    // Lost loops and the law's warning before them.
+}
+
+/// Lost loops per controller and whether, and how long before, the law warned.
+fn lost_loops(w: &mut String, result: &SweepResult) {
     writeln!(w, "\nLost loops (‖e‖ beyond {LOST_FACTOR} times the funnel, or the plant failed) and the law's warning first:\n").unwrap();
     for &c in &result.controllers {
         let lost: Vec<&Row> = rows_of(result, c).filter(|r| r.outcome.lost).collect();
@@ -394,41 +423,45 @@ pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
         )
         .unwrap();
     }
-    // The box the draws that did not hold lie in, per controller.
-    if !result.ranges.params.is_empty() {
-        writeln!(
-            w,
-            "\nSpan of the drawn parameters over the draws that did not hold (deviation from nominal):\n"
-        )
-        .unwrap();
-        for &c in &result.controllers {
-            let failed: Vec<usize> = rows_of(result, c)
-                .filter(|r| !r.outcome.held)
-                .map(|r| r.draw)
-                .collect();
-            if failed.is_empty() {
-                writeln!(w, "- {c}: every draw held.").unwrap();
-                continue;
-            }
-            let spans: Vec<String> = result
-                .ranges
-                .params
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    let dev = failed
-                        .iter()
-                        .map(|&d| 100.0 * (result.draws[d].params[i] / p.nominal - 1.0));
-                    let (lo, hi) = dev.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                        (a.min(x), b.max(x))
-                    });
-                    format!("{} [{lo:+.0}, {hi:+.0}] %", p.key)
-                })
-                .collect();
-            writeln!(w, "- {c} ({} draws): {}.", failed.len(), spans.join(", ")).unwrap();
+}
+
+/// The span of each drawn parameter over the draws that did not hold, per controller.
+fn failure_span(w: &mut String, result: &SweepResult) {
+    writeln!(
+        w,
+        "\nSpan of the drawn parameters over the draws that did not hold (deviation from nominal):\n"
+    )
+    .unwrap();
+    for &c in &result.controllers {
+        let failed: Vec<usize> = rows_of(result, c)
+            .filter(|r| !r.outcome.held)
+            .map(|r| r.draw)
+            .collect();
+        if failed.is_empty() {
+            writeln!(w, "- {c}: every draw held.").unwrap();
+            continue;
         }
+        let spans: Vec<String> = result
+            .ranges
+            .params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let dev = failed
+                    .iter()
+                    .map(|&d| 100.0 * (result.draws[d].params[i] / p.nominal - 1.0));
+                let (lo, hi) = dev.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(x), b.max(x))
+                });
+                format!("{} [{lo:+.0}, {hi:+.0}] %", p.key)
+            })
+            .collect();
+        writeln!(w, "- {c} ({} draws): {}.", failed.len(), spans.join(", ")).unwrap();
     }
-    // The worst draws that did not hold.
+}
+
+/// The worst failing draws, [`MAX_LISTED`] per controller by min margin.
+fn worst_draws(w: &mut String, result: &SweepResult, keys: &[&str]) {
     let mut failing: Vec<&Row> = result.rows.iter().filter(|r| !r.outcome.held).collect();
     failing.sort_by(|a, b| {
         let key = |r: &Row| {
@@ -498,16 +531,6 @@ pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
             }
         }
     }
-    if let Some(plot) = plot {
-        writeln!(
-            w,
-            "\n![held fraction against the mismatch and min margins, {} {}]({plot})",
-            result.scenario,
-            result.set.name()
-        )
-        .unwrap();
-    }
-    s
 }
 
 /// Failing draws listed per controller in the block.
