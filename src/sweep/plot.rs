@@ -5,6 +5,7 @@
 use std::io;
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::SweepResult;
@@ -29,8 +30,17 @@ pub fn write_svg(result: &SweepResult, path: &Path) -> io::Result<()> {
         )
         .map_err(other)?;
     let (upper, lower) = root.split_vertically(360);
+    draw_held_panel(&upper, result)?;
+    draw_margin_panel(&lower, result)?;
+    root.present().map_err(other)
+}
 
-    let mut chart = ChartBuilder::on(&upper)
+/// The upper panel: per controller, the held fraction in each of [`BINS`] mismatch bins.
+fn draw_held_panel(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    result: &SweepResult,
+) -> io::Result<()> {
+    let mut chart = ChartBuilder::on(area)
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)
@@ -70,9 +80,15 @@ pub fn write_svg(result: &SweepResult, path: &Path) -> io::Result<()> {
             .draw_series(points.iter().map(|&p| Circle::new(p, 3, style.filled())))
             .map_err(other)?;
     }
-    draw_legend(&mut chart)?;
+    draw_legend(&mut chart)
+}
 
-    let mut chart = ChartBuilder::on(&lower)
+/// The lower panel: per controller, the empirical CDF of the min margins, with the line at 0.
+fn draw_margin_panel(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    result: &SweepResult,
+) -> io::Result<()> {
+    let mut chart = ChartBuilder::on(area)
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)
@@ -120,6 +136,5 @@ pub fn write_svg(result: &SweepResult, path: &Path) -> io::Result<()> {
             BLACK.stroke_width(1),
         ))
         .map_err(other)?;
-    draw_legend(&mut chart)?;
-    root.present().map_err(other)
+    draw_legend(&mut chart)
 }
