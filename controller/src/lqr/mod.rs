@@ -122,6 +122,107 @@ pub struct LqrFeedback<const N: usize, const M: usize> {
     pub state: LqrState<M>,
 }
 
+/// The nominal model linearized over one control period at every control sample of `table`
+/// (the held input read `u_offset` seconds after the sample, as the feedforward law reads it).
+fn linearize_along<const N: usize, const L: usize, const M: usize>(
+    model: &impl Model<N, L, M>,
+    table: &FeedforwardTable,
+    period: f64,
+    u_offset: f64,
+    interpolation: Interpolation,
+) -> Result<Vec<linearize::SampledLinearization>, LqrSetupError> {
+    let layout = table.layout();
+    let t0 = table.t0();
+    let t_end = t0 + (table.len().saturating_sub(1)) as f64 * table.sample_period();
+    let samples = ((t_end - t0) / period + 1e-9).floor() as usize;
+    let point = |k: usize| -> ReferencePoint<N, M> {
+        let t = t0 + k as f64 * period;
+        let (mut q, mut v, mut u) = (
+            Vector::<N>::zeros(),
+            Vector::<N>::zeros(),
+            Vector::<M>::zeros(),
+        );
+        let st = table.stencil(t, interpolation);
+        table.columns_at(&st, layout.q(), q.as_mut_slice());
+        table.columns_at(&st, layout.v(), v.as_mut_slice());
+        table.u_ff_at(t + u_offset, interpolation, &mut u);
+        ReferencePoint { t, q, v, u }
+    };
+    (0..=samples)
+        .map(|k| {
+            let p = point(k);
+            linearize(model, &p, period)
+                .map_err(|source| LqrSetupError::Dynamics { t: p.t, source })
+        })
+        .collect()
+}
+
+/// The augmented stage from sample `l` to sample `next`: z_{k+1} = Z'ΦZ z + Z'Γ w,
+/// ξ_{k+1} = ξ + T h' δq, with the state weight of `weights` in the reduced coordinates.
+fn stage<const N: usize, const M: usize>(
+    l: &linearize::SampledLinearization,
+    next: &linearize::SampledLinearization,
+    weights: &LqrWeights,
+    period: f64,
+) -> Stage {
+    let r = l.basis.ncols();
+    let mut a = DMatrix::<f64>::identity(r + M, r + M);
+    a.view_mut((0, 0), (r, r))
+        .copy_from(&(next.basis.transpose() * &l.phi * &l.basis));
+    let h_z = &l.output_jacobian * l.basis.view((0, 0), (N, r));
+    a.view_mut((r, 0), (M, r)).copy_from(&(h_z * period));
+    let mut b = DMatrix::<f64>::zeros(r + M, M);
+    b.view_mut((0, 0), (r, M))
+        .copy_from(&(next.basis.transpose() * &l.gamma));
+    Stage {
+        a,
+        b,
+        q: stage_weight::<N, M>(l, weights),
+    }
+}
+
+/// The stage's state weight: h'h·w_y + w_q on δq, w_v on δv, in the reduced coordinates of
+/// `l`, and w_ξ on the integrator.
+fn stage_weight<const N: usize, const M: usize>(
+    l: &linearize::SampledLinearization,
+    weights: &LqrWeights,
+) -> DMatrix<f64> {
+    let h = &l.output_jacobian;
+    let mut w = DMatrix::<f64>::zeros(2 * N, 2 * N);
+    let wq = h.transpose() * h * weights.output_weight
+        + DMatrix::identity(N, N) * weights.position_weight;
+    w.view_mut((0, 0), (N, N)).copy_from(&wq);
+    w.view_mut((N, N), (N, N))
+        .copy_from(&(DMatrix::identity(N, N) * weights.velocity_weight));
+    let r = l.basis.ncols();
+    let mut q = DMatrix::<f64>::identity(r + M, r + M) * weights.integral_weight;
+    q.view_mut((0, 0), (r, r))
+        .copy_from(&(l.basis.transpose() * w * &l.basis));
+    q
+}
+
+/// The gain of one sample in the full coordinates: the reduced gain `k` mapped back through
+/// `l`'s basis, with the output Jacobian and its right inverse the law uses on δq.
+fn full_gain<const N: usize, const M: usize>(
+    k: &DMatrix<f64>,
+    l: &linearize::SampledLinearization,
+) -> Result<LqrGain<N, M>, LqrSetupError> {
+    let r = l.basis.ncols();
+    let full = k.view((0, 0), (M, r)) * l.basis.transpose();
+    let h = &l.output_jacobian;
+    let h_inv = h.transpose()
+        * (h * h.transpose())
+            .try_inverse()
+            .ok_or(LqrSetupError::OutputJacobianSingular)?;
+    Ok(LqrGain {
+        q: Matrix::<M, N>::from_fn(|i, j| full[(i, j)]),
+        v: Matrix::<M, N>::from_fn(|i, j| full[(i, N + j)]),
+        integral: Matrix::<M, M>::from_fn(|i, j| k[(i, r + j)]),
+        output_jacobian: Matrix::<M, N>::from_fn(|i, j| h[(i, j)]),
+        output_inverse: Matrix::<N, M>::from_fn(|i, j| h_inv[(i, j)]),
+    })
+}
+
 /// Iteration bound and tolerance of the stationary Riccati solution at the final rest state.
 const STATIONARY_ITERATIONS: usize = 200_000;
 const STATIONARY_TOLERANCE: f64 = 1e-13;
@@ -151,57 +252,10 @@ impl<const N: usize, const M: usize> LqrParams<N, M> {
             .into());
         }
         let t0 = table.t0();
-        let t_end = t0 + (table.len().saturating_sub(1)) as f64 * table.sample_period();
-        let samples = ((t_end - t0) / period + 1e-9).floor() as usize;
-        let point = |k: usize| -> ReferencePoint<N, M> {
-            let t = t0 + k as f64 * period;
-            let (mut q, mut v, mut u) = (
-                Vector::<N>::zeros(),
-                Vector::<N>::zeros(),
-                Vector::<M>::zeros(),
-            );
-            let st = table.stencil(t, interpolation);
-            table.columns_at(&st, layout.q(), q.as_mut_slice());
-            table.columns_at(&st, layout.v(), v.as_mut_slice());
-            table.u_ff_at(t + u_offset, interpolation, &mut u);
-            ReferencePoint { t, q, v, u }
-        };
-        let lin: Vec<_> = (0..=samples)
-            .map(|k| {
-                let p = point(k);
-                linearize(model, &p, period)
-                    .map_err(|source| LqrSetupError::Dynamics { t: p.t, source })
-            })
-            .collect::<Result<_, _>>()?;
-        let weight = |l: &linearize::SampledLinearization| -> DMatrix<f64> {
-            let h = &l.output_jacobian;
-            let mut w = DMatrix::<f64>::zeros(2 * N, 2 * N);
-            let wq = h.transpose() * h * weights.output_weight
-                + DMatrix::identity(N, N) * weights.position_weight;
-            w.view_mut((0, 0), (N, N)).copy_from(&wq);
-            w.view_mut((N, N), (N, N))
-                .copy_from(&(DMatrix::identity(N, N) * weights.velocity_weight));
-            let r = l.basis.ncols();
-            let mut q = DMatrix::<f64>::identity(r + M, r + M) * weights.integral_weight;
-            q.view_mut((0, 0), (r, r))
-                .copy_from(&(l.basis.transpose() * w * &l.basis));
-            q
-        };
-        // The augmented stage: z_{k+1} = Z'ΦZ z + Z'Γ w, ξ_{k+1} = ξ + T h' δq.
-        let stage = |k: usize, next: usize| -> Stage {
-            let (l, ln) = (&lin[k], &lin[next]);
-            let r = l.basis.ncols();
-            let mut a = DMatrix::<f64>::identity(r + M, r + M);
-            a.view_mut((0, 0), (r, r))
-                .copy_from(&(ln.basis.transpose() * &l.phi * &l.basis));
-            let h_z = &l.output_jacobian * l.basis.view((0, 0), (N, r));
-            a.view_mut((r, 0), (M, r)).copy_from(&(h_z * period));
-            let mut b = DMatrix::<f64>::zeros(r + M, M);
-            b.view_mut((0, 0), (r, M))
-                .copy_from(&(ln.basis.transpose() * &l.gamma));
-            Stage { a, b, q: weight(l) }
-        };
+        let lin = linearize_along(model, &table, period, u_offset, interpolation)?;
+        let samples = lin.len() - 1;
         let r = DMatrix::identity(M, M) * weights.input_weight;
+        let stage = |k: usize, next: usize| stage::<N, M>(&lin[k], &lin[next], weights, period);
         let last = stage(samples, samples);
         let p_final = riccati::stationary(&last, &r, STATIONARY_TOLERANCE, STATIONARY_ITERATIONS)?;
         let stages: Vec<Stage> = (0..samples).map(|k| stage(k, k + 1)).collect();
@@ -211,22 +265,7 @@ impl<const N: usize, const M: usize> LqrParams<N, M> {
         let gains = reduced
             .iter()
             .zip(&lin)
-            .map(|(k, l)| {
-                let r = l.basis.ncols();
-                let full = k.view((0, 0), (M, r)) * l.basis.transpose();
-                let h = &l.output_jacobian;
-                let h_inv = h.transpose()
-                    * (h * h.transpose())
-                        .try_inverse()
-                        .ok_or(LqrSetupError::OutputJacobianSingular)?;
-                Ok(LqrGain {
-                    q: Matrix::<M, N>::from_fn(|i, j| full[(i, j)]),
-                    v: Matrix::<M, N>::from_fn(|i, j| full[(i, N + j)]),
-                    integral: Matrix::<M, M>::from_fn(|i, j| k[(i, r + j)]),
-                    output_jacobian: Matrix::<M, N>::from_fn(|i, j| h[(i, j)]),
-                    output_inverse: Matrix::<N, M>::from_fn(|i, j| h_inv[(i, j)]),
-                })
-            })
+            .map(|(k, l)| full_gain(k, l))
             .collect::<Result<_, LqrSetupError>>()?;
         Ok(Self {
             table,
