@@ -102,7 +102,7 @@ fn the_lower_levels_stay_inside_their_a_priori_bounds_under_a_worst_case_top_lev
     ];
     let pin = 0.9999;
     for (funnel, omega) in cases {
-        let b = LevelBounds::evaluate(0.1, &funnel, omega, 2, |_| 1.0);
+        let b = LevelBounds::evaluate(None, &funnel, omega);
         let (e0b, e1b) = (b.level0, b.level1);
         let mut tops = vec![Top::Sign0, Top::Sign1, Top::Constant];
         tops.extend([0.002, 0.05, 0.5, 2.0, 10.0].map(Top::Square));

@@ -33,16 +33,17 @@ fn setup_error(s: &Scenario) -> String {
 fn gain_fields_out_of_range_are_refused_by_name() {
     for (from, to, field) in [
         (
-            "time_scale = 12.0",
+            "time_scale = 12.5",
             "time_scale = -1.0",
             "control.time_scale",
         ),
-        ("gain = 4.0", "gain = 0.0", "control.gain"),
+        ("gain = 4.3", "gain = 0.0", "control.gain"),
         (
-            "level0_bound = 0.1",
+            "chi_share = 0.99",
             "level0_bound = 1.0",
             "control.level0_bound",
         ),
+        ("chi_share = 0.99", "chi_share = 1.5", "control.chi_share"),
         (
             "rate_time_constant = 0.005",
             "rate_time_constant = 0.0",
@@ -119,7 +120,7 @@ fn a_control_rate_too_low_for_the_gains_is_refused_naming_the_rate() {
     let s = with_control("b-mismatch", "rate_hz = 1000.0", "rate_hz = 25.0").unwrap();
     let err = setup_error(&s);
     assert!(
-        err.contains("control.rate_hz = 25") && err.contains("1.920"),
+        err.contains("control.rate_hz = 25") && err.contains("2.150"),
         "{err}"
     );
 }
@@ -138,14 +139,36 @@ fn a_funnel_that_shrinks_too_fast_for_the_level_lemma_is_refused_naming_the_fiel
 }
 
 #[test]
+fn a_level0_bound_below_the_lemmas_is_refused_naming_condition_c0_and_the_field() {
+    // C0 needs A(e0) > 1 + mu e0: every bound below 0.618 fails, whatever the funnel.
+    let s = with_control("b-mismatch", "chi_share = 0.99", "level0_bound = 0.1").unwrap();
+    let err = setup_error(&s);
+    assert!(
+        err.contains("C0")
+            && err.contains("control.level0_bound = 0.1")
+            && err.contains("b-mismatch.toml"),
+        "{err}"
+    );
+    // A bound above the lemma's smallest is accepted and sizes the funnels.
+    let s = with_control("b-mismatch", "chi_share = 0.99", "level0_bound = 0.8").unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("funnel-setup-level0-08");
+    let summary = simulate_scenario(&s, ControllerChoice::Fb, &dir).unwrap();
+    let levels = &summary.certificate.expect("certificate")["levels"];
+    assert_eq!(levels["level0"].as_f64(), Some(0.8));
+}
+
+#[test]
 fn the_certificate_of_b_mismatch_reports_the_level_bounds_and_the_sampled_criterion() {
     let s = Scenario::parse(&text("b-mismatch"), Path::new("b-mismatch.toml")).unwrap();
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("funnel-setup-certificate");
     let summary = simulate_scenario(&s, ControllerChoice::FfFb, &dir).unwrap();
     let c = summary.certificate.expect("certificate");
     let levels = &c["levels"];
-    // mu = (eps0 - eps_inf)/(tau eps0)/omega = 0.018/(0.2 * 0.02)/12.
-    assert!((levels["mu"].as_f64().unwrap() - 0.375).abs() < 1e-12);
+    // mu = (eps0 - eps_inf)/(tau eps0)/omega = 0.018/(0.2 * 0.02)/12.5.
+    assert!((levels["mu"].as_f64().unwrap() - 0.36).abs() < 1e-12);
+    // The funnels are sized with the lemma's e0, so the chains certify the prescribed funnel.
+    let radius = c["sizing"]["certified_radius_factor"].as_f64().unwrap();
+    assert!(radius <= 1.0 + 1e-12 && radius > 0.99, "{radius}");
     for (bound, slack) in [("level0", "level0_slack"), ("level1", "level1_slack")] {
         let (b, sl) = (
             levels[bound].as_f64().unwrap(),
@@ -157,11 +180,15 @@ fn the_certificate_of_b_mismatch_reports_the_level_bounds_and_the_sampled_criter
         );
     }
     let lowest = c["sampled"]["lowest_admissible_rate_hz"].as_f64().unwrap();
-    // 12 * 4 * A'(0.6) / 1.5 with A'(e) = (1 + e^2)/(1 - e^2)^2.
+    // 12.5 * 4.3 * A'(0.65) / 1.5 with A'(e) = (1 + e^2)/(1 - e^2)^2.
     assert!(
-        (lowest - 48.0 * (1.36 / 0.64f64.powi(2)) / 1.5).abs() < 1e-9,
+        (lowest - 53.75 * (1.4225 / 0.5775f64.powi(2)) / 1.5).abs() < 1e-9,
         "{lowest}"
     );
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
-    assert!(text.contains("\"certificate\"") && text.contains("level1_slack"));
+    assert!(
+        text.contains("\"certificate\"")
+            && text.contains("level1_slack")
+            && text.contains("certified_radius_factor")
+    );
 }

@@ -179,10 +179,18 @@ pub struct ControlSpec {
     /// funnel boundary the law uses this value and reports `GAIN_SATURATED`. Default 1000.
     #[serde(default = "default_alpha_max")]
     pub alpha_max: f64,
-    /// Design bound ē0 in (0, 1) on the level-0 variable of the non-minimum-phase chain: the
-    /// new output's funnel is sized so that y stays in its funnel while |e0| ≤ ē0. Default 0.5.
-    #[serde(default = "default_level0_bound")]
-    pub level0_bound: f64,
+    /// Bound ē0 in (0, 1) on the level-0 variables of the non-minimum-phase chains: the new
+    /// outputs' funnels are sized so that y stays in its funnel while |e0| ≤ ē0, and setup
+    /// proves |e0| ≤ ē0 by the level lemma (`docs/funnel-feedback.md` §5a), refusing a value
+    /// whose condition C0 fails. Default: the smallest bound the lemma gives for the funnel
+    /// and `time_scale`.
+    #[serde(default)]
+    pub level0_bound: Option<f64>,
+    /// Share σ in (0, 1] of the original output's funnel radius given to the new output χ
+    /// (the other M − 1 new outputs share √(1 − σ²)); ignored when M = 1, where χ is the only
+    /// new output. Default 1/√M (equal shares).
+    #[serde(default)]
+    pub chi_share: Option<f64>,
     /// Time constant of the rate observer of the output's velocity (its acceleration) and of the
     /// momentum observer's first stage in the non-minimum-phase law (s). Default 0.003.
     #[serde(default = "default_rate_time_constant")]
@@ -283,9 +291,6 @@ fn default_time_scale() -> f64 {
 fn default_alpha_max() -> f64 {
     1000.0
 }
-fn default_level0_bound() -> f64 {
-    0.5
-}
 fn default_rate_time_constant() -> f64 {
     0.003
 }
@@ -307,7 +312,8 @@ impl Default for ControlSpec {
             law: FeedbackLaw::default(),
             time_scale: default_time_scale(),
             alpha_max: default_alpha_max(),
-            level0_bound: default_level0_bound(),
+            level0_bound: None,
+            chi_share: None,
             rate_time_constant: default_rate_time_constant(),
             residual_time_constant: default_residual_time_constant(),
             sensor_time_constant: default_sensor_time_constant(),
@@ -333,12 +339,11 @@ impl ControlSpec {
                 "> 1 and finite",
             ));
         }
-        if !(self.level0_bound > 0.0 && self.level0_bound < 1.0) {
-            return Err(ParamError::new(
-                "level0_bound",
-                self.level0_bound,
-                "0 < level0_bound < 1",
-            ));
+        if let Some(b) = self.level0_bound.filter(|b| !(*b > 0.0 && *b < 1.0)) {
+            return Err(ParamError::new("level0_bound", b, "0 < level0_bound < 1"));
+        }
+        if let Some(s) = self.chi_share.filter(|s| !(*s > 0.0 && *s <= 1.0)) {
+            return Err(ParamError::new("chi_share", s, "0 < chi_share <= 1"));
         }
         Ok(())
     }

@@ -55,61 +55,46 @@ fn smallest_bound(margin: f64, slack: impl Fn(f64) -> f64) -> f64 {
 pub struct LevelBounds {
     /// μ̄ = sup ϕ′/ϕ / ω (dimensionless, scaled time).
     pub mu: f64,
-    /// The scenario's `level0_bound` (the ē0 that sizes the χ funnel).
-    pub level0_design: f64,
-    /// Slack of C0 at the design value (negative: the lemma does not give it).
-    pub level0_design_slack: f64,
-    /// ē0 of the lemma: the design value if C0 holds there with the margin, else the smallest
-    /// bound that does. Level 0 of every chain stays within it while level 1 stays in (−1, 1).
+    /// The scenario's `control.level0_bound`, if it sets one.
+    pub level0_requested: Option<f64>,
+    /// ē0: the requested bound, else the smallest bound with C0 slack [`LEMMA_MARGIN`]. Level 0
+    /// of every chain stays within it while level 1 stays in (−1, 1); it sizes the new outputs'
+    /// funnels (§5).
     pub level0: f64,
-    /// Slack of C0 at ē0.
+    /// Slack of C0 at ē0 (below [`LEMMA_MARGIN`] only for a requested bound, which setup then
+    /// refuses).
     pub level0_slack: f64,
     /// ē1: the smallest bound of the χ chain's level 1 with C1 slack ≥ [`LEMMA_MARGIN`]; level 1
     /// stays within it while |e0| ≤ ē0 and the top level stays in (−1, 1).
     pub level1: f64,
     /// Slack of C1 at (ē0, ē1).
     pub level1_slack: f64,
-    /// The radius of y the lemma certifies, per unit ρ_y (plus the residual term of (5.2)):
-    /// √((M − 1 + f²)/M), f = the χ funnel's sizing at the design ē0 over that at the lemma's
-    /// ē0. 1 when the design value satisfies C0.
-    pub certified_radius_factor: f64,
 }
 
 impl LevelBounds {
-    /// The bounds for the scenario's design ē0, the funnel and ω; `sizing(ē0)` is the χ
-    /// funnel's radius factor of [`ChainDesign::chi_bound_factor`](super::non_minimum_phase::ChainDesign::chi_bound_factor), `outputs` = M.
-    pub fn evaluate(
-        level0_design: f64,
-        funnel: &ExponentialFunnel,
-        omega: f64,
-        outputs: usize,
-        sizing: impl Fn(f64) -> f64,
-    ) -> Self {
+    /// The bounds for the scenario's requested ē0 (`None`: the smallest the lemma gives), the
+    /// funnel and ω.
+    pub fn evaluate(requested: Option<f64>, funnel: &ExponentialFunnel, omega: f64) -> Self {
         let mu = funnel_growth_rate(funnel) / omega;
-        let design_slack = level0_slack(level0_design, mu);
-        let level0 = if design_slack >= LEMMA_MARGIN {
-            level0_design
-        } else {
-            smallest_bound(LEMMA_MARGIN, |b| level0_slack(b, mu))
-        };
+        let level0 =
+            requested.unwrap_or_else(|| smallest_bound(LEMMA_MARGIN, |b| level0_slack(b, mu)));
         let level1 = smallest_bound(LEMMA_MARGIN, |b| level1_slack(level0, b, mu));
-        let f = sizing(level0_design) / sizing(level0);
-        let m = outputs as f64;
         Self {
             mu,
-            level0_design,
-            level0_design_slack: design_slack,
+            level0_requested: requested,
             level0,
             level0_slack: level0_slack(level0, mu),
             level1,
             level1_slack: level1_slack(level0, level1, mu),
-            certified_radius_factor: ((m - 1.0 + f * f) / m).sqrt(),
         }
     }
 
-    /// True when the lemma leaves the top level room: ē0 and ē1 below [`LEVEL_BOUND_LIMIT`].
+    /// True when the lemma holds: C0 at ē0 with the margin (a requested ē0 may fail it), and
+    /// ē0, ē1 below [`LEVEL_BOUND_LIMIT`] (room for the top level).
     pub fn feasible(&self) -> bool {
-        self.level0 < LEVEL_BOUND_LIMIT && self.level1 < LEVEL_BOUND_LIMIT
+        self.level0_slack >= LEMMA_MARGIN - 1e-12
+            && self.level0 < LEVEL_BOUND_LIMIT
+            && self.level1 < LEVEL_BOUND_LIMIT
     }
 }
 
@@ -117,18 +102,60 @@ impl LevelBounds {
 /// (α > 500) and the bound says nothing.
 pub const LEVEL_BOUND_LIMIT: f64 = 0.999;
 
+/// How the new outputs' funnels are sized from the funnel of y (`docs/funnel-feedback.md` §5)
+/// and the radius of y they certify.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FunnelSizing {
+    /// R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂ (dimensionless).
+    pub recovery: f64,
+    /// Funnel radius of χ per unit radius of y.
+    pub scale_chi: f64,
+    /// Funnel radius of each c_jᵀδy per unit radius of y.
+    pub scale_other: f64,
+    /// The radius of y the chains certify, per unit ρ_y (plus the residual term of (5.2)),
+    /// evaluated row by row from the funnel sizes ([`ChainDesign::certified_radius`]); at most
+    /// 1: the prescribed funnel.
+    pub certified_radius_factor: f64,
+}
+
+impl FunnelSizing {
+    /// The sizing of `design` along `schedule`.
+    pub fn of<const M: usize>(design: &ChainDesign, schedule: &NewOutputSchedule<M>) -> Self {
+        Self {
+            recovery: design.recovery,
+            scale_chi: design.scale_chi,
+            scale_other: design.scale_other,
+            certified_radius_factor: design.certified_radius(schedule),
+        }
+    }
+}
+
 /// Everything setup computed and checked for the non-minimum-phase law of one scenario.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Certificate {
     /// The a-priori bounds of the lower levels with the slacks of their conditions.
     pub levels: LevelBounds,
+    /// The funnel sizes of the new outputs and the radius of y they certify.
+    pub sizing: FunnelSizing,
     /// The sampled-data criterion of the top levels.
     pub sampled: SampledCriterion,
 }
 
 impl std::fmt::Display for Certificate {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = &self.sampled;
+        let (l, z, s) = (&self.levels, &self.sizing, &self.sampled);
+        write!(
+            f,
+            "levels: e0 <= {:.3} (C0 slack {:.3}), e1 <= {:.3} (C1 slack {:.3}), mu = {:.3}; \
+             certified radius of y {:.4} of the funnel (R = {:.3}); ",
+            l.level0,
+            l.level0_slack,
+            l.level1,
+            l.level1_slack,
+            l.mu,
+            z.certified_radius_factor,
+            z.recovery
+        )?;
         write!(
             f,
             "sampled top levels: T w k = {:.3}, linear point e* = {:.3}, needed level {:.3} \

@@ -37,7 +37,8 @@ use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
 use super::certificate::Certificate;
 use super::gain::{
-    FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
+    FunnelCounters, FunnelGain, TopLevelGain, chain_gain, chain_gain_slope,
+    chain_gain_slope_inverse,
 };
 use super::schedule::NewOutputSchedule;
 use super::{FirstBreach, feedback_command};
@@ -54,10 +55,10 @@ pub const CONTRACTION_LIMIT: f64 = 1.5;
 /// Range |e| ≤ ē_top of the top level on which the sampled law must keep the continuous-time
 /// gain function A (the barrier): the lowest admissible rate is where the linear point e* of
 /// [`TopLevelGain`] reaches ē_top (or the level the feedforward demand needs, if higher). A
-/// design value, not a proven bound (`docs/funnel-feedback.md` §6): with 0.5 (71 Hz on B) the
-/// criterion was optimistic for fb on B-mismatch (top level breached at 80 Hz), with 0.6
-/// (107 Hz) it is conservative for fb and ff+fb there.
-pub const TOP_LEVEL_RANGE: f64 = 0.6;
+/// design value, not a proven bound (`docs/funnel-feedback.md` §6), calibrated on B-mismatch:
+/// with the funnels sized by the lemma's ē0, 0.6 (119 Hz) was optimistic for fb (its χ top
+/// level breached at 125 Hz), 0.65 (153 Hz) is conservative for fb and ff+fb there.
+pub const TOP_LEVEL_RANGE: f64 = 0.65;
 
 /// Why the chain cannot be sampled at the scenario's rate.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
@@ -84,8 +85,11 @@ pub struct ChainDesign {
     pub alpha: FunnelGain,
     /// The top level's gain function with its linear point from the sampled criterion.
     pub top: TopLevelGain,
-    /// Design bound ē0 on the χ-chain's level 0.
+    /// Bound ē0 on the chains' level 0 (the lemma's, `docs/funnel-feedback.md` §5a), which
+    /// sizes the funnels.
     pub level0_bound: f64,
+    /// R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂: ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖ (dimensionless).
+    pub recovery: f64,
     /// Funnel radius of each c_jᵀδy per unit radius of y (dimensionless).
     pub scale_other: f64,
     /// Funnel radius of χ per unit radius of y.
@@ -100,18 +104,20 @@ pub struct ChainDesign {
 }
 
 impl ChainDesign {
-    /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5): with R the recovery
-    /// factor, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖, each of the M new components is given radius
-    /// ρ_y/(R √M), and with the law's level 1 χ1 = χ' + n r̂ and χ' = λχ + pᵀδy + O(δ²),
-    /// |p̂ᵀδy| ≤ (|χ1| + λ|χ| + |n r̂| + O(δ²))/|p| ≤ ρχ (ω(1 + α(ē0²) ē0) + λ ē0)/|p| + …
-    /// while |e0| ≤ ē0 and |e1| < 1. The top level's linear point solves
+    /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5, (5.1)) for the level bound
+    /// ē0 of the lemma (§5a): with R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖;
+    /// |c_jᵀδy| ≤ ē0 ρc while |e0| ≤ ē0, and with χ1 = χ' + n r̂ and χ' = λχ + pᵀδy + O(δ²),
+    /// |p̂ᵀδy| ≤ ρχ (ω(1 + A(ē0)) + |λ| ē0)/|p| + |n r̂|/|p| while |e0| ≤ ē0 and |e1| < 1. The
+    /// share σ (`control.chi_share`) of the unit budget goes to χ, √(1 − σ²) to the others, so
+    /// that y stays in ρ_y (plus the residual term). The top level's linear point solves
     /// T ω k A′(e*) = [`CONTRACTION_LIMIT`] (`docs/funnel-feedback.md` §6).
     pub fn new<const M: usize>(
         schedule: &NewOutputSchedule<M>,
         spec: &ControlSpec,
         sample_period: f64,
+        level0_bound: f64,
     ) -> Result<Self, SampledCriterionError> {
-        let (omega, gain, level0_bound) = (spec.time_scale, spec.gain, spec.level0_bound);
+        let (omega, gain) = (spec.time_scale, spec.gain);
         let product = sample_period * omega * gain;
         let lowest_admissible_rate =
             omega * gain * chain_gain_slope(TOP_LEVEL_RANGE) / CONTRACTION_LIMIT;
@@ -122,38 +128,92 @@ impl ChainDesign {
             });
         }
         let top = TopLevelGain::new(chain_gain_slope_inverse(CONTRACTION_LIMIT / product));
-        let per_component = 1.0 / (schedule.recovery * (M as f64).sqrt());
+        let recovery = spectral_recovery(schedule);
+        let others = (M - 1) as f64;
+        let share = if M == 1 {
+            1.0
+        } else {
+            spec.chi_share.unwrap_or(1.0 / (M as f64).sqrt())
+        };
         let worst = Self::chi_bound_factor(schedule, omega, level0_bound);
+        let scale_other = if M == 1 {
+            1.0 / recovery
+        } else {
+            (1.0 - share * share).sqrt() / (recovery * level0_bound * others.sqrt())
+        };
         Ok(Self {
             omega,
             gain,
             alpha: FunnelGain::new(spec.alpha_max),
             top,
             level0_bound,
-            scale_other: per_component,
-            scale_chi: per_component * worst,
+            recovery,
+            scale_other,
+            scale_chi: share * worst / recovery,
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
             sensor_time_constant: spec.sensor_time_constant,
         })
     }
-}
 
-impl ChainDesign {
-    /// min_t |p| / (ω (1 + A(ē0)) + λ⁺ ē0): the radius of χ per unit radius of p̂ᵀδy that
+    /// min_t |p| / (ω (1 + A(ē0)) + |λ| ē0): the radius of χ per unit radius of p̂ᵀδy that
     /// keeps |p̂ᵀδy| inside it while |e0| ≤ ē0 and |e1| < 1 (§5).
     pub fn chi_bound_factor<const M: usize>(
         schedule: &NewOutputSchedule<M>,
         omega: f64,
         level0_bound: f64,
     ) -> f64 {
-        let e0 = level0_bound;
         schedule
             .samples()
             .iter()
-            .map(|s| s.p.norm() / (omega * (1.0 + e0 / (1.0 - e0 * e0)) + s.lambda.max(0.0) * e0))
+            .map(|s| s.p.norm() / chi_reach(omega, s.lambda, level0_bound))
             .fold(f64::INFINITY, f64::min)
     }
+
+    /// The radius of y, per unit ρ_y, that the chains certify with this design's funnel sizes
+    /// while every level-0 variable stays within ē0 and every level 1 in (−1, 1) (the
+    /// residual term of (5.2) aside): max_t R √((M − 1)(ē0 ρc)² + (ρχ (ω(1 + A(ē0)) + |λ|
+    /// ē0)/|p|)²) per unit ρ_y, evaluated row by row along the reference. At most 1 when the
+    /// sizing is right: the certificate covers the prescribed funnel.
+    pub fn certified_radius<const M: usize>(&self, schedule: &NewOutputSchedule<M>) -> f64 {
+        let others = (M - 1) as f64 * (self.level0_bound * self.scale_other).powi(2);
+        schedule
+            .samples()
+            .iter()
+            .map(|s| {
+                let chi = self.scale_chi * chi_reach(self.omega, s.lambda, self.level0_bound)
+                    / s.p.norm();
+                self.recovery * (others + chi * chi).sqrt()
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// ω(1 + A(ē0)) + |λ| ē0: the bound on ϕχ |χ' − λχ| while |e0| ≤ ē0 and |e1| < 1 (§5).
+fn chi_reach(omega: f64, lambda: f64, level0_bound: f64) -> f64 {
+    omega * (1.0 + chain_gain(level0_bound)) + lambda.abs() * level0_bound
+}
+
+/// max_t ‖[c_jᵀ; p̂(t)ᵀ]⁻¹‖₂ along the reference: the factor from the new outputs to ‖δy‖ in
+/// the Euclidean norm (the schedule's `recovery` is the larger Frobenius norm). Setup only
+/// (allocates).
+fn spectral_recovery<const M: usize>(schedule: &NewOutputSchedule<M>) -> f64 {
+    schedule
+        .samples()
+        .iter()
+        .filter_map(|s| {
+            let mut a = schedule.directions;
+            a.set_row(M - 1, &(s.p / s.p.norm()).transpose());
+            a.try_inverse()
+        })
+        .map(|inv| {
+            let gram = inv.transpose() * inv;
+            nalgebra::DMatrix::from_fn(M, M, |a, b| gram[(a, b)])
+                .symmetric_eigenvalues()
+                .max()
+                .sqrt()
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The chain's funnel variables at the last step, for recordings and tests.

@@ -11,7 +11,7 @@ use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
 use super::certificate::{
-    Certificate, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
+    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
 };
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
@@ -78,11 +78,25 @@ pub enum FeedbackSetupError {
     },
     /// A condition of the level lemma (`docs/funnel-feedback.md` §5a) fails for the scenario.
     #[error(
-        "{file}: the a-priori level bounds leave the top level no room: e0 <= {:.4}, e1 <= {:.4} \
-         (limit {LEVEL_BOUND_LIMIT}; conditions C0, C1 with margin {LEMMA_MARGIN} for \
-         mu = sup(phi'/phi)/time_scale = {:.3} from [funnel] and control.time_scale); raise \
-         control.time_scale or [funnel] tau",
-        levels.level0, levels.level1, levels.mu
+        "{file}: the a-priori level bounds fail: e0 <= {:.4} (C0: A(e0) - mu e0 - 1 = {:.4}, needs \
+         >= {LEMMA_MARGIN}{}), e1 <= {:.4} (C1 slack {:.4}; both bounds below {LEVEL_BOUND_LIMIT} \
+         to leave the top level room) for mu = sup(phi'/phi)/time_scale = {:.3} from [funnel] and \
+         control.time_scale; raise control.time_scale or [funnel] tau{}",
+        levels.level0,
+        levels.level0_slack,
+        match levels.level0_requested {
+            Some(b) => format!(" at control.level0_bound = {b}"),
+            None => String::new(),
+        },
+        levels.level1,
+        levels.level1_slack,
+        levels.mu,
+        if levels.level0_requested.is_some() {
+            ", or raise control.level0_bound (or remove it: setup then takes the smallest bound \
+             C0 allows)"
+        } else {
+            ""
+        }
     )]
     LevelBound {
         /// The scenario file.
@@ -236,22 +250,21 @@ where
                         source,
                     }
                 })?;
-            let design = ChainDesign::new(&schedule, c, period).map_err(|source| {
-                FeedbackSetupError::RateTooLow {
-                    file: file.clone(),
-                    rate_hz: c.rate_hz,
-                    source,
-                }
-            })?;
-            let levels =
-                LevelBounds::evaluate(c.level0_bound, &scenario.funnel, c.time_scale, M, |e0| {
-                    ChainDesign::chi_bound_factor(&schedule, c.time_scale, e0)
-                });
+            let levels = LevelBounds::evaluate(c.level0_bound, &scenario.funnel, c.time_scale);
             if !levels.feasible() {
                 return Err(FeedbackSetupError::LevelBound { file, levels });
             }
+            let design =
+                ChainDesign::new(&schedule, c, period, levels.level0).map_err(|source| {
+                    FeedbackSetupError::RateTooLow {
+                        file: file.clone(),
+                        rate_hz: c.rate_hz,
+                        source,
+                    }
+                })?;
             let certificate = Certificate {
                 levels,
+                sizing: FunnelSizing::of(&design, &schedule),
                 sampled: SampledCriterion::evaluate(
                     &design,
                     &schedule,
