@@ -5,7 +5,7 @@
 //! certificate computes; and the adversary is strong enough to reach the zero-slack bound of C0,
 //! so a bound smaller than the lemma's would be seen violated.
 
-use funnelrt_controller::funnel::certificate::{LevelBounds, level0_slack};
+use funnelrt_controller::funnel::certificate::{LevelBounds, ModeRate, level0_slack};
 use funnelrt_controller::funnel::gain::{chain_gain, chain_gain_slope};
 use funnelrt_shared::funnel::ExponentialFunnel;
 
@@ -18,11 +18,17 @@ fn rates(e: [f64; 2], e2: f64, mu: f64) -> [f64; 2] {
     [d0, d1]
 }
 
-/// RK4 with the top level and μ held over each step; returns max |e0|, max |e1|.
-fn drive(start: [f64; 2], mu: f64, top: impl Fn(f64, [f64; 2]) -> f64) -> [f64; 2] {
+/// RK4 with the top level and μ held over each step; returns max |e0|, max |e1| and max |S|
+/// for S = `s_of(e)`.
+fn drive(
+    start: [f64; 2],
+    mu: f64,
+    top: impl Fn(f64, [f64; 2]) -> f64,
+    s_of: impl Fn([f64; 2]) -> f64,
+) -> [f64; 3] {
     let (h, steps) = (1e-3, 30_000);
     let mut e = start;
-    let mut max = [e[0].abs(), e[1].abs()];
+    let mut max = [e[0].abs(), e[1].abs(), s_of(e).abs()];
     for n in 0..steps {
         let e2 = top(n as f64 * h, e);
         assert!(e2.abs() < 1.0);
@@ -35,6 +41,7 @@ fn drive(start: [f64; 2], mu: f64, top: impl Fn(f64, [f64; 2]) -> f64) -> [f64; 
             e[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             max[i] = max[i].max(e[i].abs());
         }
+        max[2] = max[2].max(s_of(e).abs());
     }
     max
 }
@@ -79,16 +86,17 @@ fn zero_slack_root(mu: f64) -> f64 {
     lo
 }
 
-#[test]
-fn the_lower_levels_stay_inside_their_a_priori_bounds_under_a_worst_case_top_level() {
-    // The funnels of B (tau 0.2 s, 20 -> 2 mm, omega 12) and A2 (tau 1 s, 220 -> 20 mm, omega 4).
-    let cases = [
+/// The funnels of B (tau 0.2 s, 20 -> 2 mm, omega 12, lambda 12) and A2 (tau 1 s, 220 -> 20 mm,
+/// omega 4, lambda = the car's unstable zero 3.714).
+fn cases() -> [(ExponentialFunnel, f64, f64); 2] {
+    [
         (
             ExponentialFunnel {
                 eps0: 0.02,
                 eps_inf: 0.002,
                 tau: 0.2,
             },
+            12.0,
             12.0,
         ),
         (
@@ -98,11 +106,56 @@ fn the_lower_levels_stay_inside_their_a_priori_bounds_under_a_worst_case_top_lev
                 tau: 1.0,
             },
             4.0,
+            3.714,
         ),
-    ];
+    ]
+}
+
+/// A constant rate λ of the unstable mode.
+fn frozen(lambda: f64) -> ModeRate {
+    ModeRate {
+        range: [lambda, lambda],
+        max_rate: 0.0,
+    }
+}
+
+#[test]
+fn s_stays_within_the_bound_of_condition_c2_under_a_worst_case_top_level_and_reaches_most_of_it() {
+    // S = omega (A(e0) - e1) + lambda e0 = -phi (chi1 - lambda chi), the quantity that sizes the
+    // chi funnel; from every start inside the region (|S| <= Q, within the box) the adversary
+    // keeps it within Q, and reaches more than 60 % of Q (so a much smaller Q would be seen; the
+    // square waves reach 66 % on B: C2's bound is conservative, not tight).
     let pin = 0.9999;
-    for (funnel, omega) in cases {
-        let b = LevelBounds::evaluate(None, &funnel, omega);
+    for (funnel, omega, lambda) in cases() {
+        let b = LevelBounds::evaluate(None, &funnel, omega, frozen(lambda));
+        let (e0b, e1b, q) = (b.level0, b.level1, b.reach);
+        assert!(q < 0.9 * b.box_reach, "{q} vs box {}", b.box_reach);
+        let s_of = |e: [f64; 2]| omega * (chain_gain(e[0]) - e[1]) + lambda * e[0];
+        let mut tops = vec![Top::Sign0, Top::Sign1, Top::Constant];
+        tops.extend([0.05, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0].map(Top::Square));
+        let mut reached = 0.0f64;
+        for top in &tops {
+            for mu in [0.0, b.mu] {
+                for start in [[0.0, 0.0], [e0b, e1b], [-e0b, -e1b]] {
+                    assert!(s_of(start).abs() <= q, "start {start:?}");
+                    let [_, _, ms] = drive(start, mu, |t, e| top.value(t, e) * pin, s_of);
+                    assert!(
+                        ms <= q + 1e-9,
+                        "{top:?}, mu {mu}, start {start:?}: |S| {ms} (bound {q})"
+                    );
+                    reached = reached.max(ms);
+                }
+            }
+        }
+        assert!(reached > 0.6 * q, "|S| reaches {reached} of the bound {q}");
+    }
+}
+
+#[test]
+fn the_lower_levels_stay_inside_their_a_priori_bounds_under_a_worst_case_top_level() {
+    let pin = 0.9999;
+    for (funnel, omega, lambda) in cases() {
+        let b = LevelBounds::evaluate(None, &funnel, omega, frozen(lambda));
         let (e0b, e1b) = (b.level0, b.level1);
         let mut tops = vec![Top::Sign0, Top::Sign1, Top::Constant];
         tops.extend([0.002, 0.05, 0.5, 2.0, 10.0].map(Top::Square));
@@ -116,7 +169,7 @@ fn the_lower_levels_stay_inside_their_a_priori_bounds_under_a_worst_case_top_lev
                     [e0b, -e1b],
                     [-e0b, -e1b],
                 ] {
-                    let [m0, m1] = drive(start, mu, |t, e| top.value(t, e) * pin);
+                    let [m0, m1, _] = drive(start, mu, |t, e| top.value(t, e) * pin, |_| 0.0);
                     assert!(
                         m0 <= e0b + 1e-9 && m1 <= e1b + 1e-9,
                         "{top:?}, mu {mu}, start {start:?}: |e0| {m0} (bound {e0b}), |e1| {m1} (bound {e1b})"

@@ -33,11 +33,11 @@ fn setup_error(s: &Scenario) -> String {
 fn gain_fields_out_of_range_are_refused_by_name() {
     for (from, to, field) in [
         (
-            "time_scale = 12.5",
+            "time_scale = 12.0",
             "time_scale = -1.0",
             "control.time_scale",
         ),
-        ("gain = 4.3", "gain = 0.0", "control.gain"),
+        ("gain = 4.0", "gain = 0.0", "control.gain"),
         (
             "chi_share = 0.99",
             "level0_bound = 1.0",
@@ -120,7 +120,7 @@ fn a_control_rate_too_low_for_the_gains_is_refused_naming_the_rate() {
     let s = with_control("b-mismatch", "rate_hz = 1000.0", "rate_hz = 25.0").unwrap();
     let err = setup_error(&s);
     assert!(
-        err.contains("control.rate_hz = 25") && err.contains("2.150"),
+        err.contains("control.rate_hz = 25") && err.contains("1.920"),
         "{err}"
     );
 }
@@ -164,8 +164,17 @@ fn the_certificate_of_b_mismatch_reports_the_level_bounds_and_the_sampled_criter
     let summary = simulate_scenario(&s, ControllerChoice::FfFb, &dir).unwrap();
     let c = summary.certificate.expect("certificate");
     let levels = &c["levels"];
-    // mu = (eps0 - eps_inf)/(tau eps0)/omega = 0.018/(0.2 * 0.02)/12.5.
-    assert!((levels["mu"].as_f64().unwrap() - 0.36).abs() < 1e-12);
+    // mu = (eps0 - eps_inf)/(tau eps0)/omega = 0.018/(0.2 * 0.02)/12.
+    assert!((levels["mu"].as_f64().unwrap() - 0.375).abs() < 1e-12);
+    // C2 bounds S = phi (chi1 - lambda chi) tighter than the box |e0| <= e0, |e1| < 1.
+    let (reach, boxed) = (
+        levels["reach"].as_f64().unwrap(),
+        levels["box_reach"].as_f64().unwrap(),
+    );
+    assert!(
+        reach > 0.5 * boxed && reach < 0.9 * boxed,
+        "{reach} {boxed}"
+    );
     // The funnels are sized with the lemma's e0, so the chains certify the prescribed funnel.
     let radius = c["sizing"]["certified_radius_factor"].as_f64().unwrap();
     assert!(radius <= 1.0 + 1e-12 && radius > 0.99, "{radius}");
@@ -180,9 +189,9 @@ fn the_certificate_of_b_mismatch_reports_the_level_bounds_and_the_sampled_criter
         );
     }
     let lowest = c["sampled"]["lowest_admissible_rate_hz"].as_f64().unwrap();
-    // 12.5 * 4.3 * A'(0.65) / 1.5 with A'(e) = (1 + e^2)/(1 - e^2)^2.
+    // 12 * 4 * A'(0.6) / 1.5 with A'(e) = (1 + e^2)/(1 - e^2)^2.
     assert!(
-        (lowest - 53.75 * (1.4225 / 0.5775f64.powi(2)) / 1.5).abs() < 1e-9,
+        (lowest - 48.0 * (1.36 / 0.64f64.powi(2)) / 1.5).abs() < 1e-9,
         "{lowest}"
     );
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();

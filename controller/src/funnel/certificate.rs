@@ -50,6 +50,75 @@ fn smallest_bound(margin: f64, slack: impl Fn(f64) -> f64) -> f64 {
     first_reaching(margin, slack)
 }
 
+/// The rate λ of the new output's unstable mode along the reference: its range and the largest
+/// |λ′| (1/s, 1/s²), which condition C2 of the lemma needs.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ModeRate {
+    /// min_t λ, max_t λ (1/s).
+    pub range: [f64; 2],
+    /// max_t |λ′| by differences between the schedule's rows (1/s²).
+    pub max_rate: f64,
+}
+
+impl ModeRate {
+    /// λ along `schedule`.
+    pub fn of<const M: usize>(schedule: &NewOutputSchedule<M>) -> Self {
+        let s = schedule.samples();
+        let range = s
+            .iter()
+            .fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], x| {
+                [lo.min(x.lambda), hi.max(x.lambda)]
+            });
+        let max_rate = s
+            .windows(2)
+            .map(|w| ((w[1].lambda - w[0].lambda) / schedule.period()).abs())
+            .fold(0.0, f64::max);
+        Self { range, max_rate }
+    }
+}
+
+/// Points of the grid on which C2 is evaluated along its boundary segment.
+const REACH_GRID: usize = 20_001;
+
+/// Slack of condition C2 at the bound Q̄ on S = ω (A(e0) − e1) + λ e0 (= −ϕχ (χ1 − λχ), 1/s):
+/// the smallest over the part of the boundary S = Q̄ inside the box |e0| ≤ ē0, |e1| ≤ ē1 (on a
+/// grid of e0, for λ at both ends of its range and μ ∈ {0, μ̄}) of
+/// (λ − ωμ) w − ω (1 + A(e1)) − λ μ e0 − |λ′| ē0/ω,  w = (Q̄ − λ e0)/ω,  e1 = A(e0) − w,
+/// which bounds −dS/dτ there from below (`docs/funnel-feedback.md` §5a). +∞ when the boundary
+/// misses the box. Positive: |S| ≤ Q̄ is invariant while the box holds and |e2| < 1.
+pub fn reach_slack(
+    reach: f64,
+    [bound0, bound1]: [f64; 2],
+    mu: f64,
+    omega: f64,
+    mode: &ModeRate,
+) -> f64 {
+    let drift = mode.max_rate * bound0 / omega;
+    let mut slack = f64::INFINITY;
+    for lambda in mode.range {
+        for i in 0..REACH_GRID {
+            let e0 = bound0 * (2.0 * i as f64 / (REACH_GRID - 1) as f64 - 1.0);
+            let w = (reach - lambda * e0) / omega;
+            let e1 = chain_gain(e0) - w;
+            if e1.abs() > bound1 {
+                continue;
+            }
+            for m in [0.0, mu] {
+                let rate =
+                    omega * (1.0 + chain_gain(e1)) + lambda * m * e0 - (lambda - omega * m) * w;
+                slack = slack.min(-rate - drift);
+            }
+        }
+    }
+    slack
+}
+
+/// ω (1 + A(ē0)) + |λ| ē0 at the largest |λ|: the bound on |S| from the box alone.
+pub fn box_reach(bound0: f64, omega: f64, mode: &ModeRate) -> f64 {
+    let lambda = mode.range[0].abs().max(mode.range[1].abs());
+    omega * (1.0 + chain_gain(bound0)) + lambda * bound0
+}
+
 /// The a-priori bounds of the lower levels (`docs/funnel-feedback.md` §5a) for one scenario.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LevelBounds {
@@ -69,16 +138,42 @@ pub struct LevelBounds {
     pub level1: f64,
     /// Slack of C1 at (ē0, ē1).
     pub level1_slack: f64,
+    /// The rate of the unstable mode that C2 uses.
+    pub mode: ModeRate,
+    /// Q̄: the smallest bound on |S| = ϕχ |χ1 − λχ| (1/s) with C2 slack ≥ [`LEMMA_MARGIN`] ω,
+    /// at most the box's [`box_reach`]. It sizes the χ funnel (§5).
+    pub reach: f64,
+    /// The box's bound ω (1 + A(ē0)) + |λ| ē0 (1/s), for comparison.
+    pub box_reach: f64,
+    /// Slack of C2 at Q̄ (1/s; +∞ when Q̄ is the box's bound).
+    pub reach_slack: f64,
 }
 
 impl LevelBounds {
     /// The bounds for the scenario's requested ē0 (`None`: the smallest the lemma gives), the
-    /// funnel and ω.
-    pub fn evaluate(requested: Option<f64>, funnel: &ExponentialFunnel, omega: f64) -> Self {
+    /// funnel, ω and the rate of the unstable mode along the reference.
+    pub fn evaluate(
+        requested: Option<f64>,
+        funnel: &ExponentialFunnel,
+        omega: f64,
+        mode: ModeRate,
+    ) -> Self {
         let mu = funnel_growth_rate(funnel) / omega;
         let level0 =
             requested.unwrap_or_else(|| smallest_bound(LEMMA_MARGIN, |b| level0_slack(b, mu)));
         let level1 = smallest_bound(LEMMA_MARGIN, |b| level1_slack(level0, b, mu));
+        let boxed = box_reach(level0, omega, &mode);
+        let slack_at = |q: f64| reach_slack(q, [level0, level1], mu, omega, &mode);
+        // Bisection on (0, box]: the slack grows with Q̄ (the boundary moves to more negative e1).
+        let (mut lo, mut hi) = (0.0, boxed);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if slack_at(mid) < LEMMA_MARGIN * omega {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
         Self {
             mu,
             level0_requested: requested,
@@ -86,6 +181,10 @@ impl LevelBounds {
             level0_slack: level0_slack(level0, mu),
             level1,
             level1_slack: level1_slack(level0, level1, mu),
+            mode,
+            reach: hi,
+            box_reach: boxed,
+            reach_slack: slack_at(hi),
         }
     }
 
@@ -146,12 +245,15 @@ impl std::fmt::Display for Certificate {
         let (l, z, s) = (&self.levels, &self.sizing, &self.sampled);
         write!(
             f,
-            "levels: e0 <= {:.3} (C0 slack {:.3}), e1 <= {:.3} (C1 slack {:.3}), mu = {:.3}; \
+            "levels: e0 <= {:.3} (C0 slack {:.3}), e1 <= {:.3} (C1 slack {:.3}), \
+             |phi (chi1 - lambda chi)| <= {:.2} 1/s (C2; box {:.2}), mu = {:.3}; \
              certified radius of y {:.4} of the funnel (R = {:.3}); ",
             l.level0,
             l.level0_slack,
             l.level1,
             l.level1_slack,
+            l.reach,
+            l.box_reach,
             l.mu,
             z.certified_radius_factor,
             z.recovery

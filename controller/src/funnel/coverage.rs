@@ -28,9 +28,9 @@ use crate::internal::{InternalCoordinates, ZeroDynamics};
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 
-use super::certificate::{LevelBounds, funnel_growth_rate};
+use super::certificate::{LevelBounds, ModeRate, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
-use super::non_minimum_phase::ChainDesign;
+use super::non_minimum_phase::{ChainDesign, TOP_LEVEL_RANGE};
 use super::schedule::{NewOutputSchedule, ScheduleSample};
 use super::setup::InternalModel;
 
@@ -495,12 +495,6 @@ where
 /// Margin on the smallest true-to-nominal gain ratio (H2).
 pub const GAIN_RATIO_MARGIN: f64 = 0.2;
 
-/// The top level's range ē_top on which (H1)'s band ω k A′(ē_top) and (H3)'s authority
-/// k A(ē_top) are taken: 0.6, the value the coverage verdicts of `tests/funnel_coverage.rs`
-/// were calibrated with. The sampled criterion's range (`TOP_LEVEL_RANGE`, 0.65) is
-/// calibrated separately, on the rate sweep (`docs/funnel-feedback.md` §6).
-pub const COVERAGE_TOP_RANGE: f64 = 0.6;
-
 /// Fraction of the top level's authority k A(ē_top) the feedforward's drift may take (H3).
 pub const DRIFT_SHARE: f64 = 0.5;
 
@@ -513,8 +507,8 @@ pub const FLOOR_SHARE: f64 = 0.6;
 pub struct PlantCoverage {
     /// Reference rows checked.
     pub rows: usize,
-    /// Zeros of modulus below it count (1/s): ω k A′(ē_top) with ē_top =
-    /// [`COVERAGE_TOP_RANGE`], the chain's largest local gain on the top level's range. A right-half-plane zero beyond it is a
+    /// Zeros of modulus below it count (1/s): ω k A′(ē_top), the chain's largest local gain on
+    /// the range the sampled criterion certifies. A right-half-plane zero beyond it is a
     /// parasitic path faster than the loop.
     pub band: f64,
     /// Largest real part of a zero inside the band (1/s); must be ≤ −`stable_margin`.
@@ -542,9 +536,9 @@ impl PlantCoverage {
         design: &ChainDesign,
         funnel: &ExponentialFunnel,
     ) -> Self {
-        let band = design.omega * design.gain * chain_gain_slope(COVERAGE_TOP_RANGE);
+        let band = design.omega * design.gain * chain_gain_slope(TOP_LEVEL_RANGE);
         let stable_margin = funnel_growth_rate(funnel);
-        let drift_limit = DRIFT_SHARE * design.gain * chain_gain(COVERAGE_TOP_RANGE);
+        let drift_limit = DRIFT_SHARE * design.gain * chain_gain(TOP_LEVEL_RANGE);
         let mut worst_zero = f64::NEG_INFINITY;
         let (mut gain_ratio, mut top_drift, mut floor) = (f64::INFINITY, 0.0f64, 0.0f64);
         for c in checks {
@@ -644,12 +638,22 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             table.sample_period(),
         )?;
         let c = &scenario.control;
-        let levels = LevelBounds::evaluate(c.level0_bound, &scenario.funnel, c.time_scale);
+        let levels = LevelBounds::evaluate(
+            c.level0_bound,
+            &scenario.funnel,
+            c.time_scale,
+            ModeRate::of(&schedule),
+        );
         if !levels.feasible() {
             return Err(CoverageError::Levels(Box::new(levels)));
         }
-        let design = ChainDesign::new(&schedule, c, scenario.control_period(), levels.level0)
-            .map_err(CoverageError::Rate)?;
+        let design = ChainDesign::new(
+            &schedule,
+            c,
+            scenario.control_period(),
+            [levels.level0, levels.reach],
+        )
+        .map_err(CoverageError::Rate)?;
         Ok(Self {
             model,
             coords,

@@ -37,8 +37,7 @@ use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
 use super::certificate::Certificate;
 use super::gain::{
-    FunnelCounters, FunnelGain, TopLevelGain, chain_gain, chain_gain_slope,
-    chain_gain_slope_inverse,
+    FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
 use super::schedule::NewOutputSchedule;
 use super::{FirstBreach, feedback_command};
@@ -55,10 +54,10 @@ pub const CONTRACTION_LIMIT: f64 = 1.5;
 /// Range |e| ≤ ē_top of the top level on which the sampled law must keep the continuous-time
 /// gain function A (the barrier): the lowest admissible rate is where the linear point e* of
 /// [`TopLevelGain`] reaches ē_top (or the level the feedforward demand needs, if higher). A
-/// design value, not a proven bound (`docs/funnel-feedback.md` §6), calibrated on B-mismatch:
-/// with the funnels sized by the lemma's ē0, 0.6 (119 Hz) was optimistic for fb (its χ top
-/// level breached at 125 Hz), 0.65 (153 Hz) is conservative for fb and ff+fb there.
-pub const TOP_LEVEL_RANGE: f64 = 0.65;
+/// design value, not a proven bound (`docs/funnel-feedback.md` §6): with 0.5 (71 Hz on B) the
+/// criterion was optimistic for fb on B-mismatch (top level breached at 80 Hz), with 0.6
+/// (107 Hz) it is conservative for fb and ff+fb there.
+pub const TOP_LEVEL_RANGE: f64 = 0.6;
 
 /// Why the chain cannot be sampled at the scenario's rate.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
@@ -88,6 +87,8 @@ pub struct ChainDesign {
     /// Bound ē0 on the chains' level 0 (the lemma's, `docs/funnel-feedback.md` §5a), which
     /// sizes the funnels.
     pub level0_bound: f64,
+    /// Q̄: the lemma's bound on S = ϕχ |χ1 − λχ| (1/s), which sizes the χ funnel.
+    pub reach: f64,
     /// R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂: ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖ (dimensionless).
     pub recovery: f64,
     /// Funnel radius of each c_jᵀδy per unit radius of y (dimensionless).
@@ -104,18 +105,19 @@ pub struct ChainDesign {
 }
 
 impl ChainDesign {
-    /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5, (5.1)) for the level bound
-    /// ē0 of the lemma (§5a): with R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖;
-    /// |c_jᵀδy| ≤ ē0 ρc while |e0| ≤ ē0, and with χ1 = χ' + n r̂ and χ' = λχ + pᵀδy + O(δ²),
-    /// |p̂ᵀδy| ≤ ρχ (ω(1 + A(ē0)) + |λ| ē0)/|p| + |n r̂|/|p| while |e0| ≤ ē0 and |e1| < 1. The
-    /// share σ (`control.chi_share`) of the unit budget goes to χ, √(1 − σ²) to the others, so
-    /// that y stays in ρ_y (plus the residual term). The top level's linear point solves
-    /// T ω k A′(e*) = [`CONTRACTION_LIMIT`] (`docs/funnel-feedback.md` §6).
+    /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5, (5.1)) with the level
+    /// lemma's bounds (§5a): ē0 on every level 0 and Q̄ (`reach`, 1/s) on
+    /// S = ϕχ |χ1 − λχ|. With R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖;
+    /// |c_jᵀδy| ≤ ē0 ρc, and with χ1 = χ' + n r̂ and χ' = λχ + pᵀδy + O(δ²),
+    /// |p̂ᵀδy| ≤ ρχ Q̄/|p| + |n r̂|/|p|. The share σ (`control.chi_share`) of the unit budget
+    /// goes to χ, √(1 − σ²) to the others, so that y stays in ρ_y (plus the residual term).
+    /// The top level's linear point solves T ω k A′(e*) = [`CONTRACTION_LIMIT`]
+    /// (`docs/funnel-feedback.md` §6).
     pub fn new<const M: usize>(
         schedule: &NewOutputSchedule<M>,
         spec: &ControlSpec,
         sample_period: f64,
-        level0_bound: f64,
+        [level0_bound, reach]: [f64; 2],
     ) -> Result<Self, SampledCriterionError> {
         let (omega, gain) = (spec.time_scale, spec.gain);
         let product = sample_period * omega * gain;
@@ -135,7 +137,11 @@ impl ChainDesign {
         } else {
             spec.chi_share.unwrap_or(1.0 / (M as f64).sqrt())
         };
-        let worst = Self::chi_bound_factor(schedule, omega, level0_bound);
+        let p_min = schedule
+            .samples()
+            .iter()
+            .map(|s| s.p.norm())
+            .fold(f64::INFINITY, f64::min);
         let scale_other = if M == 1 {
             1.0 / recovery
         } else {
@@ -147,51 +153,31 @@ impl ChainDesign {
             alpha: FunnelGain::new(spec.alpha_max),
             top,
             level0_bound,
+            reach,
             recovery,
             scale_other,
-            scale_chi: share * worst / recovery,
+            scale_chi: share * p_min / (recovery * reach),
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
             sensor_time_constant: spec.sensor_time_constant,
         })
     }
 
-    /// min_t |p| / (ω (1 + A(ē0)) + |λ| ē0): the radius of χ per unit radius of p̂ᵀδy that
-    /// keeps |p̂ᵀδy| inside it while |e0| ≤ ē0 and |e1| < 1 (§5).
-    pub fn chi_bound_factor<const M: usize>(
-        schedule: &NewOutputSchedule<M>,
-        omega: f64,
-        level0_bound: f64,
-    ) -> f64 {
-        schedule
-            .samples()
-            .iter()
-            .map(|s| s.p.norm() / chi_reach(omega, s.lambda, level0_bound))
-            .fold(f64::INFINITY, f64::min)
-    }
-
     /// The radius of y, per unit ρ_y, that the chains certify with this design's funnel sizes
-    /// while every level-0 variable stays within ē0 and every level 1 in (−1, 1) (the
-    /// residual term of (5.2) aside): max_t R √((M − 1)(ē0 ρc)² + (ρχ (ω(1 + A(ē0)) + |λ|
-    /// ē0)/|p|)²) per unit ρ_y, evaluated row by row along the reference. At most 1 when the
-    /// sizing is right: the certificate covers the prescribed funnel.
+    /// while every level 0 stays within ē0 and S within Q̄ (the residual term of (5.2) aside):
+    /// max_t R √((M − 1)(ē0 ρc)² + (ρχ Q̄/|p|)²) per unit ρ_y, row by row along the reference.
+    /// At most 1 when the sizing is right: the certificate covers the prescribed funnel.
     pub fn certified_radius<const M: usize>(&self, schedule: &NewOutputSchedule<M>) -> f64 {
         let others = (M - 1) as f64 * (self.level0_bound * self.scale_other).powi(2);
         schedule
             .samples()
             .iter()
             .map(|s| {
-                let chi = self.scale_chi * chi_reach(self.omega, s.lambda, self.level0_bound)
-                    / s.p.norm();
+                let chi = self.scale_chi * self.reach / s.p.norm();
                 self.recovery * (others + chi * chi).sqrt()
             })
             .fold(0.0, f64::max)
     }
-}
-
-/// ω(1 + A(ē0)) + |λ| ē0: the bound on ϕχ |χ' − λχ| while |e0| ≤ ē0 and |e1| < 1 (§5).
-fn chi_reach(omega: f64, lambda: f64, level0_bound: f64) -> f64 {
-    omega * (1.0 + chain_gain(level0_bound)) + lambda.abs() * level0_bound
 }
 
 /// max_t ‖[c_jᵀ; p̂(t)ᵀ]⁻¹‖₂ along the reference: the factor from the new outputs to ‖δy‖ in

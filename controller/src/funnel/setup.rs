@@ -11,7 +11,8 @@ use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
 use super::certificate::{
-    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
+    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, ModeRate,
+    SampledCriterion,
 };
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
@@ -102,7 +103,7 @@ pub enum FeedbackSetupError {
         /// The scenario file.
         file: String,
         /// The bounds and slacks computed.
-        levels: LevelBounds,
+        levels: Box<LevelBounds>,
     },
 }
 
@@ -250,17 +251,23 @@ where
                         source,
                     }
                 })?;
-            let levels = LevelBounds::evaluate(c.level0_bound, &scenario.funnel, c.time_scale);
+            let levels = LevelBounds::evaluate(
+                c.level0_bound,
+                &scenario.funnel,
+                c.time_scale,
+                ModeRate::of(&schedule),
+            );
             if !levels.feasible() {
-                return Err(FeedbackSetupError::LevelBound { file, levels });
+                return Err(FeedbackSetupError::LevelBound {
+                    file,
+                    levels: Box::new(levels),
+                });
             }
-            let design =
-                ChainDesign::new(&schedule, c, period, levels.level0).map_err(|source| {
-                    FeedbackSetupError::RateTooLow {
-                        file: file.clone(),
-                        rate_hz: c.rate_hz,
-                        source,
-                    }
+            let design = ChainDesign::new(&schedule, c, period, [levels.level0, levels.reach])
+                .map_err(|source| FeedbackSetupError::RateTooLow {
+                    file: file.clone(),
+                    rate_hz: c.rate_hz,
+                    source,
                 })?;
             let certificate = Certificate {
                 levels,
