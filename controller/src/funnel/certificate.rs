@@ -77,15 +77,20 @@ impl ModeRate {
     }
 }
 
-/// Points of the grid on which C2 is evaluated along its boundary segment.
+/// Points of the grid of e0 on which C2 is evaluated along its boundary segment.
 const REACH_GRID: usize = 20_001;
 
+/// Points of the grid of λ over its range on which C2 is evaluated (ends included).
+const MODE_GRID: usize = 9;
+
 /// Slack of condition C2 at the bound Q̄ on S = ω (A(e0) − e1) + λ e0 (= −ϕχ (χ1 − λχ), 1/s):
-/// the smallest over the part of the boundary S = Q̄ inside the box |e0| ≤ ē0, |e1| ≤ ē1 (on a
-/// grid of e0, for λ at both ends of its range and μ ∈ {0, μ̄}) of
+/// the smallest over the part of the boundary S = Q̄ inside the box |e0| ≤ ē0, |e1| ≤ ē1 (on
+/// grids of e0 and of λ over its range, at μ = μ̄) of
 /// (λ − ωμ) w − ω (1 + A(e1)) − λ μ e0 − |λ′| ē0/ω,  w = (Q̄ − λ e0)/ω,  e1 = A(e0) − w,
-/// which bounds −dS/dτ there from below (`docs/funnel-feedback.md` §5a). +∞ when the boundary
-/// misses the box. Positive: |S| ≤ Q̄ is invariant while the box holds and |e2| < 1.
+/// which bounds −dS/dτ there from below (`docs/funnel-feedback.md` §5a); at a fixed boundary
+/// point it is λ w − μ Q̄ − ω (1 + A(e1)) − |λ′| ē0/ω, decreasing in μ, so μ̄ is the worst
+/// case. +∞ when the boundary misses the box. Positive: |S| ≤ Q̄ is invariant while the box
+/// holds and |e2| < 1.
 pub fn reach_slack(
     reach: f64,
     [bound0, bound1]: [f64; 2],
@@ -95,7 +100,9 @@ pub fn reach_slack(
 ) -> f64 {
     let drift = mode.max_rate * bound0 / omega;
     let mut slack = f64::INFINITY;
-    for lambda in mode.range {
+    let [lo, hi] = mode.range;
+    for k in 0..MODE_GRID {
+        let lambda = lo + (hi - lo) * k as f64 / (MODE_GRID - 1) as f64;
         for i in 0..REACH_GRID {
             let e0 = bound0 * (2.0 * i as f64 / (REACH_GRID - 1) as f64 - 1.0);
             let w = (reach - lambda * e0) / omega;
@@ -103,11 +110,9 @@ pub fn reach_slack(
             if e1.abs() > bound1 {
                 continue;
             }
-            for m in [0.0, mu] {
-                let rate =
-                    omega * (1.0 + chain_gain(e1)) + lambda * m * e0 - (lambda - omega * m) * w;
-                slack = slack.min(-rate - drift);
-            }
+            let rate =
+                omega * (1.0 + chain_gain(e1)) + lambda * mu * e0 - (lambda - omega * mu) * w;
+            slack = slack.min(-rate - drift);
         }
     }
     slack
@@ -166,7 +171,7 @@ impl LevelBounds {
         let slack_at = |q: f64| reach_slack(q, [level0, level1], mu, omega, &mode);
         // Bisection on (0, box]: the slack grows with Q̄ (the boundary moves to more negative e1).
         let (mut lo, mut hi) = (0.0, boxed);
-        for _ in 0..100 {
+        for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
             if slack_at(mid) < LEMMA_MARGIN * omega {
                 lo = mid;
