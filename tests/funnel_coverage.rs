@@ -14,7 +14,10 @@ use funnelrt::simulate::simulate_scenario;
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::{GeneratorOptions, generate};
 use funnelrt_controller::funnel::coverage::NominalLaw;
+use funnelrt_controller::funnel::schedule::NewOutputDesign;
+use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::scenario::{Scenario, System};
+use funnelrt_shared::sweep::RangeSet;
 
 fn scenario(name: &str) -> Scenario {
     Scenario::load(
@@ -142,4 +145,98 @@ fn the_verdict_is_conservative_against_the_closed_loop_on_b_variants() {
     }
     // and the estimate is not vacuous: the scenario itself and most variants are covered.
     assert!(not_covered.len() <= 3, "{not_covered:?}");
+}
+
+/// The plants at the corners of the scenario's `[sweep]` range set `set` in the swept
+/// parameters other than `skip` (each at nominal·(1 ± r)), around the NOMINAL five-bar.
+fn sweep_corners(s: &Scenario, set: RangeSet, skip: &str) -> Vec<(String, FiveBar)> {
+    let System::FiveBar { model, .. } = &s.system else {
+        panic!("five-bar")
+    };
+    let sweep = s.sweep.as_ref().expect("[sweep]");
+    let ranges: Vec<_> = sweep
+        .ranges(set)
+        .expect("range set")
+        .params
+        .iter()
+        .filter(|r| r.key != skip)
+        .collect();
+    (0..1usize << ranges.len())
+        .map(|mask| {
+            let mut p = model.params;
+            let mut label = String::new();
+            for (bit, r) in ranges.iter().enumerate() {
+                let sign = if mask >> bit & 1 == 1 { 1.0 } else { -1.0 };
+                let field = match r.key.as_str() {
+                    "mt" => &mut p.mt,
+                    "k" => &mut p.k,
+                    "d" => &mut p.d,
+                    "l2" => &mut p.l2,
+                    other => panic!("unexpected swept key {other}"),
+                };
+                *field = r.nominal * (1.0 + sign * r.relative);
+                label += &format!("{} {:+.0} % ", r.key, sign * r.relative * 100.0);
+            }
+            (label, FiveBar::new(p, model.delta0).expect("valid corner"))
+        })
+        .collect()
+}
+
+#[test]
+fn the_biased_new_output_keeps_the_zeros_of_the_moderate_box_in_the_left_half_plane() {
+    // docs/funnel-feedback.md §3b: unbiased, the corners with the damper at -50 % put a zero of
+    // the new output into the right half plane inside the loop's band (the mechanism that
+    // loses d = 0); with the bias b = 0.02 every corner of the moderate box in mt, k, d has its zeros in
+    // the band in the left half plane (the slowest, the stable mode slowed by the mismatch,
+    // at -4.3 1/s on one corner), and on the nominal plant the zero is still the frozen stable
+    // mode. p shrinks by the factor 1 - lambda b of §3b. The l2 corners are left out: a length
+    // error changes the output map and gives a fast zero near the band's edge (+123 1/s at
+    // l2 +1 %) that the bias does not move (§3b).
+    let s = scenario("b-mismatch.toml");
+    let table = generate(&s, &GeneratorOptions::default(), &mut |_| {})
+        .unwrap()
+        .table;
+    let System::FiveBar { model, .. } = &s.system else {
+        panic!("five-bar")
+    };
+    let stride = 200;
+    let corners = sweep_corners(&s, RangeSet::Moderate, "l2");
+    assert_eq!(corners.len(), 8);
+    let unbiased =
+        NominalLaw::with_design::<2>(&s, model, &table, &NewOutputDesign::default()).unwrap();
+    let rhp: Vec<&str> = corners
+        .iter()
+        .filter(|(_, plant)| unbiased.coverage::<2>(plant, stride).worst_zero > 0.0)
+        .map(|(label, _)| label.as_str())
+        .collect();
+    assert!(
+        rhp.iter().any(|l| l.contains("d -50 %")),
+        "the unbiased design should have a right-half-plane zero at a low-damper corner: {rhp:?}"
+    );
+    let bias = 0.02;
+    let biased =
+        NominalLaw::with_design::<2>(&s, model, &table, &NewOutputDesign { bias }).unwrap();
+    for (label, plant) in &corners {
+        let c = biased.coverage::<2>(plant, stride);
+        assert!(
+            c.worst_zero < -1.0,
+            "{label}: zero {:+.2} 1/s with the bias {bias}",
+            c.worst_zero
+        );
+    }
+    let nominal = biased.coverage::<2>(model, stride);
+    let [lo, hi] = biased.frozen_stable();
+    assert!(
+        nominal.worst_zero >= lo - 1e-2 && nominal.worst_zero <= hi + 1e-2,
+        "nominal zero {} outside the frozen stable range [{lo}, {hi}]",
+        nominal.worst_zero
+    );
+    let (s0, s1) = (unbiased.schedule(), biased.schedule());
+    let ratio = s1.p_min / s0.p_min;
+    let [lambda_lo, _] = s0.frozen_unstable;
+    assert!(
+        ratio >= 1.0 - s0.lambda_max * bias - 0.02 && ratio <= 1.0 - lambda_lo * bias + 0.02,
+        "min |p| ratio {ratio} against 1 - lambda b for lambda in [{lambda_lo}, {}]",
+        s0.lambda_max
+    );
 }

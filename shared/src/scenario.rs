@@ -204,6 +204,14 @@ pub struct ControlSpec {
     /// explain passes without lag (s). Default 0.02.
     #[serde(default = "default_sensor_time_constant")]
     pub sensor_time_constant: f64,
+    /// Bias b of the non-minimum-phase law's new output (dimensionless, 0 ≤ b < 1): the δy
+    /// weight k gets b (pᵀd̂) d̂ along the direction d̂ the zero dynamics leave free, which moves
+    /// the fast zero that a model error puts into the new output to the left half plane over a
+    /// range of true plants, at the price of a smaller p (`docs/funnel-feedback.md` §3b, with
+    /// the measured trade-off on B). Setup refuses b λ ≥ 1 (λ the rate of the unstable mode).
+    /// Default 0: the design of §3.
+    #[serde(default)]
+    pub new_output_bias: f64,
     /// Weights of the `ff+lqr` baseline (`[control.lqr]`, `docs/lqr.md`).
     #[serde(default)]
     pub lqr: LqrWeights,
@@ -317,6 +325,7 @@ impl Default for ControlSpec {
             rate_time_constant: default_rate_time_constant(),
             residual_time_constant: default_residual_time_constant(),
             sensor_time_constant: default_sensor_time_constant(),
+            new_output_bias: 0.0,
             lqr: LqrWeights::default(),
             knows_input_limit: default_knows_input_limit(),
         }
@@ -337,6 +346,13 @@ impl ControlSpec {
                 "alpha_max",
                 self.alpha_max,
                 "> 1 and finite",
+            ));
+        }
+        if !(self.new_output_bias >= 0.0 && self.new_output_bias < 1.0) {
+            return Err(ParamError::new(
+                "new_output_bias",
+                self.new_output_bias,
+                "0 <= new_output_bias < 1",
             ));
         }
         if let Some(b) = self.level0_bound.filter(|b| !(*b > 0.0 && *b < 1.0)) {

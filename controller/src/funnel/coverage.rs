@@ -31,7 +31,7 @@ use funnelrt_shared::funnel::ExponentialFunnel;
 use super::certificate::{LevelBounds, ModeRate, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
 use super::non_minimum_phase::{ChainDesign, TOP_LEVEL_RANGE};
-use super::schedule::{NewOutputSchedule, ScheduleSample};
+use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleSample};
 use super::setup::InternalModel;
 
 /// Relative central-difference step of the linearization (per unit of each coordinate's scale).
@@ -629,13 +629,32 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
     where
         Mo: Model<N, L, M> + InternalModel<N>,
     {
+        Self::with_design::<L>(
+            scenario,
+            model,
+            table,
+            &NewOutputDesign::of(&scenario.control),
+        )
+    }
+
+    /// [`Self::new`] for the new output's free choices `output`.
+    pub fn with_design<const L: usize>(
+        scenario: &Scenario,
+        model: &'a Mo,
+        table: &FeedforwardTable,
+        output: &NewOutputDesign,
+    ) -> Result<Self, CoverageError>
+    where
+        Mo: Model<N, L, M> + InternalModel<N>,
+    {
         table.check_dimensions::<N, M, 2>()?;
         let rows: Vec<TableSample<N, M, 2>> = (0..table.len()).map(|i| table.sample(i)).collect();
         let coords = model.internal_coordinates();
-        let schedule = NewOutputSchedule::build(
+        let schedule = NewOutputSchedule::build_designed(
             &ZeroDynamics::new(model, coords),
             &rows,
             table.sample_period(),
+            output,
         )?;
         let c = &scenario.control;
         let levels = LevelBounds::evaluate(
@@ -669,6 +688,11 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
     /// reference (1/s), from the schedule.
     pub fn frozen_stable(&self) -> [f64; 2] {
         self.schedule.frozen_stable
+    }
+
+    /// The law's schedule along the reference.
+    pub fn schedule(&self) -> &NewOutputSchedule<M> {
+        &self.schedule
     }
 
     /// The verdict for the true `plant`, checking every `stride`-th reference row.

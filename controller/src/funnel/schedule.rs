@@ -192,6 +192,22 @@ pub enum ScheduleError {
         /// |p| there.
         p_norm: f64,
     },
+    /// The new output's bias b is too large: b λ ≥ 1 somewhere, where the bias would cancel or
+    /// reverse p (`docs/funnel-feedback.md` §3b).
+    #[error(
+        "t = {t} s: control.new_output_bias = {bias} makes bias * lambda = {product:.3} >= 1 \
+         (lambda = {lambda:.3} 1/s, the unstable mode's rate); allowed: bias < 1/max lambda"
+    )]
+    BiasTooLarge {
+        /// Reference time (s).
+        t: f64,
+        /// The bias b.
+        bias: f64,
+        /// λ there (1/s).
+        lambda: f64,
+        /// b λ.
+        product: f64,
+    },
     /// The dynamics could not be evaluated at a reference state.
     #[error("t = {t} s: {source}")]
     Dynamics {
@@ -312,13 +328,50 @@ where
     Ok(Linearization { f, g, h: hh })
 }
 
+/// The free choice of the new output (`docs/funnel-feedback.md` §3b): a bias of the δy weight
+/// along the direction d̂ that the zero dynamics leave free (the unit vector orthogonal to the
+/// c_j, the mean direction of p). A model error puts a δy′ term into χ′ on the true plant,
+/// whose sign against p decides on which side a fast zero of the new output lies; the bias
+/// shifts that term by the same amount for every plant, so a box of plants on both sides of
+/// the nominal one can be moved to the left half plane, at the price of a smaller p.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NewOutputDesign {
+    /// b (dimensionless, ≥ 0): k gets b (p₀ᵀd̂) d̂ added, p₀ the unbiased design's p, so that
+    /// χ′ = λχ + pᵀδy + b (p₀ᵀd̂) d̂ᵀδy′ with p = p₀ − b λ (p₀ᵀd̂) d̂ + (rate of the bias); the
+    /// fast zero on the nominal plant is at about −(1 − λ b)/b. 0 (the default): the design of
+    /// §3. Setup refuses b λ ≥ 1.
+    pub bias: f64,
+}
+
+impl NewOutputDesign {
+    /// The design a scenario asks for: `[control] new_output_bias`.
+    pub fn of(control: &funnelrt_shared::scenario::ControlSpec) -> Self {
+        Self {
+            bias: control.new_output_bias,
+        }
+    }
+}
+
 impl<const M: usize> NewOutputSchedule<M> {
     /// Builds the schedule along the reference rows `table` (uniform grid of `period` from
-    /// `t0`) for the internal dynamics `zd` (one internal degree of freedom).
+    /// `t0`) for the internal dynamics `zd` (one internal degree of freedom), nominal design.
     pub fn build<Mdl, const N: usize, const L: usize, const E: usize>(
         zd: &ZeroDynamics<'_, Mdl, N, L, M, 1>,
         table: &[TableSample<N, M, E>],
         period: f64,
+    ) -> Result<Self, ScheduleError>
+    where
+        Mdl: Model<N, L, M>,
+    {
+        Self::build_designed(zd, table, period, &NewOutputDesign::default())
+    }
+
+    /// [`Self::build`] with the free choices of `design`.
+    pub fn build_designed<Mdl, const N: usize, const L: usize, const E: usize>(
+        zd: &ZeroDynamics<'_, Mdl, N, L, M, 1>,
+        table: &[TableSample<N, M, E>],
+        period: f64,
+        design: &NewOutputDesign,
     ) -> Result<Self, ScheduleError>
     where
         Mdl: Model<N, L, M>,
@@ -427,15 +480,40 @@ impl<const M: usize> NewOutputSchedule<M> {
                 n_w[i][1] / n_w[i][0] + f[(0, 1)] * r[i] + f[(1, 1)]
             })
             .collect();
-        let p: Vec<Vector<M>> = (0..n_rows)
-            .map(|i| {
-                let g = &rows[i].lin.g;
-                g.row(0).transpose() * m_w[i][0] + g.row(1).transpose() * n_w[i][0] + k_w[i][1]
-                    - k_w[i][0] * lambda[i]
-            })
-            .collect();
+        let p_of = |k_w: &[[Vector<M>; 3]]| -> Vec<Vector<M>> {
+            (0..n_rows)
+                .map(|i| {
+                    let g = &rows[i].lin.g;
+                    g.row(0).transpose() * m_w[i][0] + g.row(1).transpose() * n_w[i][0] + k_w[i][1]
+                        - k_w[i][0] * lambda[i]
+                })
+                .collect()
+        };
+        let mut p = p_of(&k_w);
         // 4. Directions of the other new outputs: orthonormal complement of the mean p̂.
         let directions = complement_of_mean(&p);
+        // 4b. The design's bias of k along the free direction d̂ (§3b), then p again.
+        let k_w = if design.bias != 0.0 {
+            if let Some(i) = (0..n_rows).find(|&i| design.bias * lambda[i] >= 1.0) {
+                return Err(ScheduleError::BiasTooLarge {
+                    t: table[i].t,
+                    bias: design.bias,
+                    lambda: lambda[i],
+                    product: design.bias * lambda[i],
+                });
+            }
+            let free = free_of(&directions);
+            let k_b = with_rates(
+                (0..n_rows)
+                    .map(|i| k_w[i][0] + free * (design.bias * p[i].dot(&free)))
+                    .collect::<Vec<Vector<M>>>(),
+                period,
+            );
+            p = p_of(&k_b);
+            k_b
+        } else {
+            k_w
+        };
         // 5. Recovery factor and inverse gain of the new output.
         let mut samples = Vec::with_capacity(n_rows);
         let mut recovery: f64 = 0.0;
@@ -514,6 +592,24 @@ impl<const M: usize> NewOutputSchedule<M> {
         let i = (x.floor() as usize).min(last - 1);
         self.samples[i].lerp(&self.samples[i + 1], x - i as f64)
     }
+}
+
+/// The unit vector orthogonal to rows 0..M−2 of `directions` (the free direction of the zero
+/// dynamics), sign as it comes from the Gram–Schmidt of the unit vectors.
+fn free_of<const M: usize>(directions: &Matrix<M, M>) -> Vector<M> {
+    let mut best = Vector::<M>::zeros();
+    for j in 0..M {
+        let mut v = Vector::<M>::zeros();
+        v[j] = 1.0;
+        for r in 0..M - 1 {
+            let c = directions.row(r).transpose();
+            v -= c * c.dot(&v);
+        }
+        if v.norm() > best.norm() {
+            best = v;
+        }
+    }
+    best.normalize()
 }
 
 /// Rows 0..M−1: an orthonormal basis of the complement of the mean direction of the p's (signs

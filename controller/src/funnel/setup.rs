@@ -19,7 +19,7 @@ use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_ph
 use super::non_minimum_phase::{
     ChainDesign, NonMinimumPhaseFunnel, NonMinimumPhaseParams, SampledCriterionError,
 };
-use super::schedule::{NewOutputSchedule, ScheduleError};
+use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleError};
 use crate::ControlLaw;
 use crate::internal::{InternalCoordinates, ZeroDynamics};
 
@@ -244,13 +244,16 @@ where
             )))
         }
         FeedbackLaw::NonMinimumPhase => {
-            let schedule =
-                NewOutputSchedule::build(&zd, &rows, table.sample_period()).map_err(|source| {
-                    FeedbackSetupError::Schedule {
-                        file: file.clone(),
-                        source,
-                    }
-                })?;
+            let schedule = NewOutputSchedule::build_designed(
+                &zd,
+                &rows,
+                table.sample_period(),
+                &NewOutputDesign::of(c),
+            )
+            .map_err(|source| FeedbackSetupError::Schedule {
+                file: file.clone(),
+                source,
+            })?;
             let levels = LevelBounds::evaluate(
                 c.level0_bound,
                 &scenario.funnel,
