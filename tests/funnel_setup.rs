@@ -64,6 +64,11 @@ fn gain_fields_out_of_range_are_refused_by_name() {
             "rate_hz = 1000.0\nalpha_max = 1.0",
             "control.alpha_max",
         ),
+        (
+            "rate_hz = 1000.0",
+            "rate_hz = 1000.0\nnew_output_bias = -0.01",
+            "control.new_output_bias",
+        ),
     ] {
         let err = with_control("b-mismatch", from, to).unwrap_err();
         assert!(
@@ -113,6 +118,25 @@ fn the_non_minimum_phase_law_is_refused_on_a1_which_has_no_unstable_mode() {
     .unwrap();
     let err = setup_error(&s);
     assert!(err.contains("no real unstable eigenvalue"), "{err}");
+}
+
+#[test]
+fn a_new_output_bias_that_cancels_p_is_refused_naming_the_field_and_lambda() {
+    // docs/funnel-feedback.md §3b: p shrinks by 1 − λ b; on B λ ≈ 12 1/s, so b = 0.5 gives
+    // λ b ≈ 6.
+    let s = with_control(
+        "b-mismatch",
+        "rate_hz = 1000.0",
+        "rate_hz = 1000.0\nnew_output_bias = 0.5",
+    )
+    .unwrap();
+    let err = setup_error(&s);
+    assert!(
+        err.contains("control.new_output_bias")
+            && err.contains("lambda")
+            && err.contains("b-mismatch"),
+        "{err}"
+    );
 }
 
 #[test]
