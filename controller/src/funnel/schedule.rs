@@ -352,6 +352,193 @@ impl NewOutputDesign {
     }
 }
 
+/// One reference row in the momentum chart: (z, z′, z″), (η2, η2′, η2″), the linearization
+/// and the high-frequency gain there.
+struct ReferenceRow<const M: usize> {
+    z: [f64; 3],
+    eta2: [f64; 3],
+    lin: Linearization<M>,
+    gain: Matrix<M, M>,
+}
+
+/// Phase 1: the reference in the momentum chart at every row, its rates by the model, the
+/// linearization and the gain; with the ranges [min, max] of the frozen unstable and stable
+/// eigenvalues (an error where a row has no real unstable mode).
+#[allow(clippy::type_complexity)]
+fn reference_rows<Mdl, const N: usize, const L: usize, const M: usize, const E: usize>(
+    zd: &ZeroDynamics<'_, Mdl, N, L, M, 1>,
+    table: &[TableSample<N, M, E>],
+) -> Result<(Vec<ReferenceRow<M>>, [f64; 2], [f64; 2]), ScheduleError>
+where
+    Mdl: Model<N, L, M>,
+{
+    let coords = &zd.coords;
+    let mut rows = Vec::with_capacity(table.len());
+    let mut frozen_unstable = [f64::INFINITY, f64::NEG_INFINITY];
+    let mut frozen_stable = [f64::INFINITY, f64::NEG_INFINITY];
+    for s in table {
+        let internal = |source| ScheduleError::Internal { t: s.t, source };
+        let dynamics = AffineDynamics::evaluate(zd.model, &s.q, &s.v, &Vector::<N>::zeros())
+            .map_err(|source| ScheduleError::Dynamics { t: s.t, source })?;
+        let u = dynamics.servo_input(&s.ddy).ok_or_else(|| {
+            internal(InternalError::GainSingular {
+                condition: crate::internal::condition_number(&dynamics.gain),
+            })
+        })?;
+        let accel = dynamics.acceleration(&u);
+        let (eta1, eta2) = coords.eta(zd.model, &s.q, &s.v);
+        let (_, deta2) = coords.eta_rates(zd.model, &s.q, &s.v);
+        let ddeta2 = coords.momentum_rate_derivative(zd.model, &s.q, &s.v, &accel);
+        let z = [
+            eta1[0],
+            (coords.position * s.v)[0],
+            (coords.position * accel)[0],
+        ];
+        let lin = linearize(zd, s, [eta1[0], eta2[0]]).map_err(internal)?;
+        let f = &lin.f;
+        let (trace, determinant) = (f.trace(), f.determinant());
+        let disc = 0.25 * trace * trace - determinant;
+        let root = disc.max(0.0).sqrt();
+        let lambda_u = 0.5 * trace + root;
+        if !(disc > 0.0 && lambda_u > 0.0) {
+            return Err(ScheduleError::NoUnstableMode {
+                t: s.t,
+                trace,
+                determinant,
+            });
+        }
+        frozen_unstable = [
+            frozen_unstable[0].min(lambda_u),
+            frozen_unstable[1].max(lambda_u),
+        ];
+        frozen_stable = [
+            frozen_stable[0].min(lambda_u - 2.0 * root),
+            frozen_stable[1].max(lambda_u - 2.0 * root),
+        ];
+        rows.push(ReferenceRow {
+            z,
+            eta2: [eta2[0], deta2[0], ddeta2[0]],
+            lin,
+            gain: dynamics.gain,
+        });
+    }
+    Ok((rows, frozen_unstable, frozen_stable))
+}
+
+/// Phase 2: the Riccati equation r′ = F12 r² + (F22 − F11) r − F21 backward from the frozen
+/// unstable root r = (λ_u − F22)/F12 at the last row (stable backward: its linearization
+/// 2 F12 r + F22 − F11 = λ_u − λ_s > 0 forward). RK4, coefficients linear between rows.
+fn riccati_backward<const M: usize>(rows: &[ReferenceRow<M>], period: f64) -> Vec<f64> {
+    let n_rows = rows.len();
+    let coef = |r: &ReferenceRow<M>| {
+        let f = &r.lin.f;
+        [f[(0, 1)], f[(1, 1)] - f[(0, 0)], -f[(1, 0)]]
+    };
+    let rhs = |x: f64, c: [f64; 3]| c[0] * x * x + c[1] * x + c[2];
+    let mut r = vec![0.0; n_rows];
+    let last = &rows[n_rows - 1].lin.f;
+    let (tr, det) = (last.trace(), last.determinant());
+    let lambda_end = 0.5 * tr + (0.25 * tr * tr - det).sqrt();
+    r[n_rows - 1] = (lambda_end - last[(1, 1)]) / last[(0, 1)];
+    for i in (1..n_rows).rev() {
+        let (hi, lo) = (coef(&rows[i]), coef(&rows[i - 1]));
+        let mid = [0, 1, 2].map(|j| 0.5 * (hi[j] + lo[j]));
+        let dt = -period;
+        let x = r[i];
+        let k1 = rhs(x, hi);
+        let k2 = rhs(x + 0.5 * dt * k1, mid);
+        let k3 = rhs(x + 0.5 * dt * k2, mid);
+        let k4 = rhs(x + dt * k3, lo);
+        r[i - 1] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+    r
+}
+
+/// Phase 3: the new output's weights at every row, each with its first two rates (central
+/// differences), and λ, p of χ′ = λχ + pᵀδy.
+struct Weights<const M: usize> {
+    m: Vec<[f64; 3]>,
+    n: Vec<[f64; 3]>,
+    k: Vec<[Vector<M>; 3]>,
+    lambda: Vec<f64>,
+    p: Vec<Vector<M>>,
+}
+
+impl<const M: usize> Weights<M> {
+    /// m = n r, n = F12, k = −Hᵀ(m, n); λ; p.
+    fn of(rows: &[ReferenceRow<M>], r: &[f64], period: f64) -> Self {
+        let n_rows = rows.len();
+        let n = with_rates(rows.iter().map(|r| r.lin.f[(0, 1)]).collect(), period);
+        let m = with_rates((0..n_rows).map(|i| n[i][0] * r[i]).collect(), period);
+        let k = with_rates(
+            (0..n_rows)
+                .map(|i| {
+                    let h = &rows[i].lin.h;
+                    -(h.row(0).transpose() * m[i][0] + h.row(1).transpose() * n[i][0])
+                })
+                .collect::<Vec<Vector<M>>>(),
+            period,
+        );
+        let lambda: Vec<f64> = (0..n_rows)
+            .map(|i| {
+                let f = &rows[i].lin.f;
+                n[i][1] / n[i][0] + f[(0, 1)] * r[i] + f[(1, 1)]
+            })
+            .collect();
+        let mut weights = Self {
+            m,
+            n,
+            k,
+            lambda,
+            p: Vec::new(),
+        };
+        weights.p = weights.p_of(rows);
+        weights
+    }
+
+    /// p = Gᵀ(m, n) + k′ − λk at every row.
+    fn p_of(&self, rows: &[ReferenceRow<M>]) -> Vec<Vector<M>> {
+        (0..rows.len())
+            .map(|i| {
+                let g = &rows[i].lin.g;
+                g.row(0).transpose() * self.m[i][0]
+                    + g.row(1).transpose() * self.n[i][0]
+                    + self.k[i][1]
+                    - self.k[i][0] * self.lambda[i]
+            })
+            .collect()
+    }
+
+    /// Phase 4b: the design's bias `bias` of k along the free direction d̂ of `directions`
+    /// (§3b), then p again; refused where bias·λ ≥ 1.
+    fn bias<const N: usize, const E: usize>(
+        &mut self,
+        rows: &[ReferenceRow<M>],
+        table: &[TableSample<N, M, E>],
+        directions: &Matrix<M, M>,
+        bias: f64,
+        period: f64,
+    ) -> Result<(), ScheduleError> {
+        if let Some(i) = (0..rows.len()).find(|&i| bias * self.lambda[i] >= 1.0) {
+            return Err(ScheduleError::BiasTooLarge {
+                t: table[i].t,
+                bias,
+                lambda: self.lambda[i],
+                product: bias * self.lambda[i],
+            });
+        }
+        let free = free_of(directions);
+        self.k = with_rates(
+            (0..rows.len())
+                .map(|i| self.k[i][0] + free * (bias * self.p[i].dot(&free)))
+                .collect::<Vec<Vector<M>>>(),
+            period,
+        );
+        self.p = self.p_of(rows);
+        Ok(())
+    }
+}
+
 impl<const M: usize> NewOutputSchedule<M> {
     /// Builds the schedule along the reference rows `table` (uniform grid of `period` from
     /// `t0`) for the internal dynamics `zd` (one internal degree of freedom), nominal design.
@@ -366,7 +553,9 @@ impl<const M: usize> NewOutputSchedule<M> {
         Self::build_designed(zd, table, period, &NewOutputDesign::default())
     }
 
-    /// [`Self::build`] with the free choices of `design`.
+    /// [`Self::build`] with the free choices of `design`. Five phases (docs/funnel-feedback.md
+    /// §3–§4): the reference rows in the momentum chart, the Riccati solution r backward,
+    /// the weights (m, n, k), λ and p, the design's bias, the samples with the recovery factor.
     pub fn build_designed<Mdl, const N: usize, const L: usize, const E: usize>(
         zd: &ZeroDynamics<'_, Mdl, N, L, M, 1>,
         table: &[TableSample<N, M, E>],
@@ -380,171 +569,44 @@ impl<const M: usize> NewOutputSchedule<M> {
         if n_rows < 3 {
             return Err(ScheduleError::TooShort(n_rows));
         }
-        let coords = &zd.coords;
-        // 1. Reference in the momentum chart, its rates by the model, the linearization and
-        //    the gain at every row.
-        struct Row<const M: usize> {
-            z: [f64; 3],
-            eta2: [f64; 3],
-            lin: Linearization<M>,
-            gain: Matrix<M, M>,
-        }
-        let mut rows = Vec::with_capacity(n_rows);
-        let mut frozen_unstable = [f64::INFINITY, f64::NEG_INFINITY];
-        let mut frozen_stable = [f64::INFINITY, f64::NEG_INFINITY];
-        for s in table {
-            let internal = |source| ScheduleError::Internal { t: s.t, source };
-            let dynamics = AffineDynamics::evaluate(zd.model, &s.q, &s.v, &Vector::<N>::zeros())
-                .map_err(|source| ScheduleError::Dynamics { t: s.t, source })?;
-            let u = dynamics.servo_input(&s.ddy).ok_or_else(|| {
-                internal(InternalError::GainSingular {
-                    condition: crate::internal::condition_number(&dynamics.gain),
-                })
-            })?;
-            let accel = dynamics.acceleration(&u);
-            let (eta1, eta2) = coords.eta(zd.model, &s.q, &s.v);
-            let (_, deta2) = coords.eta_rates(zd.model, &s.q, &s.v);
-            let ddeta2 = coords.momentum_rate_derivative(zd.model, &s.q, &s.v, &accel);
-            let z = [
-                eta1[0],
-                (coords.position * s.v)[0],
-                (coords.position * accel)[0],
-            ];
-            let lin = linearize(zd, s, [eta1[0], eta2[0]]).map_err(internal)?;
-            let f = &lin.f;
-            let (trace, determinant) = (f.trace(), f.determinant());
-            let disc = 0.25 * trace * trace - determinant;
-            let root = disc.max(0.0).sqrt();
-            let lambda_u = 0.5 * trace + root;
-            if !(disc > 0.0 && lambda_u > 0.0) {
-                return Err(ScheduleError::NoUnstableMode {
-                    t: s.t,
-                    trace,
-                    determinant,
-                });
-            }
-            frozen_unstable = [
-                frozen_unstable[0].min(lambda_u),
-                frozen_unstable[1].max(lambda_u),
-            ];
-            frozen_stable = [
-                frozen_stable[0].min(lambda_u - 2.0 * root),
-                frozen_stable[1].max(lambda_u - 2.0 * root),
-            ];
-            rows.push(Row {
-                z,
-                eta2: [eta2[0], deta2[0], ddeta2[0]],
-                lin,
-                gain: dynamics.gain,
-            });
-        }
-        // 2. Riccati r' = F12 r² + (F22 − F11) r − F21 backward from the frozen unstable root
-        //    r = (λ_u − F22)/F12 (stable backward: its linearization 2 F12 r + F22 − F11 =
-        //    λ_u − λ_s > 0 forward). RK4, coefficients linear between rows.
-        let coef = |r: &Row<M>| {
-            let f = &r.lin.f;
-            [f[(0, 1)], f[(1, 1)] - f[(0, 0)], -f[(1, 0)]]
-        };
-        let rhs = |x: f64, c: [f64; 3]| c[0] * x * x + c[1] * x + c[2];
-        let mut r = vec![0.0; n_rows];
-        let last = &rows[n_rows - 1].lin.f;
-        let (tr, det) = (last.trace(), last.determinant());
-        let lambda_end = 0.5 * tr + (0.25 * tr * tr - det).sqrt();
-        r[n_rows - 1] = (lambda_end - last[(1, 1)]) / last[(0, 1)];
-        for i in (1..n_rows).rev() {
-            let (hi, lo) = (coef(&rows[i]), coef(&rows[i - 1]));
-            let mid = [0, 1, 2].map(|j| 0.5 * (hi[j] + lo[j]));
-            let dt = -period;
-            let x = r[i];
-            let k1 = rhs(x, hi);
-            let k2 = rhs(x + 0.5 * dt * k1, mid);
-            let k3 = rhs(x + 0.5 * dt * k2, mid);
-            let k4 = rhs(x + dt * k3, lo);
-            r[i - 1] = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        }
-        // 3. Weights m = n r, n = F12, k = −Hᵀ(m, n); λ, p; rates by central differences.
-        let n_w = with_rates(rows.iter().map(|r| r.lin.f[(0, 1)]).collect(), period);
-        let m_w = with_rates((0..n_rows).map(|i| n_w[i][0] * r[i]).collect(), period);
-        let k_w = with_rates(
-            (0..n_rows)
-                .map(|i| {
-                    let h = &rows[i].lin.h;
-                    -(h.row(0).transpose() * m_w[i][0] + h.row(1).transpose() * n_w[i][0])
-                })
-                .collect::<Vec<Vector<M>>>(),
-            period,
-        );
-        let lambda: Vec<f64> = (0..n_rows)
-            .map(|i| {
-                let f = &rows[i].lin.f;
-                n_w[i][1] / n_w[i][0] + f[(0, 1)] * r[i] + f[(1, 1)]
-            })
-            .collect();
-        let p_of = |k_w: &[[Vector<M>; 3]]| -> Vec<Vector<M>> {
-            (0..n_rows)
-                .map(|i| {
-                    let g = &rows[i].lin.g;
-                    g.row(0).transpose() * m_w[i][0] + g.row(1).transpose() * n_w[i][0] + k_w[i][1]
-                        - k_w[i][0] * lambda[i]
-                })
-                .collect()
-        };
-        let mut p = p_of(&k_w);
+        let (rows, frozen_unstable, frozen_stable) = reference_rows(zd, table)?;
+        let r = riccati_backward(&rows, period);
+        let mut weights = Weights::of(&rows, &r, period);
         // 4. Directions of the other new outputs: orthonormal complement of the mean p̂.
-        let directions = complement_of_mean(&p);
-        // 4b. The design's bias of k along the free direction d̂ (§3b), then p again.
-        let k_w = if design.bias != 0.0 {
-            if let Some(i) = (0..n_rows).find(|&i| design.bias * lambda[i] >= 1.0) {
-                return Err(ScheduleError::BiasTooLarge {
-                    t: table[i].t,
-                    bias: design.bias,
-                    lambda: lambda[i],
-                    product: design.bias * lambda[i],
-                });
-            }
-            let free = free_of(&directions);
-            let k_b = with_rates(
-                (0..n_rows)
-                    .map(|i| k_w[i][0] + free * (design.bias * p[i].dot(&free)))
-                    .collect::<Vec<Vector<M>>>(),
-                period,
-            );
-            p = p_of(&k_b);
-            k_b
-        } else {
-            k_w
-        };
+        let directions = complement_of_mean(&weights.p);
+        if design.bias != 0.0 {
+            weights.bias(&rows, table, &directions, design.bias, period)?;
+        }
         // 5. Recovery factor and inverse gain of the new output.
         let mut samples = Vec::with_capacity(n_rows);
         let mut recovery: f64 = 0.0;
         let mut p_min = f64::INFINITY;
         let mut lambda_max = f64::NEG_INFINITY;
-        for i in 0..n_rows {
-            let t = table[i].t;
-            let p_norm = p[i].norm();
-            let degenerate = ScheduleError::Degenerate { t, p_norm };
+        for (i, s) in table.iter().enumerate() {
+            let p = weights.p[i];
+            let p_norm = p.norm();
+            let degenerate = ScheduleError::Degenerate { t: s.t, p_norm };
             if !(p_norm > 0.0 && p_norm.is_finite()) {
                 return Err(degenerate);
             }
             let mut a = directions;
-            a.set_row(M - 1, &(p[i] / p_norm).transpose());
+            a.set_row(M - 1, &(p / p_norm).transpose());
             let a_inv = solve(&a, &Matrix::<M, M>::identity()).ok_or(degenerate.clone())?;
             recovery = recovery.max(a_inv.norm());
-            a.set_row(M - 1, &p[i].transpose());
+            a.set_row(M - 1, &p.transpose());
             let gain_inv =
                 solve(&(a * rows[i].gain), &Matrix::<M, M>::identity()).ok_or(degenerate)?;
             p_min = p_min.min(p_norm);
-            lambda_max = lambda_max.max(lambda[i]);
-            let s = &table[i];
+            lambda_max = lambda_max.max(weights.lambda[i]);
             samples.push(ScheduleSample {
                 y: [s.y, s.dy, s.ddy],
                 z: rows[i].z,
                 eta2: rows[i].eta2,
-                m: m_w[i],
-                n: n_w[i],
-                k: k_w[i],
-                lambda: lambda[i],
-                p: p[i],
+                m: weights.m[i],
+                n: weights.n[i],
+                k: weights.k[i],
+                lambda: weights.lambda[i],
+                p,
                 gain_inv,
             });
         }
