@@ -2,9 +2,8 @@
 //! at the default 1 kHz: with fb and ff+fb
 //! the TRUE output error stays inside the funnel and every recorded signal stays finite and
 //! bounded, without a single saturated or breached step of the law; under mismatch the
-//! feedforward alone leaves the funnel, and ff+fb has a smaller RMS ‖u_fb‖ and a smaller max
-//! ‖u_fb‖ after 0.2 s than fb alone, and on B also a smaller max ‖e‖ (on A2-mismatch fb's is
-//! smaller with the funnel sized by the level lemma, `docs/funnel-feedback.md` §7).
+//! feedforward alone leaves the funnel, and ff+fb has a smaller max ‖e‖, a smaller RMS ‖u_fb‖
+//! and a smaller max ‖u_fb‖ after 0.2 s than fb alone.
 
 use std::path::{Path, PathBuf};
 
@@ -72,9 +71,7 @@ fn both_feedbacks_hold_the_funnel(name: &str, input_bound: f64) -> [Summary; 2] 
     })
 }
 
-/// `max_e_claim`: whether ff+fb's max ‖e‖ must also be below fb's (on A2-mismatch, with the
-/// funnel sized by the level lemma, fb has the smaller max ‖e‖: `docs/funnel-feedback.md` §7).
-fn mismatch_claims(name: &str, input_bound: f64, max_e_claim: bool) {
+fn mismatch_claims(name: &str, input_bound: f64) {
     let (ff, _) = run(name, ControllerChoice::Ff);
     assert!(
         ff.min_margin < 0.0,
@@ -83,7 +80,7 @@ fn mismatch_claims(name: &str, input_bound: f64, max_e_claim: bool) {
     );
     let [fb, both] = both_feedbacks_hold_the_funnel(name, input_bound);
     assert!(
-        !max_e_claim || both.max_e < fb.max_e,
+        both.max_e < fb.max_e,
         "{name}: max |e| ff+fb {} vs fb {}",
         both.max_e,
         fb.max_e
@@ -118,13 +115,13 @@ fn b_nominal_stays_in_its_funnel_with_fb_and_with_ff_plus_fb() {
 }
 
 #[test]
-fn under_mismatch_on_a2_ff_leaves_the_funnel_and_ff_plus_fb_needs_less_feedback_than_fb() {
-    mismatch_claims("a2-mismatch", 100.0, false);
+fn under_mismatch_on_a2_ff_leaves_the_funnel_and_ff_plus_fb_beats_fb() {
+    mismatch_claims("a2-mismatch", 100.0);
 }
 
 #[test]
 fn under_mismatch_on_b_ff_leaves_the_funnel_and_ff_plus_fb_beats_fb() {
-    mismatch_claims("b-mismatch", 10.0, true);
+    mismatch_claims("b-mismatch", 10.0);
 }
 
 #[test]
