@@ -9,8 +9,11 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use funnelrt::feedforward::{default_table_path, generate_with_progress, write_plot};
 use funnelrt::run::external_plant::PlantSelection;
+use funnelrt::run::two_hosts::{FaultWindow, TwoHosts};
 use funnelrt::run::{RunSettings, print_outcome};
 use funnelrt::simulate::{SimError, default_out_dir, simulate_scenario_with};
+use funnelrt_bridge::Role;
+use funnelrt_bridge::cli::{BridgeArgs, ZenohArgs};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::bvp::BvpOptions;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
@@ -171,8 +174,40 @@ enum Command {
     Monitor(MonitorArgs),
     // The two processes of `run`, each alone (their help is the argument structs' doc): what
     // `run` starts, and what a user starts to pair one with a plant or controller of their own.
-    Controller(ControllerArgs),
-    Plant(PlantArgs),
+    Controller(ControllerNode),
+    Plant(PlantNode),
+    /// Carry a run's services between two hosts over zenoh (one bridge per host).
+    ///
+    /// Runs beside the controller (--role controller: sends control_input and telemetry,
+    /// receives plant_state) or the plant (--role plant) in that host's iceoryx2 instance, and
+    /// meets the other host's bridge at explicit zenoh endpoints (one side --listen, the other
+    /// --connect; scouting is off). Received samples are checked (frame, payload type,
+    /// sequence), their times translated into this host's clock (estimated by ping-pong with
+    /// the peer) and published locally at once. `funnelrt controller/plant --zenoh-listen or
+    /// --zenoh-connect` start it for you; `funnelrt run --two-hosts` starts both. Writes
+    /// bridge-<role>.json into --out at the end (SIGINT/SIGTERM). docs/protocol.md, "Two hosts".
+    #[command(verbatim_doc_comment)]
+    Bridge(BridgeArgs),
+}
+
+/// The real-time controller process (see `funnelrt-controller --help` for the whole text),
+/// alone or, with --zenoh-listen/--zenoh-connect, on one host of two beside its bridge.
+#[derive(Args)]
+struct ControllerNode {
+    #[command(flatten)]
+    args: ControllerArgs,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// The real-time plant process (see `funnelrt-plant --help` for the whole text), alone or,
+/// with --zenoh-listen/--zenoh-connect, on one host of two beside its bridge.
+#[derive(Args)]
+struct PlantNode {
+    #[command(flatten)]
+    args: PlantArgs,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
 }
 
 #[derive(Args)]
@@ -517,6 +552,110 @@ struct RunArgs {
     /// one by hand on the same --services) instead of ending it a few periods later.
     #[arg(long)]
     wait_for_restart: bool,
+    /// Run the controller and the plant on two test hosts on this machine: two network
+    /// namespaces joined by a veth pair, each with its own /dev/shm and iceoryx2 root (two
+    /// iceoryx2 instances that share nothing), the plant host's CLOCK_MONOTONIC 1000 s ahead,
+    /// each process beside its zenoh bridge (`funnelrt bridge`). Needs root; removes the
+    /// namespaces at the end, on failure and on Ctrl-C. timing.json gets `two_hosts`: the
+    /// bridges' round trip, the clock offset estimate against the true one, their counts.
+    #[arg(long)]
+    two_hosts: bool,
+    /// With --two-hosts, a fault test: take the link down AT seconds after the start, for FOR
+    /// seconds (`ip link set .. down`, then up), written AT,FOR.
+    #[arg(long, value_name = "AT,FOR", value_parser = parse_window, requires = "two_hosts")]
+    link_down: Option<FaultWindow>,
+    /// With --two-hosts, a fault test: SIGKILL the plant host's bridge AT seconds after the
+    /// start and start a new one FOR seconds later, written AT,FOR.
+    #[arg(long, value_name = "AT,FOR", value_parser = parse_window, requires = "two_hosts")]
+    kill_bridge: Option<FaultWindow>,
+}
+
+/// Parses `AT,FOR` (seconds, both ≥ 0 and finite).
+fn parse_window(text: &str) -> Result<FaultWindow, String> {
+    let bad = || format!("`{text}`: expected AT,FOR in seconds, e.g. 1.5,0.2 (both >= 0)");
+    let (at, for_s) = text.split_once(',').ok_or_else(bad)?;
+    let num = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or_else(bad)
+    };
+    Ok(FaultWindow {
+        at: num(at)?,
+        for_s: num(for_s)?,
+    })
+}
+
+/// Runs a process (`f`) alone, or beside this host's bridge when `zenoh` asks for one: the
+/// bridge is started first (this executable's `bridge` subcommand, same services and output
+/// directory) and ended (SIGTERM) after the process.
+fn with_bridge(
+    role: Role,
+    process: &funnelrt_shared::process_args::ProcessArgs,
+    zenoh: &ZenohArgs,
+    f: impl FnOnce() -> ExitCode,
+) -> ExitCode {
+    if !zenoh.wanted() {
+        return f();
+    }
+    let exe = match std::env::current_exe() {
+        Ok(exe) => exe,
+        Err(e) => {
+            eprintln!("error: cannot find the running executable to start the bridge: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let mut cmd = std::process::Command::new(exe);
+    cmd.args([
+        "bridge",
+        "--role",
+        role.name(),
+        "--services",
+        &process.services,
+    ]);
+    for e in &zenoh.zenoh_listen {
+        cmd.args(["--listen", e]);
+    }
+    for e in &zenoh.zenoh_connect {
+        cmd.args(["--connect", e]);
+    }
+    if let Some(out) = &process.out {
+        cmd.arg("--out").arg(out);
+    }
+    if process.no_rt {
+        cmd.arg("--no-rt");
+    }
+    let mut child = match cmd.stdin(std::process::Stdio::null()).spawn() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: cannot start the bridge: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let code = f();
+    // SAFETY: plain syscall on the pid of our child.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let _ = child.wait();
+    code
+}
+
+fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
+    let report = funnelrt_bridge::run(&args.config())?;
+    eprintln!(
+        "funnelrt bridge ({}): {}; clock round trip p50 {:.1} us, p99 {:.1} us over {} pings, \
+         peer offset {}",
+        report.role,
+        report.end_reason,
+        report.clock.round_trip_p50_us,
+        report.clock.round_trip_p99_us,
+        report.clock.exchanges,
+        report
+            .clock
+            .offset_ns
+            .map_or("not estimated".into(), |o| format!("{o} ns")),
+    );
+    Ok(())
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -537,6 +676,10 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         services: args.services.clone(),
         cores: (0, 1),
         wait_for_restart: args.wait_for_restart,
+        two_hosts: args.two_hosts.then_some(TwoHosts {
+            link_down: args.link_down,
+            bridge_kill: args.kill_bridge,
+        }),
     };
     let outcome = funnelrt::run::run(&settings)
         .with_context(|| format!("running {} in real time", args.scenario.display()))?;
@@ -576,6 +719,9 @@ fn default_run() -> anyhow::Result<()> {
         no_rt: false,
         services: None,
         wait_for_restart: false,
+        two_hosts: false,
+        link_down: None,
+        kill_bridge: None,
     })
 }
 
@@ -679,8 +825,17 @@ fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Some(Command::Controller(args)) => return controller_cli::main_with(args),
-        Some(Command::Plant(args)) => return plant_cli::main_with(args),
+        Some(Command::Controller(node)) => {
+            return with_bridge(Role::Controller, &node.args.process, &node.zenoh, || {
+                controller_cli::main_with(&node.args)
+            });
+        }
+        Some(Command::Plant(node)) => {
+            return with_bridge(Role::Plant, &node.args.process, &node.zenoh, || {
+                plant_cli::main_with(&node.args)
+            });
+        }
+        Some(Command::Bridge(args)) => bridge(args),
         Some(Command::Simulate(args)) => simulate(args),
         Some(Command::Feedforward(args)) => feedforward(args),
         Some(Command::Run(args)) => run(args),

@@ -5,7 +5,9 @@
 
 use std::path::PathBuf;
 
-use crate::msg::{ControlInput, REJECT_KINDS, Reject, SeqGuard, SeqVerdict, StateMsg};
+use crate::msg::{
+    ControlInput, ControllerTelemetry, REJECT_KINDS, Reject, SeqGuard, SeqVerdict, StateMsg,
+};
 use crate::realtime::{self, WaitMode};
 use crate::recording::RecordingError;
 use crate::services::{self, ChannelPayload, Latest, SetupError};
@@ -68,6 +70,15 @@ pub trait Sequenced: ChannelPayload {
 }
 
 impl Sequenced for StateMsg {
+    fn session(&self) -> u64 {
+        self.session
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl Sequenced for ControllerTelemetry {
     fn session(&self) -> u64 {
         self.session
     }

@@ -18,6 +18,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::msg::{ControlInput, ControllerTelemetry, StateMsg};
@@ -28,6 +29,11 @@ pub type Ipc = ipc::Service;
 
 /// A node of [`Ipc`], for users of this module that do not depend on iceoryx2 themselves.
 pub type IpcNode = Node<Ipc>;
+
+/// The same inter-process service with thread-safe ports (the shared memory and names are
+/// those of [`Ipc`], so both kinds of port meet on one service): for the bridge, whose zenoh
+/// callback publishes from zenoh's own threads.
+pub type IpcThreadsafe = ipc_threadsafe::Service;
 
 /// The default service prefix; tests and parallel runs pass their own (`--services`).
 pub const DEFAULT_PREFIX: &str = "funnelrt";
@@ -145,12 +151,17 @@ fn quiet() {
 /// is noise for us) and its signal handling off: the processes handle SIGINT/SIGTERM themselves
 /// ([`crate::realtime::termination`]).
 pub fn create_node(name: &str) -> Result<Node<Ipc>, SetupError> {
+    create_node_of::<Ipc>(name)
+}
+
+/// As [`create_node`], for a node of service type `S` (the bridge's [`IpcThreadsafe`]).
+pub fn create_node_of<S: Service>(name: &str) -> Result<Node<S>, SetupError> {
     quiet();
     let node_name = NodeName::new(name).map_err(|e| SetupError::new("node name", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
+        .create::<S>()
         .map_err(|e| {
             let mut err = SetupError::new("node", name, e);
             if let Some(hint) = foreign_root_hint() {
@@ -184,6 +195,12 @@ fn foreign_root_hint() -> Option<String> {
     ))
 }
 
+/// iceoryx2's root directory (its default configuration: `/tmp/iceoryx2/`), which a test
+/// host of `funnelrt run --two-hosts` mounts a private tmpfs on, beside `/dev/shm`.
+pub fn root_dir() -> String {
+    Config::global_config().global.root_path().to_string()
+}
+
 /// Removes the shared-memory resources of nodes whose process died (SIGKILL, crash), so that a
 /// restarted process can take their place without anyone cleaning `/dev/shm` by hand. Returns
 /// the number of dead nodes found. Call at startup, before opening services.
@@ -202,20 +219,20 @@ pub fn cleanup_dead_nodes() -> usize {
 
 /// Opens (or creates) the publish-subscribe service of payload `T` under `prefix`, with the
 /// settings of [`settings`].
-pub fn open_channel<T: ChannelPayload>(
-    node: &Node<Ipc>,
+pub fn open_channel<T: ChannelPayload, S: Service>(
+    node: &Node<S>,
     prefix: &str,
-) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
-    channel_builder::<T>(node, prefix, true)
+) -> Result<publish_subscribe::PortFactory<S, T, ()>, SetupError> {
+    channel_builder::<T, S>(node, prefix, true)
 }
 
 /// The service of `T` under `prefix` with the settings of [`settings`]: opened or created
 /// (`create`), or only opened.
-fn channel_builder<T: ChannelPayload>(
-    node: &Node<Ipc>,
+fn channel_builder<T: ChannelPayload, S: Service>(
+    node: &Node<S>,
     prefix: &str,
     create: bool,
-) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
+) -> Result<publish_subscribe::PortFactory<S, T, ()>, SetupError> {
     let name = T::CHANNEL.service_name(prefix);
     let service_name =
         ServiceName::new(&name).map_err(|e| SetupError::new("service name", &name, e))?;
@@ -278,15 +295,16 @@ pub fn open_event(
         .map_err(|e| SetupError::new("event service", &name, e))
 }
 
-/// The sending end of a channel.
-pub struct Sender<T: ChannelPayload> {
-    publisher: Publisher<Ipc, T, ()>,
+/// The sending end of a channel (service type `S`: [`Ipc`], or [`IpcThreadsafe`] for a port
+/// shared between threads).
+pub struct Sender<T: ChannelPayload, S: Service = Ipc> {
+    publisher: Publisher<S, T, ()>,
 }
 
-impl<T: ChannelPayload> Sender<T> {
+impl<T: ChannelPayload, S: Service> Sender<T, S> {
     /// Creates the publisher on `node` for the channel of `T` under `prefix`.
-    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
-        let service = open_channel::<T>(node, prefix)?;
+    pub fn open(node: &Node<S>, prefix: &str) -> Result<Self, SetupError> {
+        let service = open_channel::<T, S>(node, prefix)?;
         let publisher = service
             .publisher_builder()
             .max_loaned_samples(2)
@@ -309,35 +327,37 @@ impl<T: ChannelPayload> Sender<T> {
 
 /// A subscriber on the channel of `T` under `prefix` with a buffer of `buffer` samples; the
 /// service is opened or created (`create`), or only opened.
-fn subscribe<T: ChannelPayload>(
-    node: &Node<Ipc>,
+fn subscribe<T: ChannelPayload, S: Service>(
+    node: &Node<S>,
     prefix: &str,
     create: bool,
     buffer: usize,
-) -> Result<Subscriber<Ipc, T, ()>, SetupError> {
-    channel_builder::<T>(node, prefix, create)?
+) -> Result<Subscriber<S, T, ()>, SetupError> {
+    channel_builder::<T, S>(node, prefix, create)?
         .subscriber_builder()
         .buffer_size(buffer)
         .create()
         .map_err(|e| SetupError::new("subscriber", &T::CHANNEL.service_name(prefix), e))
 }
 
-/// The receiving end of a channel, latest-value semantics.
-pub struct Latest<T: ChannelPayload> {
-    subscriber: Subscriber<Ipc, T, ()>,
+/// The receiving end of a channel, latest-value semantics (service type `S` as for [`Sender`]).
+pub struct Latest<T: ChannelPayload, S: Service = Ipc> {
+    subscriber: Subscriber<S, T, ()>,
 }
 
-impl<T: ChannelPayload> Latest<T> {
+impl<T: ChannelPayload, S: Service> Latest<T, S> {
     /// Creates the subscriber on `node` for the channel of `T` under `prefix`.
-    pub fn open(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
-        let subscriber = subscribe::<T>(node, prefix, true, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
+    pub fn open(node: &Node<S>, prefix: &str) -> Result<Self, SetupError> {
+        let subscriber =
+            subscribe::<T, S>(node, prefix, true, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
         Ok(Self { subscriber })
     }
 
     /// As [`Self::open`], on an existing channel only: for readers
     /// outside the loop, which must not create the services of a run that is not there.
-    pub fn open_existing(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
-        let subscriber = subscribe::<T>(node, prefix, false, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
+    pub fn open_existing(node: &Node<S>, prefix: &str) -> Result<Self, SetupError> {
+        let subscriber =
+            subscribe::<T, S>(node, prefix, false, settings::SUBSCRIBER_MAX_BUFFER_SIZE)?;
         Ok(Self { subscriber })
     }
 
@@ -371,7 +391,7 @@ impl<T: ChannelPayload> Backlog<T> {
     /// not exist (no run on `prefix`).
     pub fn attach(node: &Node<Ipc>, prefix: &str) -> Result<Self, SetupError> {
         let buffer = T::CHANNEL.subscriber_max_buffer_size();
-        let subscriber = subscribe::<T>(node, prefix, false, buffer)?;
+        let subscriber = subscribe::<T, Ipc>(node, prefix, false, buffer)?;
         Ok(Self { subscriber })
     }
 

@@ -10,7 +10,9 @@
 //! builds only `funnelrt`) is enough to start a run.
 
 pub mod external_plant;
+pub mod hosts;
 pub mod timing;
+pub mod two_hosts;
 pub mod watch;
 
 use std::path::{Path, PathBuf};
@@ -57,6 +59,9 @@ pub struct RunSettings {
     /// When one process dies, keep the other running (for a restarted peer) instead of
     /// ending it after [`watch::GRACE_PERIODS`].
     pub wait_for_restart: bool,
+    /// Run the controller and the plant on two test hosts joined by the zenoh bridge
+    /// ([`two_hosts`]), with these faults injected.
+    pub two_hosts: Option<two_hosts::TwoHosts>,
 }
 
 /// What a real-time run produced.
@@ -165,6 +170,7 @@ fn start_processes(
     scenario: &Scenario,
     prefix: &str,
     table: Option<&Path>,
+    mut two: Option<&mut two_hosts::Running>,
 ) -> anyhow::Result<(Child, Option<Child>)> {
     let common = |cmd: &mut Command, core: usize| {
         cmd.arg(&settings.scenario)
@@ -183,7 +189,10 @@ fn start_processes(
     let mut ctrl_cmd = process_command("controller")?;
     common(&mut ctrl_cmd, settings.cores.0);
     ctrl_cmd.args(["--controller", settings.controller.name()]);
-    let controller = spawn(ctrl_cmd, "controller")?;
+    let controller = match two.as_deref_mut() {
+        Some(t) => t.spawn(hosts::Side::Controller, ctrl_cmd, "controller")?,
+        None => spawn(ctrl_cmd, "controller")?,
+    };
     let plant = if settings.external_plant {
         eprintln!(
             "funnelrt run: waiting for an external plant on service prefix `{prefix}` \
@@ -203,10 +212,18 @@ fn start_processes(
             no_rt: settings.no_rt,
             table,
         };
-        let cmd = external_plant::plant_command(&settings.plant, &launch, ours);
-        Some(external_plant::start(
-            cmd.inspect_err(|_| terminate(&controller))?,
-        )?)
+        if two.is_some() {
+            // The input's way across the link: half a period instead of a quarter.
+            ours.args(["--input-phase", "0.5"]);
+        }
+        let cmd = external_plant::plant_command(&settings.plant, &launch, ours)
+            .inspect_err(|_| terminate(&controller))?;
+        Some(match two {
+            Some(t) => t
+                .spawn(hosts::Side::Plant, cmd, "plant")
+                .inspect_err(|_| terminate(&controller))?,
+            None => external_plant::start(cmd)?,
+        })
     };
     Ok((controller, plant))
 }
@@ -225,10 +242,30 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         "funnelrt run: service prefix `{prefix}`; watch it with\n  funnelrt monitor --services {prefix}"
     );
     let (table, coverage) = solve_table_once(&scenario, settings, out)?;
+    let mut two = match settings.two_hosts {
+        Some(t) => Some(two_hosts::Running::start(
+            t,
+            &prefix,
+            out,
+            settings.no_rt,
+            &process_command,
+        )?),
+        None => None,
+    };
     let (mut controller, mut plant) =
-        start_processes(settings, &scenario, &prefix, table.as_deref())?;
+        start_processes(settings, &scenario, &prefix, table.as_deref(), two.as_mut())?;
 
-    let ended = supervise(&mut controller, &mut plant, &scenario, &prefix, settings)?;
+    let mut tick = || two.as_mut().map_or(Ok(()), two_hosts::Running::tick);
+    let ended = supervise(
+        &mut controller,
+        &mut plant,
+        &scenario,
+        &prefix,
+        settings,
+        &mut tick,
+    );
+    let link = two.map(|t| t.finish(out));
+    let ended = ended?;
     if settings.external_plant {
         wait_for_external_plant_files(out);
     }
@@ -246,7 +283,8 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         controller: settings.controller.name().to_owned(),
         rate_hz: scenario.control.rate_hz,
     };
-    let timing = timing::timing_report(out, Nanos::from_secs_f64(scenario.control_period()).0)?;
+    let mut timing = timing::timing_report(out, Nanos::from_secs_f64(scenario.control_period()).0)?;
+    timing.two_hosts = link;
     let mut summary = with_system!(&scenario.system, |model, _, rest| record_run(
         &scenario,
         model,
@@ -324,6 +362,7 @@ fn supervise(
     scenario: &Scenario,
     prefix: &str,
     settings: &RunSettings,
+    tick: &mut dyn FnMut() -> anyhow::Result<()>,
 ) -> anyhow::Result<Ended> {
     // Bounded wait: the controller ends itself after the horizon (or its own limits); this
     // bound only catches a hung child.
@@ -339,6 +378,17 @@ fn supervise(
     let grace = Nanos::from_secs_f64(scenario.control_period()).times(watch::GRACE_PERIODS);
     while ended.controller.is_none() || (plant.is_some() && ended.plant.is_none()) {
         watch.poll();
+        if let Err(e) = tick() {
+            terminate(controller);
+            if let Some(p) = plant.as_ref() {
+                terminate(p);
+            }
+            let _ = controller.wait();
+            if let Some(p) = plant.as_mut() {
+                let _ = p.wait();
+            }
+            return Err(e);
+        }
         // One child died while the other runs: say so now, end the survivor after the grace.
         let died = match (ended.controller, ended.plant) {
             (Some(s), None) if !s.success() && plant.is_some() => Some(("controller", s)),

@@ -78,6 +78,11 @@ pub struct TimingReport {
     pub late_inputs: Option<u64>,
     /// Plant periods with the safe input.
     pub safe_steps: Option<u64>,
+    /// `--two-hosts` only: the link between the hosts as the bridges measured it (round trip,
+    /// the plant host's estimate of the controller host's clock against the true offset of
+    /// the test hosts, what each bridge carried; `docs/protocol.md`, "Two hosts").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub two_hosts: Option<serde_json::Value>,
 }
 
 /// Reads the named integer columns of a CSV with a header (empty fields are skipped).
@@ -198,5 +203,6 @@ pub fn timing_report(dir: &Path, period_ns: i64) -> io::Result<TimingReport> {
         state_to_input: Percentiles::of(&s2i),
         late_inputs: plant_field("late_inputs"),
         safe_steps: plant_field("safe_steps"),
+        two_hosts: None,
     })
 }

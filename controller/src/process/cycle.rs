@@ -17,9 +17,11 @@ use crate::ControlLaw;
 pub struct LoopModel<const M: usize> {
     /// Control period T.
     pub period: Nanos,
-    /// A state is stale when the newest valid one is older than this many periods (its
-    /// publication stamp against the controller's wake-up, both on this host's
-    /// CLOCK_MONOTONIC).
+    /// A state is stale when the newest valid one was received this many periods ago or more
+    /// (the deadlines of the cycle that took it and of this cycle, both on this host's clock:
+    /// the peer's stamp is not used, so the plant may run on another host with another
+    /// clock), and a new state is refused as aged when its sequence number advanced more than
+    /// this many periods less than the time since the last one accepted.
     pub stale_periods: u32,
     /// For this many periods after a state became stale, the law's feedforward at the
     /// predicted time is commanded open loop (status [`ControlStatus::OPEN_LOOP`]) before the
@@ -53,6 +55,10 @@ pub struct Counters {
     pub rejected: [u64; REJECT_KINDS],
     /// Plant sessions seen (1 normally; more after plant restarts).
     pub sessions: u64,
+    /// Valid new states refused because they arrived too late to be of use: their sequence
+    /// number lagged the periods since the last accepted state by more than `stale_periods`
+    /// (a backlog delivered at once after a network outage; never on one host).
+    pub aged_states: u64,
     /// Failed sends or receives.
     pub io_faults: u64,
 }
@@ -76,6 +82,8 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     meas: Measurement<N, M>,
     command: Command<M>,
     last_state: Option<StateMsg>,
+    /// Deadline of the cycle that accepted `last_state`: its local receive time.
+    received_at: Nanos,
     stale: bool,
     done: bool,
     previous_wake: Option<Nanos>,
@@ -137,6 +145,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             meas: Measurement::default(),
             command,
             last_state: None,
+            received_at: Nanos::ZERO,
             stale: false,
             done: false,
             previous_wake: None,
@@ -146,18 +155,38 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         }
     }
 
-    /// Reads the newest state and returns it if it is valid and new (the inbox counts
-    /// rejections).
-    fn fresh_state(&mut self) -> Option<StateMsg> {
+    /// Reads the newest state and returns it if it is valid, new and not aged (the inbox
+    /// counts rejections), taken at `deadline`.
+    fn fresh_state(&mut self, deadline: Nanos) -> Option<StateMsg> {
         let bound = self.model.state_bound;
-        match self.inbox.receive(|msg| msg.check::<N, M>(bound)) {
-            Received::Newer(msg) => Some(msg),
+        let msg = match self.inbox.receive(|msg| msg.check::<N, M>(bound)) {
+            Received::Newer(msg) if self.aged(&msg, deadline) => {
+                self.counters.aged_states += 1;
+                return None;
+            }
+            Received::Newer(msg) => msg,
             Received::NewSession(msg) => {
                 self.counters.sessions += 1;
-                Some(msg)
+                msg
             }
-            Received::Nothing | Received::Rejected(_) => None,
-        }
+            Received::Nothing | Received::Rejected(_) => return None,
+        };
+        self.received_at = deadline;
+        Some(msg)
+    }
+
+    /// Freshness from the local clock and the sequence alone: the plant publishes one state
+    /// per period, so a newer state of the same session whose `seq` advanced more than
+    /// `stale_periods` less than the periods since the last accepted one was held up on the
+    /// way (a backlog after an outage).
+    fn aged(&self, msg: &StateMsg, deadline: Nanos) -> bool {
+        let Some(last) = self.last_state else {
+            return false;
+        };
+        let period = self.model.period.0.max(1);
+        let elapsed = (deadline - self.received_at).0.div_euclid(period);
+        let advanced = i64::try_from(msg.seq.saturating_sub(last.seq)).unwrap_or(i64::MAX);
+        elapsed.saturating_sub(advanced) > i64::from(self.model.stale_periods)
     }
 
     /// One cycle at `deadline`, woken at `wake`; `now` is the clock (injected so tests and the
@@ -172,7 +201,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// # Allocation
     /// None: the ports, the law and the preallocated logs only.
     pub fn cycle(&mut self, deadline: Nanos, wake: Nanos, now: impl Fn() -> Nanos) -> CycleOutcome {
-        let fresh = self.fresh_state();
+        let fresh = self.fresh_state(deadline);
         self.run_cycle(fresh, deadline, wake, now)
     }
 
@@ -184,8 +213,8 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// # Allocation
     /// None, as [`Self::cycle`].
     pub fn cycle_on_new_state(&mut self, now: impl Fn() -> Nanos) -> Option<CycleOutcome> {
-        let fresh = self.fresh_state()?;
         let t = now();
+        let fresh = self.fresh_state(t)?;
         Some(self.run_cycle(Some(fresh), t, t, now))
     }
 
@@ -205,7 +234,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                 true
             }
             None => {
-                self.without_new_state(cycle, deadline, wake);
+                self.without_new_state(cycle, deadline);
                 false
             }
         };
@@ -264,20 +293,19 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// No new state: hold the command while the newest one is fresh; when it is stale (or there
     /// is none yet) the feedforward open loop within the grace period, else the safe input,
     /// counted and logged as a stale episode.
-    fn without_new_state(&mut self, cycle: u64, deadline: Nanos, wake: Nanos) {
-        // Stale by age, not by cycle count: catch-up cycles after a late wake-up find no
-        // new state, and must not call a state stale that is only microseconds old.
+    fn without_new_state(&mut self, cycle: u64, deadline: Nanos) {
+        // Stale by age on this host's deadline grid, not by cycle count: catch-up cycles
+        // after a late wake-up find no new state, and must not call a state stale that is only
+        // microseconds old.
         let max_age = self.model.period.times(i64::from(self.model.stale_periods));
-        let missing = match self.last_state {
-            None => true,
-            Some(last) => wake - last.stamp > max_age,
-        };
+        let age = deadline - self.received_at;
+        let missing = self.last_state.is_none() || age >= max_age;
         if !missing {
             return;
         }
         let open_loop = self
             .last_state
-            .is_some_and(|last| self.open_loop(last, deadline, wake - last.stamp));
+            .is_some_and(|last| self.open_loop(last, age));
         if open_loop {
             self.counters.open_loop_cycles += 1;
         } else {
@@ -381,19 +409,19 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         (e_norm, funnel)
     }
 
-    /// Within the stale grace period (the newest state, `age` old, stale for at most
-    /// `stale_grace_periods` periods), writes the law's feedforward for the interval the
-    /// input at `deadline` will be held over into the command and returns true; false after
+    /// Within the stale grace period (the newest state received `age` ago, stale for fewer
+    /// than `stale_grace_periods` periods), writes the law's feedforward for the interval this
+    /// cycle's input will be held over into the command and returns true; false after
     /// it, or when the law has no feedforward. The predicted time is the last state's plus
-    /// the whole periods since it was published (each state is published a fixed phase before
-    /// the deadline that answers it, `docs/protocol.md`).
-    fn open_loop(&mut self, last: StateMsg, deadline: Nanos, age: Nanos) -> bool {
+    /// the whole periods since it was received (each state is taken at the deadline that
+    /// answers it, `docs/protocol.md`).
+    fn open_loop(&mut self, last: StateMsg, age: Nanos) -> bool {
         let period = self.model.period;
         let limit = i64::from(self.model.stale_periods) + i64::from(self.model.stale_grace_periods);
-        if age > period.times(limit) {
+        if age >= period.times(limit) {
             return false;
         }
-        let ahead = (deadline - last.stamp).0 as f64 / period.0 as f64;
+        let ahead = age.0 as f64 / period.0 as f64;
         let predicted = last.t + period.times(ahead.round() as i64);
         if !self.law.feedforward_at(predicted, &mut self.command) {
             return false;

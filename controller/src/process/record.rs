@@ -184,6 +184,9 @@ pub struct ControllerReport {
     pub rejected: std::collections::BTreeMap<&'static str, u64>,
     /// Plant sessions seen.
     pub plant_sessions: u64,
+    /// Valid new states refused as aged: their sequence lagged the periods since the last
+    /// accepted state (a backlog after a network outage, `docs/protocol.md`).
+    pub aged_states: u64,
     /// Failed sends or receives.
     pub io_faults: u64,
     /// Log rows that did not fit the preallocated log.
@@ -229,6 +232,7 @@ impl ControllerReport {
             deadline_misses: counters.deadline_misses,
             rejected,
             plant_sessions: counters.sessions,
+            aged_states: counters.aged_states,
             io_faults: counters.io_faults,
             log_rows_dropped: log_dropped,
             stale_episodes: stale.episodes().to_vec(),

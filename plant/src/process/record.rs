@@ -188,6 +188,9 @@ pub struct PlantReport {
     pub safe_steps: u64,
     /// Steps whose input answered an older state than the one just published.
     pub late_inputs: u64,
+    /// Steps on the safe input because the newest input answered a state older than the input
+    /// timeout (held up on the way; `PlantCounters::aged_inputs`).
+    pub aged_inputs: u64,
     /// Rejected inputs by reason.
     pub rejected: std::collections::BTreeMap<&'static str, u64>,
     /// Controller sessions seen.
@@ -224,6 +227,7 @@ impl PlantReport {
             steps: counters.steps,
             safe_steps: counters.safe_steps,
             late_inputs: counters.late_inputs,
+            aged_inputs: counters.aged_inputs,
             rejected: Reject::ALL
                 .iter()
                 .map(|r| (r.name(), counters.rejected[*r as usize]))

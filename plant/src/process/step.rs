@@ -16,8 +16,10 @@ use crate::{Plant, StepError};
 pub struct PlantLoopModel<const M: usize> {
     /// Hold interval T (the scenario's control period).
     pub period: Nanos,
-    /// Inputs older than this (since the last new valid one arrived) are stale: the safe input
-    /// is applied instead.
+    /// Inputs older than this (since the last new valid one arrived, on this host's clock) are
+    /// stale: the safe input is applied instead. So is an input that answers a state more than
+    /// this many periods (rounded down) before the one just published: it was held up on the
+    /// way (a backlog after a network outage), however recently it arrived.
     pub input_timeout: Nanos,
     /// The input applied when none is valid and fresh.
     pub safe_input: Vector<M>,
@@ -34,6 +36,9 @@ pub struct PlantCounters {
     pub safe_steps: u64,
     /// Steps whose input did not answer the state published just before (held from earlier).
     pub late_inputs: u64,
+    /// Steps on the safe input because the newest input, though it arrived within the
+    /// timeout, answered a state older than the timeout (see [`PlantLoopModel::input_timeout`]).
+    pub aged_inputs: u64,
     /// Rejected inputs per [`Reject`] kind.
     pub rejected: [u64; REJECT_KINDS],
     /// Controller sessions seen.
@@ -156,9 +161,13 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         if self.poll_input(now).is_some() {
             status.insert(PlantStatus::INPUT_REJECTED);
         }
-        let fresh = self
-            .input
-            .filter(|_| now - self.input_arrival <= self.model.input_timeout);
+        let timeout = self.model.input_timeout;
+        let max_lag = (timeout.0 / self.model.period.0.max(1)).max(0) as u64;
+        let arrived = self.input.filter(|_| now - self.input_arrival <= timeout);
+        let aged = arrived.is_some_and(|i| {
+            i.state_seq != NO_SEQ && self.published_seq.saturating_sub(i.state_seq) > max_lag
+        });
+        let fresh = arrived.filter(|_| !aged);
         let (command, input_seq, answered) = match fresh {
             Some(i) => {
                 if i.state_seq != self.published_seq {
@@ -197,6 +206,9 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         }
         if status.contains(PlantStatus::SAFE_INPUT) {
             self.counters.safe_steps += 1;
+        }
+        if aged {
+            self.counters.aged_inputs += 1;
         }
         if status.contains(PlantStatus::LATE_INPUT) {
             self.counters.late_inputs += 1;

@@ -1,0 +1,350 @@
+//! The two-host mode of funnelrt: a bridge per host carries the run's three iceoryx2 services
+//! (`docs/protocol.md`) across the network over zenoh, so that the controller and the plant run
+//! on two machines (or two network namespaces) that share neither memory nor a clock.
+//!
+//! One bridge runs beside each process, in its iceoryx2 instance: the controller's bridge sends
+//! `control_input` and `telemetry` and receives `plant_state`; the plant's bridge the other way
+//! round. Out: a poll thread takes each new local sample every poll interval ([`forward`]). In:
+//! a zenoh callback subscriber checks each frame ([`wire`]), translates its times into the local
+//! clock ([`clock`], estimated by ping-pong over the same link, [`sync`]) and publishes it into
+//! the local service at once. The processes themselves are unchanged: on each host they see
+//! the same services as on one host, with times on their own clock.
+#![deny(missing_docs)]
+
+pub mod cli;
+pub mod clock;
+pub mod forward;
+pub mod report;
+pub mod session;
+pub mod sync;
+pub mod wire;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, StateMsg};
+use funnelrt_shared::realtime::{self, WaitMode};
+use funnelrt_shared::services::{self, Channel, IpcThreadsafe};
+use funnelrt_shared::time::Nanos;
+
+use clock::ClockEstimate;
+use forward::{ChannelStats, Outgoing};
+use report::{BridgeReport, ChannelReport, ClockReport};
+use session::Endpoints;
+use wire::FrameReject;
+
+/// Which process runs on the bridge's host.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    /// The controller's host: sends the input and telemetry, receives the state.
+    Controller,
+    /// The plant's host: sends the state, receives the input and telemetry.
+    Plant,
+}
+
+impl Role {
+    /// `controller` or `plant`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Controller => "controller",
+            Role::Plant => "plant",
+        }
+    }
+
+    /// The role of the bridge on the other host.
+    pub fn peer(self) -> Role {
+        match self {
+            Role::Controller => Role::Plant,
+            Role::Plant => Role::Controller,
+        }
+    }
+
+    /// The channels this role's host writes (and its bridge sends).
+    pub fn outgoing(self) -> &'static [Channel] {
+        match self {
+            Role::Controller => &[Channel::ControlInput, Channel::Telemetry],
+            Role::Plant => &[Channel::PlantState],
+        }
+    }
+
+    /// The channels the peer writes (and this bridge publishes locally).
+    pub fn incoming(self) -> &'static [Channel] {
+        self.peer().outgoing()
+    }
+}
+
+/// How a bridge runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BridgeConfig {
+    /// Which process is on this host.
+    pub role: Role,
+    /// The run's service prefix (also the zenoh key prefix).
+    pub prefix: String,
+    /// zenoh endpoints.
+    pub endpoints: Endpoints,
+    /// Interval of the outgoing poll.
+    pub poll: Nanos,
+    /// Interval of the clock pings.
+    pub ping_period: Nanos,
+    /// Core of the poll thread (None: not pinned).
+    pub core: Option<usize>,
+    /// SCHED_FIFO priority of the whole bridge (zenoh's threads inherit it), None: SCHED_OTHER.
+    pub fifo_priority: Option<i32>,
+    /// SCHED_FIFO priority of the poll thread (None: as the process).
+    pub poll_priority: Option<i32>,
+    /// Directory for `bridge-<role>.json` (None: no file).
+    pub out_dir: Option<PathBuf>,
+    /// Stop after this long (None: at SIGINT/SIGTERM only).
+    pub max_duration: Option<Nanos>,
+}
+
+/// Why a bridge could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// An iceoryx2 port or a zenoh declaration failed.
+    #[error(transparent)]
+    Setup(#[from] services::SetupError),
+    /// The zenoh session could not be opened.
+    #[error(transparent)]
+    Session(#[from] session::SessionError),
+    /// Anything else (signal handler, thread, report file).
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Exchanges kept for the report: an hour of pings every 10 ms.
+const EXCHANGES_KEPT: usize = 360_000;
+
+/// The counters of the three channels, indexed by [`channel_index`].
+type AllStats = [Arc<ChannelStats>; 3];
+
+fn channel_index(c: Channel) -> usize {
+    match c {
+        Channel::PlantState => 0,
+        Channel::ControlInput => 1,
+        Channel::Telemetry => 2,
+    }
+}
+
+/// Runs the bridge until SIGINT/SIGTERM or its time limit; writes `bridge-<role>.json`.
+pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
+    realtime::install_termination_handler().map_err(BridgeError::Other)?;
+    // Before zenoh starts its threads, so that they inherit SCHED_FIFO.
+    let rt_warnings = match config.fifo_priority {
+        Some(p) => realtime::elevate(p, WaitMode::Sleep).warnings,
+        None => Vec::new(),
+    };
+    for w in &rt_warnings {
+        eprintln!("funnelrt bridge ({}): warning: {w}", config.role.name());
+    }
+    services::cleanup_dead_nodes();
+    let session = session::open(&config.endpoints)?;
+    let clock = Arc::new(ClockEstimate::new(EXCHANGES_KEPT));
+    let stats: AllStats = Default::default();
+
+    let node = services::create_node_of::<IpcThreadsafe>(&format!(
+        "funnelrt_bridge_{}_in",
+        config.role.name()
+    ))?;
+    let mut subscribers = Vec::new();
+    for &c in config.role.incoming() {
+        let (clock, s) = (clock.clone(), stats[channel_index(c)].clone());
+        let (n, z, p) = (&node, &session, config.prefix.as_str());
+        subscribers.push(match c {
+            Channel::PlantState => forward::subscribe::<StateMsg>(n, z, p, clock, s)?,
+            Channel::ControlInput => forward::subscribe::<ControlInput>(n, z, p, clock, s)?,
+            Channel::Telemetry => forward::subscribe::<ControllerTelemetry>(n, z, p, clock, s)?,
+        });
+    }
+    let sync = sync::ClockSync::declare(&session, &config.prefix, config.role, clock.clone())?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let poller = spawn_poller(config, &session, &stats, stop.clone())?;
+
+    let started = realtime::now();
+    let mut said = [[false; wire::FRAME_REJECT_KINDS]; 3];
+    let mut next_ping = started;
+    let end_reason = loop {
+        if realtime::termination_requested() {
+            break "termination signal".to_owned();
+        }
+        if config
+            .max_duration
+            .is_some_and(|d| realtime::now() - started > d)
+        {
+            break "time limit".to_owned();
+        }
+        if poller.is_finished() {
+            break "the poll thread ended".to_owned();
+        }
+        sync.ping();
+        next_ping = next_ping + config.ping_period;
+        say_new_rejects(config.role, &stats, &mut said);
+        realtime::wait_until(next_ping, WaitMode::Sleep, config.ping_period);
+    };
+    stop.store(true, Ordering::Release);
+    let poll_result = poller
+        .join()
+        .map_err(|_| BridgeError::Other("the poll thread panicked".into()))?;
+    drop(subscribers);
+    let report = BridgeReport {
+        role: config.role.name().into(),
+        services: config.prefix.clone(),
+        listen: config.endpoints.listen.clone(),
+        connect: config.endpoints.connect.clone(),
+        poll_us: config.poll.0 as f64 / 1e3,
+        channels: channel_reports(config.role, &stats),
+        clock: ClockReport::of(&clock.exchanges(), clock::WINDOW),
+        end_reason: match poll_result {
+            Ok(()) => end_reason,
+            Err(e) => format!("{end_reason}: {e}"),
+        },
+        rt_warnings,
+    };
+    if let Some(dir) = &config.out_dir {
+        write_report(dir, config.role, &report)?;
+    }
+    Ok(report)
+}
+
+/// Starts the poll thread; its iceoryx2 node and ports are created on it (they are not `Send`).
+fn spawn_poller(
+    config: &BridgeConfig,
+    session: &zenoh::Session,
+    stats: &AllStats,
+    stop: Arc<AtomicBool>,
+) -> Result<std::thread::JoinHandle<Result<(), String>>, BridgeError> {
+    let (role, prefix, poll, core) = (config.role, config.prefix.clone(), config.poll, config.core);
+    let priority = config
+        .poll_priority
+        .filter(|_| config.fifo_priority.is_some());
+    let (session, stats) = (session.clone(), stats.clone());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let handle = std::thread::Builder::new()
+        .name("bridge-poll".into())
+        .spawn(move || {
+            if let Some(Err(e)) = core.map(realtime::pin_to_core) {
+                eprintln!(
+                    "funnelrt bridge ({}): warning: not pinned: {e}",
+                    role.name()
+                );
+            }
+            if let Some(p) = priority {
+                let param = libc::sched_param {
+                    sched_priority: p.clamp(1, 99),
+                };
+                // SAFETY: pid 0 is the calling thread; param is valid. A refusal leaves the
+                // thread at the process's priority (the process was raised already).
+                unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+            }
+            let opened = open_outgoing(role, &prefix, &session, &stats);
+            let (_node, (mut state, mut input, mut telemetry)) = match opened {
+                Ok(ports) => {
+                    let _ = ready_tx.send(Ok(()));
+                    ports
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e.to_string()));
+                    return Err(e.to_string());
+                }
+            };
+            while !stop.load(Ordering::Acquire) {
+                // One receive per channel per round: bounded, and latest value.
+                if let Some(o) = state.as_mut() {
+                    o.poll();
+                }
+                if let Some(o) = input.as_mut() {
+                    o.poll();
+                }
+                if let Some(o) = telemetry.as_mut() {
+                    o.poll();
+                }
+                forward::nap(poll);
+            }
+            Ok(())
+        })
+        .map_err(|e| BridgeError::Other(format!("cannot start the poll thread: {e}")))?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(handle),
+        Ok(Err(e)) => Err(BridgeError::Other(e)),
+        Err(_) => Err(BridgeError::Other("the poll thread died at setup".into())),
+    }
+}
+
+/// The outgoing channels of `role`, each `Some` when the role sends it.
+type OutgoingPorts = (
+    Option<Outgoing<StateMsg>>,
+    Option<Outgoing<ControlInput>>,
+    Option<Outgoing<ControllerTelemetry>>,
+);
+
+fn open_outgoing(
+    role: Role,
+    prefix: &str,
+    session: &zenoh::Session,
+    stats: &AllStats,
+) -> Result<(services::IpcNode, OutgoingPorts), services::SetupError> {
+    let node = services::create_node(&format!("funnelrt_bridge_{}_out", role.name()))?;
+    let sends = |c: Channel| role.outgoing().contains(&c);
+    let st = |c: Channel| stats[channel_index(c)].clone();
+    let ports = (
+        sends(Channel::PlantState)
+            .then(|| Outgoing::open(&node, session, prefix, st(Channel::PlantState)))
+            .transpose()?,
+        sends(Channel::ControlInput)
+            .then(|| Outgoing::open(&node, session, prefix, st(Channel::ControlInput)))
+            .transpose()?,
+        sends(Channel::Telemetry)
+            .then(|| Outgoing::open(&node, session, prefix, st(Channel::Telemetry)))
+            .transpose()?,
+    );
+    Ok((node, ports))
+}
+
+/// Prints one line per channel and reject reason the first time it happens (off the sample
+/// path: the main thread looks at the counters once per ping).
+fn say_new_rejects(role: Role, stats: &AllStats, said: &mut [[bool; wire::FRAME_REJECT_KINDS]; 3]) {
+    for &c in role.incoming() {
+        let i = channel_index(c);
+        for (k, n) in stats[i].rejected().iter().enumerate() {
+            if *n > 0 && !said[i][k] {
+                said[i][k] = true;
+                eprintln!(
+                    "funnelrt bridge ({}): refused {} on {}: {}",
+                    role.name(),
+                    FrameReject::ALL[k].name(),
+                    c.suffix(),
+                    FrameReject::ALL[k].explain()
+                );
+            }
+        }
+    }
+}
+
+fn channel_reports(role: Role, stats: &AllStats) -> Vec<ChannelReport> {
+    let out = role.outgoing().iter().map(|&c| (c, "out"));
+    let inc = role.incoming().iter().map(|&c| (c, "in"));
+    out.chain(inc)
+        .map(|(c, dir)| ChannelReport::of(c.suffix(), dir, &stats[channel_index(c)]))
+        .collect()
+}
+
+/// The report's file name for `role`.
+pub fn report_file(role: Role) -> String {
+    format!("bridge-{}.json", role.name())
+}
+
+fn write_report(
+    dir: &std::path::Path,
+    role: Role,
+    report: &BridgeReport,
+) -> Result<(), BridgeError> {
+    let path = dir.join(report_file(role));
+    let io = |e: std::io::Error| BridgeError::Other(format!("{}: {e}", path.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let mut text = serde_json::to_string_pretty(report)
+        .map_err(|e| BridgeError::Other(format!("{}: {e}", path.display())))?;
+    text.push('\n');
+    std::fs::write(&path, text).map_err(io)
+}

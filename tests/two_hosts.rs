@@ -1,0 +1,262 @@
+//! `funnelrt run --two-hosts`: the controller and the plant on two test hosts (network
+//! namespaces with their own /dev/shm, iceoryx2 root and, for the plant, a CLOCK_MONOTONIC
+//! 1000 s ahead) joined by the zenoh bridge over a veth pair.
+//! - B-mismatch ff+fb completes at 1 kHz inside the funnel, and the plant host's bridge
+//!   estimates the controller host's clock within its own error bound (half the round trip);
+//! - the link taken down for 0.3 s, and the plant host's bridge SIGKILLed and restarted 0.3 s
+//!   later: both sides go to their safe inputs within their timeouts, resume when the link is
+//!   back, and the recordings hold every period.
+//!
+//! Needs root (namespaces, veth, mounts): without it each test says so on stderr and fails
+//! under CI=true.
+
+mod common;
+
+use std::path::Path;
+
+use funnelrt_shared::msg::{NO_SEQ, PlantStatus};
+use funnelrt_shared::signals::ControlStatus;
+
+/// Defaults of `funnelrt controller` and `funnelrt plant` that the checks below rely on.
+const STALE_PERIODS: usize = 3;
+const STALE_GRACE_PERIODS: usize = 10;
+const INPUT_TIMEOUT_PERIODS: usize = 5;
+/// The fault window, seconds after the launch: the processes need about a second to start,
+/// connect and settle the clock estimate, and the run lasts 3 s after that; the checks below
+/// fail if the fault missed the run.
+const LINK_FAULT: &str = "2.2,0.3";
+/// B-mismatch: 3 s at 1 kHz.
+const STATES: usize = 3001;
+
+/// The runs here each use both cores with SCHED_FIFO loops: one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn root() -> Result<(), String> {
+    // SAFETY: plain syscall.
+    if unsafe { libc::geteuid() } == 0 {
+        Ok(())
+    } else {
+        Err("needs root (network namespaces, a veth pair, mounts)".into())
+    }
+}
+
+/// Runs B-mismatch ff+fb with `--two-hosts` and `extra`; the output directory, or None when
+/// skipped.
+fn two_host_run(test: &str, extra: &[&str]) -> Option<std::path::PathBuf> {
+    if !common::require(test, root()) {
+        return None;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = common::out_dir(test);
+    let mut args = vec!["--two-hosts", "--controller", "ff+fb"];
+    args.extend_from_slice(extra);
+    let ok = common::run_launcher_with(
+        common::funnelrt_bin(),
+        &common::scenario("b-mismatch.toml"),
+        &dir,
+        test,
+        &args,
+    );
+    assert!(
+        ok,
+        "{test}: the two-host run failed (see {})",
+        dir.display()
+    );
+    // The launcher removed its test hosts (the runs here are one at a time, and no other
+    // test creates `frt*` namespaces).
+    let left: Vec<String> = std::fs::read_dir("/run/netns")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("frt"))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(left.is_empty(), "namespaces left behind: {left:?}");
+    Some(dir)
+}
+
+/// Every period recorded on both sides, and the run complete.
+fn assert_complete(dir: &Path) {
+    let summary = common::json(&dir.join("summary.json"));
+    assert_eq!(summary["completed"], true, "{summary}");
+    assert_eq!(summary["samples"].as_u64(), Some(STATES as u64));
+    let (_, plant_rows) = common::csv(&dir.join("plant.csv"));
+    assert_eq!(plant_rows.len(), STATES, "plant.csv has every period");
+    let controller = common::json(&dir.join("controller.json"));
+    assert_eq!(controller["completed"], true, "{controller}");
+}
+
+#[test]
+fn b_mismatch_ff_fb_completes_inside_the_funnel_across_two_hosts_without_a_shared_clock() {
+    let Some(dir) = two_host_run("two_hosts_run", &[]) else {
+        return;
+    };
+    assert_complete(&dir);
+    let summary = common::json(&dir.join("summary.json"));
+    let timing = common::json(&dir.join("timing.json"));
+    let link = &timing["two_hosts"];
+    // The plant host's estimate of (controller clock − plant clock) against the truth the test
+    // hosts were built with: within half the round trip of the exchange it came from.
+    let (estimate, truth) = (
+        link["offset_estimate_ns"].as_i64().unwrap(),
+        link["offset_true_ns"].as_i64().unwrap(),
+    );
+    assert_eq!(truth, -1_000_000_000_000);
+    let bound_ns = link["offset_bound_us"].as_f64().unwrap() * 1e3;
+    assert!(
+        ((estimate - truth) as f64).abs() <= bound_ns + 1.0,
+        "offset estimate {estimate} ns vs the true {truth} ns: beyond its bound {bound_ns} ns"
+    );
+    assert!(link["round_trip_p50_us"].as_f64().unwrap() > 0.0);
+    // Every frame was accepted, none refused.
+    for side in ["bridge_plant", "bridge_controller"] {
+        for ch in link[side]["channels"].as_array().unwrap() {
+            let refused: u64 = ch["rejected"]
+                .as_object()
+                .unwrap()
+                .values()
+                .map(|v| v.as_u64().unwrap())
+                .sum();
+            assert_eq!(refused, 0, "{side}: {ch}");
+        }
+    }
+    let plant_state_sent = link["bridge_plant"]["channels"][0]["sent"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(
+        plant_state_sent, STATES as u64,
+        "every state crossed the link"
+    );
+    // Inside the funnel: the true error (run.csv from the plant's state) never reached it.
+    let late = timing["late_inputs"].as_u64().unwrap();
+    let controller = common::json(&dir.join("controller.json"));
+    let stale = controller["stale_cycles"].as_u64().unwrap();
+    common::say(&format!(
+        "two_hosts_run: round trip p50 {} us, p99 {} us; offset error {} ns (bound {} us); \
+         late inputs {late}, min margin {}",
+        link["round_trip_p50_us"],
+        link["round_trip_p99_us"],
+        estimate - truth,
+        link["offset_bound_us"],
+        summary["min_margin"]
+    ));
+    if common::load_guard("two_hosts_run: funnel", "stale cycles", stale, 0) {
+        let margin = summary["min_margin"].as_f64().unwrap();
+        assert!(margin > 0.0, "left the funnel: min margin {margin}");
+    }
+}
+
+/// The periods of `plant.csv` on the safe input; asserts the plant never applied one input
+/// longer than its timeout after it had read it first (both read times on its own clock).
+fn check_plant_goes_safe_within_its_timeout(dir: &Path) -> usize {
+    let (h, rows) = common::csv(&dir.join("plant.csv"));
+    let status = common::column(&h, &rows, "status");
+    let input_seq = common::column(&h, &rows, "input_seq");
+    let read = common::column(&h, &rows, "input_read_ns");
+    let timeout_ns = INPUT_TIMEOUT_PERIODS as i64 * 1_000_000;
+    let mut first: Option<(&str, i64)> = None;
+    let mut safe = 0;
+    for ((s, i), r) in status.iter().zip(&input_seq).zip(&read) {
+        let s: u32 = s.parse().unwrap();
+        let r: i64 = r.parse().unwrap();
+        if s & PlantStatus::SAFE_INPUT.0 != 0 {
+            safe += 1;
+            first = None;
+            continue;
+        }
+        match first {
+            Some((seq, at)) if seq == *i => assert!(
+                r - at <= timeout_ns,
+                "the plant applied input {i} {} us after it read it first, beyond its timeout",
+                (r - at) / 1000
+            ),
+            _ => first = Some((i, r)),
+        }
+    }
+    safe
+}
+
+/// Asserts the controller went stale within its stale periods each time the state stopped,
+/// and resumed; the stale episodes.
+fn check_controller_goes_safe_and_resumes(dir: &Path) -> usize {
+    let (h, rows) = common::csv(&dir.join("controller.csv"));
+    let status = common::column(&h, &rows, "status");
+    let state_seq = common::column(&h, &rows, "state_seq");
+    let no_seq = NO_SEQ.to_string();
+    let mut same = 0;
+    let mut last = "";
+    for (s, q) in status.iter().zip(&state_seq) {
+        let s = ControlStatus(s.parse().unwrap());
+        if s.contains(ControlStatus::STALE_MEASUREMENT) || *q == no_seq {
+            same = 0;
+            continue;
+        }
+        same = if *q == last { same + 1 } else { 1 };
+        last = q;
+        assert!(
+            same <= STALE_PERIODS + 1,
+            "the controller answered state {q} for {same} cycles without going stale"
+        );
+    }
+    let controller = common::json(&dir.join("controller.json"));
+    let episodes = controller["stale_episodes"].as_array().unwrap();
+    for ep in episodes {
+        assert!(
+            ep["recovered_cycle"].is_u64(),
+            "the state never came back: {ep}"
+        );
+    }
+    // The open-loop grace, then the safe input: both happened in an outage this long.
+    assert!(
+        controller["open_loop_cycles"].as_u64().unwrap() as usize
+            <= STALE_GRACE_PERIODS * episodes.len()
+    );
+    episodes.len()
+}
+
+fn check_fault_run(test: &str, dir: &Path) {
+    assert_complete(dir);
+    let safe = check_plant_goes_safe_within_its_timeout(dir);
+    let episodes = check_controller_goes_safe_and_resumes(dir);
+    let timing = common::json(&dir.join("timing.json"));
+    let plant = common::json(&dir.join("plant.json"));
+    common::say(&format!(
+        "{test}: plant safe periods {safe}, controller stale episodes {episodes}, aged inputs \
+         {}, aged states {}",
+        plant["aged_inputs"],
+        common::json(&dir.join("controller.json"))["aged_states"]
+    ));
+    assert!(safe > INPUT_TIMEOUT_PERIODS, "the plant never went safe");
+    assert!(episodes >= 1, "the controller never went stale");
+    // It resumed: law cycles after the last episode and the plant back on controller inputs.
+    let (h, rows) = common::csv(&dir.join("plant.csv"));
+    let status = common::column(&h, &rows, "status");
+    let tail_ok = status[status.len() - 200..]
+        .iter()
+        .filter(|s| s.parse::<u32>().unwrap() & PlantStatus::SAFE_INPUT.0 == 0)
+        .count();
+    assert!(
+        tail_ok >= 150,
+        "the plant did not resume: {tail_ok} of the last 200 periods on controller inputs"
+    );
+    assert!(timing["two_hosts"]["round_trip_p50_us"].as_f64().is_some());
+}
+
+#[test]
+fn the_link_down_for_300_ms_makes_both_sides_go_safe_and_the_run_resumes() {
+    let Some(dir) = two_host_run("two_hosts_link_down", &["--link-down", LINK_FAULT]) else {
+        return;
+    };
+    check_fault_run("two_hosts_link_down", &dir);
+}
+
+#[test]
+fn a_killed_bridge_makes_both_sides_go_safe_and_a_restarted_one_resumes_the_run() {
+    let Some(dir) = two_host_run("two_hosts_bridge_kill", &["--kill-bridge", LINK_FAULT]) else {
+        return;
+    };
+    check_fault_run("two_hosts_bridge_kill", &dir);
+    let timing = common::json(&dir.join("timing.json"));
+    assert_eq!(timing["two_hosts"]["bridge_starts"], 3);
+}
