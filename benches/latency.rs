@@ -35,6 +35,8 @@ mod scenario_b;
 mod stats;
 #[path = "latency/sys.rs"]
 mod sys;
+#[path = "latency/tunnel.rs"]
+mod tunnel;
 #[path = "latency/uds.rs"]
 mod uds;
 
@@ -156,6 +158,22 @@ fn run_role(role: &str, args: &[String]) -> Result<(), String> {
         }
         "iox-pong" => iox::pong(path()?, limit_ns),
         "hog" => load::hog(limit_ns),
+        "udp-pong" => tunnel::udp_pong(path()?, limit_ns),
+        "udp-ping" | "tunnel-ping" => {
+            let ms = |key: &str| -> Result<u64, String> {
+                arg(args, key)
+                    .ok_or(format!("{key} missing"))?
+                    .parse()
+                    .map_err(|e| format!("{key}: {e}"))
+            };
+            let out = arg(args, "--out").ok_or("--out missing")?;
+            let (warm, measure) = (ms("--warmup-ms")?, ms("--measure-ms")?);
+            if role == "udp-ping" {
+                tunnel::udp_ping(path()?, warm, measure, out)
+            } else {
+                funnelrt::tunnel_ping(path()?, warm, measure, out)
+            }
+        }
         "funnelrt-controller" => {
             let mode = funnelrt::Mode::parse(arg(args, "--mode").ok_or("--mode missing")?)?;
             funnelrt::controller(path()?, mode, limit_ns)
@@ -400,7 +418,7 @@ fn run(opts: &Options) -> Result<(), String> {
     // Round trips: the measuring (plant) side on core 0, the peer on core 1, SCHED_OTHER both.
     sys::pin(PLANT_CORE)?;
     type RttRow = (&'static str, fn(&RowSpec) -> Result<Row, String>);
-    let rtt: [RttRow; 6] = [
+    let rtt: [RttRow; 8] = [
         ("rtt_funnelrt_spin", |s| {
             funnelrt::run(s, funnelrt::Mode::Spin)
         }),
@@ -411,6 +429,8 @@ fn run(opts: &Options) -> Result<(), String> {
         ("rtt_uds", |s| uds::run(s, uds::Mode::Block)),
         ("rtt_uds_spin", |s| uds::run(s, uds::Mode::Spin)),
         ("rtt_iceoryx2_spin", iox::run),
+        ("rtt_funnelrt_tunnel", tunnel::tunnel),
+        ("rtt_udp", tunnel::udp),
     ];
     // Interleaved: every row runs one segment per round and its segments are merged, so that a
     // drift of the shared machine over the run moves all rows alike instead of biasing the ratios

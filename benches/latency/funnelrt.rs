@@ -111,14 +111,7 @@ pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
             "law",
             format!("{} (scenario {})", b.choice.name(), b.sc.name),
         )
-        .with(
-            "payload_bytes",
-            format!(
-                "{}/{}",
-                crate::payload::STATE_BYTES,
-                crate::payload::INPUT_BYTES
-            ),
-        ))
+        .with("payload_bytes", crate::payload::sizes()))
 }
 
 /// The round trips of one row and their three legs, from the stamps on the messages (one
@@ -205,6 +198,26 @@ fn measure<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
             return Ok(split);
         }
     }
+}
+
+/// The measuring side of `rtt_funnelrt_tunnel` as a process on the plant's test host
+/// (`crate::tunnel`): [`run`]'s plant side in spin mode on `prefix`, the round trips written
+/// to `out`.
+pub fn tunnel_ping(prefix: &str, warmup_ms: u64, measure_ms: u64, out: &str) -> Result<(), String> {
+    let b = B::load()?;
+    let mut plant = b.plant()?;
+    let (_node, ports) = funnelrt_plant::process::open_ports("bench_plant", prefix).map_err(err)?;
+    let session = realtime::session_id();
+    let mut pl = PlantLoop::new(plant_loop_model(&b), &mut plant, ports, session, 16);
+    let spec = RowSpec {
+        ping_core: 0,
+        peer_core: 0,
+        warmup_ms,
+        measure_ms,
+        policy: crate::stats::Policy(String::new()),
+    };
+    let split = measure(&mut pl, None, &spec)?;
+    crate::tunnel::write_samples(&split.round_trip, out)
 }
 
 /// The controller peer: the controller's ports, loop and best available law for B, answering

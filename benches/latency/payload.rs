@@ -8,3 +8,8 @@ pub const INPUT_BYTES: usize = size_of::<funnelrt_shared::msg::ControlInput>();
 
 // The iceoryx2 baseline carries them as u64 arrays.
 const _: () = assert!(STATE_BYTES.is_multiple_of(8) && INPUT_BYTES.is_multiple_of(8));
+
+/// `payload_bytes` of a row: state size / input size.
+pub fn sizes() -> String {
+    format!("{STATE_BYTES}/{INPUT_BYTES}")
+}

@@ -225,6 +225,20 @@ pub fn goals(rows: &[Row], quick: bool) -> Vec<Goal> {
     let mut g = vec![
         ratio_goal(
             rows,
+            "rtt tunnel p50 ≤ 3x UDP p50 on the same kind of link (issue 14)",
+            ("rtt_funnelrt_tunnel", p50),
+            ("rtt_udp", p50),
+            |r| r <= 3.0,
+        ),
+        reported(ratio_goal(
+            rows,
+            "rtt tunnel p99 / UDP p99 (issue 14: reported)",
+            ("rtt_funnelrt_tunnel", p99),
+            ("rtt_udp", p99),
+            |_| true,
+        )),
+        ratio_goal(
+            rows,
             "rtt spin p50 ≤ 1.25x iceoryx2-only p50",
             (fs, p50),
             ("rtt_iceoryx2_spin", p50),

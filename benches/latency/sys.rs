@@ -23,7 +23,7 @@ pub fn pin(core: usize) -> Result<(), String> {
 }
 
 /// Lets the calling thread run on every core again.
-fn unpin() {
+pub fn unpin() {
     // SAFETY: a zeroed cpu_set_t filled by CPU_SET; async-signal-safe (used after fork too).
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
