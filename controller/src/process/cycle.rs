@@ -82,8 +82,10 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     meas: Measurement<N, M>,
     command: Command<M>,
     last_state: Option<StateMsg>,
-    /// Deadline of the cycle that accepted `last_state`: its local receive time.
+    /// When `last_state` was taken, on this host's deadline grid: its local receive time.
     received_at: Nanos,
+    /// The newest state refused as aged and when: to tell a backlog from a shifted sender.
+    last_aged: Option<(u64, Nanos)>,
     stale: bool,
     done: bool,
     previous_wake: Option<Nanos>,
@@ -146,6 +148,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             command,
             last_state: None,
             received_at: Nanos::ZERO,
+            last_aged: None,
             stale: false,
             done: false,
             previous_wake: None,
@@ -156,12 +159,17 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     }
 
     /// Reads the newest state and returns it if it is valid, new and not aged (the inbox
-    /// counts rejections), taken at `deadline`.
-    fn fresh_state(&mut self, deadline: Nanos) -> Option<StateMsg> {
+    /// counts rejections), taken at the cycle of `deadline` woken at `wake`.
+    fn fresh_state(&mut self, deadline: Nanos, wake: Nanos) -> Option<StateMsg> {
         let bound = self.model.state_bound;
+        // The receive time on the deadline grid: the last grid point at or before the wake-up
+        // (the deadline itself unless the cycle woke a period late or more).
+        let period = self.model.period.0.max(1);
+        let taken = deadline + Nanos((wake - deadline).0.max(0) / period * period);
         let msg = match self.inbox.receive(|msg| msg.check::<N, M>(bound)) {
-            Received::Newer(msg) if self.aged(&msg, deadline) => {
+            Received::Newer(msg) if self.aged(&msg, taken) => {
                 self.counters.aged_states += 1;
+                self.last_aged = Some((msg.seq, taken));
                 return None;
             }
             Received::Newer(msg) => msg,
@@ -171,22 +179,33 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             }
             Received::Nothing | Received::Rejected(_) => return None,
         };
-        self.received_at = deadline;
+        self.last_aged = None;
+        self.received_at = taken;
         Some(msg)
     }
 
     /// Freshness from the local clock and the sequence alone: the plant publishes one state
     /// per period, so a newer state of the same session whose `seq` advanced more than
     /// `stale_periods` less than the periods since the last accepted one was held up on the
-    /// way (a backlog after an outage).
-    fn aged(&self, msg: &StateMsg, deadline: Nanos) -> bool {
+    /// way (a backlog after an outage). Unless the states since the last refused one advanced
+    /// with the clock (within a period): then the sender is live and only shifted against this
+    /// grid (it lost periods), and its states are current again.
+    fn aged(&self, msg: &StateMsg, taken: Nanos) -> bool {
         let Some(last) = self.last_state else {
             return false;
         };
         let period = self.model.period.0.max(1);
-        let elapsed = (deadline - self.received_at).0.div_euclid(period);
-        let advanced = i64::try_from(msg.seq.saturating_sub(last.seq)).unwrap_or(i64::MAX);
-        elapsed.saturating_sub(advanced) > i64::from(self.model.stale_periods)
+        let lag = |seq: u64, at: Nanos| {
+            let elapsed = (taken - at).0.div_euclid(period);
+            elapsed.saturating_sub(i64::try_from(msg.seq.saturating_sub(seq)).unwrap_or(i64::MAX))
+        };
+        if let Some((seq, at)) = self.last_aged
+            && taken > at
+            && lag(seq, at).abs() <= 1
+        {
+            return false;
+        }
+        lag(last.seq, self.received_at) > i64::from(self.model.stale_periods)
     }
 
     /// One cycle at `deadline`, woken at `wake`; `now` is the clock (injected so tests and the
@@ -201,7 +220,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// # Allocation
     /// None: the ports, the law and the preallocated logs only.
     pub fn cycle(&mut self, deadline: Nanos, wake: Nanos, now: impl Fn() -> Nanos) -> CycleOutcome {
-        let fresh = self.fresh_state(deadline);
+        let fresh = self.fresh_state(deadline, wake);
         self.run_cycle(fresh, deadline, wake, now)
     }
 
@@ -214,7 +233,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// None, as [`Self::cycle`].
     pub fn cycle_on_new_state(&mut self, now: impl Fn() -> Nanos) -> Option<CycleOutcome> {
         let t = now();
-        let fresh = self.fresh_state(t)?;
+        let fresh = self.fresh_state(t, t)?;
         Some(self.run_cycle(Some(fresh), t, t, now))
     }
 
