@@ -18,7 +18,8 @@ pub struct LoopModel<const M: usize> {
     /// Control period T.
     pub period: Nanos,
     /// A state is stale when the newest valid one was received this many periods ago or more
-    /// (the deadlines of the cycle that took it and of this cycle, both on this host's clock:
+    /// (the grid point at or before the wake-up of the cycle that took it, against this
+    /// cycle's deadline, both on this host's clock:
     /// the peer's stamp is not used, so the plant may run on another host with another
     /// clock), and a new state is refused as aged when its sequence number advanced more than
     /// this many periods less than the time since the last one accepted.
