@@ -124,9 +124,13 @@ fn b_mismatch_ff_fb_completes_inside_the_funnel_across_two_hosts_without_a_share
     let plant_state_sent = link["bridge_plant"]["channels"][0]["sent"]
         .as_u64()
         .unwrap();
-    assert_eq!(
-        plant_state_sent, STATES as u64,
-        "every state crossed the link"
+    // Latest value: two states published within one poll interval (a plant catching up after
+    // a late wake-up) cross as the newer one only; the rest all cross, the last one included
+    // (the controller answered the horizon's end: `assert_complete`).
+    let states = STATES as u64;
+    assert!(
+        plant_state_sent <= states && plant_state_sent >= states - states / 100,
+        "{plant_state_sent} of {states} states crossed the link"
     );
     // Inside the funnel: the true error (run.csv from the plant's state) never reached it.
     let late = timing["late_inputs"].as_u64().unwrap();
