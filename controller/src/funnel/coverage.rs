@@ -28,9 +28,9 @@ use crate::internal::{InternalCoordinates, ZeroDynamics};
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 
-use super::certificate::{LevelBounds, ModeRate, funnel_growth_rate};
+use super::certificate::{LevelBounds, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
-use super::non_minimum_phase::{ChainDesign, TOP_LEVEL_RANGE};
+use super::non_minimum_phase::{ChainDesign, ChainSizingError, TOP_LEVEL_RANGE};
 use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleSample};
 use super::setup::InternalModel;
 
@@ -656,23 +656,10 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             table.sample_period(),
             output,
         )?;
-        let c = &scenario.control;
-        let levels = LevelBounds::evaluate(
-            c.level0_bound,
-            &scenario.funnel,
-            c.time_scale,
-            ModeRate::of(&schedule),
-        );
-        if !levels.feasible() {
-            return Err(CoverageError::Levels(Box::new(levels)));
-        }
-        let design = ChainDesign::new(
-            &schedule,
-            c,
-            scenario.control_period(),
-            [levels.level0, levels.reach],
-        )
-        .map_err(CoverageError::Rate)?;
+        let (_, design) = ChainDesign::for_scenario(&schedule, scenario).map_err(|e| match e {
+            ChainSizingError::Levels(levels) => CoverageError::Levels(levels),
+            ChainSizingError::Rate(rate) => CoverageError::Rate(rate),
+        })?;
         Ok(Self {
             model,
             coords,

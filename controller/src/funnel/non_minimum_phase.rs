@@ -32,10 +32,10 @@
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::dynamics::AffineDynamics;
 use funnelrt_shared::model::{Model, Vector};
-use funnelrt_shared::scenario::ControlSpec;
+use funnelrt_shared::scenario::{ControlSpec, Scenario};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
-use super::certificate::Certificate;
+use super::certificate::{Certificate, LevelBounds, ModeRate};
 use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
@@ -104,7 +104,43 @@ pub struct ChainDesign {
     pub sensor_time_constant: f64,
 }
 
+/// Why the chain could not be sized for a scenario ([`ChainDesign::for_scenario`]).
+#[derive(Debug)]
+pub enum ChainSizingError {
+    /// A condition of the level lemma fails (the bounds and slacks computed).
+    Levels(Box<LevelBounds>),
+    /// The sampled-data criterion fails at the scenario's control rate.
+    Rate(SampledCriterionError),
+}
+
 impl ChainDesign {
+    /// The level lemma's bounds for `schedule` under `scenario`'s funnel and `[control]`,
+    /// refused where a condition fails, and the chain sized with them at the control rate:
+    /// the one sizing step the law's setup and the coverage check share.
+    pub fn for_scenario<const M: usize>(
+        schedule: &NewOutputSchedule<M>,
+        scenario: &Scenario,
+    ) -> Result<(LevelBounds, Self), ChainSizingError> {
+        let c = &scenario.control;
+        let levels = LevelBounds::evaluate(
+            c.level0_bound,
+            &scenario.funnel,
+            c.time_scale,
+            ModeRate::of(schedule),
+        );
+        if !levels.feasible() {
+            return Err(ChainSizingError::Levels(Box::new(levels)));
+        }
+        let design = Self::new(
+            schedule,
+            c,
+            scenario.control_period(),
+            [levels.level0, levels.reach],
+        )
+        .map_err(ChainSizingError::Rate)?;
+        Ok((levels, design))
+    }
+
     /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5, (5.1)) with the level
     /// lemma's bounds (§5a): ē0 on every level 0 and Q̄ (`reach`, 1/s) on
     /// S = ϕχ |χ1 − λχ|. With R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂, ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖;

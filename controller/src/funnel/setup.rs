@@ -11,13 +11,13 @@ use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
 use super::certificate::{
-    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, ModeRate,
-    SampledCriterion,
+    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
 };
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
 use super::non_minimum_phase::{
-    ChainDesign, NonMinimumPhaseFunnel, NonMinimumPhaseParams, SampledCriterionError,
+    ChainDesign, ChainSizingError, NonMinimumPhaseFunnel, NonMinimumPhaseParams,
+    SampledCriterionError,
 };
 use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleError};
 use crate::ControlLaw;
@@ -208,7 +208,6 @@ where
     let file = scenario.path.display().to_string();
     let rows = rows::<N, M>(table)?;
     let zd = ZeroDynamics::new(model, model.internal_coordinates());
-    let period = scenario.control_period();
     match c.law {
         FeedbackLaw::MinimumPhase => {
             let coords = model.internal_coordinates();
@@ -254,23 +253,17 @@ where
                 file: file.clone(),
                 source,
             })?;
-            let levels = LevelBounds::evaluate(
-                c.level0_bound,
-                &scenario.funnel,
-                c.time_scale,
-                ModeRate::of(&schedule),
-            );
-            if !levels.feasible() {
-                return Err(FeedbackSetupError::LevelBound {
-                    file,
-                    levels: Box::new(levels),
-                });
-            }
-            let design = ChainDesign::new(&schedule, c, period, [levels.level0, levels.reach])
-                .map_err(|source| FeedbackSetupError::RateTooLow {
-                    file: file.clone(),
-                    rate_hz: c.rate_hz,
-                    source,
+            let (levels, design) =
+                ChainDesign::for_scenario(&schedule, scenario).map_err(|e| match e {
+                    ChainSizingError::Levels(levels) => FeedbackSetupError::LevelBound {
+                        file: file.clone(),
+                        levels,
+                    },
+                    ChainSizingError::Rate(source) => FeedbackSetupError::RateTooLow {
+                        file: file.clone(),
+                        rate_hz: c.rate_hz,
+                        source,
+                    },
                 })?;
             let certificate = Certificate {
                 levels,
