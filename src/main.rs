@@ -549,6 +549,7 @@ struct RunArgs {
     /// thread per core for the run's duration, so the VM's virtual CPUs never idle between
     /// deadlines (an idle vCPU's wake-up can be late by milliseconds; docs/benchmarks.md,
     /// "Idle states"). It takes only time no other thread wants, but both cores show busy.
+    /// Only with real-time scheduling: --no-rt leaves the cores alone too.
     #[arg(long)]
     no_keep_awake: bool,
     /// Service name prefix [default: funnelrt/run<pid>].
@@ -679,7 +680,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         plant: args.plant.clone(),
         wait: args.wait,
         no_rt: args.no_rt,
-        keep_awake: !args.no_keep_awake,
+        keep_awake: !args.no_keep_awake && !args.no_rt,
         services: args.services.clone(),
         cores: (0, 1),
         wait_for_restart: args.wait_for_restart,
