@@ -648,6 +648,8 @@ fn with_bridge(
 }
 
 fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
+    // SAFETY: `funnelrt bridge` has started no thread yet (zenoh starts its own in `run`).
+    unsafe { funnelrt_bridge::session::use_one_io_runtime() };
     let report = funnelrt_bridge::run(&args.config())?;
     eprintln!(
         "funnelrt bridge ({}): {}; clock round trip p50 {:.1} us, p99 {:.1} us over {} pings, \

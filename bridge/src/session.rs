@@ -3,6 +3,29 @@
 
 use zenoh::Wait as _;
 
+/// zenoh's environment variable for its runtimes' threads (crate `zenoh-runtime`, RON syntax).
+pub const RUNTIME_ENV: &str = "ZENOH_RUNTIME";
+
+/// The bridge's [`RUNTIME_ENV`]: the receive and accept runtimes handed over to the network
+/// runtime (one worker thread). zenoh 1.10 registers a link's socket with the runtime that
+/// opened (`net`) or accepted (`acc`) it but reads it from a task on `rx`: by default every
+/// received frame is seen by one runtime's I/O driver thread, which then wakes an `rx` worker,
+/// two thread wake-ups per frame. With one runtime, one wake-up. Measured with a zenoh
+/// ping-pong between two network namespaces (docs/deployment.md): round trip p50 100 µs → 47 µs.
+pub const RUNTIME: &str = "(rx: (handover: net), acc: (handover: net))";
+
+/// Sets [`RUNTIME_ENV`] to [`RUNTIME`] unless the user set it.
+///
+/// # Safety
+/// Changes the process environment: call it before any thread is started (zenoh reads the
+/// variable when it starts its first runtime).
+pub unsafe fn use_one_io_runtime() {
+    if std::env::var_os(RUNTIME_ENV).is_none() {
+        // SAFETY: single-threaded, as the caller guarantees.
+        unsafe { std::env::set_var(RUNTIME_ENV, RUNTIME) };
+    }
+}
+
 /// Where a bridge's zenoh session listens and what it connects to (zenoh endpoints such as
 /// `tcp/10.0.0.1:7447`).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
