@@ -187,7 +187,8 @@ latency: funnelrt round-trip and loop-timing benchmarks (docs/benchmarks.md)
 
 usage: cargo bench --bench latency [-- OPTIONS]
   --quick        a short run (under 90 s) with the same rows
-  --only PREFIX  run only the rows whose name starts with PREFIX (e.g. rtt_, wake_)
+  --only PREFIX  run only the rows whose name starts with PREFIX (e.g. rtt_, wake_; several
+                 separated by commas: rtt_funnelrt_tunnel,rtt_udp)
   --help         this text
 Writes target/bench/latency.json and *.svg, appends to BENCHMARKS.md.";
 
@@ -227,7 +228,9 @@ fn main() {
 }
 
 fn wanted(opts: &Options, name: &str) -> bool {
-    opts.only.as_deref().is_none_or(|p| name.starts_with(p))
+    opts.only
+        .as_deref()
+        .is_none_or(|list| list.split(',').any(|p| name.starts_with(p)))
 }
 
 /// How long each part of the run takes.

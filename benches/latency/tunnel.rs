@@ -25,10 +25,9 @@ use crate::sys;
 /// UDP port of the pong peer on the controller host.
 const UDP_PORT: u16 = 7600;
 
-/// `current_exe --role ROLE ARGS..` as a command for a host, unpinned, output to stderr.
-fn peer(role: &str, args: &[String]) -> Result<Command, String> {
-    let exe = std::env::current_exe().map_err(|e| format!("current_exe: {e}"))?;
-    let mut cmd = Command::new(exe);
+/// Lets `cmd`'s process run on every core: the measuring process is pinned to core 0 and its
+/// children would inherit that.
+fn unpinned(cmd: &mut Command) {
     // SAFETY: `unpin` only calls sched_setaffinity, which is async-signal-safe.
     unsafe {
         use std::os::unix::process::CommandExt;
@@ -37,14 +36,23 @@ fn peer(role: &str, args: &[String]) -> Result<Command, String> {
             Ok(())
         });
     }
+}
+
+/// `current_exe --role ROLE ARGS..` as a command for a host, unpinned, output to stderr.
+fn peer(role: &str, args: &[String]) -> Result<Command, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("current_exe: {e}"))?;
+    let mut cmd = Command::new(exe);
+    unpinned(&mut cmd);
     cmd.arg("--role").arg(role).args(args);
     cmd.stdout(Stdio::null()).stderr(Stdio::inherit());
     Ok(cmd)
 }
 
-/// `funnelrt bridge` for `role` on a run's `prefix`, meeting at `endpoint`.
+/// `funnelrt bridge` for `role` on a run's `prefix`, meeting at `endpoint`, unpinned (as on its
+/// own host, where the scheduler places its threads).
 fn bridge(role: &str, prefix: &str, endpoint: &str) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_funnelrt"));
+    unpinned(&mut cmd);
     cmd.args(["bridge", "--role", role, "--services", prefix]);
     cmd.args([
         if role == "controller" {
