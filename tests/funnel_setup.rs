@@ -69,6 +69,12 @@ fn gain_fields_out_of_range_are_refused_by_name() {
             "rate_hz = 1000.0\nnew_output_bias = -0.01",
             "control.new_output_bias",
         ),
+        ("max = 0.04 ", "max = 0.0 ", "control.adaptive_bias.max"),
+        (
+            "target = 0.01 ",
+            "target = 0.01\ngain = -20.0\n",
+            "control.adaptive_bias.gain",
+        ),
     ] {
         let err = with_control("b-mismatch", from, to).unwrap_err();
         assert!(
@@ -123,20 +129,21 @@ fn the_non_minimum_phase_law_is_refused_on_a1_which_has_no_unstable_mode() {
 #[test]
 fn a_new_output_bias_that_cancels_p_is_refused_naming_the_field_and_lambda() {
     // docs/funnel-feedback.md §3b: p shrinks by 1 − λ b; on B λ ≈ 12 1/s, so b = 0.5 gives
-    // λ b ≈ 6.
-    let s = with_control(
-        "b-mismatch",
-        "rate_hz = 1000.0",
-        "rate_hz = 1000.0\nnew_output_bias = 0.5",
-    )
-    .unwrap();
-    let err = setup_error(&s);
-    assert!(
-        err.contains("control.new_output_bias")
-            && err.contains("lambda")
-            && err.contains("b-mismatch"),
-        "{err}"
-    );
+    // λ b ≈ 6, for the constant bias and for the adaptive bias's largest value alike.
+    for (from, to, field) in [
+        (
+            "rate_hz = 1000.0",
+            "rate_hz = 1000.0\nnew_output_bias = 0.5",
+            "control.new_output_bias",
+        ),
+        ("max = 0.04 ", "max = 0.5 ", "control.adaptive_bias.max"),
+    ] {
+        let err = setup_error(&with_control("b-mismatch", from, to).unwrap());
+        assert!(
+            err.contains(field) && err.contains("lambda") && err.contains("b-mismatch"),
+            "{field}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -212,6 +212,11 @@ pub struct ControlSpec {
     /// Default 0: the design of §3.
     #[serde(default)]
     pub new_output_bias: f64,
+    /// The bias that follows the plant (`[control.adaptive_bias]`, `docs/funnel-feedback.md`
+    /// §3b): an online estimate of the δy′ coefficient a model error puts into the new
+    /// output's rate, and a bias of the new output by it. Absent (the default): off.
+    #[serde(default)]
+    pub adaptive_bias: Option<AdaptiveBiasSpec>,
     /// Weights of the `ff+lqr` baseline (`[control.lqr]`, `docs/lqr.md`).
     #[serde(default)]
     pub lqr: LqrWeights,
@@ -221,6 +226,86 @@ pub struct ControlSpec {
     /// Default true; false leaves the clamping to the plant alone.
     #[serde(default = "default_knows_input_limit")]
     pub knows_input_limit: bool,
+}
+
+/// The non-minimum-phase law's bias that follows the plant (`[control.adaptive_bias]`,
+/// `docs/funnel-feedback.md` §3b): while the reference is at rest the law estimates w̃, the
+/// δy′ coefficient of χ′ on the true plant along the free direction per unit of p, by a
+/// normalized gradient on the momentum observer's residual, projected onto
+/// [−estimate_bound, estimate_bound]; the bias b = clamp(target − w̃, 0, max) reaches the new
+/// output through a critically damped second-order filter of bandwidth `bandwidth`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveBiasSpec {
+    /// Largest bias b_max (dimensionless, 0 < b_max < 1; setup refuses b_max λ ≥ 1).
+    /// Default 0.04.
+    #[serde(default = "default_bias_max")]
+    pub max: f64,
+    /// The w̃ the bias keeps at least (s, ≥ 0): the fast zero stays left of about −1/target.
+    /// Default 0.01.
+    #[serde(default = "default_bias_target")]
+    pub target: f64,
+    /// Adaptation gain of the normalized gradient (1/s, > 0). Default 20.
+    #[serde(default = "default_bias_gain")]
+    pub gain: f64,
+    /// Time constant of the high-pass that removes slow parts of the residual (s, > 0).
+    /// Default 0.1.
+    #[serde(default = "default_bias_high_pass")]
+    pub high_pass: f64,
+    /// Bandwidth of the bias filter (1/s, > 0): |b′| ≤ bandwidth · max / e. Default 10.
+    #[serde(default = "default_bias_bandwidth")]
+    pub bandwidth: f64,
+    /// Normalization of the gradient (squared unit of the regressor, > 0). Default 1.
+    #[serde(default = "default_bias_normalization")]
+    pub normalization: f64,
+    /// The box of the estimate, [−bound, bound] (s, > 0). Default 0.1.
+    #[serde(default = "default_bias_estimate_bound")]
+    pub estimate_bound: f64,
+    /// The reference counts as at rest (the estimate adapts) while |z_ref′| is below this
+    /// (unit of the internal coordinate per s, > 0) and y_ref′ = 0. Default 1e-4.
+    #[serde(default = "default_bias_rest_tolerance")]
+    pub rest_tolerance: f64,
+}
+
+fn default_bias_max() -> f64 {
+    0.04
+}
+fn default_bias_target() -> f64 {
+    0.01
+}
+fn default_bias_gain() -> f64 {
+    20.0
+}
+fn default_bias_high_pass() -> f64 {
+    0.1
+}
+fn default_bias_bandwidth() -> f64 {
+    10.0
+}
+fn default_bias_normalization() -> f64 {
+    1.0
+}
+fn default_bias_estimate_bound() -> f64 {
+    0.1
+}
+fn default_bias_rest_tolerance() -> f64 {
+    1e-4
+}
+
+impl AdaptiveBiasSpec {
+    /// Checks every field; errors name the field relative to `[control.adaptive_bias]`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if !(self.max > 0.0 && self.max < 1.0) {
+            return Err(ParamError::new("max", self.max, "0 < max < 1"));
+        }
+        check_nonnegative("target", self.target)?;
+        check_positive("gain", self.gain)?;
+        check_positive("high_pass", self.high_pass)?;
+        check_positive("bandwidth", self.bandwidth)?;
+        check_positive("normalization", self.normalization)?;
+        check_positive("estimate_bound", self.estimate_bound)?;
+        check_positive("rest_tolerance", self.rest_tolerance)
+    }
 }
 
 /// Weights of the time-varying LQR of the `ff+lqr` baseline (`[control.lqr]`): the stage cost
@@ -326,6 +411,7 @@ impl Default for ControlSpec {
             residual_time_constant: default_residual_time_constant(),
             sensor_time_constant: default_sensor_time_constant(),
             new_output_bias: 0.0,
+            adaptive_bias: None,
             lqr: LqrWeights::default(),
             knows_input_limit: default_knows_input_limit(),
         }
@@ -341,6 +427,9 @@ impl ControlSpec {
         check_positive("residual_time_constant", self.residual_time_constant)?;
         check_positive("sensor_time_constant", self.sensor_time_constant)?;
         self.lqr.validate().map_err(|e| e.in_section("lqr"))?;
+        if let Some(a) = &self.adaptive_bias {
+            a.validate().map_err(|e| e.in_section("adaptive_bias"))?;
+        }
         if !(self.alpha_max.is_finite() && self.alpha_max > 1.0) {
             return Err(ParamError::new(
                 "alpha_max",

@@ -605,6 +605,9 @@ pub enum CoverageError {
     /// The level lemma's conditions fail for the scenario's funnel and time scale.
     #[error("the a-priori level bounds fail: {0:?}")]
     Levels(Box<LevelBounds>),
+    /// The adaptive bias's largest value cancels p somewhere.
+    #[error(transparent)]
+    Bias(super::adaptive_bias::BiasTooLarge),
 }
 
 /// The nominal side of a coverage estimate, built once per scenario: the law's schedule and
@@ -659,6 +662,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
         let (_, design) = ChainDesign::for_scenario(&schedule, scenario).map_err(|e| match e {
             ChainSizingError::Levels(levels) => CoverageError::Levels(levels),
             ChainSizingError::Rate(rate) => CoverageError::Rate(rate),
+            ChainSizingError::Bias(bias) => CoverageError::Bias(bias),
         })?;
         Ok(Self {
             model,

@@ -7,6 +7,7 @@
 //! - [`gain`]: α(s) = 1/(1 − s) with its defined behaviour at the funnel boundary.
 //! - [`WithFeedforward`]: u = u_ff + u_fb from a feedforward law and a feedback law.
 
+pub mod adaptive_bias;
 pub mod certificate;
 pub mod coverage;
 pub mod gain;

@@ -35,6 +35,7 @@ use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::scenario::{ControlSpec, Scenario};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
+use super::adaptive_bias::{AdaptiveBias, AdaptiveBiasDesign, BiasTooLarge};
 use super::certificate::{Certificate, LevelBounds, ModeRate};
 use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
@@ -102,6 +103,8 @@ pub struct ChainDesign {
     pub residual_time_constant: f64,
     /// Time constant of the complementary filter of the tip sensor (s).
     pub sensor_time_constant: f64,
+    /// The bias that follows the plant (`[control.adaptive_bias]`), if any.
+    pub adaptive_bias: Option<AdaptiveBiasDesign>,
 }
 
 /// Why the chain could not be sized for a scenario ([`ChainDesign::for_scenario`]).
@@ -111,6 +114,8 @@ pub enum ChainSizingError {
     Levels(Box<LevelBounds>),
     /// The sampled-data criterion fails at the scenario's control rate.
     Rate(SampledCriterionError),
+    /// The adaptive bias's largest value cancels p somewhere (b_max λ ≥ 1).
+    Bias(BiasTooLarge),
 }
 
 impl ChainDesign {
@@ -131,13 +136,20 @@ impl ChainDesign {
         if !levels.feasible() {
             return Err(ChainSizingError::Levels(Box::new(levels)));
         }
-        let design = Self::new(
+        let mut design = Self::new(
             schedule,
             c,
             scenario.control_period(),
             [levels.level0, levels.reach],
         )
         .map_err(ChainSizingError::Rate)?;
+        if let Some(spec) = &c.adaptive_bias {
+            let observer = [c.rate_time_constant, c.residual_time_constant];
+            design.adaptive_bias = Some(
+                AdaptiveBiasDesign::of(spec, observer, schedule.lambda_max)
+                    .map_err(ChainSizingError::Bias)?,
+            );
+        }
         Ok((levels, design))
     }
 
@@ -196,6 +208,7 @@ impl ChainDesign {
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
             sensor_time_constant: spec.sensor_time_constant,
+            adaptive_bias: None,
         })
     }
 
@@ -295,6 +308,8 @@ pub struct NonMinimumPhaseState<const M: usize> {
     pub sensor: ComplementaryFilter<M>,
     /// The first step at which a level was measured on or outside its funnel.
     pub first_breach: Option<FirstBreach>,
+    /// The bias that follows the plant, if the design has one.
+    pub bias: Option<AdaptiveBias>,
 }
 
 /// The non-minimum-phase funnel law for one internal degree of freedom: immutable parameters
@@ -323,6 +338,7 @@ where
                 sensor: ComplementaryFilter::new(d.sensor_time_constant),
                 momentum: MomentumObserver::new([d.rate_time_constant, d.residual_time_constant]),
                 first_breach: None,
+                bias: d.adaptive_bias.map(AdaptiveBias::new),
             },
         }
     }
@@ -371,7 +387,7 @@ where
         status: &mut ControlStatus,
     ) -> (Vector<M>, Option<Tracking<M>>) {
         let t = meas.t.as_secs_f64();
-        let s = self.schedule.at(t, status);
+        let mut s = self.schedule.at(t, status);
         let d = &self.design;
         let (q, v) = (&meas.q, &meas.v);
         let mut dev = s.deviation(&self.model, &self.coords, q, v, &meas.y);
@@ -386,11 +402,19 @@ where
             .coords
             .momentum_rate_derivative(&self.model, q, v, &accel)[0]
             - s.eta2[2];
-        let [chi, model1, model2] = s.new_output(&dev);
         // The momentum residual r̂ (what the nominal model's η2' misses) and its exact rate:
         // level 1 = χ' + n r̂, level 2 its derivative χ'' + n' r̂ + n r̂'.
         let eta2 = dev.eta2[0] + s.eta2[0];
         let (r_hat, dr_hat) = state.momentum.update(t, eta2, dev.eta2[1] + s.eta2[1]);
+        if let Some(bias) = state.bias.as_mut() {
+            let scale = s.p.dot(&s.kappa[0]).signum() * s.kappa[0].norm();
+            let c = self.schedule.directions.row(0).transpose();
+            let phi = Vector::<2>::new(s.kappa[0].dot(&dev.y[1]), scale * c.dot(&dev.y[1]));
+            let at_rest = s.z[1].abs() < bias.rest_tolerance() && s.y[1].norm() < 1e-9;
+            let b = bias.update(t, &phi, s.n[0] * r_hat, at_rest);
+            s.apply_bias(b, &self.schedule.directions);
+        }
+        let [chi, model1, model2] = s.new_output(&dev);
         let chi1 = model1 + s.n[0] * r_hat;
         let chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
         let rho = self.funnel.radius(t);

@@ -52,6 +52,10 @@ pub struct ScheduleSample<const M: usize> {
     pub p: Vector<M>,
     /// (A S)⁻¹: inverse high-frequency gain of the new output, A = [directions; pᵀ].
     pub gain_inv: Matrix<M, M>,
+    /// κ, κ', κ'': the direction of an online bias b(t) of k, κ = (p₀ᵀd̂) d̂ (p₀ the unbiased
+    /// p, d̂ the free direction): k + b κ is the weight of δy with the bias
+    /// (`docs/funnel-feedback.md` §3b, the bias that follows the plant).
+    pub kappa: [Vector<M>; 3],
 }
 
 fn lerp3<T>(a: &[T; 3], b: &[T; 3], f: f64) -> [T; 3]
@@ -79,6 +83,7 @@ impl<const M: usize> ScheduleSample<M> {
             lambda: self.lambda * g + o.lambda * f,
             p: self.p * g + o.p * f,
             gain_inv: self.gain_inv * g + o.gain_inv * f,
+            kappa: lerp3(&self.kappa, &o.kappa, f),
         }
     }
 
@@ -136,6 +141,31 @@ impl<const M: usize> ScheduleSample<M> {
                 + 2.0 * k[1].dot(&y[1])
                 + k[0].dot(&y[2]),
         ]
+    }
+}
+
+impl<const M: usize> ScheduleSample<M> {
+    /// The sample with an online bias b(t) of k along κ (`b` = (b, b′, b″)): k, k′, k″ get
+    /// b κ and its rates, p gets b (κ′ − λκ) + b′ κ, and the inverse gain follows p.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn apply_bias(&mut self, b: [f64; 3], directions: &Matrix<M, M>) {
+        if b == [0.0; 3] {
+            return;
+        }
+        let kp = &self.kappa;
+        self.k[0] += kp[0] * b[0];
+        self.k[1] += kp[0] * b[1] + kp[1] * b[0];
+        self.k[2] += kp[0] * b[2] + kp[1] * (2.0 * b[1]) + kp[2] * b[0];
+        let mut a0 = *directions;
+        a0.set_row(M - 1, &self.p.transpose());
+        self.p += (kp[1] - kp[0] * self.lambda) * b[0] + kp[0] * b[1];
+        let mut a = *directions;
+        a.set_row(M - 1, &self.p.transpose());
+        if let Some(a_inv) = a.try_inverse() {
+            self.gain_inv = self.gain_inv * a0 * a_inv;
+        }
     }
 }
 
@@ -574,6 +604,15 @@ impl<const M: usize> NewOutputSchedule<M> {
         let mut weights = Weights::of(&rows, &r, period);
         // 4. Directions of the other new outputs: orthonormal complement of the mean p̂.
         let directions = complement_of_mean(&weights.p);
+        let free = free_of(&directions);
+        let kappa = with_rates(
+            weights
+                .p
+                .iter()
+                .map(|p| free * p.dot(&free))
+                .collect::<Vec<Vector<M>>>(),
+            period,
+        );
         if design.bias != 0.0 {
             weights.bias(&rows, table, &directions, design.bias, period)?;
         }
@@ -608,6 +647,7 @@ impl<const M: usize> NewOutputSchedule<M> {
                 lambda: weights.lambda[i],
                 p,
                 gain_inv,
+                kappa: kappa[i],
             });
         }
         Ok(Self {

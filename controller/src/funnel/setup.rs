@@ -64,6 +64,14 @@ pub enum FeedbackSetupError {
         /// What fails.
         source: ScheduleError,
     },
+    /// The adaptive bias's largest value cancels p somewhere (`docs/funnel-feedback.md` §3b).
+    #[error("{file}: [control] law = \"non-minimum-phase\": {source}")]
+    Bias {
+        /// The scenario file.
+        file: String,
+        /// What fails.
+        source: super::adaptive_bias::BiasTooLarge,
+    },
     /// The sampled top level cannot contract at the scenario's rate (`docs/funnel-feedback.md` §6).
     #[error(
         "{file}: control.rate_hz = {rate_hz}: {source}; raise control.rate_hz or lower \
@@ -262,6 +270,10 @@ where
                     ChainSizingError::Rate(source) => FeedbackSetupError::RateTooLow {
                         file: file.clone(),
                         rate_hz: c.rate_hz,
+                        source,
+                    },
+                    ChainSizingError::Bias(source) => FeedbackSetupError::Bias {
+                        file: file.clone(),
                         source,
                     },
                 })?;

@@ -1,0 +1,244 @@
+//! A bias of the new output that follows the plant (`docs/funnel-feedback.md` §3b): an online
+//! estimate ŵ of the sign-deciding coefficient w̃ = (w*ᵀd̂)/(p₀ᵀd̂) of the δy′ term a model
+//! error puts into χ′, and the bias b(t) = clamp(w_target − ŵ, 0, b_max) through a critically
+//! damped second-order filter, so that b, b′ and b″ are law states known exactly (the levels
+//! stay the true derivatives of χ, and level 1 stays u-free).
+//!
+//! The estimator regresses the momentum observer's residual of χ′, ε = n r̂, on the regressor
+//! φ = (κᵀδy′, (p₀ᵀd̂) cᵀδy′) (κ = (p₀ᵀd̂) d̂), both passed through the observer's own two
+//! low-pass stages (φ) and the same high-pass (ε and φ), which removes the residual along the
+//! reference (slow) and aligns the lags. Normalized gradient, projected onto the box
+//! [w_lo, w_hi] of every component.
+
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::scenario::AdaptiveBiasSpec;
+
+/// Why the adaptive bias cannot be used with a schedule: b_max λ ≥ 1 somewhere, where the
+/// largest bias would cancel or reverse p.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "control.adaptive_bias.max = {max} makes max * lambda = {product:.3} >= 1 (lambda = \
+     {lambda:.3} 1/s, the unstable mode's largest rate); allowed: max < 1/max lambda"
+)]
+pub struct BiasTooLarge {
+    /// b_max.
+    pub max: f64,
+    /// max_t λ (1/s).
+    pub lambda: f64,
+    /// b_max λ.
+    pub product: f64,
+}
+
+/// The estimator's and the bias filter's constants. Immutable after setup.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveBiasDesign {
+    /// Largest bias b_max (dimensionless, b_max λ < 1).
+    pub max: f64,
+    /// The w̃ the bias keeps at least (s): b = w_target − ŵ where ŵ is below it.
+    pub target: f64,
+    /// Adaptation gain γ of the normalized gradient (1/s).
+    pub gain: f64,
+    /// Time constant of the high-pass of ε and φ (s).
+    pub high_pass: f64,
+    /// Bandwidth ω_b of the bias filter (1/s).
+    pub bandwidth: f64,
+    /// Normalization ν of the gradient (units of φ², (χ/s)²).
+    pub normalization: f64,
+    /// The box of every estimated component (s).
+    pub bounds: [f64; 2],
+    /// Time constants of the momentum observer's two stages (s).
+    pub observer: [f64; 2],
+    /// The estimate adapts only while the reference is at rest: |z_ref′| below this (z unit/s)
+    /// and y_ref′ = 0 (the residual along a moving reference would bias it).
+    pub rest_tolerance: f64,
+}
+
+impl AdaptiveBiasDesign {
+    /// The design of `[control.adaptive_bias]` for a law whose momentum observer has the
+    /// stages `observer` (s) and whose unstable mode's rate is at most `lambda_max` (1/s).
+    pub fn of(
+        spec: &AdaptiveBiasSpec,
+        observer: [f64; 2],
+        lambda_max: f64,
+    ) -> Result<Self, BiasTooLarge> {
+        let product = spec.max * lambda_max;
+        if product.is_nan() || product >= 1.0 {
+            return Err(BiasTooLarge {
+                max: spec.max,
+                lambda: lambda_max,
+                product,
+            });
+        }
+        Ok(Self {
+            max: spec.max,
+            target: spec.target,
+            gain: spec.gain,
+            high_pass: spec.high_pass,
+            bandwidth: spec.bandwidth,
+            normalization: spec.normalization,
+            bounds: [-spec.estimate_bound, spec.estimate_bound],
+            observer,
+            rest_tolerance: spec.rest_tolerance,
+        })
+    }
+}
+
+/// The estimator's state and the bias with its two rates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveBias {
+    design: AdaptiveBiasDesign,
+    stage1: Vector<2>,
+    stage2: Vector<2>,
+    slow_phi: Vector<2>,
+    slow_eps: f64,
+    theta: Vector<2>,
+    bias: [f64; 3],
+    t_prev: Option<f64>,
+}
+
+impl AdaptiveBias {
+    /// The estimator at ŵ = 0 (the nominal plant) with b = 0.
+    pub fn new(design: AdaptiveBiasDesign) -> Self {
+        Self {
+            design,
+            stage1: Vector::<2>::zeros(),
+            stage2: Vector::<2>::zeros(),
+            slow_phi: Vector::<2>::zeros(),
+            slow_eps: 0.0,
+            theta: Vector::<2>::zeros(),
+            bias: [0.0; 3],
+            t_prev: None,
+        }
+    }
+
+    /// |z_ref′| below which the reference counts as at rest.
+    pub fn rest_tolerance(&self) -> f64 {
+        self.design.rest_tolerance
+    }
+
+    /// The estimate ŵ (s).
+    pub fn estimate(&self) -> f64 {
+        self.theta[0]
+    }
+
+    /// Feeds the regressor `phi` (κᵀδy′ and (p₀ᵀd̂) cᵀδy′) and the residual ε = n r̂ at time
+    /// t; returns (b, b′, b″).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn update(&mut self, t: f64, phi: &Vector<2>, eps: f64, adapt: bool) -> [f64; 3] {
+        let d = &self.design;
+        let Some(dt) = self.t_prev.filter(|&tp| t > tp).map(|tp| t - tp) else {
+            self.t_prev = Some(t);
+            self.stage1 = *phi;
+            self.stage2 = *phi;
+            self.slow_phi = *phi;
+            self.slow_eps = eps;
+            return self.bias;
+        };
+        self.t_prev = Some(t);
+        let beta = |tau: f64| -(-dt / tau).exp_m1();
+        self.stage1 += (phi - self.stage1) * beta(d.observer[0]);
+        self.stage2 += (self.stage1 - self.stage2) * beta(d.observer[1]);
+        let bh = beta(d.high_pass);
+        self.slow_phi += (self.stage2 - self.slow_phi) * bh;
+        self.slow_eps += (eps - self.slow_eps) * bh;
+        let x = self.stage2 - self.slow_phi;
+        let y = eps - self.slow_eps;
+        let err = y - self.theta.dot(&x);
+        if adapt {
+            self.theta += x * (dt * d.gain * err / (d.normalization + x.norm_squared()));
+        }
+        self.theta = self.theta.map(|w| w.clamp(d.bounds[0], d.bounds[1]));
+        let command = (d.target - self.theta[0]).clamp(0.0, d.max);
+        // b″ = ω_b² (b_cmd − b) − 2 ω_b b′, semi-implicit Euler.
+        let w = d.bandwidth;
+        let [b, db, _] = self.bias;
+        let ddb = w * w * (command - b) - 2.0 * w * db;
+        let db = db + dt * ddb;
+        let b = b + dt * db;
+        self.bias = [b, db, w * w * (command - b) - 2.0 * w * db];
+        self.bias
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn design() -> AdaptiveBiasDesign {
+        AdaptiveBiasDesign {
+            max: 0.04,
+            target: 0.01,
+            gain: 20.0,
+            high_pass: 0.1,
+            bandwidth: 10.0,
+            normalization: 1.0,
+            bounds: [-0.1, 0.1],
+            observer: [0.005, 0.01],
+            rest_tolerance: 1e-4,
+        }
+    }
+
+    /// ε = w φ passed through the observer's two stages, as the momentum observer returns the
+    /// residual of a plant whose χ′ carries w φ; φ an oscillation of 10 rad/s.
+    fn run(w: f64, adapt_until: f64) -> (AdaptiveBias, Vec<[f64; 3]>) {
+        let mut est = AdaptiveBias::new(design());
+        let (dt, mut lp1, mut lp2) = (1e-3, 0.0, 0.0);
+        let mut out = Vec::new();
+        for i in 0..3000 {
+            let t = i as f64 * dt;
+            let phi = Vector::<2>::new(5.0 * (10.0 * t).sin(), 0.0);
+            lp1 += (w * phi[0] - lp1) * -(-dt / 0.005f64).exp_m1();
+            lp2 += (lp1 - lp2) * -(-dt / 0.01f64).exp_m1();
+            out.push(est.update(t, &phi, lp2, t < adapt_until));
+        }
+        (est, out)
+    }
+
+    #[test]
+    fn the_estimate_finds_the_coefficient_and_the_bias_keeps_the_target() {
+        let (est, b) = run(-0.012, 3.0);
+        assert!((est.estimate() + 0.012).abs() < 1e-3, "{}", est.estimate());
+        // b = target − ŵ = 0.022 within the filter's settling.
+        assert!((b[2999][0] - 0.022).abs() < 1e-3, "{:?}", b[2999]);
+        // A plant on the stable side: no bias.
+        let (est, b) = run(0.03, 3.0);
+        assert!((est.estimate() - 0.03).abs() < 1e-3, "{}", est.estimate());
+        assert!(b[2999][0].abs() < 1e-6, "{:?}", b[2999]);
+    }
+
+    #[test]
+    fn the_estimate_stays_in_its_box_and_the_bias_below_its_maximum() {
+        let (est, b) = run(-0.5, 3.0);
+        assert_eq!(est.estimate(), -0.1);
+        assert!(
+            b.iter().all(|b| b[0] <= 0.04 + 1e-12 && b[0] >= 0.0),
+            "{:?}",
+            b[2999]
+        );
+    }
+
+    #[test]
+    fn without_rest_the_estimate_holds_and_the_bias_rates_are_its_derivatives() {
+        let (est, b) = run(-0.012, 0.0);
+        assert_eq!(est.estimate(), 0.0);
+        // Nominal estimate: b settles at the target.
+        assert!((b[2999][0] - 0.01).abs() < 1e-6, "{:?}", b[2999]);
+        // b′ is the rate of b over the step, b″ the rate of b′ over the next (semi-implicit
+        // Euler: exact on the grid).
+        for i in 2..300 {
+            let rate = (b[i][0] - b[i - 1][0]) / 1e-3;
+            assert!((rate - b[i][1]).abs() < 1e-9, "{i}: {rate} {:?}", b[i]);
+            let accel = (b[i][1] - b[i - 1][1]) / 1e-3;
+            assert!(
+                (accel - b[i - 1][2]).abs() < 1e-7,
+                "{i}: {accel} {:?}",
+                b[i - 1]
+            );
+        }
+        // The filter's rate stays below bandwidth · max / e (critically damped step).
+        let peak = b.iter().map(|b| b[1].abs()).fold(0.0, f64::max);
+        assert!(peak <= 10.0 * 0.01 / std::f64::consts::E * 1.02, "{peak}");
+    }
+}
