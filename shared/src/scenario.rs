@@ -199,6 +199,12 @@ pub struct ControlSpec {
     /// unactuated momentum's rate the nominal model does not explain (s). Default 0.05.
     #[serde(default = "default_residual_time_constant")]
     pub residual_time_constant: f64,
+    /// Time constant of the momentum observer's third stage, a low-pass after the residual's
+    /// (s, ≥ 0): level 2 of the law then reads the rate of that stage, through which the
+    /// measured momentum's noise (velocity noise) reaches the top level low-passed twice
+    /// instead of once (`docs/funnel-feedback.md` §4). 0 = no third stage. Default 0.
+    #[serde(default)]
+    pub smoothing_time_constant: f64,
     /// Time constant of the complementary filter of the tip sensor in the non-minimum-phase
     /// law: the sensor's noise is low-passed with it, the motion the nominal kinematics h'(q) v
     /// explain passes without lag (s). Default 0.02.
@@ -409,6 +415,7 @@ impl Default for ControlSpec {
             chi_share: None,
             rate_time_constant: default_rate_time_constant(),
             residual_time_constant: default_residual_time_constant(),
+            smoothing_time_constant: 0.0,
             sensor_time_constant: default_sensor_time_constant(),
             new_output_bias: 0.0,
             adaptive_bias: None,
@@ -425,6 +432,7 @@ impl ControlSpec {
         check_positive("time_scale", self.time_scale)?;
         check_positive("rate_time_constant", self.rate_time_constant)?;
         check_positive("residual_time_constant", self.residual_time_constant)?;
+        check_nonnegative("smoothing_time_constant", self.smoothing_time_constant)?;
         check_positive("sensor_time_constant", self.sensor_time_constant)?;
         self.lqr.validate().map_err(|e| e.in_section("lqr"))?;
         if let Some(a) = &self.adaptive_bias {

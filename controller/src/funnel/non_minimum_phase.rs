@@ -14,7 +14,7 @@
 //! a = a0(q, v) + W(q) S⁻¹ (y_ref'' + δy'' − b(q, v))   (accelerations consistent with δy'')
 //! δz'' = C a − z_ref'',   δη2'' = d/dt η2'(q, v) along (v, a) − η2_ref''
 //! χ, χ', χ'' = the Leibniz rule on χ = m δz + n δη2 + kᵀ δy    (true derivatives, nominal model)
-//! r̂, r̂' = momentum observer of η2' − η2'(q, v) (τ_d, then a low-pass τ_r; r̂' exact)
+//! r̂, r̂' = momentum observer of η2' − η2'(q, v) (τ_d, then low-passes τ_r, τ_s; r̂' exact)
 //! χ1 = χ' + n r̂,   χ2 = χ'' + n' r̂ + n r̂'  (= χ1')
 //! χ-chain:  e0 = ϕχ χ,  e1 = ϕχ χ1/ω + α(e0²) e0,  e2 = ϕχ χ2/ω² + α(e1²) e1
 //!           v_M = (ω³/ϕχ) k A_top(e2)
@@ -101,6 +101,8 @@ pub struct ChainDesign {
     pub rate_time_constant: f64,
     /// Time constant of the momentum observer's low-pass stage (s).
     pub residual_time_constant: f64,
+    /// Time constant of the momentum observer's third stage (s; 0: none).
+    pub smoothing_time_constant: f64,
     /// Time constant of the complementary filter of the tip sensor (s).
     pub sensor_time_constant: f64,
     /// The bias that follows the plant (`[control.adaptive_bias]`), if any.
@@ -207,6 +209,7 @@ impl ChainDesign {
             scale_chi: share * p_min / (recovery * reach),
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
+            smoothing_time_constant: spec.smoothing_time_constant,
             sensor_time_constant: spec.sensor_time_constant,
             adaptive_bias: None,
         })
@@ -336,7 +339,11 @@ where
                 last: ChainLevels::default(),
                 output_rate: RateObserver::new(d.rate_time_constant),
                 sensor: ComplementaryFilter::new(d.sensor_time_constant),
-                momentum: MomentumObserver::new([d.rate_time_constant, d.residual_time_constant]),
+                momentum: MomentumObserver::new([
+                    d.rate_time_constant,
+                    d.residual_time_constant,
+                    d.smoothing_time_constant,
+                ]),
                 first_breach: None,
                 bias: d.adaptive_bias.map(AdaptiveBias::new),
             },
@@ -486,28 +493,33 @@ where
 /// The residual of the momentum rate, d = η2'_true − η2'(q, v) (the part of the unactuated
 /// momentum's rate the nominal model does not explain), estimated without differentiating a
 /// measurement: a momentum observer ξ' = η2'(q, v) + r1, r1 = (η2 − ξ)/τ1 (r1 is then the
-/// first-order low-pass of d with τ1), followed by a second low-pass stage r̂' = (r1 − r̂)/τ2
-/// whose rate r̂' is known exactly (`docs/funnel-feedback.md` §4).
+/// first-order low-pass of d with τ1), followed by two low-pass stages r2' = (r1 − r2)/τ2 and
+/// r̂' = (r2 − r̂)/τ3. The rate r̂' is known exactly and reads r2, not r1: the measured
+/// momentum's noise, which r1 carries unfiltered (times 1/τ1), reaches the law's level 2 only
+/// through the low-pass τ2 (`docs/funnel-feedback.md` §4). With τ3 = 0 there is no third
+/// stage: r̂ = r2, r̂' = (r1 − r2)/τ2.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MomentumObserver {
-    tau: [f64; 2],
+    tau: [f64; 3],
     estimate: f64,
     rate: f64,
     correction: f64,
     filtered: f64,
+    smoothed: f64,
     t_prev: Option<f64>,
 }
 
 impl MomentumObserver {
-    /// An observer with the time constants (τ1, τ2) (s, > 0); it starts at its first sample
-    /// with zero residual.
-    pub fn new(tau: [f64; 2]) -> Self {
+    /// An observer with the time constants (τ1, τ2, τ3) (s; τ1, τ2 > 0, τ3 ≥ 0, 0 for no
+    /// third stage); it starts at its first sample with zero residual.
+    pub fn new(tau: [f64; 3]) -> Self {
         Self {
             tau,
             estimate: 0.0,
             rate: 0.0,
             correction: 0.0,
             filtered: 0.0,
+            smoothed: 0.0,
             t_prev: None,
         }
     }
@@ -527,23 +539,37 @@ impl MomentumObserver {
             None => {
                 self.estimate = eta2;
                 self.filtered = 0.0;
+                self.smoothed = 0.0;
             }
         }
         // r1 = (1 − e^{−Δt/τ1}) (η2 − ξ)/Δt: 1/τ1 times the error for Δt ≪ τ1, and the
         // error decays by e^{−Δt/τ1} per step at every sample period (no Euler bound on Δt).
-        let first = match self.t_prev.filter(|&tp| t > tp) {
+        // The third stage's rate is its change over the step divided by Δt (exact for the
+        // sampled stage, → (r2 − r̂)/τ3 for Δt ≪ τ3); its value at the end of the step,
+        // e^{−Δt/τ3} times that, would vanish for Δt ≫ τ3.
+        let (first, third_rate) = match self.t_prev.filter(|&tp| t > tp) {
             Some(tp) => {
                 let dt = t - tp;
                 let first = -(-dt / self.tau[0]).exp_m1() * (eta2 - self.estimate) / dt;
                 self.filtered += -(-dt / self.tau[1]).exp_m1() * (first - self.filtered);
-                first
+                let step = if self.tau[2] > 0.0 {
+                    -(-dt / self.tau[2]).exp_m1() * (self.filtered - self.smoothed)
+                } else {
+                    0.0
+                };
+                self.smoothed += step;
+                (first, step / dt)
             }
-            None => 0.0,
+            None => (0.0, 0.0),
         };
         self.rate = model_rate;
         self.correction = first;
         self.t_prev = Some(t);
-        (self.filtered, (first - self.filtered) / self.tau[1])
+        if self.tau[2] > 0.0 {
+            (self.smoothed, third_rate)
+        } else {
+            (self.filtered, (first - self.filtered) / self.tau[1])
+        }
     }
 }
 
@@ -665,5 +691,74 @@ where
 
     fn certificate(&self) -> Option<serde_json::Value> {
         serde_json::to_value(&self.params.certificate).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MomentumObserver;
+
+    /// Feeds `eta2(k)` at `rate_hz` with a zero model rate; returns every (r̂, r̂').
+    fn run(
+        tau: [f64; 3],
+        rate_hz: f64,
+        steps: usize,
+        eta2: impl Fn(usize) -> f64,
+    ) -> Vec<(f64, f64)> {
+        let mut obs = MomentumObserver::new(tau);
+        (0..steps)
+            .map(|k| obs.update(k as f64 / rate_hz, eta2(k), 0.0))
+            .collect()
+    }
+
+    /// Deterministic white noise in [−1, 1) (xorshift), enough for a standard deviation.
+    fn noise(k: usize) -> f64 {
+        let mut x = (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        for _ in 0..3 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+        }
+        (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    fn rms(x: &[(f64, f64)]) -> f64 {
+        (x.iter().map(|(_, r)| r * r).sum::<f64>() / x.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn the_third_stage_recovers_a_constant_residual_and_its_rate_is_its_change_per_step() {
+        // η2 = d t with a zero model rate: the residual is d.
+        let d = 0.3;
+        for rate_hz in [1000.0, 80.0] {
+            let out = run(
+                [0.005, 0.01, 0.005],
+                rate_hz,
+                (rate_hz * 0.5) as usize,
+                |k| d * k as f64 / rate_hz,
+            );
+            let (r_hat, dr_hat) = *out.last().unwrap();
+            assert!((r_hat - d).abs() < 1e-9, "{rate_hz} Hz: r̂ = {r_hat}");
+            assert!(dr_hat.abs() < 1e-6, "{rate_hz} Hz: r̂' = {dr_hat}");
+            // The rate is the exact rate of the sampled stage: summed over the steps it gives
+            // r̂'s change (the rate at the end of each step would fall short at 80 Hz, where
+            // Δt = 12.5 ms exceeds τ3).
+            let summed: f64 = out.iter().map(|(_, r)| r / rate_hz).sum();
+            assert!(
+                (summed - r_hat).abs() < 1e-12,
+                "{rate_hz} Hz: {summed} vs {r_hat}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_third_stage_low_passes_the_measured_momentums_noise_in_the_rate() {
+        let steps = 20_000;
+        let two = rms(&run([0.005, 0.01, 0.0], 1000.0, steps, noise)[1000..]);
+        let three = rms(&run([0.005, 0.01, 0.005], 1000.0, steps, noise)[1000..]);
+        // Two stages pass the noise with 1/(τ1 τ2) per sample; the third stage's rate reads
+        // the τ2-filtered value instead: about √(Δt/(2 τ2)) τ2/τ3 = 0.45 of it here.
+        assert!(three < 0.6 * two, "r̂' noise {three:.3e} against {two:.3e}");
+        assert!(three > 0.2 * two, "r̂' noise {three:.3e} against {two:.3e}");
     }
 }
