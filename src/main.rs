@@ -545,13 +545,6 @@ struct RunArgs {
     /// Keep both processes SCHED_OTHER, without mlockall.
     #[arg(long)]
     no_rt: bool,
-    /// Do not keep the run's two cores awake. By default the launcher runs one SCHED_IDLE
-    /// thread per core for the run's duration, so the VM's virtual CPUs never idle between
-    /// deadlines (an idle vCPU's wake-up can be late by milliseconds; docs/benchmarks.md,
-    /// "Idle states"). It takes only time no other thread wants, but both cores show busy.
-    /// Only with real-time scheduling: --no-rt leaves the cores alone too.
-    #[arg(long)]
-    no_keep_awake: bool,
     /// Service name prefix [default: funnelrt/run<pid>].
     #[arg(long)]
     services: Option<String>,
@@ -682,7 +675,6 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         plant: args.plant.clone(),
         wait: args.wait,
         no_rt: args.no_rt,
-        keep_awake: !args.no_keep_awake && !args.no_rt,
         services: args.services.clone(),
         cores: (0, 1),
         wait_for_restart: args.wait_for_restart,
@@ -727,7 +719,6 @@ fn default_run() -> anyhow::Result<()> {
         plant: PlantSelection::Ours(PlantChoice::Scenario),
         wait: WaitMode::Hybrid,
         no_rt: false,
-        no_keep_awake: false,
         services: None,
         wait_for_restart: false,
         two_hosts: false,

@@ -11,7 +11,6 @@
 
 pub mod external_plant;
 pub mod hosts;
-pub mod keep_awake;
 pub mod timing;
 pub mod two_hosts;
 pub mod watch;
@@ -53,8 +52,6 @@ pub struct RunSettings {
     pub wait: WaitMode,
     /// Keep both processes SCHED_OTHER.
     pub no_rt: bool,
-    /// Keep the run's cores awake for its duration ([`keep_awake`]).
-    pub keep_awake: bool,
     /// Service prefix [default: `funnelrt/run<pid>`].
     pub services: Option<String>,
     /// Cores of the controller and the plant.
@@ -255,14 +252,6 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         )?),
         None => None,
     };
-    let _awake = settings.keep_awake.then(|| {
-        let cores = [settings.cores.0, settings.cores.1];
-        let (awake, warnings) = keep_awake::KeepAwake::start(&cores, time_bound(&scenario));
-        for w in warnings {
-            eprintln!("funnelrt run: warning: {w}");
-        }
-        awake
-    });
     let (mut controller, mut plant) =
         start_processes(settings, &scenario, &prefix, table.as_deref(), two.as_mut())?;
 
@@ -364,13 +353,6 @@ impl Ended {
     }
 }
 
-/// When the launcher gives up on its children: the horizon plus 90 s from now. The controller
-/// ends itself after the horizon (or its own limits); this bound only catches a hung child.
-fn time_bound(scenario: &Scenario) -> Nanos {
-    let horizon = scenario.horizon[1] - scenario.horizon[0];
-    realtime::now() + Nanos::from_secs_f64(horizon + 90.0)
-}
-
 /// Waits for the children while watching the telemetry: a child that dies while the other
 /// runs is named at once and the survivor ended after the grace (unless waiting for a
 /// restart); a signal or the time bound ends both.
@@ -382,7 +364,10 @@ fn supervise(
     settings: &RunSettings,
     tick: &mut dyn FnMut() -> anyhow::Result<()>,
 ) -> anyhow::Result<Ended> {
-    let give_up = time_bound(scenario);
+    // Bounded wait: the controller ends itself after the horizon (or its own limits); this
+    // bound only catches a hung child.
+    let horizon = scenario.horizon[1] - scenario.horizon[0];
+    let give_up = realtime::now() + Nanos::from_secs_f64(horizon + 90.0);
     let mut ended = Ended {
         controller: None,
         plant: None,
