@@ -122,13 +122,17 @@ impl AdaptiveBias {
     }
 
     /// Feeds the regressor `phi` (κᵀδy′ and (p₀ᵀd̂) cᵀδy′) and the residual ε = n r̂ at time
-    /// t; returns (b, b′, b″).
+    /// t; returns (b, b′, b″). A time that does not advance (a restarted plant) starts the
+    /// estimator over, as [`AdaptiveBias::new`].
     ///
     /// # Allocation
     /// None.
     pub fn update(&mut self, t: f64, phi: &Vector<2>, eps: f64, adapt: bool) -> [f64; 3] {
         let d = &self.design;
         let Some(dt) = self.t_prev.filter(|&tp| t > tp).map(|tp| t - tp) else {
+            // The first sample, or time not advancing (a restarted plant starts again at the
+            // horizon's start): start over as a fresh estimator, the filters on this sample.
+            *self = Self::new(self.design);
             self.t_prev = Some(t);
             self.stage1 = *phi;
             self.stage2 = *phi;
@@ -206,6 +210,15 @@ mod tests {
         let (est, b) = run(0.03, 3.0);
         assert!((est.estimate() - 0.03).abs() < 1e-3, "{}", est.estimate());
         assert!(b[2999][0].abs() < 1e-6, "{:?}", b[2999]);
+    }
+
+    #[test]
+    fn a_time_that_does_not_advance_starts_the_estimator_over() {
+        let (mut est, b) = run(-0.012, 3.0);
+        assert!(b[2999][0] > 0.02 && est.estimate() < -0.01);
+        let phi = Vector::<2>::new(1.0, 0.0);
+        assert_eq!(est.update(0.0, &phi, 0.0, true), [0.0; 3]);
+        assert_eq!(est.estimate(), 0.0);
     }
 
     #[test]
