@@ -2,9 +2,9 @@
 //! the horizon's start, and the law then behaves as a fresh one, because its filters (the rate
 //! observer, the momentum observer and the adaptive bias of the non-minimum-phase law) restart
 //! on a time that does not advance and the rest of every law is a function of the measurement
-//! and the time. Checked
-//! in closed loop on B-mismatch with the best law of this build: after 1.5 s of a first run,
-//! the used law and a fresh one give bitwise equal commands over a second run from the start.
+//! and the time. Checked in closed loop on B-mismatch with the best law of this build: after
+//! 1.5 s of a first run, the used law and a fresh one give bitwise equal commands over a second
+//! run from the start.
 
 mod common;
 
