@@ -9,6 +9,12 @@
 //! low-pass stages (φ) and the same high-pass (ε and φ), which removes the residual along the
 //! reference (slow) and aligns the lags. Normalized gradient, projected onto the box
 //! [w_lo, w_hi] of every component.
+//!
+//! With the momentum observer's third stage (`[control] smoothing_time_constant` > 0, 5 ms on
+//! B) ε passes that stage too and φ does not, so ε lags φ by it: the lags are then not aligned.
+//! The two were built on separate branches and merged; every figure of `docs/funnel-feedback.md`
+//! §3b and `docs/robustness.md` §5 measured with both is with this lag. Passing φ through the
+//! third stage as well is the consistent choice, not yet built or measured.
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::AdaptiveBiasSpec;
