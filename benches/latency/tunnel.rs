@@ -48,12 +48,15 @@ fn peer(role: &str, args: &[String]) -> Result<Command, String> {
     Ok(cmd)
 }
 
-/// `funnelrt bridge` for `role` on a run's `prefix`, meeting at `endpoint`, unpinned (as on its
-/// own host, where the scheduler places its threads).
-fn bridge(role: &str, prefix: &str, endpoint: &str) -> Command {
+/// `funnelrt bridge` for `role` on a run's `prefix`, meeting at `endpoint`, all its threads on
+/// `core`: the core its host's process is not on, as on a host with a core for the bridge
+/// (docs/deployment.md). On the controller's host that lets zenoh's thread wait for the
+/// answer to a state without holding off the controller (`bridge/src/answer.rs`).
+fn bridge(role: &str, prefix: &str, endpoint: &str, core: usize) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_funnelrt"));
     unpinned(&mut cmd);
     cmd.args(["bridge", "--role", role, "--services", prefix]);
+    cmd.args(["--core", &core.to_string()]);
     cmd.args([
         if role == "controller" {
             "--listen"
@@ -184,8 +187,10 @@ pub fn udp(spec: &RowSpec) -> Result<Row, String> {
         .map_err(|e| e.to_string())?;
     let _children = Children(vec![pong]);
     let h = measure_on(&mut hosts, "udp-ping", &addr, spec)?;
+    let cores = format!("ping {}, pong {}", spec.ping_core, spec.peer_core);
     Ok(Row::new("rtt_udp", h, spec.policy.clone())
         .with("link", "veth pair between two network namespaces")
+        .with("cores", cores)
         .with("payload_bytes", crate::payload::sizes()))
 }
 
@@ -201,13 +206,13 @@ pub fn tunnel(spec: &RowSpec) -> Result<Row, String> {
     children.0.push(spawn(
         &mut hosts,
         Side::Controller,
-        bridge("controller", &prefix, &endpoint),
+        bridge("controller", &prefix, &endpoint, spec.ping_core),
         "bridge",
     )?);
     children.0.push(spawn(
         &mut hosts,
         Side::Plant,
-        bridge("plant", &prefix, &endpoint),
+        bridge("plant", &prefix, &endpoint, spec.peer_core),
         "bridge",
     )?);
     let ctrl_args = spec.peer_args(&[("--path", &prefix), ("--mode", "spin")]);
@@ -223,11 +228,16 @@ pub fn tunnel(spec: &RowSpec) -> Result<Row, String> {
         "{}; bridges SCHED_FIFO 85, poll threads 70",
         spec.policy.0
     ));
+    let cores = format!(
+        "plant {}, controller {}, plant's bridge {}, controller's bridge {}",
+        spec.ping_core, spec.peer_core, spec.peer_core, spec.ping_core
+    );
     Ok(Row::new("rtt_funnelrt_tunnel", h, policy)
         .with(
             "link",
             "veth pair between two network namespaces, zenoh tcp, two funnelrt bridges",
         )
+        .with("cores", cores)
         .with("payload_bytes", crate::payload::sizes()))
 }
 

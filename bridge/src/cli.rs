@@ -34,9 +34,17 @@ pub struct BridgeArgs {
     /// Interval of the clock pings to the peer bridge, ms (1..=1000).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub ping_ms: u32,
-    /// Core to pin the poll thread to (OS core id).
+    /// Core to pin the bridge's threads to, the poll thread and zenoh's (OS core id): one that
+    /// is not the loop's. Needed for `--answer-us`.
     #[arg(long)]
     pub core: Option<usize>,
+    /// On the controller's host with `--core`: after publishing a received state, zenoh's
+    /// thread waits up to this long, spinning, for the controller's input and sends it at once
+    /// (saving the poll thread's wake-up), as long as inputs have been following states that
+    /// closely (a state-triggered controller; a time-triggered one answers at its deadline,
+    /// later, and is left to the poll thread). 0: never (0..=1000).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(0..=1000))]
+    pub answer_us: u32,
     /// SCHED_FIFO priority (1..99) of the bridge and zenoh's threads (which receive, publish
     /// locally and answer pings), when permitted: above the loops' default 80, so that a sample
     /// arriving while a loop spins for its deadline is delivered at once (a few µs).
@@ -71,6 +79,7 @@ impl BridgeArgs {
             poll: Nanos(i64::from(self.poll_us) * 1_000),
             ping_period: Nanos(i64::from(self.ping_ms) * 1_000_000),
             core: self.core,
+            answer_window: Nanos(i64::from(self.answer_us) * 1_000),
             fifo_priority: (!self.no_rt).then_some(self.priority),
             poll_priority: (!self.no_rt).then_some(self.poll_priority),
             out_dir: self.out.clone(),

@@ -2,7 +2,8 @@
 //!
 //! Out: [`Outgoing::poll`] takes the newest local sample (iceoryx2, latest value) and puts its
 //! frame on zenoh; the bridge's poll thread calls it for each outgoing channel every poll
-//! interval (bounded: one receive per channel per round). In: [`subscribe`] declares a zenoh
+//! interval (bounded: one receive per channel per round), and on the controller's host the zenoh
+//! callback of a state may call it too ([`crate::answer`]). In: [`subscribe`] declares a zenoh
 //! callback subscriber that checks each frame ([`crate::wire::decode`], then the sequence per
 //! session), translates its times into the local clock ([`crate::clock`]) and publishes it into
 //! the local iceoryx2 service at once, on zenoh's receiving thread. The local service keeps the
@@ -12,12 +13,13 @@
 //! one host.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use funnelrt_shared::process::Sequenced;
-use funnelrt_shared::services::{IpcThreadsafe, Latest, Sender, SetupError};
+use funnelrt_shared::services::{Ipc, IpcThreadsafe, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 use iceoryx2::node::Node;
+use iceoryx2::service::Service;
 use zenoh::Wait as _;
 
 use crate::clock::{ClockEstimate, Clocked};
@@ -29,6 +31,8 @@ use crate::wire::{self, FRAME_REJECT_KINDS, FrameReject, MAX_FRAME, Plain};
 pub struct ChannelStats {
     /// Local samples put on zenoh.
     pub sent: AtomicU64,
+    /// Of `sent`, those put by the zenoh callback of a received state ([`crate::answer`]).
+    pub answered: AtomicU64,
     /// Frames received from the peer.
     pub received: AtomicU64,
     /// Received frames published into the local service.
@@ -42,7 +46,7 @@ pub struct ChannelStats {
 }
 
 impl ChannelStats {
-    fn bump(counter: &AtomicU64) {
+    pub(crate) fn bump(counter: &AtomicU64) {
         counter.fetch_add(1, Ordering::Relaxed);
     }
 
@@ -62,24 +66,38 @@ pub fn key<T: Bridged>(prefix: &str) -> String {
     T::CHANNEL.service_name(prefix)
 }
 
-/// The local reader and the zenoh writer of one outgoing channel.
-pub struct Outgoing<T: Bridged> {
-    rx: Latest<T>,
+/// What one [`Outgoing::poll`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Polled {
+    /// A new local sample was taken and put on zenoh (or the put failed: `io_faults`).
+    Sent,
+    /// No new local sample.
+    Nothing,
+    /// The other thread that polls this channel is in the middle of a poll (nothing done).
+    Busy,
+}
+
+/// The local reader and the zenoh writer of one outgoing channel (service type `S`: [`Ipc`]
+/// for the poll thread alone, [`IpcThreadsafe`] when the zenoh callback polls it too).
+pub struct Outgoing<T: Bridged, S: Service = Ipc> {
+    rx: Latest<T, S>,
     publisher: zenoh::pubsub::Publisher<'static>,
     hash: u64,
-    buf: [u8; MAX_FRAME],
+    /// Held from the receive to the end of the put: with two polling threads each sample is
+    /// taken once and put in order. A try-flag, never waited on.
+    busy: AtomicBool,
     stats: Arc<ChannelStats>,
 }
 
-impl<T: Bridged> Outgoing<T> {
+impl<T: Bridged, S: Service> Outgoing<T, S> {
     /// Subscribes to the local channel of `T` on `node` and declares its zenoh publisher.
     pub fn open(
-        node: &Node<funnelrt_shared::services::Ipc>,
+        node: &Node<S>,
         session: &zenoh::Session,
         prefix: &str,
         stats: Arc<ChannelStats>,
     ) -> Result<Self, SetupError> {
-        let rx = Latest::<T>::open(node, prefix)?;
+        let rx = Latest::<T, S>::open(node, prefix)?;
         let publisher = session
             .declare_publisher(key::<T>(prefix))
             .wait()
@@ -92,32 +110,44 @@ impl<T: Bridged> Outgoing<T> {
             rx,
             publisher,
             hash: wire::type_hash::<T>(),
-            buf: [0; MAX_FRAME],
+            busy: AtomicBool::new(false),
             stats,
         })
     }
 
-    /// Forwards the newest local sample if there is a new one; true when one was sent.
+    /// The channel's counters.
+    pub fn stats(&self) -> &ChannelStats {
+        &self.stats
+    }
+
+    /// Forwards the newest local sample if there is a new one and no other thread is polling
+    /// this channel right now.
     ///
     /// # Allocation
-    /// None in the bridge's code (fixed frame buffer); zenoh copies the frame into a buffer of
-    /// its own per put (counted in `bridge/tests/allocations.rs`).
-    pub fn poll(&mut self) -> bool {
-        match self.rx.newest() {
+    /// None in the bridge's code (a fixed frame buffer on the stack); zenoh copies the frame
+    /// into a buffer of its own per put (counted in `bridge/tests/allocations.rs`).
+    pub fn poll(&self) -> Polled {
+        if self.busy.swap(true, Ordering::Acquire) {
+            return Polled::Busy;
+        }
+        let polled = match self.rx.newest() {
             Ok(Some(value)) => {
-                let n = wire::encode(&value, self.hash, &mut self.buf);
-                match self.publisher.put(&self.buf[..n]).wait() {
+                let mut buf = [0u8; MAX_FRAME];
+                let n = wire::encode(&value, self.hash, &mut buf);
+                match self.publisher.put(&buf[..n]).wait() {
                     Ok(()) => ChannelStats::bump(&self.stats.sent),
                     Err(_) => ChannelStats::bump(&self.stats.io_faults),
                 }
-                true
+                Polled::Sent
             }
-            Ok(None) => false,
+            Ok(None) => Polled::Nothing,
             Err(_) => {
                 ChannelStats::bump(&self.stats.io_faults);
-                false
+                Polled::Nothing
             }
-        }
+        };
+        self.busy.store(false, Ordering::Release);
+        polled
     }
 }
 
@@ -142,7 +172,8 @@ impl AtomicSeqGuard {
     }
 }
 
-/// Checks one received frame and publishes it locally (the body of the zenoh callback).
+/// Checks one received frame and publishes it locally (the body of the zenoh callback); true
+/// when it was published.
 ///
 /// # Allocation
 /// None in the bridge's code (the frame is read into a stack value; iceoryx2 0.9.3's
@@ -154,13 +185,13 @@ fn deliver<T: Bridged>(
     clock: &ClockEstimate,
     tx: &Sender<T, IpcThreadsafe>,
     stats: &ChannelStats,
-) {
+) -> bool {
     ChannelStats::bump(&stats.received);
     let mut msg = match wire::decode::<T>(frame, hash) {
         Ok(msg) => msg,
         Err(reject) => {
             ChannelStats::bump(&stats.rejected[reject as usize]);
-            return;
+            return false;
         }
     };
     if T::HAS_TIMES {
@@ -168,28 +199,35 @@ fn deliver<T: Bridged>(
             Some(peer_minus_local) => msg.to_local(peer_minus_local),
             None => {
                 ChannelStats::bump(&stats.before_sync);
-                return;
+                return false;
             }
         }
     }
     if !guard.accept(msg.session(), msg.seq()) {
         ChannelStats::bump(&stats.rejected[FrameReject::SeqBackwards as usize]);
-        return;
+        return false;
     }
     match tx.send(&msg) {
-        Ok(()) => ChannelStats::bump(&stats.forwarded),
-        Err(_) => ChannelStats::bump(&stats.io_faults),
+        Ok(()) => {
+            ChannelStats::bump(&stats.forwarded);
+            true
+        }
+        Err(_) => {
+            ChannelStats::bump(&stats.io_faults);
+            false
+        }
     }
 }
 
 /// Opens the local publisher of `T` on `node` and declares the zenoh callback subscriber that
-/// feeds it from the peer.
+/// feeds it from the peer; `then` runs on the callback after each frame it published.
 pub fn subscribe<T: Bridged + 'static>(
     node: &Node<IpcThreadsafe>,
     session: &zenoh::Session,
     prefix: &str,
     clock: Arc<ClockEstimate>,
     stats: Arc<ChannelStats>,
+    then: impl Fn() + Send + Sync + 'static,
 ) -> Result<zenoh::pubsub::Subscriber<()>, SetupError> {
     let tx = Sender::<T, IpcThreadsafe>::open(node, prefix)?;
     let hash = wire::type_hash::<T>();
@@ -198,7 +236,9 @@ pub fn subscribe<T: Bridged + 'static>(
         .declare_subscriber(key::<T>(prefix))
         .callback(move |sample| {
             let payload = sample.payload().to_bytes();
-            deliver(&payload, hash, &guard, &clock, &tx, &stats);
+            if deliver(&payload, hash, &guard, &clock, &tx, &stats) {
+                then();
+            }
         })
         .wait()
         .map_err(|e| SetupError {

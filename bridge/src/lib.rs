@@ -4,13 +4,16 @@
 //!
 //! One bridge runs beside each process, in its iceoryx2 instance: the controller's bridge sends
 //! `control_input` and `telemetry` and receives `plant_state`; the plant's bridge the other way
-//! round. Out: a poll thread takes each new local sample every poll interval ([`forward`]). In:
+//! round. Out: a poll thread takes each new local sample every poll interval ([`forward`]); on
+//! the controller's host, pinned, the state's zenoh callback also puts an input that follows at
+//! once ([`answer`]). In:
 //! a zenoh callback subscriber checks each frame ([`wire`]), translates its times into the local
 //! clock ([`clock`], estimated by ping-pong over the same link, [`sync`]) and publishes it into
 //! the local service at once. The processes themselves are unchanged: on each host they see
 //! the same services as on one host, with times on their own clock.
 #![deny(missing_docs)]
 
+pub mod answer;
 pub mod cli;
 pub mod clock;
 pub mod forward;
@@ -28,6 +31,7 @@ use funnelrt_shared::realtime::{self, WaitMode};
 use funnelrt_shared::services::{self, Channel, IpcThreadsafe};
 use funnelrt_shared::time::Nanos;
 
+use answer::Answer;
 use clock::ClockEstimate;
 use forward::{ChannelStats, Outgoing};
 use report::{BridgeReport, ChannelReport, ClockReport};
@@ -87,8 +91,11 @@ pub struct BridgeConfig {
     pub poll: Nanos,
     /// Interval of the clock pings.
     pub ping_period: Nanos,
-    /// Core of the poll thread (None: not pinned).
+    /// Core of all the bridge's threads, the poll thread's and zenoh's (None: not pinned).
     pub core: Option<usize>,
+    /// On the controller's host, pinned: how long the state's zenoh callback waits for the
+    /// input that answers it ([`answer`]; zero: not at all).
+    pub answer_window: Nanos,
     /// SCHED_FIFO priority of the whole bridge (zenoh's threads inherit it), None: SCHED_OTHER.
     pub fifo_priority: Option<i32>,
     /// SCHED_FIFO priority of the poll thread (None: as the process).
@@ -138,6 +145,18 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
     for w in &rt_warnings {
         eprintln!("funnelrt bridge ({}): warning: {w}", config.role.name());
     }
+    // Also before zenoh starts its threads, so that they inherit the core.
+    let pinned = match config.core.map(realtime::pin_to_core) {
+        Some(Err(e)) => {
+            eprintln!(
+                "funnelrt bridge ({}): warning: not pinned: {e}",
+                config.role.name()
+            );
+            false
+        }
+        Some(Ok(())) => true,
+        None => false,
+    };
     services::cleanup_dead_nodes();
     let session = session::open(&config.endpoints)?;
     let clock = Arc::new(ClockEstimate::new(EXCHANGES_KEPT));
@@ -147,20 +166,37 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         "funnelrt_bridge_{}_in",
         config.role.name()
     ))?;
+    let answer = (config.role == Role::Controller && pinned && config.answer_window.0 > 0)
+        .then(|| {
+            let s = stats[channel_index(Channel::ControlInput)].clone();
+            Outgoing::open(&node, &session, &config.prefix, s)
+                .map(|input| Arc::new(Answer::new(Arc::new(input), config.answer_window)))
+        })
+        .transpose()?;
     let mut subscribers = Vec::new();
     for &c in config.role.incoming() {
         let (clock, s) = (clock.clone(), stats[channel_index(c)].clone());
         let (n, z, p) = (&node, &session, config.prefix.as_str());
         subscribers.push(match c {
-            Channel::PlantState => forward::subscribe::<StateMsg>(n, z, p, clock, s)?,
-            Channel::ControlInput => forward::subscribe::<ControlInput>(n, z, p, clock, s)?,
-            Channel::Telemetry => forward::subscribe::<ControllerTelemetry>(n, z, p, clock, s)?,
+            Channel::PlantState => {
+                let answer = answer.clone();
+                let then = move || {
+                    if let Some(a) = &answer {
+                        a.after_state();
+                    }
+                };
+                forward::subscribe::<StateMsg>(n, z, p, clock, s, then)?
+            }
+            Channel::ControlInput => forward::subscribe::<ControlInput>(n, z, p, clock, s, || {})?,
+            Channel::Telemetry => {
+                forward::subscribe::<ControllerTelemetry>(n, z, p, clock, s, || {})?
+            }
         });
     }
     let sync = sync::ClockSync::declare(&session, &config.prefix, config.role, clock.clone())?;
 
     let stop = Arc::new(AtomicBool::new(false));
-    let poller = spawn_poller(config, &session, &stats, stop.clone())?;
+    let poller = spawn_poller(config, &session, &stats, answer, stop.clone())?;
 
     let started = realtime::now();
     let mut said = [[false; wire::FRAME_REJECT_KINDS]; 3];
@@ -208,14 +244,16 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
     Ok(report)
 }
 
-/// Starts the poll thread; its iceoryx2 node and ports are created on it (they are not `Send`).
+/// Starts the poll thread; its iceoryx2 node and ports are created on it (they are not `Send`),
+/// but for the input channel shared with the state's callback (`answer`).
 fn spawn_poller(
     config: &BridgeConfig,
     session: &zenoh::Session,
     stats: &AllStats,
+    answer: Option<Arc<Answer>>,
     stop: Arc<AtomicBool>,
 ) -> Result<std::thread::JoinHandle<Result<(), String>>, BridgeError> {
-    let (role, prefix, poll, core) = (config.role, config.prefix.clone(), config.poll, config.core);
+    let (role, prefix, poll) = (config.role, config.prefix.clone(), config.poll);
     let priority = config
         .poll_priority
         .filter(|_| config.fifo_priority.is_some());
@@ -224,12 +262,6 @@ fn spawn_poller(
     let handle = std::thread::Builder::new()
         .name("bridge-poll".into())
         .spawn(move || {
-            if let Some(Err(e)) = core.map(realtime::pin_to_core) {
-                eprintln!(
-                    "funnelrt bridge ({}): warning: not pinned: {e}",
-                    role.name()
-                );
-            }
             if let Some(p) = priority {
                 let param = libc::sched_param {
                     sched_priority: p.clamp(1, 99),
@@ -238,8 +270,8 @@ fn spawn_poller(
                 // thread at the process's priority (the process was raised already).
                 unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
             }
-            let opened = open_outgoing(role, &prefix, &session, &stats);
-            let (_node, (mut state, mut input, mut telemetry)) = match opened {
+            let opened = open_outgoing(role, &prefix, &session, &stats, answer.is_none());
+            let (_node, (state, input, telemetry)) = match opened {
                 Ok(ports) => {
                     let _ = ready_tx.send(Ok(()));
                     ports
@@ -251,13 +283,16 @@ fn spawn_poller(
             };
             while !stop.load(Ordering::Acquire) {
                 // One receive per channel per round: bounded, and latest value.
-                if let Some(o) = state.as_mut() {
+                if let Some(o) = &state {
                     o.poll();
                 }
-                if let Some(o) = input.as_mut() {
+                if let Some(o) = &input {
                     o.poll();
                 }
-                if let Some(o) = telemetry.as_mut() {
+                if let Some(a) = &answer {
+                    a.poll();
+                }
+                if let Some(o) = &telemetry {
                     o.poll();
                 }
                 forward::nap(poll);
@@ -279,14 +314,18 @@ type OutgoingPorts = (
     Option<Outgoing<ControllerTelemetry>>,
 );
 
+/// The ports of `role`'s outgoing channels on a new node; the input's only with `with_input`
+/// (without, [`Answer`] has it).
 fn open_outgoing(
     role: Role,
     prefix: &str,
     session: &zenoh::Session,
     stats: &AllStats,
+    with_input: bool,
 ) -> Result<(services::IpcNode, OutgoingPorts), services::SetupError> {
     let node = services::create_node(&format!("funnelrt_bridge_{}_out", role.name()))?;
-    let sends = |c: Channel| role.outgoing().contains(&c);
+    let sends =
+        |c: Channel| role.outgoing().contains(&c) && (with_input || c != Channel::ControlInput);
     let st = |c: Channel| stats[channel_index(c)].clone();
     let ports = (
         sends(Channel::PlantState)

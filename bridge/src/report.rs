@@ -18,6 +18,8 @@ pub struct ChannelReport {
     pub direction: String,
     /// Local samples put on zenoh.
     pub sent: u64,
+    /// Of `sent`, those put by the zenoh callback of a received state (`crate::answer`).
+    pub answered: u64,
     /// Frames received from the peer.
     pub received: u64,
     /// Received frames published locally.
@@ -41,6 +43,7 @@ impl ChannelReport {
             channel: channel.into(),
             direction: direction.into(),
             sent: stats.sent.load(Ordering::Relaxed),
+            answered: stats.answered.load(Ordering::Relaxed),
             received: stats.received.load(Ordering::Relaxed),
             forwarded: stats.forwarded.load(Ordering::Relaxed),
             before_sync: stats.before_sync.load(Ordering::Relaxed),

@@ -8,7 +8,7 @@ use std::io::Write as _;
 use std::sync::Arc;
 
 use funnelrt_bridge::clock::{ClockEstimate, Clocked};
-use funnelrt_bridge::forward::{ChannelStats, Outgoing};
+use funnelrt_bridge::forward::{ChannelStats, Outgoing, Polled};
 use funnelrt_bridge::session::{self, Endpoints};
 use funnelrt_bridge::wire::{self, MAX_FRAME};
 use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
@@ -91,18 +91,18 @@ fn polling_and_encoding_a_local_sample_allocates_nothing_but_zenohs_own_copy() {
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let node = services::create_node("bridge_alloc_out").unwrap();
     let stats = Arc::new(ChannelStats::default());
-    let mut out = Outgoing::<StateMsg>::open(&node, &z, &prefix, stats.clone()).unwrap();
+    let out = Outgoing::<StateMsg>::open(&node, &z, &prefix, stats.clone()).unwrap();
     let writer = Sender::<StateMsg>::open(&node, &prefix).unwrap();
     let mut state = StateMsg::from_measurement::<2, 1>(
         &Measurement::default(),
         &funnelrt_shared::model::Vector::<1>::zeros(),
     );
     writer.send(&state).unwrap();
-    assert!(out.poll());
+    assert_eq!(out.poll(), Polled::Sent);
     // Without a new sample a poll receives nothing and allocates nothing.
     let before = allocations();
     for _ in 0..SAMPLES {
-        assert!(!out.poll());
+        assert_eq!(out.poll(), Polled::Nothing);
     }
     assert_eq!(
         allocations() - before,
@@ -113,7 +113,7 @@ fn polling_and_encoding_a_local_sample_allocates_nothing_but_zenohs_own_copy() {
     for k in 0..SAMPLES {
         state.seq = k + 1;
         writer.send(&state).unwrap();
-        assert!(out.poll());
+        assert_eq!(out.poll(), Polled::Sent);
     }
     let per_sample = (allocations() - before) as f64 / SAMPLES as f64;
     let _ = writeln!(
