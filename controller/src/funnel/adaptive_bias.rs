@@ -14,7 +14,9 @@
 //! B) ε passes that stage too and φ does not, so ε lags φ by it: the lags are then not aligned.
 //! The two were built on separate branches and merged; every figure of `docs/funnel-feedback.md`
 //! §3b and `docs/robustness.md` §5 measured with both is with this lag. Passing φ through the
-//! third stage as well is the consistent choice, not yet built or measured.
+//! third stage as well, the consistent choice, was built and measured (§3b, the table of what
+//! was tried): 875 of 1000 wide draws held against 876, moderate and the filed plant unchanged;
+//! not kept, since the estimate's error is elsewhere (the regressor lacks the δy and δx terms).
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::AdaptiveBiasSpec;
