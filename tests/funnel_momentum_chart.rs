@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use funnelrt::simulate::simulate_scenario;
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::{GeneratorOptions, generate};
+use funnelrt_controller::funnel::non_minimum_phase::residual_acceleration;
 use funnelrt_controller::funnel::schedule::NewOutputSchedule;
 use funnelrt_controller::internal::{InternalCoordinates, ZeroDynamics};
 use funnelrt_shared::model::dynamics::AffineDynamics;
@@ -184,4 +185,43 @@ fn the_rate_of_the_new_output_is_free_of_the_input_at_closed_loop_states_off_the
         largest_old > 1e-4,
         "velocity chart u-coefficient {largest_old:.3e}"
     );
+}
+
+#[test]
+fn the_residual_acceleration_carries_the_momentum_residual_and_leaves_constraints_and_output_alone()
+{
+    // Level 2 with `residual_acceleration` differentiates along a + Δa(r̂): Δa must change the
+    // unactuated momentum's rate by r and neither the constraint nor the output acceleration
+    // (which the rate observer already sees), at states off the reference.
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/b-mismatch.toml");
+    let scenario = Scenario::load(path).unwrap();
+    assert!(
+        scenario.control.residual_acceleration,
+        "B-mismatch has it on"
+    );
+    let System::FiveBar { model, .. } = &scenario.system else {
+        panic!("five-bar")
+    };
+    let model: FiveBar = *model;
+    let coords = InternalCoordinates::fivebar(&model);
+    let states = closed_loop_states(&scenario, 100);
+    let r = 3.0; // the size of n r̂ / n on B-mismatch in the deceleration
+    let mut worst = 0.0f64;
+    for (_, q, _) in &states {
+        let da = residual_acceleration(&model, &coords, q, r).unwrap();
+        let (mut g, mut h, mut mass) = (
+            Matrix::<2, 5>::zeros(),
+            Matrix::<2, 5>::zeros(),
+            Matrix::<5, 5>::zeros(),
+        );
+        model.constraint_jacobian(q, &mut g);
+        model.output_jacobian(q, &mut h);
+        model.mass_matrix(q, &mut mass);
+        let scale = da.norm() * (g.norm() + h.norm());
+        worst = worst
+            .max((g * da).norm() / scale)
+            .max((h * da).norm() / scale)
+            .max(((coords.momentum * mass * da)[0] - r).abs() / r);
+    }
+    assert!(worst < 1e-12, "residual acceleration off by {worst:.3e}");
 }

@@ -205,6 +205,13 @@ pub struct ControlSpec {
     /// instead of once (`docs/funnel-feedback.md` §4). 0 = no third stage. Default 0.
     #[serde(default)]
     pub smoothing_time_constant: f64,
+    /// Whether level 2 of the non-minimum-phase law takes the momentum residual into the
+    /// accelerations it differentiates along: the direction the rate observer does not see
+    /// (the unactuated momentum's) gets the estimate r̂ instead of the nominal model's zero, so
+    /// that level 2 is the rate of level 1 on the true plant too, up to the observer's lag
+    /// (`docs/funnel-feedback.md` §4). Default false (the nominal model's accelerations).
+    #[serde(default)]
+    pub residual_acceleration: bool,
     /// Time constant of the complementary filter of the tip sensor in the non-minimum-phase
     /// law: the sensor's noise is low-passed with it, the motion the nominal kinematics h'(q) v
     /// explain passes without lag (s). Default 0.02.
@@ -416,6 +423,7 @@ impl Default for ControlSpec {
             rate_time_constant: default_rate_time_constant(),
             residual_time_constant: default_residual_time_constant(),
             smoothing_time_constant: 0.0,
+            residual_acceleration: false,
             sensor_time_constant: default_sensor_time_constant(),
             new_output_bias: 0.0,
             adaptive_bias: None,

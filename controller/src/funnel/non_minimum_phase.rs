@@ -12,10 +12,12 @@
 //! δy = ŷ − y_ref,         δy' = h'(q) v − y_ref',    δy'' = rate observer of δy' (τ_d)
 //! ŷ' = h'(q) v + (y − ŷ)/τ_y                  (complementary filter of the tip sensor y)
 //! a = a0(q, v) + W(q) S⁻¹ (y_ref'' + δy'' − b(q, v))   (accelerations consistent with δy'')
+//!     + [G; h'; N M]⁻¹ (0, 0, r̂)        (with `residual_acceleration`: N M a = η2' − N Ṁ v + r̂)
 //! δz'' = C a − z_ref'',   δη2'' = d/dt η2'(q, v) along (v, a) − η2_ref''
 //! χ, χ', χ'' = the Leibniz rule on χ = m δz + n δη2 + kᵀ δy    (true derivatives, nominal model)
 //! r̂, r̂' = momentum observer of η2' − η2'(q, v) (τ_d, then low-passes τ_r, τ_s; r̂' exact)
-//! χ1 = χ' + n r̂,   χ2 = χ'' + n' r̂ + n r̂'  (= χ1')
+//! χ1 = χ' + n r̂,   χ2 = χ'' + n' r̂ + n r̂'  (= χ1'; on the true plant up to the observer's
+//!                                           lag with `residual_acceleration`)
 //! χ-chain:  e0 = ϕχ χ,  e1 = ϕχ χ1/ω + α(e0²) e0,  e2 = ϕχ χ2/ω² + α(e1²) e1
 //!           v_M = (ω³/ϕχ) k A_top(e2)
 //! other j:  e0 = ϕc c_jᵀδy,  e1 = ϕc c_jᵀδy'/ω + α(e0²) e0,   v_j = (ω²/ϕc) k A_top(e1)
@@ -31,7 +33,8 @@
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::dynamics::AffineDynamics;
-use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::model::linalg::solve_vector;
+use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::{ControlSpec, Scenario};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
@@ -103,6 +106,9 @@ pub struct ChainDesign {
     pub residual_time_constant: f64,
     /// Time constant of the momentum observer's third stage (s; 0: none).
     pub smoothing_time_constant: f64,
+    /// Whether level 2 differentiates along accelerations that carry the momentum residual r̂
+    /// in the unobserved (unactuated momentum) direction (`docs/funnel-feedback.md` §4).
+    pub residual_acceleration: bool,
     /// Time constant of the complementary filter of the tip sensor (s).
     pub sensor_time_constant: f64,
     /// The bias that follows the plant (`[control.adaptive_bias]`), if any.
@@ -210,6 +216,7 @@ impl ChainDesign {
             rate_time_constant: spec.rate_time_constant,
             residual_time_constant: spec.residual_time_constant,
             smoothing_time_constant: spec.smoothing_time_constant,
+            residual_acceleration: spec.residual_acceleration,
             sensor_time_constant: spec.sensor_time_constant,
             adaptive_bias: None,
         })
@@ -400,19 +407,23 @@ where
         let mut dev = s.deviation(&self.model, &self.coords, q, v, &meas.y);
         // The tip sensor through the complementary filter with the kinematic rate δy'.
         dev.y[0] = state.sensor.update(t, &meas.y, &(dev.y[1] + s.y[1])) - s.y[0];
+        // The momentum residual r̂ (what the nominal model's η2' misses) and its exact rate:
+        // level 1 = χ' + n r̂, level 2 its derivative χ'' + n' r̂ + n r̂'.
+        let eta2 = dev.eta2[0] + s.eta2[0];
+        let (r_hat, dr_hat) = state.momentum.update(t, eta2, dev.eta2[1] + s.eta2[1]);
         // δy'' from the measured velocities; the accelerations of the nominal model that go
-        // with it give δz'' and δη2''.
+        // with it (and, with `residual_acceleration`, the residual r̂ in the unactuated
+        // momentum's direction, which δy'' does not see) give δz'' and δη2''.
         dev.y[2] = state.output_rate.rate(t, &dev.y[1]);
-        let accel = self.acceleration(q, v, &(s.y[2] + dev.y[2]), status);
+        let mut accel = self.acceleration(q, v, &(s.y[2] + dev.y[2]), status);
+        if d.residual_acceleration {
+            accel += self.residual_acceleration(q, r_hat, status);
+        }
         dev.z[2] = (self.coords.position * accel)[0] - s.z[2];
         dev.eta2[2] = self
             .coords
             .momentum_rate_derivative(&self.model, q, v, &accel)[0]
             - s.eta2[2];
-        // The momentum residual r̂ (what the nominal model's η2' misses) and its exact rate:
-        // level 1 = χ' + n r̂, level 2 its derivative χ'' + n' r̂ + n r̂'.
-        let eta2 = dev.eta2[0] + s.eta2[0];
-        let (r_hat, dr_hat) = state.momentum.update(t, eta2, dev.eta2[1] + s.eta2[1]);
         if let Some(bias) = state.bias.as_mut() {
             let scale = s.p.dot(&s.kappa[0]).signum() * s.kappa[0].norm();
             let c = self.schedule.directions.row(0).transpose();
@@ -488,6 +499,60 @@ where
             }
         }
     }
+
+    /// [`residual_acceleration`] with this law's nominal model and chart; zero, with
+    /// [`ControlStatus::BAD_MEASUREMENT`], where the chart matrix is singular.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn residual_acceleration(
+        &self,
+        q: &Vector<N>,
+        r: f64,
+        status: &mut ControlStatus,
+    ) -> Vector<N> {
+        residual_acceleration(&self.model, &self.coords, q, r).unwrap_or_else(|| {
+            status.insert(ControlStatus::BAD_MEASUREMENT);
+            Vector::<N>::zeros()
+        })
+    }
+}
+
+/// The acceleration change that carries the momentum residual `r` (the part of the unactuated
+/// momentum's rate the nominal model misses) and nothing else: Δa with G Δa = 0 (the
+/// constraints), h′ Δa = 0 (the output acceleration, which the law's rate observer already
+/// sees) and N M Δa = r, i.e. [G; h′; N M] Δa = (0, 0, r) with the chart matrix of
+/// `InternalCoordinates::recover`, at the configuration q of the nominal `model`. Added to the
+/// accelerations level 2 differentiates along, it makes level 2 the rate of level 1 on the
+/// true plant up to the observer's lag (`docs/funnel-feedback.md` §4). `None` where the chart
+/// matrix is singular.
+///
+/// # Allocation
+/// None.
+pub fn residual_acceleration<Mo, const N: usize, const L: usize, const M: usize>(
+    model: &Mo,
+    coords: &InternalCoordinates<N, 1>,
+    q: &Vector<N>,
+    r: f64,
+) -> Option<Vector<N>>
+where
+    Mo: Model<N, L, M>,
+{
+    let mut constraint = Matrix::<L, N>::zeros();
+    let mut output = Matrix::<M, N>::zeros();
+    let mut mass = Matrix::<N, N>::zeros();
+    model.constraint_jacobian(q, &mut constraint);
+    model.output_jacobian(q, &mut output);
+    model.mass_matrix(q, &mut mass);
+    let mut chart = Matrix::<N, N>::zeros();
+    chart.view_mut((0, 0), (L, N)).copy_from(&constraint);
+    chart.view_mut((L, 0), (M, N)).copy_from(&output);
+    chart
+        .view_mut((L + M, 0), (1, N))
+        .copy_from(&(coords.momentum * mass));
+    let mut rhs = Vector::<N>::zeros();
+    rhs[L + M] = r;
+    solve_vector(&chart, &rhs)
 }
 
 /// The residual of the momentum rate, d = η2'_true − η2'(q, v) (the part of the unactuated
