@@ -188,7 +188,8 @@ latency: funnelrt round-trip and loop-timing benchmarks (docs/benchmarks.md)
 usage: cargo bench --bench latency [-- OPTIONS]
   --quick        a short run (under 90 s) with the same rows
   --only PREFIX  run only the rows whose name starts with PREFIX (e.g. rtt_, wake_; several
-                 separated by commas: rtt_funnelrt_tunnel,rtt_udp)
+                 separated by commas: rtt_funnelrt_tunnel,rtt_udp); the goals table then
+                 lists only the goals whose rows ran
   --help         this text
 Writes target/bench/latency.json and *.svg, appends to BENCHMARKS.md.";
 
@@ -503,7 +504,11 @@ fn run(opts: &Options) -> Result<(), String> {
         }
     }
 
-    let goals = report::goals(&run.rows, opts.quick);
+    let mut goals = report::goals(&run.rows, opts.quick);
+    if opts.only.is_some() {
+        // A partial run judges the goals whose rows it ran; the rest are not this run's.
+        goals.retain(|g| g.verdict != report::Verdict::NotEvaluable);
+    }
     report::print(&run.rows, &goals, &run.skipped);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = root.join("target/bench");
