@@ -4,12 +4,13 @@
 //! callback, `forward::deliver`, is exactly these). zenoh's own `put` copies the frame into a
 //! buffer of its own: its allocations per sample are counted and printed, not asserted.
 
+mod common;
+
 use std::io::Write as _;
 use std::sync::Arc;
 
 use funnelrt_bridge::clock::{ClockEstimate, Clocked};
 use funnelrt_bridge::forward::{ChannelStats, Outgoing, Polled};
-use funnelrt_bridge::session::{self, Endpoints};
 use funnelrt_bridge::wire::{self, MAX_FRAME};
 use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
 use funnelrt_shared::msg::{ControlInput, StateMsg};
@@ -65,33 +66,11 @@ fn decoding_translating_and_publishing_a_received_frame_allocates_nothing() {
 #[test]
 fn polling_and_encoding_a_local_sample_allocates_nothing_but_zenohs_own_copy() {
     let prefix = prefix("out");
-    let endpoint = format!("tcp/127.0.0.1:{}", 20_000 + std::process::id() % 20_000);
-    let z = session::open(&Endpoints {
-        listen: vec![endpoint.clone()],
-        connect: vec![],
-    })
-    .unwrap();
     // A peer with a subscriber, so that every put is routed and written to the link.
-    let peer = session::open(&Endpoints {
-        listen: vec![],
-        connect: vec![endpoint],
-    })
-    .unwrap();
-    let received = Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let counter = received.clone();
-    let _sub = {
-        use zenoh::Wait as _;
-        peer.declare_subscriber(funnelrt_bridge::forward::key::<StateMsg>(&prefix))
-            .callback(move |_| {
-                counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            })
-            .wait()
-            .unwrap()
-    };
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pair = common::counting_peer(20_000, funnelrt_bridge::forward::key::<StateMsg>(&prefix));
     let node = services::create_node("bridge_alloc_out").unwrap();
     let stats = Arc::new(ChannelStats::default());
-    let out = Outgoing::<StateMsg>::open(&node, &z, &prefix, stats.clone()).unwrap();
+    let out = Outgoing::<StateMsg>::open(&node, &pair.bridge, &prefix, stats.clone()).unwrap();
     let writer = Sender::<StateMsg>::open(&node, &prefix).unwrap();
     let mut state = StateMsg::from_measurement::<2, 1>(
         &Measurement::default(),
@@ -121,7 +100,7 @@ fn polling_and_encoding_a_local_sample_allocates_nothing_but_zenohs_own_copy() {
         "bridge allocations: zenoh put of one {}-byte frame: {per_sample:.1} allocations on the \
          calling thread ({} of {} frames at the peer by then: it is connected and routed)",
         wire::HEADER_LEN + size_of::<StateMsg>(),
-        received.load(std::sync::atomic::Ordering::Relaxed),
+        pair.received.load(std::sync::atomic::Ordering::Relaxed),
         SAMPLES + 1
     );
     assert_eq!(

@@ -3,50 +3,32 @@
 //! the window's end and then stops waiting, and shares the input channel with the poll thread
 //! so that each input is put once.
 
+mod common;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use funnelrt_bridge::answer::Answer;
 use funnelrt_bridge::forward::{self, ChannelStats, Outgoing};
-use funnelrt_bridge::session::{self, Endpoints};
 use funnelrt_shared::msg::ControlInput;
 use funnelrt_shared::services::{self, IpcThreadsafe, Sender};
 use funnelrt_shared::signals::Command;
 use funnelrt_shared::time::Nanos;
-use zenoh::Wait as _;
 
 const WINDOW: Duration = Duration::from_millis(50);
 
 #[test]
 fn the_callback_waits_only_while_inputs_follow_states_and_puts_each_input_once() {
     let prefix = format!("funnelrt-test/bridge-answer-{}", std::process::id());
-    let endpoint = format!("tcp/127.0.0.1:{}", 21_000 + std::process::id() % 20_000);
-    let z = session::open(&Endpoints {
-        listen: vec![endpoint.clone()],
-        connect: vec![],
-    })
-    .unwrap();
-    let peer = session::open(&Endpoints {
-        listen: vec![],
-        connect: vec![endpoint],
-    })
-    .unwrap();
-    let received = Arc::new(AtomicU64::new(0));
-    let counter = received.clone();
-    let _sub = peer
-        .declare_subscriber(forward::key::<ControlInput>(&prefix))
-        .callback(move |_| {
-            counter.fetch_add(1, Ordering::Relaxed);
-        })
-        .wait()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    let pair = common::counting_peer(21_000, forward::key::<ControlInput>(&prefix));
+    let received = &pair.received;
 
     let node = services::create_node_of::<IpcThreadsafe>("bridge_answer").unwrap();
     let stats = Arc::new(ChannelStats::default());
     let input =
-        Outgoing::<ControlInput, IpcThreadsafe>::open(&node, &z, &prefix, stats.clone()).unwrap();
+        Outgoing::<ControlInput, IpcThreadsafe>::open(&node, &pair.bridge, &prefix, stats.clone())
+            .unwrap();
     let answer = Answer::new(Arc::new(input), Nanos(WINDOW.as_nanos() as i64));
     let writer_node = services::create_node("bridge_answer_controller").unwrap();
     let writer = Sender::<ControlInput>::open(&writer_node, &prefix).unwrap();
@@ -84,8 +66,8 @@ fn the_callback_waits_only_while_inputs_follow_states_and_puts_each_input_once()
     assert_eq!((load(&stats.sent), load(&stats.answered)), (3, 1));
 
     let by = Instant::now() + Duration::from_secs(5);
-    while load(&received) < 3 && Instant::now() < by {
+    while load(received) < 3 && Instant::now() < by {
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert_eq!(load(&received), 3, "frames at the peer");
+    assert_eq!(load(received), 3, "frames at the peer");
 }
