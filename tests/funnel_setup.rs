@@ -45,6 +45,11 @@ fn gain_fields_out_of_range_are_refused_by_name() {
         ),
         ("chi_share = 0.99", "chi_share = 1.5", "control.chi_share"),
         (
+            "funnel_gain_exponent = 0.5",
+            "funnel_gain_exponent = 1.5",
+            "control.funnel_gain_exponent",
+        ),
+        (
             "rate_time_constant = 0.005",
             "rate_time_constant = 0.0",
             "control.rate_time_constant",

@@ -217,6 +217,12 @@ pub struct ControlSpec {
     /// explain passes without lag (s). Default 0.02.
     #[serde(default = "default_sensor_time_constant")]
     pub sensor_time_constant: f64,
+    /// Exponent β in [0, 1] by which the non-minimum-phase law's top-level gain follows the
+    /// funnel: k(t) = k (ε∞/ρ(t))^β, so that while the funnel is still wide the chains correct
+    /// an error gently instead of at the full gain k (`docs/funnel-feedback.md` §4, item 5).
+    /// β = 1 is the classical funnel gain ∝ ϕ; 0 (the default) keeps k at every time.
+    #[serde(default)]
+    pub funnel_gain_exponent: f64,
     /// Bias b of the non-minimum-phase law's new output (dimensionless, 0 ≤ b < 1): the δy
     /// weight k gets b (pᵀd̂) d̂ along the direction d̂ the zero dynamics leave free, which moves
     /// the fast zero that a model error puts into the new output to the left half plane over a
@@ -425,6 +431,7 @@ impl Default for ControlSpec {
             smoothing_time_constant: 0.0,
             residual_acceleration: false,
             sensor_time_constant: default_sensor_time_constant(),
+            funnel_gain_exponent: 0.0,
             new_output_bias: 0.0,
             adaptive_bias: None,
             lqr: LqrWeights::default(),
@@ -465,6 +472,13 @@ impl ControlSpec {
         }
         if let Some(s) = self.chi_share.filter(|s| !(*s > 0.0 && *s <= 1.0)) {
             return Err(ParamError::new("chi_share", s, "0 < chi_share <= 1"));
+        }
+        if !(0.0..=1.0).contains(&self.funnel_gain_exponent) {
+            return Err(ParamError::new(
+                "funnel_gain_exponent",
+                self.funnel_gain_exponent,
+                "0 <= funnel_gain_exponent <= 1",
+            ));
         }
         Ok(())
     }

@@ -265,10 +265,12 @@ impl std::fmt::Display for Certificate {
         )?;
         write!(
             f,
-            "sampled top levels: T w k = {:.3}, linear point e* = {:.3}, needed level {:.3} \
+            "sampled top levels: T w k = {:.3} (k(t)/k >= {:.3}), linear point e* = {:.3}, \
+             needed level {:.3} \
              (feedforward demand A = {:.3} / {:.3}), lowest admissible rate {:.1} Hz, rate {} Hz \
              ({})",
             s.product,
+            s.least_gain_share,
             s.linear_point,
             s.needed_level,
             s.feedforward_demand[0],
@@ -291,13 +293,18 @@ pub struct SampledCriterion {
     pub rate_hz: f64,
     /// T ω k.
     pub product: f64,
+    /// The least share k(t)/k of the top-level gain, (ε∞/ε0)^β at t = 0 (1 without the
+    /// funnel-following gain, `docs/funnel-feedback.md` §4 item 5). The criterion is
+    /// evaluated at the full gain k, where the per-sample factor is smallest.
+    pub least_gain_share: f64,
     /// The limit on the local per-sample gain T ω k A′(e) ([`CONTRACTION_LIMIT`]).
     pub contraction_limit: f64,
     /// The top levels' linear point e*: T ω k A′(e*) = limit.
     pub linear_point: f64,
     /// max_t of the value A(e_top) the top level of the χ chain and of the other chains must
     /// hold to produce the feedforward input when the law runs without it (0 with it):
-    /// ϕχ |(A S u_ff)_M| / (ω³ k) and ϕc |(A S u_ff)_j| / (ω² k).
+    /// ϕχ |(A S u_ff)_M| / (ω³ k(t)) and ϕc |(A S u_ff)_j| / (ω² k(t)), k(t) the gain at the
+    /// row's time (`docs/funnel-feedback.md` §4 item 5).
     pub feedforward_demand: [f64; 2],
     /// The level the top level must reach with the continuous-time gain function:
     /// max(ē_top = [`TOP_LEVEL_RANGE`], A⁻¹(demand)).
@@ -328,6 +335,7 @@ impl SampledCriterion {
                 };
                 let v = gain * row.u_ff;
                 let rho = funnel.radius(row.t);
+                let k = k * design.gain_factor(funnel, row.t);
                 demand[0] =
                     demand[0].max(v[M - 1].abs() / (design.scale_chi * rho * w.powi(3) * k));
                 for j in 0..M - 1 {
@@ -343,6 +351,7 @@ impl SampledCriterion {
         Self {
             rate_hz,
             product: w * k / rate_hz,
+            least_gain_share: design.gain_factor(funnel, 0.0),
             contraction_limit: CONTRACTION_LIMIT,
             linear_point: design.top.linear_point(),
             feedforward_demand: demand,

@@ -8,7 +8,7 @@
 //! - (H2) the true high-frequency gain of ỹ has the nominal sign: the symmetric part of
 //!   Γ̃_true Γ̃⁻¹ is positive definite;
 //! - (H3) the drift the model error puts on the top level at the reference state is within the
-//!   top level's sampled authority.
+//!   top level's sampled authority at that time (the gain k(t) of `docs/funnel-feedback.md` §4).
 //!
 //! Setup estimates all three at the rows of the reference (frozen time, linearization by
 //! central differences in the chart x = (y, η1, y′, η2) of the true model, where u enters only
@@ -256,7 +256,8 @@ pub struct RowCheck {
     pub gain_ratio: f64,
     /// The drift the feedforward's output-acceleration error b_true + S_true u_ff − y_ref″
     /// (with the plant's disturbances) puts on the top levels at the reference state, in units of the top level (per unit of
-    /// the scaled time): max of ϕχ|p_trueᵀ Δÿ|/ω³ and ϕc|c_jᵀ Δÿ|/ω².
+    /// the scaled time) per unit of the row's gain share k(t)/k: max of ϕχ|p_trueᵀ Δÿ|/ω³ and
+    /// ϕc|c_jᵀ Δÿ|/ω², divided by k(t)/k, so that it compares with ½ k A(ē_top) at every row.
     pub top_drift: f64,
     /// The residual floor of the y error, R |r|/|p| per unit ρ_y (`docs/funnel-feedback.md`
     /// (5.2)): r = γᵀ(η′_true − η′_ref) the rate of χ the model error produces at the reference
@@ -479,7 +480,11 @@ where
                 .iter()
                 .fold(f64::INFINITY, |m, &e| m.min(e));
             let drift = a_true * Vector::<M>::from_column_slice(mid.y_acc.as_slice());
-            let top_drift = (0..M).fold(0.0f64, |m, j| m.max((drift[j] * level_scale(j)).abs()));
+            // Per unit of the row's share k(t)/k of the top-level gain (§4 item 5): the
+            // authority at t is ½ k(t) A(ē_top).
+            let share = design.gain_factor(funnel, mid.t);
+            let top_drift =
+                (0..M).fold(0.0f64, |m, j| m.max((drift[j] * level_scale(j)).abs())) / share;
             Some(RowCheck {
                 t: mid.t,
                 zeros: zeros_of(&mid.lin, &mid.form, &schedule.directions),
@@ -517,7 +522,8 @@ pub struct PlantCoverage {
     pub stable_margin: f64,
     /// Smallest true-to-nominal gain ratio along the reference; must be ≥ [`GAIN_RATIO_MARGIN`].
     pub gain_ratio: f64,
-    /// Largest top-level drift of the feedforward error; must be ≤ [`DRIFT_SHARE`] k A(ē_top).
+    /// Largest top-level drift of the feedforward error per unit of the gain share k(t)/k;
+    /// must be ≤ [`DRIFT_SHARE`] k A(ē_top).
     pub top_drift: f64,
     /// The drift limit [`DRIFT_SHARE`] k A(ē_top).
     pub drift_limit: f64,

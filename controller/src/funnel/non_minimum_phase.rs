@@ -19,8 +19,9 @@
 //! χ1 = χ' + n r̂,   χ2 = χ'' + n' r̂ + n r̂'  (= χ1'; on the true plant up to the observer's
 //!                                           lag with `residual_acceleration`)
 //! χ-chain:  e0 = ϕχ χ,  e1 = ϕχ χ1/ω + α(e0²) e0,  e2 = ϕχ χ2/ω² + α(e1²) e1
-//!           v_M = (ω³/ϕχ) k A_top(e2)
-//! other j:  e0 = ϕc c_jᵀδy,  e1 = ϕc c_jᵀδy'/ω + α(e0²) e0,   v_j = (ω²/ϕc) k A_top(e1)
+//!           v_M = (ω³/ϕχ) k(t) A_top(e2)
+//! other j:  e0 = ϕc c_jᵀδy,  e1 = ϕc c_jᵀδy'/ω + α(e0²) e0,   v_j = (ω²/ϕc) k(t) A_top(e1)
+//! k(t) = k (ε∞/ρ_y(t))^β                  (β = `funnel_gain_exponent`; k once the funnel is narrow)
 //! u_fb = −(A S)⁻¹ v
 //! ```
 //!
@@ -82,8 +83,11 @@ pub struct SampledCriterionError {
 pub struct ChainDesign {
     /// Time scale ω (1/s).
     pub omega: f64,
-    /// Top-level gain k (dimensionless).
+    /// Top-level gain k (dimensionless): its value once the funnel has shrunk to ε∞.
     pub gain: f64,
+    /// Exponent β of the top-level gain's dependence on the funnel, k(t) = k (ε∞/ρ(t))^β
+    /// ([`Self::gain_factor`]).
+    pub funnel_gain_exponent: f64,
     /// α of the lower levels (no rate-dependent cap: saturation only at `alpha_max`).
     pub alpha: FunnelGain,
     /// The top level's gain function with its linear point from the sampled criterion.
@@ -206,6 +210,7 @@ impl ChainDesign {
         Ok(Self {
             omega,
             gain,
+            funnel_gain_exponent: spec.funnel_gain_exponent,
             alpha: FunnelGain::new(spec.alpha_max),
             top,
             level0_bound,
@@ -220,6 +225,20 @@ impl ChainDesign {
             sensor_time_constant: spec.sensor_time_constant,
             adaptive_bias: None,
         })
+    }
+
+    /// k(t)/k = (ε∞/ρ(t))^β in (0, 1]: the share of the top-level gain at time `t`
+    /// (`docs/funnel-feedback.md` §4, item 5). While the funnel is wide the chains correct an
+    /// error with less than the full gain; 1 once ρ = ε∞, and at every time for β = 0.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn gain_factor(&self, funnel: &ExponentialFunnel, t: f64) -> f64 {
+        if self.funnel_gain_exponent == 0.0 {
+            1.0
+        } else {
+            (funnel.eps_inf / funnel.radius(t)).powf(self.funnel_gain_exponent)
+        }
     }
 
     /// The radius of y, per unit ρ_y, that the chains certify with this design's funnel sizes
@@ -437,13 +456,14 @@ where
         let chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
         let rho = self.funnel.radius(t);
         let (w, w2, w3) = (d.omega, d.omega * d.omega, d.omega * d.omega * d.omega);
+        let k = d.gain * d.gain_factor(&self.funnel, t);
         let mut cmd = Vector::<M>::zeros();
 
         let phi = 1.0 / (d.scale_chi * rho);
         let e0 = phi * chi;
         let e1 = phi * chi1 / w + d.alpha.scaled(e0, status);
         let e2 = phi * chi2 / w2 + d.alpha.scaled(e1, status);
-        cmd[M - 1] = w3 / phi * d.gain * d.top.scaled(e2, status);
+        cmd[M - 1] = w3 / phi * k * d.top.scaled(e2, status);
 
         let phi = 1.0 / (d.scale_other * rho);
         let mut other = [0.0f64; 2];
@@ -451,7 +471,7 @@ where
             let c = self.schedule.directions.row(j).transpose();
             let e0 = phi * c.dot(&dev.y[0]);
             let e1 = phi * c.dot(&dev.y[1]) / w + d.alpha.scaled(e0, status);
-            cmd[j] = w2 / phi * d.gain * d.top.scaled(e1, status);
+            cmd[j] = w2 / phi * k * d.top.scaled(e1, status);
             other = [other[0].max(e0.abs()), other[1].max(e1.abs())];
         }
         state.last = ChainLevels {
