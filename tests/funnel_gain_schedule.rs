@@ -5,6 +5,8 @@
 //! correcting the initial 1 mm offset with the smaller early gain costs less feedback effort
 //! (RMS and max ‖u_fb‖) without costing funnel margin.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use funnelrt::record::Summary;
@@ -16,7 +18,7 @@ const FILED: &str = "funnel_gain_exponent = 0.5";
 
 /// `scenarios/b-mismatch.toml` with its funnel-gain line replaced by `line`.
 fn b_mismatch_with(line: &str) -> Scenario {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/b-mismatch.toml");
+    let path = common::scenario("b-mismatch.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains(FILED), "b-mismatch.toml has no `{FILED}`");
     Scenario::parse(&text.replacen(FILED, line, 1), &path).unwrap_or_else(|e| panic!("{e}"))
@@ -33,17 +35,9 @@ fn run(tag: &str, s: &Scenario) -> (Summary, [f64; 2]) {
 
 /// u_fb of the first recorded row of `dir/run.csv`.
 fn first_feedback(dir: &Path) -> [f64; 2] {
-    let text = std::fs::read_to_string(dir.join("run.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let row: Vec<f64> = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(|x| x.parse().unwrap())
-        .collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    [row[col("ufb1")], row[col("ufb2")]]
+    let (header, rows) = common::csv(&dir.join("run.csv"));
+    let first = |name: &str| common::column(&header, &rows, name)[0].parse().unwrap();
+    [first("ufb1"), first("ufb2")]
 }
 
 #[test]
