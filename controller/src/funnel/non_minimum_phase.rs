@@ -847,3 +847,163 @@ mod tests {
         assert!(three > 0.2 * two, "r̂' noise {three:.3e} against {two:.3e}");
     }
 }
+
+/// The observers and the gain schedule of the law, each against its closed form.
+#[cfg(test)]
+mod observer_tests {
+    use super::{ChainDesign, ComplementaryFilter, RateObserver};
+    use crate::funnel::gain::{FunnelGain, TopLevelGain};
+    use funnelrt_shared::funnel::ExponentialFunnel;
+    use funnelrt_shared::model::Vector;
+
+    /// Feeds `x(t)` at `rate_hz` for `steps` samples; returns every rate estimate.
+    fn rates(tau: f64, rate_hz: f64, steps: usize, x: impl Fn(f64) -> f64) -> Vec<f64> {
+        let mut obs = RateObserver::<1>::new(tau);
+        (0..steps)
+            .map(|k| {
+                let t = k as f64 / rate_hz;
+                obs.rate(t, &Vector::<1>::new(x(t)))[0]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_rate_observer_is_exact_for_a_ramp_at_any_sample_period() {
+        for rate_hz in [1000.0, 80.0, 20.0] {
+            let r = rates(0.005, rate_hz, 200, |t| 0.3 - 2.5 * t);
+            assert_eq!(r[0], 0.0, "{rate_hz} Hz: the first sample has no rate");
+            let last = *r.last().unwrap();
+            assert!((last + 2.5).abs() < 1e-9, "{rate_hz} Hz: {last}");
+        }
+    }
+
+    #[test]
+    fn the_rate_observer_answers_a_step_with_its_first_order_decay() {
+        // x jumps by h after the first sample: the rate is β h/Δt, then decays by 1 − β per
+        // sample, β = 1 − e^{−Δt/τ}; summed over the samples it gives the step.
+        let (tau, dt, h) = (0.01, 1e-3, 0.2);
+        let r = rates(tau, 1.0 / dt, 400, |t| if t > 0.0 { h } else { 0.0 });
+        let beta = 1.0 - (-dt / tau).exp();
+        for (k, rk) in r.iter().enumerate().skip(1).take(50) {
+            let want = beta * h / dt * (1.0 - beta).powi(k as i32 - 1);
+            assert!((rk - want).abs() < 1e-9 * want.abs(), "{k}: {rk} vs {want}");
+        }
+        let area: f64 = r.iter().map(|rk| rk * dt).sum();
+        assert!((area - h).abs() < 1e-9, "{area}");
+    }
+
+    #[test]
+    fn the_rate_observer_low_passes_a_sine_like_a_first_order_filter() {
+        // The derivative of sin ωt through 1/(τ s + 1): amplitude ω/√(1 + (ωτ)²).
+        let (tau, omega) = (0.02, 2.0 * std::f64::consts::PI * 10.0);
+        let r = rates(tau, 10_000.0, 20_000, |t| (omega * t).sin());
+        let amplitude = r[10_000..].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let want = omega / (1.0 + (omega * tau).powi(2)).sqrt();
+        assert!(
+            (amplitude / want - 1.0).abs() < 1e-2,
+            "{amplitude} vs {want}"
+        );
+    }
+
+    #[test]
+    fn the_rate_observer_starts_over_when_time_does_not_advance() {
+        let mut obs = RateObserver::<1>::new(0.005);
+        for k in 0..10 {
+            obs.rate(k as f64 * 1e-3, &Vector::<1>::new(k as f64));
+        }
+        assert_eq!(obs.rate(0.0, &Vector::<1>::new(5.0))[0], 0.0);
+        // Restarted on x = 5: a constant has no rate.
+        assert_eq!(obs.rate(1e-3, &Vector::<1>::new(5.0))[0], 0.0);
+    }
+
+    #[test]
+    fn the_complementary_filter_follows_the_kinematics_without_lag() {
+        // Exact kinematic rate, noise-free sensor: only the trapezoid's O(Δt²) error remains.
+        let mut f = ComplementaryFilter::<1>::new(0.02);
+        let dt = 1e-3;
+        let mut worst = 0.0f64;
+        for k in 0..2000 {
+            let t = k as f64 * dt;
+            let y = Vector::<1>::new((5.0 * t).sin());
+            let rate = Vector::<1>::new(5.0 * (5.0 * t).cos());
+            worst = worst.max((f.update(t, &y, &rate) - y)[0].abs());
+        }
+        assert!(worst < 1e-5, "{worst}");
+    }
+
+    #[test]
+    fn the_complementary_filter_takes_a_sensor_step_with_its_time_constant() {
+        // Kinematics at rest, sensor steps by h: ŷ = h (1 − e^{−t/τ}) on the grid.
+        let (tau, dt, h) = (0.02, 1e-3, 0.01);
+        let mut f = ComplementaryFilter::<1>::new(tau);
+        let zero = Vector::<1>::zeros();
+        f.update(0.0, &zero, &zero);
+        for k in 1..100 {
+            let t = k as f64 * dt;
+            let got = f.update(t, &Vector::<1>::new(h), &zero)[0];
+            let want = h * (1.0 - (-t / tau).exp());
+            assert!((got - want).abs() < 1e-15, "{k}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_kinematic_rate_bias_leaves_the_complementary_filter_off_by_about_bias_times_tau() {
+        // Steady state of e ← (e + b Δt)(1 − β): e = b Δt (1 − β)/β ≈ b τ.
+        let (tau, dt, b) = (0.02, 1e-3, 0.5);
+        let mut f = ComplementaryFilter::<1>::new(tau);
+        let (y, rate) = (Vector::<1>::new(0.1), Vector::<1>::new(b));
+        let mut e = 0.0;
+        for k in 0..2000 {
+            e = f.update(k as f64 * dt, &y, &rate)[0] - 0.1;
+        }
+        let beta = 1.0 - (-dt / tau).exp();
+        let want = b * dt * (1.0 - beta) / beta;
+        assert!((e - want).abs() < 1e-12, "{e} vs {want}");
+        assert!((want / (b * tau) - 1.0).abs() < 0.03, "{want}");
+    }
+
+    fn design(exponent: f64) -> ChainDesign {
+        ChainDesign {
+            omega: 12.0,
+            gain: 4.0,
+            funnel_gain_exponent: exponent,
+            alpha: FunnelGain::new(10.0),
+            top: TopLevelGain::new(0.5),
+            level0_bound: 0.5,
+            reach: 1.0,
+            recovery: 1.0,
+            scale_other: 0.1,
+            scale_chi: 0.99,
+            rate_time_constant: 0.005,
+            residual_time_constant: 0.01,
+            smoothing_time_constant: 0.0,
+            residual_acceleration: false,
+            sensor_time_constant: 0.02,
+            adaptive_bias: None,
+        }
+    }
+
+    #[test]
+    fn the_gain_factor_follows_the_funnel_and_is_one_once_it_has_shrunk() {
+        let funnel = ExponentialFunnel {
+            eps0: 0.02,
+            eps_inf: 0.002,
+            tau: 0.2,
+        };
+        // β = 0: the full gain at every time.
+        for t in [0.0, 0.1, 3.0] {
+            assert_eq!(design(0.0).gain_factor(&funnel, t), 1.0);
+        }
+        // β = 0.5: (ε∞/ρ(t))^½ with ρ(t) = (ε0 − ε∞) e^{−t/τ} + ε∞, by hand.
+        let d = design(0.5);
+        assert!((d.gain_factor(&funnel, 0.0) - 0.1f64.sqrt()).abs() < 1e-15);
+        let rho = 0.018 * (-0.5f64).exp() + 0.002;
+        assert!((d.gain_factor(&funnel, 0.1) - (0.002 / rho).sqrt()).abs() < 1e-15);
+        assert!((d.gain_factor(&funnel, 10.0) - 1.0).abs() < 1e-9);
+        // Rising with time, never above 1.
+        let k: Vec<f64> = (0..50)
+            .map(|i| d.gain_factor(&funnel, i as f64 * 0.02))
+            .collect();
+        assert!(k.windows(2).all(|w| w[0] < w[1] && w[1] <= 1.0), "{k:?}");
+    }
+}
