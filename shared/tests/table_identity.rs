@@ -137,3 +137,22 @@ fn the_plant_deviations_do_not_change_the_table_identity() {
     assert_eq!(nominal.model_hash, mismatch.model_hash);
     assert_eq!(nominal, mismatch);
 }
+
+#[test]
+fn a_table_of_another_horizon_or_model_kind_is_refused_and_says_which() {
+    let text = shipped("b-nominal.toml");
+    let nominal = parse(&text);
+    let mut identity = TableIdentity::of_scenario(&nominal);
+    for (what, horizon) in [("start", [-0.5, 3.0]), ("end", [0.0, 3.5])] {
+        identity.horizon = horizon;
+        match refusal(&table_for(&nominal, identity.clone()), &nominal) {
+            TableError::Mismatch { field, .. } => assert_eq!(field, "horizon", "{what}"),
+            e => panic!("horizon {what}: refused for another reason: {e}"),
+        }
+    }
+    let car = parse(&shipped("a1.toml"));
+    match refusal(&table_for(&car, TableIdentity::of_scenario(&car)), &nominal) {
+        TableError::Mismatch { field, .. } => assert_eq!(field, "model"),
+        e => panic!("a car table on the five-bar: refused for another reason: {e}"),
+    }
+}
