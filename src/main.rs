@@ -24,7 +24,7 @@ use funnelrt_plant::cli::{self as plant_cli, PlantArgs, PlantChoice};
 use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::sweep::RangeSet;
-use funnelrt_shared::table::Interpolation;
+use funnelrt_shared::table::{FeedforwardTable, Interpolation};
 
 /// Funnel tracking control of underactuated, non-minimum-phase multibody systems
 /// (servo-constraint feedforward + funnel feedback).
@@ -60,8 +60,9 @@ enum Command {
     ///                 first_input_saturation, samples, deadline_misses, scenario, controller,
     ///                 rate_hz
     ///   plot.svg      |e| inside the funnel (log scale) and the inputs over time
-    /// and prints the summary. A run that fails midway still writes what it recorded and
-    /// exits with code 1.
+    /// and prints the summary in words (--json: summary.json alone on stdout). The controller
+    /// defaults to ff+fb, as for `run`. A run that fails midway still writes what it recorded
+    /// and exits with code 1.
     #[command(verbatim_doc_comment)]
     Simulate(SimulateArgs),
     /// Run a scenario in real time: controller and plant as two processes on two cores.
@@ -117,7 +118,8 @@ enum Command {
     /// Linearizes the scenario's TRUE plant along the nominal feedforward reference and checks
     /// the theorem's plant hypotheses: (H1) the zeros of the law's new output on the true plant
     /// are stable (inside the loop's band), (H2) the true high-frequency gain keeps the nominal
-    /// sign with margin, (H3) the feedforward's error drives the top level within its authority.
+    /// sign with margin, (H3) the feedforward's error drives the top level within its authority,
+    /// (H4) the residual floor of the y error stays within its share of the funnel.
     /// Then, for each model parameter alone, finds by bisection how far it may move from the
     /// nominal value (up to ±--limit) with the plant still covered. Prints both; --json FILE
     /// writes them. `simulate` and `run` report the first part in summary.json
@@ -494,12 +496,15 @@ struct SimulateArgs {
     /// Scenario file (TOML), e.g. scenarios/b-mismatch.toml.
     scenario: PathBuf,
     /// Controller: none (zero input), ff (feedforward), fb (funnel feedback), ff+fb, ff+lqr
-    /// (feedforward plus the LQR baseline, docs/lqr.md).
-    #[arg(long, value_enum, default_value_t = ControllerChoice::None)]
+    /// (feedforward plus the LQR baseline, docs/lqr.md); the same default as `run`.
+    #[arg(long, value_enum, default_value_t = ControllerChoice::FfFb)]
     controller: ControllerChoice,
     /// Output directory [default: out/<scenario name>-<controller>].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Print summary.json on stdout (and nothing else there) instead of the summary in words.
+    #[arg(long)]
+    json: bool,
     /// Feedforward table (from `funnelrt feedforward`); refused if built for another model,
     /// reference or horizon [default: computed in memory at setup].
     #[arg(long)]
@@ -523,6 +528,16 @@ struct RunArgs {
     /// Output directory [default: out/<scenario name>-<controller>-rt].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Feedforward table (from `funnelrt feedforward`) for both processes, checked at the
+    /// start; refused if built for another model, reference or horizon [default: solved once
+    /// at setup, when the law or the plant's initial state needs one].
+    #[arg(long)]
+    table: Option<PathBuf>,
+    /// After the state went stale, the controller commands the feedforward open loop for this
+    /// many periods before its safe input (0 to 1000; 0: the safe input at once; passed to
+    /// `funnelrt controller`) [default: 10].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=1000))]
+    stale_grace_periods: Option<u32>,
     /// Start no plant: wait for an external one speaking docs/protocol.md (e.g.
     /// python/plant_a1.py) on the service prefix printed at start (see --services).
     #[arg(long)]
@@ -671,6 +686,8 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         scenario: args.scenario.clone(),
         controller: args.controller,
         out,
+        table: args.table.clone(),
+        stale_grace_periods: args.stale_grace_periods,
         external_plant: args.external_plant,
         plant: args.plant.clone(),
         wait: args.wait,
@@ -715,6 +732,8 @@ fn default_run() -> anyhow::Result<()> {
         scenario,
         controller: ControllerChoice::FfFb,
         out: None,
+        table: None,
+        stale_grace_periods: None,
         external_plant: false,
         plant: PlantSelection::Ours(PlantChoice::Scenario),
         wait: WaitMode::Hybrid,
@@ -744,15 +763,26 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             InterpolationArg::Cubic => Interpolation::Cubic,
         },
     };
-    match simulate_scenario_with(&scenario, args.controller, &ff, &out) {
-        Ok(summary) => {
-            println!("{}", serde_json::to_string_pretty(&summary)?);
-            println!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
-            Ok(())
+    if let Some(table) = &args.table {
+        // Checked whatever the controller: a table given is a table meant to be used.
+        FeedforwardTable::read_for_scenario(table, &scenario)?;
+    }
+    let print = |summary: &funnelrt::record::Summary| -> anyhow::Result<()> {
+        let wrote = format!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(summary)?);
+            eprintln!("{wrote}");
+        } else {
+            print!("{}", summary.describe());
+            println!("{wrote}");
         }
+        Ok(())
+    };
+    match simulate_scenario_with(&scenario, args.controller, &ff, &out) {
+        Ok(summary) => print(&summary),
         Err(e) => {
             if let SimError::Run { summary, .. } = &e {
-                println!("{}", serde_json::to_string_pretty(summary)?);
+                print(summary.as_ref())?;
             }
             Err(e).with_context(|| format!("simulating {}", args.scenario.display()))
         }

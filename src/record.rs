@@ -367,6 +367,50 @@ impl Summary {
         text.push('\n');
         std::fs::write(dir.join("summary.json"), text)
     }
+
+    /// The summary in words, a few lines for a person (`summary.json` holds every figure):
+    /// whether the error stayed inside the funnel, the error and input figures, and what the
+    /// law flagged.
+    pub fn describe(&self) -> String {
+        let verdict = match (self.first_exit, self.completed) {
+            (None, true) => "held the funnel".to_string(),
+            (Some(t), _) => format!("left the funnel at t = {t:.3} s"),
+            (None, false) => "inside the funnel until it stopped".to_string(),
+        };
+        let mut text = format!(
+            "{}, {} at {} Hz: {}, {} samples{}\n",
+            self.scenario,
+            self.controller,
+            self.rate_hz,
+            verdict,
+            self.samples,
+            if self.completed {
+                String::new()
+            } else {
+                format!(
+                    "; stopped early: {}",
+                    self.error.as_deref().unwrap_or("unknown reason")
+                )
+            }
+        );
+        text += &format!(
+            "  error:  max |e| {:.3e}, RMS |e| {:.3e}, min margin {:.4}\n",
+            self.max_e, self.rms_e, self.min_margin
+        );
+        text += &format!(
+            "  input:  max |u| {:.4}, max |u_fb| {:.4} ({:.4} after 0.2 s), RMS |u_fb| {:.4}\n",
+            self.max_u, self.max_ufb, self.max_ufb_late, self.rms_ufb
+        );
+        text += &format!(
+            "  law:    {} gain saturations, {} funnel breaches, {} input saturations; \
+             {} deadline misses\n",
+            self.gain_saturations,
+            self.funnel_breaches,
+            self.input_saturations,
+            self.deadline_misses
+        );
+        text
+    }
 }
 
 #[cfg(test)]

@@ -30,16 +30,49 @@ fn help_explains_the_outputs_and_the_controller_choices() {
 }
 
 #[test]
-fn a_successful_run_prints_its_summary_and_exits_with_zero() {
+fn a_successful_run_prints_its_summary_in_words_and_exits_with_zero() {
     let dir = out_dir("ok");
     let out = funnelrt(&["simulate", "scenarios/a2-mismatch.toml", "--out", &dir]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
+    // The default controller is ff+fb, as for `run`; it holds the funnel on A2-mismatch.
     assert!(
-        stdout.contains("\"max_e\"") && stdout.contains("\"A2-mismatch\""),
+        stdout.starts_with("A2-mismatch, ff+fb at 1000 Hz: held the funnel"),
         "{stdout}"
     );
+    for word in ["max |e|", "min margin", "funnel breaches", "wrote "] {
+        assert!(stdout.contains(word), "summary lacks {word}: {stdout}");
+    }
     assert!(PathBuf::from(&dir).join("run.csv").exists());
+}
+
+#[test]
+fn with_json_stdout_is_the_summary_json_and_nothing_else() {
+    let dir = out_dir("json");
+    let out = funnelrt(&[
+        "simulate",
+        "scenarios/a2-mismatch.toml",
+        "--json",
+        "--out",
+        &dir,
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", text(&out.stdout)));
+    let written = common::json(&PathBuf::from(&dir).join("summary.json"));
+    assert_eq!(printed, written, "stdout is summary.json");
+    assert_eq!(printed["controller"], "ff+fb");
+    assert_eq!(printed["scenario"], "A2-mismatch");
+    assert!(
+        printed["max_e"]
+            .as_f64()
+            .is_some_and(|e| e > 0.0 && e.is_finite())
+    );
+    assert!(
+        text(&out.stderr).contains("wrote "),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]

@@ -122,7 +122,7 @@ enum RawReference {
     },
 }
 
-#[derive(Default, Deserialize)]
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawPlant {
     #[serde(default)]
@@ -142,6 +142,22 @@ struct RawPlant {
 
 fn default_substeps() -> u32 {
     1
+}
+
+/// A file without `[plant]`: the plant is the nominal model, from rest, with the defaults of
+/// every field (a derived `Default` would give 0 substeps, which the checks refuse).
+impl Default for RawPlant {
+    fn default() -> Self {
+        Self {
+            params: toml::Table::new(),
+            initial: InitialState::default(),
+            disturbance: Vec::new(),
+            noise: NoiseSpec::default(),
+            substeps: default_substeps(),
+            delay_samples: 0,
+            input_limit: None,
+        }
+    }
 }
 
 /// Which funnel law the `fb` and `ff+fb` controllers run (`docs/funnel-feedback.md`).

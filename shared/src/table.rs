@@ -797,14 +797,15 @@ impl FeedforwardTable {
 /// The 16-byte prefix: magic, format version, header length; returns the header length once
 /// the file is long enough to hold the header and the checksum.
 fn check_prefix(bytes: &[u8], file: &Path) -> Result<usize, TableError> {
+    // A file that does not start like a table (a text file, however short) is no table: say
+    // so, rather than call it truncated.
+    if !MAGIC.starts_with(&bytes[..bytes.len().min(MAGIC.len())]) {
+        return Err(TableError::BadMagic {
+            file: file.to_owned(),
+        });
+    }
     if bytes.len() < 16 {
-        return if bytes.len() >= 8 && bytes[..8] != MAGIC {
-            Err(TableError::BadMagic {
-                file: file.to_owned(),
-            })
-        } else {
-            Err(wrong_length(file, bytes, 16))
-        };
+        return Err(wrong_length(file, bytes, 16));
     }
     if bytes[..8] != MAGIC {
         return Err(TableError::BadMagic {
@@ -976,6 +977,17 @@ mod tests {
             FeedforwardTable::from_bytes(&magic, p),
             Err(TableError::BadMagic { .. })
         ));
+        // A text file, long or short, is no table (not a truncated one); an empty file or a
+        // prefix of the magic is a truncated table.
+        for text in [&b"t,yref1,uff1\n0,0,0\n"[..], b"hi\n", b"t"] {
+            let err = FeedforwardTable::from_bytes(text, p).unwrap_err();
+            assert!(matches!(err, TableError::BadMagic { .. }), "{err}");
+            assert!(err.to_string().contains("not a funnelrt feedforward table"));
+        }
+        for short in [&b""[..], &MAGIC[..3], &bytes[..12]] {
+            let err = FeedforwardTable::from_bytes(short, p).unwrap_err();
+            assert!(matches!(err, TableError::WrongLength { .. }), "{err}");
+        }
         // A NaN written with a valid checksum is still refused.
         let mut nan = table();
         let c = nan.layout.columns();

@@ -170,3 +170,18 @@ fn bad_noise_delay_and_input_limit_values_name_the_file_the_field_and_the_range(
         (1, Some(0.05))
     );
 }
+
+#[test]
+fn a_scenario_without_a_plant_section_loads_with_the_plant_defaults() {
+    // `[plant]` is optional (scenarios/README.md): the nominal plant from rest, 1 substep.
+    let text = std::fs::read_to_string(dir().join("a1.toml")).unwrap();
+    let cut = text
+        .find("\n[plant]")
+        .expect("a1.toml has a [plant] section");
+    let s =
+        Scenario::parse(&text[..cut], Path::new("no-plant.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.plant.substeps, 1);
+    assert_eq!(s.plant.delay_samples, 0);
+    assert_eq!(s.plant.initial, InitialState::Rest);
+    assert!(s.plant.disturbances.is_empty() && s.plant.input_limit.is_none());
+}

@@ -44,6 +44,10 @@ pub struct RunSettings {
     pub controller: ControllerChoice,
     /// Output directory.
     pub out: PathBuf,
+    /// Feedforward table file to use instead of solving one (checked against the scenario).
+    pub table: Option<PathBuf>,
+    /// The controller's `--stale-grace-periods` [default: the controller's].
+    pub stale_grace_periods: Option<u32>,
     /// Do not start a plant; wait for one that speaks `docs/protocol.md`.
     pub external_plant: bool,
     /// Which plant runs behind the controller.
@@ -95,15 +99,28 @@ fn solve_table_once(
     let plant_needs = !settings.external_plant
         && scenario.plant.initial == funnelrt_shared::scenario::InitialState::Feedforward;
     if !(settings.controller.needs_table() || plant_needs) {
+        if let Some(table) = &settings.table {
+            // Checked though unused: a table given is a table meant to be used.
+            funnelrt_shared::table::FeedforwardTable::read_for_scenario(table, scenario)?;
+        }
         return Ok((None, None));
     }
     let started = std::time::Instant::now();
-    let table = table_for_run(scenario, &FeedforwardOptions::default())?;
+    let options = FeedforwardOptions {
+        table: settings.table.clone(),
+        ..FeedforwardOptions::default()
+    };
+    let table = table_for_run(scenario, &options)?;
     let path = out.join(TABLE_FILE);
     table.write(&path)?;
     eprintln!(
-        "funnelrt run: solved the feedforward table once ({} rows, {:.2} s), passed to both \
+        "funnelrt run: {} the feedforward table once ({} rows, {:.2} s), passed to both \
          processes as {}",
+        if settings.table.is_some() {
+            "read"
+        } else {
+            "solved"
+        },
         table.len(),
         started.elapsed().as_secs_f64(),
         path.display()
@@ -189,6 +206,9 @@ fn start_processes(
     let mut ctrl_cmd = process_command("controller")?;
     common(&mut ctrl_cmd, settings.cores.0);
     ctrl_cmd.args(["--controller", settings.controller.name()]);
+    if let Some(grace) = settings.stale_grace_periods {
+        ctrl_cmd.args(["--stale-grace-periods", &grace.to_string()]);
+    }
     let controller = match two.as_deref_mut() {
         Some(t) => t.spawn(hosts::Side::Controller, ctrl_cmd, "controller")?,
         None => spawn(ctrl_cmd, "controller")?,
