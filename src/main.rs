@@ -1,6 +1,8 @@
 //! `funnelrt`: the command line. Parses, loads and validates at setup, runs, reports; exit code
-//! 0 on success, 1 on any error (bad scenario, unavailable controller, failed run), 2 on bad
-//! usage.
+//! 0 on success (for `simulate` and `run`: the run completed and held the funnel, every level
+//! of a funnel law included), 1 on any error (bad scenario, unavailable controller, failed or
+//! incomplete run), 2 on bad usage, 3 when a `simulate` or `run` completed but left the funnel
+//! (one line on stderr says when and by how much).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -8,6 +10,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use funnelrt::feedforward::{default_table_path, generate_with_progress, write_plot};
+use funnelrt::record::{EXIT_LEFT_FUNNEL, LeftFunnel};
 use funnelrt::run::external_plant::PlantSelection;
 use funnelrt::run::two_hosts::{FaultWindow, TwoHosts};
 use funnelrt::run::{RunSettings, print_outcome};
@@ -61,7 +64,8 @@ enum Command {
     ///                 rate_hz
     ///   plot.svg      |e| inside the funnel (log scale) and the inputs over time
     /// and prints the summary. A run that fails midway still writes what it recorded and
-    /// exits with code 1.
+    /// exits with code 1; a run that completed but left the funnel (the true error, or a level
+    /// of the funnel law) exits with code 3 and says when and by how much.
     #[command(verbatim_doc_comment)]
     Simulate(SimulateArgs),
     /// Run a scenario in real time: controller and plant as two processes on two cores.
@@ -78,7 +82,9 @@ enum Command {
     ///                    rejected states by reason, real-time warnings
     ///   plant.csv        one row per plant period (true state, input held, timing);
     ///                    plant.json: counters
-    /// SIGINT/SIGTERM stop both processes; what was recorded is still written.
+    /// SIGINT/SIGTERM stop both processes; what was recorded is still written. Exit code 0
+    /// when the run completed and held the funnel, 3 when it completed but left it (one line
+    /// says when and by how much), 1 when it failed or did not complete.
     #[command(verbatim_doc_comment)]
     Run(RunArgs),
     /// Compute a scenario's feedforward table (servo-constraint inverse model).
@@ -687,7 +693,10 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         .with_context(|| format!("running {} in real time", args.scenario.display()))?;
     print_outcome(&outcome)?;
     if outcome.summary.completed {
-        Ok(())
+        outcome
+            .summary
+            .left_funnel()
+            .map_or(Ok(()), |l| Err(l.into()))
     } else {
         anyhow::bail!(
             "the run did not complete: {}",
@@ -748,7 +757,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         Ok(summary) => {
             println!("{}", serde_json::to_string_pretty(&summary)?);
             println!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
-            Ok(())
+            summary.left_funnel().map_or(Ok(()), |l| Err(l.into()))
         }
         Err(e) => {
             if let SimError::Run { summary, .. } = &e {
@@ -851,6 +860,10 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<LeftFunnel>() => {
+            eprintln!("funnelrt: {e}");
+            ExitCode::from(EXIT_LEFT_FUNNEL)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

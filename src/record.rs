@@ -268,6 +268,7 @@ impl<const N: usize, const M: usize> Recording<N, M> {
             first_exit,
             first_breach: None,
             certificate: None,
+            funnel_suspended: Vec::new(),
             completed: true,
             error: None,
         }
@@ -354,13 +355,70 @@ pub struct Summary {
     /// The law's setup certificate (a-priori level bounds, sampled-data criterion), if it has
     /// one; set by the runner from the law.
     pub certificate: Option<serde_json::Value>,
+    /// The intervals in which the law acted on a funnel re-opened after a gap instead of the
+    /// prescribed one (`docs/faults.md`; from the controller's log, `run` only), in s of plant
+    /// time; empty when the prescribed funnel was never suspended.
+    pub funnel_suspended: Vec<SuspendedInterval>,
     /// Whether the run reached the end of its horizon.
     pub completed: bool,
     /// Why it stopped early, if it did.
     pub error: Option<String>,
 }
 
+/// An interval [from, to] (s, plant time, both ends answered states) in which the prescribed
+/// funnel was suspended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SuspendedInterval {
+    /// Time of the first state answered with the re-opened funnel (s).
+    pub from_s: f64,
+    /// Time of the last state answered with it (s).
+    pub to_s: f64,
+    /// The re-opened radius at `from_s` against the prescribed one there (≥ 1).
+    pub opened_by: f64,
+}
+
+/// The exit code of `funnelrt simulate` and `funnelrt run` for a run that completed but left
+/// the funnel (the true error on or outside it at some sample, or a level of the funnel law
+/// measured on or outside its funnel): distinct from 1 (the run failed or did not complete) and
+/// from 2 (bad command line).
+pub const EXIT_LEFT_FUNNEL: u8 = 3;
+
+/// A run that completed but left the funnel, in one line that says when and by how much
+/// ([`Summary::left_funnel`]); `main` turns it into [`EXIT_LEFT_FUNNEL`].
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct LeftFunnel(pub String);
+
 impl Summary {
+    /// Whether the completed run left the funnel, as one line saying when and by how much;
+    /// `None` when it held (or did not complete: that is a failure of its own).
+    pub fn left_funnel(&self) -> Option<LeftFunnel> {
+        if !self.completed {
+            return None;
+        }
+        let exit = self.first_exit.map(|t| {
+            format!(
+                "the error left the funnel at t = {t:.3} s, min margin {:.3} (max ‖e‖ {:.3e} m)",
+                self.min_margin, self.max_e
+            )
+        });
+        let level = self.first_breach.map(|b| {
+            format!(
+                "the law's level {} first reached |e| = {:.3} (≥ 1: outside its funnel) at t = {:.3} s",
+                b.level, b.value, b.t
+            )
+        });
+        let parts: Vec<String> = exit.into_iter().chain(level).collect();
+        if parts.is_empty() {
+            None
+        } else {
+            Some(LeftFunnel(format!(
+                "the run completed but left the funnel: {}",
+                parts.join("; ")
+            )))
+        }
+    }
+
     /// Writes `summary.json` into `dir` (pretty-printed, newline-terminated).
     pub fn write_file(&self, dir: &Path) -> io::Result<()> {
         let mut text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;

@@ -5,7 +5,8 @@
 #![deny(missing_docs)]
 
 /// The read-only queries of [`ControlLaw`] (gains, first breach, certificate) answered by the
-/// law in field `$inner`: for the wrappers that change a law's command, not what it reports.
+/// law in field `$inner`, and [`ControlLaw::resume`] passed on to it: for the wrappers that
+/// change a law's command, not what it reports or how it restarts its filters.
 macro_rules! delegate_law_queries {
     ($inner:ident) => {
         fn gains(&self, out: &mut [f64]) {
@@ -18,6 +19,10 @@ macro_rules! delegate_law_queries {
 
         fn certificate(&self) -> Option<serde_json::Value> {
             self.$inner.certificate()
+        }
+
+        fn resume(&mut self) {
+            self.$inner.resume();
         }
     };
 }
@@ -79,6 +84,18 @@ pub trait ControlLaw<const N: usize, const M: usize> {
         let _ = (t, out);
         false
     }
+
+    /// Told before [`Self::step`] on the first state after a gap in the measurements (the state
+    /// went stale, a paused plant caught up, the link was down): every state the law integrates
+    /// over time (observers, filters, adaptive estimates) starts over from the next measurement
+    /// instead of integrating across the gap, and what it learned that does not depend on the
+    /// gap (a residual or bias estimate) is kept, so that the resumed command is bumpless
+    /// (`docs/faults.md`). The controller process calls it; the default does nothing (a law
+    /// that is a function of the measurement and the time alone).
+    ///
+    /// # Allocation
+    /// None.
+    fn resume(&mut self) {}
 
     /// Told after [`Self::step`] that its command was clamped to the actuator limit
     /// ([`input_limit::InputLimited`]; `applied` is the command the plant gets): a law with

@@ -11,6 +11,7 @@
 
 pub mod external_plant;
 pub mod hosts;
+pub mod suspended;
 pub mod timing;
 pub mod two_hosts;
 pub mod watch;
@@ -301,9 +302,16 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     if let Some(c) = &coverage {
         crate::coverage::attach(&mut summary, c);
     }
-    if summary.certificate.is_some() {
-        summary.write_file(out)?;
+    summary.funnel_suspended =
+        suspended::suspended_intervals(&out.join("controller.csv"), &scenario.funnel);
+    for s in &summary.funnel_suspended {
+        eprintln!(
+            "funnelrt run: the prescribed funnel was suspended from t = {:.3} s to {:.3} s \
+             (re-opened to {:.1} times its radius after a gap, docs/faults.md)",
+            s.from_s, s.to_s, s.opened_by
+        );
     }
+    summary.write_file(out)?;
     if let Some(error) = ended.failure() {
         summary.completed = false;
         summary.error = Some(error);

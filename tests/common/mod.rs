@@ -90,18 +90,7 @@ pub fn start(bin: &str, args: &[&str]) -> Child {
 /// Waits for `child` to exit, killing it after `limit` (a hung child fails the test instead of
 /// hanging it). Returns whether it exited successfully on its own.
 pub fn wait_bounded(child: &mut Child, limit: Duration) -> bool {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().expect("wait for child") {
-            return status.success();
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            return false;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_bounded_code(child, limit) == Some(0)
 }
 
 /// Sends `signal` to `child`.
@@ -256,7 +245,9 @@ pub fn python_imports(modules: &str) -> Result<(), String> {
 }
 
 /// Runs `funnelrt run SCENARIO --out OUT --services <unique> --wait sleep EXTRA..` and waits
-/// (bounded) for it; whether it exited successfully.
+/// (bounded) for it; whether it completed: exit code 0 (completed, funnel held), or exit code 3
+/// (completed but left the funnel) with a `summary.json` that agrees (a first exit of the error
+/// or a first breach of a level). The caller judges the funnel from the summary.
 pub fn run_launcher(scenario: &Path, out: &Path, test: &str, extra: &[&str]) -> bool {
     run_launcher_with(funnelrt_bin(), scenario, out, test, extra)
 }
@@ -273,7 +264,35 @@ pub fn run_launcher_with(
     let mut args = vec!["--wait", "sleep"];
     args.extend_from_slice(extra);
     let mut run = start_launcher(bin, scenario, out, &prefix, &args);
-    wait_bounded(&mut run, Duration::from_secs(180))
+    match wait_bounded_code(&mut run, Duration::from_secs(180)) {
+        Some(0) => true,
+        Some(3) => {
+            let summary = json(&out.join("summary.json"));
+            let left = !summary["first_exit"].is_null() || !summary["first_breach"].is_null();
+            assert!(
+                left,
+                "exit code 3 but summary.json shows no exit: {summary}"
+            );
+            true
+        }
+        _ => false,
+    }
+}
+
+/// As [`wait_bounded`], returning the exit code (None when killed by a signal or the bound).
+pub fn wait_bounded_code(child: &mut Child, limit: Duration) -> Option<i32> {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait for child") {
+            return status.code();
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// Starts `BIN run SCENARIO --out OUT --services PREFIX EXTRA..` without waiting for it.

@@ -129,6 +129,16 @@ impl AdaptiveBias {
         self.theta[0]
     }
 
+    /// After a gap in the samples ([`crate::ControlLaw::resume`]): the filters start over on the
+    /// next sample, the estimate ŵ and the bias (b, b′, b″) are kept, so nothing is integrated
+    /// across the gap and the bias goes on where it was.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn resume(&mut self) {
+        self.t_prev = None;
+    }
+
     /// Feeds the regressor `phi` (κᵀδy′ and (p₀ᵀd̂) cᵀδy′) and the residual ε = n r̂ at time
     /// t; returns (b, b′, b″). A time that does not advance (a restarted plant) starts the
     /// estimator over, as [`AdaptiveBias::new`].
@@ -138,9 +148,12 @@ impl AdaptiveBias {
     pub fn update(&mut self, t: f64, phi: &Vector<2>, eps: f64, adapt: bool) -> [f64; 3] {
         let d = &self.design;
         let Some(dt) = self.t_prev.filter(|&tp| t > tp).map(|tp| t - tp) else {
-            // The first sample, or time not advancing (a restarted plant starts again at the
-            // horizon's start): start over as a fresh estimator, the filters on this sample.
-            *self = Self::new(self.design);
+            // Time not advancing (a restarted plant starts again at the horizon's start): start
+            // over as a fresh estimator. The first sample, or one after `resume`, keeps ŵ and
+            // (b, b′, b″). Either way the filters start on this sample.
+            if self.t_prev.is_some() {
+                *self = Self::new(self.design);
+            }
             self.t_prev = Some(t);
             self.stage1 = *phi;
             self.stage2 = *phi;

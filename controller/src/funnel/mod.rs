@@ -13,6 +13,7 @@ pub mod coverage;
 pub mod gain;
 pub mod minimum_phase;
 pub mod non_minimum_phase;
+pub mod reentry;
 pub mod schedule;
 pub mod setup;
 
@@ -121,7 +122,8 @@ where
         };
     }
 
-    // The gains, first breach and certificate are the feedback law's (the feedforward has none).
+    // The gains, first breach, certificate and resume are the feedback law's (the feedforward
+    // is a table lookup in time: nothing to restart).
     delegate_law_queries!(feedback);
 
     /// The feedforward law's open-loop command.

@@ -44,6 +44,7 @@ use super::certificate::{Certificate, LevelBounds, ModeRate};
 use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
+use super::reentry::Reentry;
 use super::schedule::NewOutputSchedule;
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
@@ -339,6 +340,27 @@ pub struct NonMinimumPhaseState<const M: usize> {
     pub first_breach: Option<FirstBreach>,
     /// The bias that follows the plant, if the design has one.
     pub bias: Option<AdaptiveBias>,
+    /// The funnel re-opened after a gap, if the error was outside at the resume.
+    pub reentry: Reentry,
+}
+
+impl<const M: usize> NonMinimumPhaseState<M> {
+    /// After a gap in the measurements ([`ControlLaw::resume`]): every filter starts over from
+    /// the next sample instead of integrating across the gap; the learned residual and bias
+    /// are kept (bumpless); the next step re-opens the funnel if the error is outside it
+    /// ([`Reentry`]).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn resume(&mut self) {
+        self.output_rate.resume();
+        self.sensor.resume();
+        self.momentum.resume();
+        if let Some(bias) = self.bias.as_mut() {
+            bias.resume();
+        }
+        self.reentry.resume();
+    }
 }
 
 /// The non-minimum-phase funnel law for one internal degree of freedom: immutable parameters
@@ -372,6 +394,7 @@ where
                 ]),
                 first_breach: None,
                 bias: d.adaptive_bias.map(AdaptiveBias::new),
+                reentry: Reentry::default(),
             },
         }
     }
@@ -454,9 +477,48 @@ where
         let [chi, model1, model2] = s.new_output(&dev);
         let chi1 = model1 + s.n[0] * r_hat;
         let chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
-        let rho = self.funnel.radius(t);
+        let new_output = [chi, chi1, chi2];
+        let dy = [&dev.y[0], &dev.y[1]];
+        // The prescribed radius, or the funnel re-opened after a gap (`super::reentry`).
+        let prescribed = self.funnel.radius(t);
+        let rho = state.reentry.radius(prescribed, t, self.funnel.tau);
+        let rho = state.reentry.reenter(t, prescribed, rho, |rho| {
+            let mut ignored = ControlStatus::OK;
+            let (_, levels) = self.chain(new_output, dy, rho, 0.0, &mut ignored);
+            let y_level = dy[0].norm() / rho;
+            levels.magnitudes().into_iter().fold(y_level, f64::max)
+        });
+        let reopened = if rho == prescribed {
+            1.0
+        } else {
+            (prescribed / rho).powf(d.funnel_gain_exponent)
+        };
+        let k = d.gain * d.gain_factor(&self.funnel, t) * reopened;
+        let (cmd, levels) = self.chain(new_output, dy, rho, k, status);
+        state.last = levels;
+        let tracking = Tracking {
+            e: dev.y[0],
+            funnel: rho,
+        };
+        (-(s.gain_inv * cmd), Some(tracking))
+    }
+
+    /// The chains at funnel radius `rho` (of y) with top-level gain `k`: the new output's
+    /// command (before −(A S)⁻¹) and levels from χ and its two rates (`new_output`) and from
+    /// δy, δy' (`dy`) for the other channels, status bits into `status`.
+    ///
+    /// # Allocation
+    /// None.
+    fn chain(
+        &self,
+        [chi, chi1, chi2]: [f64; 3],
+        dy: [&Vector<M>; 2],
+        rho: f64,
+        k: f64,
+        status: &mut ControlStatus,
+    ) -> (Vector<M>, ChainLevels) {
+        let d = &self.design;
         let (w, w2, w3) = (d.omega, d.omega * d.omega, d.omega * d.omega * d.omega);
-        let k = d.gain * d.gain_factor(&self.funnel, t);
         let mut cmd = Vector::<M>::zeros();
 
         let phi = 1.0 / (d.scale_chi * rho);
@@ -469,21 +531,17 @@ where
         let mut other = [0.0f64; 2];
         for j in 0..M - 1 {
             let c = self.schedule.directions.row(j).transpose();
-            let e0 = phi * c.dot(&dev.y[0]);
-            let e1 = phi * c.dot(&dev.y[1]) / w + d.alpha.scaled(e0, status);
+            let e0 = phi * c.dot(dy[0]);
+            let e1 = phi * c.dot(dy[1]) / w + d.alpha.scaled(e0, status);
             cmd[j] = w2 / phi * k * d.top.scaled(e1, status);
             other = [other[0].max(e0.abs()), other[1].max(e1.abs())];
         }
-        state.last = ChainLevels {
+        let levels = ChainLevels {
             chi,
             chi_levels: [e0, e1, e2],
             other_levels: other,
         };
-        let tracking = Tracking {
-            e: dev.y[0],
-            funnel: rho,
-        };
-        (-(s.gain_inv * cmd), Some(tracking))
+        (cmd, levels)
     }
 }
 
@@ -592,6 +650,8 @@ pub struct MomentumObserver {
     filtered: f64,
     smoothed: f64,
     t_prev: Option<f64>,
+    /// The last step (s; 0 before the second sample): where [`Self::resume`] places ξ.
+    dt: f64,
 }
 
 impl MomentumObserver {
@@ -606,7 +666,19 @@ impl MomentumObserver {
             filtered: 0.0,
             smoothed: 0.0,
             t_prev: None,
+            dt: 0.0,
         }
+    }
+
+    /// After a gap in the samples: ξ starts over at the next measured η2 (no integration across
+    /// the gap), behind it by the gap that sustains the last correction r1 (the update's fixed
+    /// point, η2 − ξ = r1 Δt/(1 − e^{−Δt/τ1})); the residual's stages (r1, r2, r̂) are kept, so
+    /// r̂ and its rate continue where they were (r̂' is 0 at that sample).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn resume(&mut self) {
+        self.t_prev = None;
     }
 
     /// Feeds the measured momentum η2 and the model's rate η2'(q, v) at time t; returns
@@ -622,9 +694,20 @@ impl MomentumObserver {
                 self.estimate += (t - tp) * (0.5 * (self.rate + model_rate) + self.correction)
             }
             None => {
-                self.estimate = eta2;
-                self.filtered = 0.0;
-                self.smoothed = 0.0;
+                // Time that does not advance is a restarted plant: its residual is not the old
+                // one. The first sample (all zero), or one after [`Self::resume`], keeps them.
+                if self.t_prev.is_some() {
+                    self.correction = 0.0;
+                    self.filtered = 0.0;
+                    self.smoothed = 0.0;
+                    self.dt = 0.0;
+                }
+                let lag = if self.dt > 0.0 {
+                    self.correction * self.dt / -(-self.dt / self.tau[0]).exp_m1()
+                } else {
+                    0.0
+                };
+                self.estimate = eta2 - lag;
             }
         }
         // r1 = (1 − e^{−Δt/τ1}) (η2 − ξ)/Δt: 1/τ1 times the error for Δt ≪ τ1, and the
@@ -635,6 +718,7 @@ impl MomentumObserver {
         let (first, third_rate) = match self.t_prev.filter(|&tp| t > tp) {
             Some(tp) => {
                 let dt = t - tp;
+                self.dt = dt;
                 let first = -(-dt / self.tau[0]).exp_m1() * (eta2 - self.estimate) / dt;
                 self.filtered += -(-dt / self.tau[1]).exp_m1() * (first - self.filtered);
                 let step = if self.tau[2] > 0.0 {
@@ -645,7 +729,7 @@ impl MomentumObserver {
                 self.smoothed += step;
                 (first, step / dt)
             }
-            None => (0.0, 0.0),
+            None => (self.correction, 0.0),
         };
         self.rate = model_rate;
         self.correction = first;
@@ -680,6 +764,14 @@ impl<const K: usize> ComplementaryFilter<K> {
         }
     }
 
+    /// After a gap in the samples: the estimate starts over at the next sensor sample.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn resume(&mut self) {
+        self.t_prev = None;
+    }
+
     /// Feeds the sensor sample y and the kinematic rate at time t; returns the estimate.
     ///
     /// # Allocation
@@ -707,6 +799,10 @@ pub struct RateObserver<const K: usize> {
     tau: f64,
     filtered: Vector<K>,
     t_prev: Option<f64>,
+    /// The last rate returned and the step it was over (s): what [`Self::resume`] continues.
+    rate: Vector<K>,
+    dt: f64,
+    resumed: bool,
 }
 
 impl<const K: usize> RateObserver<K> {
@@ -716,7 +812,21 @@ impl<const K: usize> RateObserver<K> {
             tau,
             filtered: Vector::<K>::zeros(),
             t_prev: None,
+            rate: Vector::<K>::zeros(),
+            dt: 0.0,
+            resumed: false,
         }
+    }
+
+    /// After a gap in the samples: instead of reading the whole change across the gap as one
+    /// rate, the filter starts over at the next sample, placed where a signal moving at the
+    /// last rate would have it, so that the rate continues from its last value (bumpless).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn resume(&mut self) {
+        self.resumed = self.t_prev.is_some() && self.dt > 0.0;
+        self.t_prev = None;
     }
 
     /// Feeds the sample x at time t (s) and returns the rate estimate (unit of x per s).
@@ -725,15 +835,25 @@ impl<const K: usize> RateObserver<K> {
     /// None.
     pub fn rate(&mut self, t: f64, x: &Vector<K>) -> Vector<K> {
         let Some(t_prev) = self.t_prev.filter(|&tp| t > tp) else {
-            self.filtered = *x;
             self.t_prev = Some(t);
-            return Vector::<K>::zeros();
+            if std::mem::take(&mut self.resumed) {
+                // The filter's lag behind a ramp of slope `rate` after a step of dt: x − x_f =
+                // (1 − β) rate dt / β (the fixed point of the update).
+                let beta = -(-self.dt / self.tau).exp_m1();
+                self.filtered = x - self.rate * ((1.0 - beta) * self.dt / beta);
+                return self.rate;
+            }
+            self.filtered = *x;
+            self.rate = Vector::<K>::zeros();
+            return self.rate;
         };
         let dt = t - t_prev;
         let beta = -(-dt / self.tau).exp_m1();
         let rate = (x - self.filtered) * (beta / dt);
         self.filtered += (x - self.filtered) * beta;
         self.t_prev = Some(t);
+        self.rate = rate;
+        self.dt = dt;
         rate
     }
 }
@@ -777,11 +897,46 @@ where
     fn certificate(&self) -> Option<serde_json::Value> {
         serde_json::to_value(&self.params.certificate).ok()
     }
+
+    /// The rate observer, the tip sensor's filter and the momentum observer start over on the
+    /// next sample; the momentum residual r̂ and the adaptive bias (estimate and b) are kept;
+    /// an error outside the funnel re-opens it ([`Reentry`]).
+    fn resume(&mut self) {
+        self.state.resume();
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::MomentumObserver;
+    use super::{MomentumObserver, RateObserver};
+    use funnelrt_shared::model::Vector;
+
+    /// A ramp of slope 0.3 sampled at 1 kHz, a 200 ms gap, the ramp again with an offset (the
+    /// plant moved on): the resumed observer goes on at the ramp's rate from its first sample,
+    /// where the gap read as one step would give the offset as a rate.
+    #[test]
+    fn a_resumed_rate_observer_continues_the_rate_instead_of_reading_the_gap() {
+        let ramp = |t: f64, offset: f64| Vector::<1>::new(0.3 * t + offset);
+        let run = |resume: bool| {
+            let mut obs = RateObserver::<1>::new(0.005);
+            for k in 0..200 {
+                let t = k as f64 * 1e-3;
+                obs.rate(t, &ramp(t, 0.0));
+            }
+            if resume {
+                obs.resume();
+            }
+            [0.4, 0.401, 0.402].map(|t| obs.rate(t, &ramp(t, 0.01))[0])
+        };
+        for r in run(true) {
+            assert!((r - 0.3).abs() < 1e-9, "resumed rate {r}");
+        }
+        let across = run(false)[0];
+        assert!(
+            (across - 0.3).abs() > 0.04,
+            "the gap read as a step: {across}"
+        );
+    }
 
     /// Feeds `eta2(k)` at `rate_hz` with a zero model rate; returns every (r̂, r̂').
     fn run(

@@ -171,6 +171,13 @@ where
             Self::NonMinimumPhase(l) => l.certificate(),
         }
     }
+
+    fn resume(&mut self) {
+        match self {
+            Self::MinimumPhase(l) => l.resume(),
+            Self::NonMinimumPhase(l) => l.resume(),
+        }
+    }
 }
 
 /// The rows of a table in typed form (setup only).

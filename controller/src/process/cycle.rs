@@ -62,6 +62,10 @@ pub struct Counters {
     pub aged_states: u64,
     /// Failed sends or receives.
     pub io_faults: u64,
+    /// States after a gap on which the law was resumed ([`ControlLaw::resume`]): the first
+    /// one after a stale episode, or one whose time is more than `stale_periods` periods after
+    /// the previous state's of the same plant session (a paused plant that caught up).
+    pub resumes: u64,
 }
 
 impl Counters {
@@ -294,10 +298,15 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         }
     }
 
-    /// A new valid state: the law runs on it; a stale episode ends; the run is done once the
-    /// state reaches `t_end`.
+    /// A new valid state: the law runs on it, resumed first when the state comes after a gap
+    /// ([`Self::after_gap`]); a stale episode ends; the run is done once the state reaches
+    /// `t_end`.
     fn answer(&mut self, state: StateMsg, cycle: u64) {
         self.meas = state.measurement();
+        if self.after_gap(&state) {
+            self.law.resume();
+            self.counters.resumes += 1;
+        }
         self.law.step(&self.meas, &mut self.command);
         self.last_state = Some(state);
         self.counters.law_cycles += 1;
@@ -308,6 +317,18 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         if state.t >= self.model.t_end {
             self.done = true;
         }
+    }
+
+    /// Whether `state` follows a gap in the plant's states: the same plant session as the last
+    /// state, and either the state went stale in between or the plant's time advanced more
+    /// than `stale_periods` periods since (a plant that was paused and caught up, a backlog).
+    /// A new session is no gap: its time starts over, and the law restarts on that by itself.
+    fn after_gap(&self, state: &StateMsg) -> bool {
+        let Some(last) = self.last_state else {
+            return false;
+        };
+        let max_step = self.model.period.times(i64::from(self.model.stale_periods));
+        last.session == state.session && (self.stale || state.t - last.t > max_step)
     }
 
     /// No new state: hold the command while the newest one is fresh; when it is stale (or there

@@ -189,6 +189,9 @@ pub struct ControllerReport {
     pub aged_states: u64,
     /// Failed sends or receives.
     pub io_faults: u64,
+    /// States after a gap on which the law was resumed: its filters started over from the
+    /// measurement instead of integrating across the gap (`docs/faults.md`).
+    pub resumes: u64,
     /// Log rows that did not fit the preallocated log.
     pub log_rows_dropped: u64,
     /// Stale-state episodes.
@@ -234,6 +237,7 @@ impl ControllerReport {
             plant_sessions: counters.sessions,
             aged_states: counters.aged_states,
             io_faults: counters.io_faults,
+            resumes: counters.resumes,
             log_rows_dropped: log_dropped,
             stale_episodes: stale.episodes().to_vec(),
             completed,

@@ -1,0 +1,188 @@
+//! Outages the loop survives (`docs/faults.md`), with the real launcher and processes over
+//! iceoryx2: the plant or the controller is paused (SIGSTOP, SIGCONT 200 ms later) about 4 s
+//! into a 10 s B-mismatch `funnelrt run`, the pause triggered by the run's own progress (the
+//! plant time in the controller's telemetry), not by a fixed sleep. Afterwards the law resumes
+//! from the state it is given (filters restarted bumpless, nothing integrated across the gap):
+//! the input stays small from the pause on, the funnel holds and the run exits 0.
+//!
+//! The input bound is checked from the pause on, not before: on a loaded machine with
+//! `--no-rt` the loop also sees short gaps of its own during the reference's motion (1–2 s),
+//! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §4).
+//! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §4).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+use funnelrt_shared::msg::ControllerTelemetry;
+use funnelrt_shared::services;
+
+/// The largest ‖u‖ (N·m) the resumed loop may command at any step from the pause on (the
+/// loop's ordinary inputs on B-mismatch at rest stay below 0.1 N·m; before the resume existed
+/// a 200 ms pause gave 1078 N·m).
+const MAX_INPUT: f64 = 0.5;
+
+/// When the pause starts: this plant time (s) answered by the controller.
+const PAUSE_AT: f64 = 4.0;
+
+/// One run at a time: each is a real-time pair of processes.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Which process is paused.
+#[derive(Clone, Copy, Debug)]
+enum Paused {
+    Plant,
+    Controller,
+}
+
+impl Paused {
+    fn subcommand(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Controller => "controller",
+        }
+    }
+}
+
+/// The pid of the launcher's child running `subcommand` (`funnelrt plant` or `funnelrt
+/// controller`), from /proc, waiting for it at most 60 s.
+fn child_running(launcher: &Child, subcommand: &str) -> i32 {
+    let children = format!("/proc/{0}/task/{0}/children", launcher.id());
+    let until = Instant::now() + Duration::from_secs(60);
+    loop {
+        let pids = std::fs::read_to_string(&children).unwrap_or_default();
+        for pid in pids.split_whitespace() {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+            if args.get(1) == Some(&subcommand.as_bytes()) {
+                return pid.parse().unwrap();
+            }
+        }
+        assert!(Instant::now() < until, "no `{subcommand}` child appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits (bounded, 120 s) until the controller's telemetry on `prefix` answers a state with
+/// plant time ≥ `t` s.
+fn wait_for_plant_time(prefix: &str, t: f64) {
+    let node = services::create_node("outage_test").unwrap();
+    let until = Instant::now() + Duration::from_secs(120);
+    let telemetry = loop {
+        if let Ok(rx) = services::Latest::<ControllerTelemetry>::open_existing(&node, prefix) {
+            break rx;
+        }
+        assert!(Instant::now() < until, "the run's telemetry never appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    loop {
+        if let Ok(Some(m)) = telemetry.newest()
+            && m.t.as_secs_f64() >= t
+        {
+            return;
+        }
+        assert!(Instant::now() < until, "the run never reached t = {t} s");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// What a paused run left: its exit code, summary and recording directory.
+struct Outage {
+    code: Option<i32>,
+    summary: serde_json::Value,
+    out: PathBuf,
+}
+
+/// A 10 s B-mismatch run with ff+fb whose `paused` process is stopped for `pause_ms` at
+/// plant time [`PAUSE_AT`].
+fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = common::out_dir(test);
+    let scenario = common::with_horizon("b-mismatch.toml", 10.0, &dir);
+    let out = dir.join("out");
+    let prefix = common::unique_prefix(test);
+    let mut run = common::start_launcher(
+        common::funnelrt_bin(),
+        &scenario,
+        &out,
+        &prefix,
+        &["--controller", "ff+fb", "--no-rt", "--wait", "sleep"],
+    );
+    let pid = child_running(&run, paused.subcommand());
+    wait_for_plant_time(&prefix, PAUSE_AT);
+    // SAFETY: plain syscalls on a child of the launcher this test started.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(pause_ms));
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let code = common::wait_bounded_code(&mut run, Duration::from_secs(180));
+    let summary = common::json(&out.join("summary.json"));
+    let controller = common::json(&out.join("controller.json"));
+    println!(
+        "{paused:?} paused {pause_ms} ms at t = {PAUSE_AT} s: exit {:?}, max ‖u‖ {}, max ‖e‖ {}, \
+         min margin {}, first exit {}, suspended {}, resumes {}, stale cycles {}, deadline \
+         misses {}",
+        code,
+        summary["max_u"],
+        summary["max_e"],
+        summary["min_margin"],
+        summary["first_exit"],
+        summary["funnel_suspended"],
+        controller["resumes"],
+        controller["stale_cycles"],
+        controller["deadline_misses"],
+    );
+    assert_eq!(summary["completed"], true, "the paused run completed");
+    Outage { code, summary, out }
+}
+
+fn figure(summary: &serde_json::Value, name: &str) -> f64 {
+    summary[name]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary.json {name} = {}", summary[name]))
+}
+
+/// max ‖u‖ over the samples of run.csv from `t0` on.
+fn max_input_from(out: &Path, t0: f64) -> f64 {
+    let (header, rows) = common::csv(&out.join("run.csv"));
+    let t = common::column(&header, &rows, "t");
+    let u1 = common::column(&header, &rows, "u1");
+    let u2 = common::column(&header, &rows, "u2");
+    let mut max = 0.0f64;
+    for ((t, a), b) in t.iter().zip(u1).zip(u2) {
+        let (t, a, b): (f64, f64, f64) =
+            (t.parse().unwrap(), a.parse().unwrap(), b.parse().unwrap());
+        if t >= t0 {
+            max = max.max(a.hypot(b));
+        }
+    }
+    println!("max ‖u‖ from t = {t0} s on: {max:.4} N·m");
+    max
+}
+
+/// A short pause: the error at the resume is inside the funnel, and the funnel holds (the law
+/// may still re-open its own funnel where a higher level was outside at the resume; that is
+/// reported, and the true error stays in the prescribed funnel).
+fn holds(test: &str, paused: Paused, pause_ms: u64) {
+    let o = run_with_pause(test, paused, pause_ms);
+    assert!(
+        max_input_from(&o.out, PAUSE_AT) <= MAX_INPUT,
+        "‖u‖ above {MAX_INPUT} N·m"
+    );
+    assert!(
+        figure(&o.summary, "min_margin") > 0.0,
+        "the funnel was left"
+    );
+    assert_eq!(o.code, Some(0), "a run that held the funnel exits 0");
+}
+
+#[test]
+fn a_plant_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
+    holds("outage_plant_200", Paused::Plant, 200);
+}
+
+#[test]
+fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
+    holds("outage_controller_200", Paused::Controller, 200);
+}
