@@ -7,8 +7,9 @@
 //!
 //! The input bound is checked from the pause on, not before: on a loaded machine with
 //! `--no-rt` the loop also sees short gaps of its own during the reference's motion (1–2 s),
-//! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §4).
-//! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §4).
+//! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §5).
+//! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §5).
+//! A controller killed 2 s in still leaves the run's recording and the kill's time.
 
 mod common;
 
@@ -185,4 +186,79 @@ fn a_plant_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 #[test]
 fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
     holds("outage_controller_200", Paused::Controller, 200);
+}
+
+/// SIGKILL of the controller 2 s into the run: the launcher names the kill with the run's time
+/// (not t = 0), still writes run.csv, summary.json, timing.json and plot.svg from the plant's
+/// log, says which log it used, and exits 1 (the run did not complete).
+#[test]
+fn a_killed_controller_still_leaves_the_recording_and_the_kill_time() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let test = "outage_controller_kill";
+    let dir = common::out_dir(test);
+    let scenario = common::with_horizon("b-mismatch.toml", 4.0, &dir);
+    let out = dir.join("out");
+    let prefix = common::unique_prefix(test);
+    let stderr = dir.join("stderr.txt");
+    let stdout = dir.join("stdout.txt");
+    let mut run = std::process::Command::new(common::funnelrt_bin())
+        .arg("run")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .args(["--services", &prefix, "--controller", "ff+fb", "--no-rt"])
+        .stdin(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .stdout(std::fs::File::create(&stdout).unwrap())
+        .spawn()
+        .unwrap();
+    let pid = child_running(&run, Paused::Controller.subcommand());
+    wait_for_plant_time(&prefix, 2.0);
+    // SAFETY: plain syscall on a child of the launcher this test started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let code = common::wait_bounded_code(&mut run, Duration::from_secs(120));
+    let said = std::fs::read_to_string(&stderr).unwrap();
+    println!("exit {code:?}; launcher said:\n{said}");
+    assert_eq!(
+        code,
+        Some(1),
+        "a run whose controller was killed did not complete"
+    );
+    for file in ["run.csv", "summary.json", "timing.json", "plot.svg"] {
+        assert!(out.join(file).exists(), "{file} missing after the kill");
+    }
+    assert!(
+        said.contains("run.csv from plant.csv"),
+        "the source is named"
+    );
+    let printed = std::fs::read_to_string(&stdout).unwrap();
+    let wrote = printed
+        .lines()
+        .find(|l| l.starts_with("wrote "))
+        .expect("the files written are listed");
+    assert!(
+        !wrote.contains("controller.csv") && !wrote.contains("controller.json"),
+        "only the files written are listed: {wrote}"
+    );
+    let line = said
+        .lines()
+        .find(|l| l.contains("controller killed by SIGKILL at t = "))
+        .expect("the kill is named");
+    let t: f64 = line
+        .split("at t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap();
+    assert!(
+        t >= 1.9,
+        "the kill dated at t = {t} s, after 2 s of the run"
+    );
+    let summary = common::json(&out.join("summary.json"));
+    assert_eq!(summary["completed"], false);
+    assert!(
+        summary["samples"].as_u64().unwrap() > 1900,
+        "{}",
+        summary["samples"]
+    );
 }

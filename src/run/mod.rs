@@ -270,15 +270,19 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     if settings.external_plant {
         wait_for_external_plant_files(out);
     }
+    // A controller that was killed wrote no report: the run is still recorded from the logs
+    // that survive (and its end says why it failed).
     let controller_json: serde_json::Value = std::fs::read_to_string(out.join("controller.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "the controller wrote no controller.json into {}",
+        .unwrap_or_else(|| {
+            eprintln!(
+                "funnelrt run: no controller.json in {} (the controller ended before writing it); \
+                 recording from the logs that exist",
                 out.display()
-            )
-        })?;
+            );
+            serde_json::Value::Null
+        });
     let meta = RunMeta {
         scenario: scenario.name.clone(),
         controller: settings.controller.name().to_owned(),
@@ -352,10 +356,11 @@ impl Ended {
         } else if self.signalled {
             "stopped by a signal or the launcher's time bound".into()
         } else {
+            let cause = |s: Option<ExitStatus>| s.map_or("did not end".into(), watch::exit_cause);
             format!(
-                "controller exit {:?}, plant exit {:?} (see controller.json, plant.json)",
-                self.controller.and_then(|s| s.code()),
-                self.plant.and_then(|s| s.code())
+                "the controller {}, the plant {} (see controller.json, plant.json)",
+                cause(self.controller),
+                cause(self.plant)
             )
         })
     }
@@ -460,9 +465,18 @@ where
     let rec = match std::fs::File::open(out.join("plant.csv")) {
         Ok(file) => {
             let log = read_plant_csv::<N, M>(std::io::BufReader::new(file))?;
+            eprintln!("funnelrt run: run.csv from plant.csv (the plant's true state)");
             recording_from_plant(&log, &reference, &scenario.funnel)
         }
-        Err(_) => recording_from_controller::<N, M>(out, &reference, &scenario.funnel)?,
+        Err(_) => {
+            eprintln!(
+                "funnelrt run: no plant.csv; run.csv from controller.csv (the states the \
+                 controller measured, not the plant's true state; g and G v unknown)"
+            );
+            recording_from_controller::<N, M>(out, &reference, &scenario.funnel).map_err(|e| {
+                anyhow::anyhow!("neither plant.csv nor a readable controller.csv to record: {e}")
+            })?
+        }
     };
     let summary = rec.summary(meta, deadline_misses);
     rec.write_csv_file(out)?;
@@ -593,9 +607,20 @@ pub fn print_outcome(outcome: &RunOutcome) -> anyhow::Result<()> {
             println!("warning (controller): {w}");
         }
     }
-    println!(
-        "wrote {}/{{run.csv,summary.json,plot.svg,timing.json,controller.csv,controller.json,plant.csv,plant.json}}",
-        outcome.out.display()
-    );
+    // Only the files that are there: a killed process leaves no log of its own.
+    let written: Vec<&str> = [
+        "run.csv",
+        "summary.json",
+        "plot.svg",
+        "timing.json",
+        "controller.csv",
+        "controller.json",
+        "plant.csv",
+        "plant.json",
+    ]
+    .into_iter()
+    .filter(|f| outcome.out.join(f).exists())
+    .collect();
+    println!("wrote {}/{{{}}}", outcome.out.display(), written.join(","));
     Ok(())
 }

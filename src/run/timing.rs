@@ -120,16 +120,19 @@ fn histogram() -> Histogram<u64> {
 /// Builds the timing report from `controller.csv` and, when present, `controller.json` and
 /// `plant.json`.
 pub fn timing_report(dir: &Path, period_ns: i64) -> io::Result<TimingReport> {
-    let cols = read_columns(
-        &dir.join("controller.csv"),
-        &[
-            "deadline_ns",
-            "wake_ns",
-            "publish_ns",
-            "state_seq",
-            "state_stamp_ns",
-        ],
-    )?;
+    let names = [
+        "deadline_ns",
+        "wake_ns",
+        "publish_ns",
+        "state_seq",
+        "state_stamp_ns",
+    ];
+    // A controller killed before writing its log leaves none: its figures are then empty (0
+    // cycles), the plant's still count.
+    let cols = match read_columns(&dir.join("controller.csv"), &names) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => vec![Vec::new(); names.len()],
+        other => other?,
+    };
     let (deadline, wake, publish, seq, stamp) = (&cols[0], &cols[1], &cols[2], &cols[3], &cols[4]);
     let (mut lateness, mut period, mut compute, mut s2i) =
         (histogram(), histogram(), histogram(), histogram());

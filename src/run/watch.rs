@@ -9,7 +9,7 @@
 use std::os::unix::process::ExitStatusExt as _;
 use std::process::ExitStatus;
 
-use funnelrt_shared::msg::ControllerTelemetry;
+use funnelrt_shared::msg::{ControllerTelemetry, NO_SEQ};
 use funnelrt_shared::services::{self, IpcNode, Latest};
 
 /// Periods the survivor gets after a death before the launcher ends it: the controller's
@@ -34,7 +34,8 @@ impl Watch {
         }
     }
 
-    /// Takes the newest telemetry sample (opening the channel once it exists).
+    /// Takes the newest telemetry sample that answers a state (opening the channel once it
+    /// exists): a stale cycle's telemetry (no state, time 0) would date a death at t = 0.
     pub fn poll(&mut self) {
         if self.ports.is_none() {
             self.ports = services::create_node("funnelrt_launcher")
@@ -47,6 +48,7 @@ impl Watch {
         }
         if let Some((_, rx)) = &self.ports
             && let Ok(Some(sample)) = rx.newest()
+            && sample.state_seq != NO_SEQ
         {
             self.last = Some(sample);
         }
