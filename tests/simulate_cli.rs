@@ -32,7 +32,16 @@ fn help_explains_the_outputs_and_the_controller_choices() {
 #[test]
 fn a_successful_run_prints_its_summary_and_exits_with_zero() {
     let dir = out_dir("ok");
-    let out = funnelrt(&["simulate", "scenarios/a2-mismatch.toml", "--out", &dir]);
+    // A run that holds the funnel (ff+fb; the default controller's may not, and then the exit
+    // code is 3).
+    let out = funnelrt(&[
+        "simulate",
+        "scenarios/a2-mismatch.toml",
+        "--controller",
+        "ff+fb",
+        "--out",
+        &dir,
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(
