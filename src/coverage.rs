@@ -11,6 +11,7 @@ use funnelrt_shared::scenario::{FeedbackLaw, Scenario, System};
 use funnelrt_shared::table::FeedforwardTable;
 
 use crate::record::Summary;
+use funnelrt_controller::funnel::non_minimum_phase::TOP_LEVEL_RANGE;
 
 /// The five-bar's parameters the range scan moves (scenario field names).
 const FIVEBAR_PARAMETERS: [&str; 8] = ["mc", "md", "mt", "k", "d", "l1", "l2", "L"];
@@ -113,5 +114,264 @@ pub fn describe(coverage: &PlantCoverage) -> String {
             "plant model NOT covered by the guarantee: {}",
             coverage.failed.join("; ")
         )
+    }
+}
+
+/// Share of the room 1 − ē_top above the sampled top level's range that three standard
+/// deviations of the velocity noise's share of the top level may take (an estimate).
+pub const NOISE_SHARE: f64 = 1.0;
+
+/// How a claim of the certificate is established (`docs/funnel-feedback.md` §5b, the table).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Standing {
+    /// Follows from a proof for every run that passes setup.
+    Proven,
+    /// Computed exactly (or on a grid with a margin) for this run at setup or the first sample.
+    Checked,
+    /// Estimated at setup (linearization at the reference, frozen time): not a proof.
+    Estimated,
+}
+
+/// One hypothesis of the theorem for the run as configured.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Claim {
+    /// The hypothesis, as labelled in `docs/funnel-feedback.md` §5b.
+    pub hypothesis: &'static str,
+    /// How it is established.
+    pub standing: Standing,
+    /// Whether it holds for this run.
+    pub holds: bool,
+    /// The figures, in words.
+    pub detail: String,
+}
+
+/// Whether the guarantee covers the run as configured: the plant's hypotheses and those of
+/// the run itself (rate, adaptive bias, noise, delay, input limit, initial state). `covered`
+/// only when every claim holds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RunVerdict {
+    /// Every claim holds.
+    pub covered: bool,
+    /// The claims, in the order of the theorem's table.
+    pub claims: Vec<Claim>,
+}
+
+impl RunVerdict {
+    /// The verdict from the plant's coverage and the run's own hypotheses (`sampled`: the
+    /// sampled criterion for the controller that runs; `noise_level`: the estimated three-sigma
+    /// share of the top level the velocity noise takes, `None` where not estimated).
+    pub fn of(
+        scenario: &Scenario,
+        plant: &PlantCoverage,
+        sampled: &funnelrt_controller::funnel::certificate::SampledCriterion,
+        noise_level: Option<f64>,
+    ) -> Self {
+        let c = &scenario.control;
+        let p = &scenario.plant;
+        let mut claims = vec![
+            Claim {
+                hypothesis: "(F) exponential funnel",
+                standing: Standing::Proven,
+                holds: true,
+                detail: "checked by scenario validation".into(),
+            },
+            Claim {
+                hypothesis: "(C) level lemma C0-C2",
+                standing: Standing::Checked,
+                holds: true,
+                detail: "setup refuses otherwise; C2 on a grid with margin 0.05 w".into(),
+            },
+            Claim {
+                hypothesis: "(I) initial levels",
+                standing: Standing::Checked,
+                holds: true,
+                detail: "made true at the first sample by the start widening \
+                         (certificate.initial)"
+                    .into(),
+            },
+        ];
+        let plant_claim = |h: &'static str, holds: bool, detail: String| Claim {
+            hypothesis: h,
+            standing: Standing::Estimated,
+            holds,
+            detail,
+        };
+        claims.push(plant_claim(
+            "(H1) zero dynamics",
+            plant.worst_zero <= -plant.stable_margin,
+            format!(
+                "largest real part {:+.2} 1/s of the zeros inside the band {:.0} 1/s (needs <= \
+                 -{:.2}); zeros beyond the band are not judged",
+                plant.worst_zero, plant.band, plant.stable_margin
+            ),
+        ));
+        claims.push(plant_claim(
+            "(H2) high-frequency gain",
+            plant.gain_ratio >= funnelrt_controller::funnel::coverage::GAIN_RATIO_MARGIN,
+            format!("ratio {:.3}", plant.gain_ratio),
+        ));
+        claims.push(plant_claim(
+            "(H3) top-level drift",
+            plant.top_drift <= plant.drift_limit,
+            format!(
+                "{:.3} of {:.3} at the reference state",
+                plant.top_drift, plant.drift_limit
+            ),
+        ));
+        claims.push(plant_claim(
+            "(H4) residual floor",
+            plant.residual_floor <= funnelrt_controller::funnel::coverage::FLOOR_SHARE,
+            format!(
+                "{:.3} of the funnel at the reference state, disturbances on every coordinate \
+                 included",
+                plant.residual_floor
+            ),
+        ));
+        claims.push(Claim {
+            hypothesis: "(S) control rate",
+            standing: Standing::Checked,
+            holds: sampled.covered(),
+            detail: format!(
+                "rate {} Hz, lowest admissible {:.1} Hz",
+                sampled.rate_hz, sampled.lowest_admissible_rate_hz
+            ),
+        });
+        claims.push(Claim {
+            hypothesis: "(S') sampled top level stays within e_top",
+            standing: Standing::Estimated,
+            holds: true,
+            detail: format!(
+                "argued per sample from (H3) and T w k A'(e*) = 1.5 on |e| <= {TOP_LEVEL_RANGE}, \
+                 not proven"
+            ),
+        });
+        claims.push(Claim {
+            hypothesis: "(B) adaptive bias",
+            standing: Standing::Checked,
+            holds: c.adaptive_bias.is_none(),
+            detail: if c.adaptive_bias.is_some() {
+                "on: the funnel sizes and (H1)-(H4) are computed at b = 0; not covered while \
+                 it is on"
+                    .into()
+            } else {
+                "off".into()
+            },
+        });
+        claims.push(Claim {
+            hypothesis: "(N) velocity noise",
+            standing: Standing::Estimated,
+            holds: noise_level.is_some_and(|l| l <= NOISE_SHARE * (1.0 - TOP_LEVEL_RANGE)),
+            detail: match noise_level {
+                Some(l) => format!(
+                    "v_std = {:e}: three sigma on the top level {l:.3} (needs <= {:.2})",
+                    p.noise.v_std,
+                    NOISE_SHARE * (1.0 - TOP_LEVEL_RANGE)
+                ),
+                None => format!(
+                    "v_std = {:e} without the observer's third stage: not estimated",
+                    p.noise.v_std
+                ),
+            },
+        });
+        claims.push(Claim {
+            hypothesis: "(D) no input delay, no input limit",
+            standing: Standing::Checked,
+            holds: p.delay_samples == 0 && p.input_limit.is_none(),
+            detail: format!(
+                "delay_samples = {}, input_limit = {:?} (the theorem has neither)",
+                p.delay_samples, p.input_limit
+            ),
+        });
+        Self {
+            covered: plant.covered && claims.iter().all(|c| c.holds),
+            claims,
+        }
+    }
+
+    /// The verdict with the first sample's check of (I) from a run's certificate (its
+    /// `initial.holds`): a start the widening could not fit is not covered.
+    pub fn with_initial(mut self, certificate: Option<&serde_json::Value>) -> Self {
+        let initial = certificate.and_then(|c| c.get("initial"));
+        if let Some(claim) = self
+            .claims
+            .iter_mut()
+            .find(|c| c.hypothesis.starts_with("(I)"))
+        {
+            match initial {
+                Some(i) => {
+                    claim.holds = i["holds"].as_bool() == Some(true);
+                    claim.detail = format!(
+                        "first sample: widening {:.3}, largest level share {:.3}",
+                        i["factor"].as_f64().unwrap_or(f64::NAN),
+                        i["worst_share"].as_f64().unwrap_or(f64::NAN)
+                    );
+                }
+                None => claim.detail = "checked by the law at its first sample".into(),
+            }
+        }
+        self.covered = self.covered && self.claims.iter().all(|c| c.holds);
+        self
+    }
+
+    /// One line for the terminal.
+    pub fn describe(&self) -> String {
+        let failing: Vec<String> = self
+            .claims
+            .iter()
+            .filter(|c| !c.holds)
+            .map(|c| format!("{} {}", c.hypothesis, c.detail))
+            .collect();
+        if self.covered {
+            "run covered by the guarantee (every claim of certificate.run holds)".into()
+        } else {
+            format!("run NOT covered by the guarantee: {}", failing.join("; "))
+        }
+    }
+}
+
+/// The verdict for the run of `scenario` with or without the feedforward: the plant's coverage
+/// and the run's own hypotheses; `None` for a minimum-phase law.
+pub fn run_verdict(
+    scenario: &Scenario,
+    table: &FeedforwardTable,
+    plant: &PlantCoverage,
+    with_feedforward: bool,
+) -> Result<RunVerdict, CoverageError> {
+    let rate = scenario.control.rate_hz;
+    let v_std = scenario.plant.noise.v_std;
+    let (sampled, noise) = match &scenario.system {
+        System::Car { model, .. } => {
+            let law = NominalLaw::new::<0>(scenario, model, table)?;
+            (
+                law.sampled(rate, with_feedforward),
+                law.velocity_noise_level::<0>(v_std, rate),
+            )
+        }
+        System::FiveBar { model, .. } => {
+            let law = NominalLaw::new::<2>(scenario, model, table)?;
+            (
+                law.sampled(rate, with_feedforward),
+                law.velocity_noise_level::<2>(v_std, rate),
+            )
+        }
+    };
+    Ok(RunVerdict::of(
+        scenario,
+        plant,
+        &sampled,
+        noise.map(|l| 3.0 * l),
+    ))
+}
+
+/// Puts `verdict` into the summary's certificate (key `run`).
+pub fn attach_verdict(summary: &mut Summary, verdict: &RunVerdict) {
+    let value = serde_json::to_value(verdict).expect("plain data serializes");
+    match summary.certificate.as_mut() {
+        Some(serde_json::Value::Object(map)) => {
+            map.insert("run".into(), value);
+            map.insert("covered".into(), serde_json::Value::Bool(verdict.covered));
+        }
+        _ => summary.certificate = Some(serde_json::json!({ "run": value })),
     }
 }

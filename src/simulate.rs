@@ -270,6 +270,17 @@ pub fn simulate_scenario_with(
         Err(_) => return result,
     };
     crate::coverage::attach(summary, &coverage);
+    if let Some(t) = &table {
+        let with_ff = matches!(choice, ControllerChoice::FfFb);
+        match crate::coverage::run_verdict(scenario, t, &coverage, with_ff) {
+            Ok(verdict) => {
+                let verdict = verdict.with_initial(summary.certificate.as_ref());
+                eprintln!("funnelrt: {}", verdict.describe());
+                crate::coverage::attach_verdict(summary, &verdict);
+            }
+            Err(e) => eprintln!("funnelrt: run coverage not estimated: {e}"),
+        }
+    }
     summary
         .write_file(out_dir)
         .map_err(|source| SimError::Output {

@@ -79,13 +79,19 @@ impl InitialStateOf<{ fivebar::N }> for FiveBar {
     }
 }
 
-/// Initial (q, v) of the car: `rest` is [`Car::rest`] (q = 0), v = 0.
+/// Initial (q, v) of the car: `rest` is [`Car::rest`] (q = 0), v = 0; `car-offset` the same with
+/// the car position displaced.
 pub fn car_initial(
     initial: &InitialState,
     feedforward: Option<(Vector<{ car::N }>, Vector<{ car::N }>)>,
 ) -> Result<(Vector<{ car::N }>, Vector<{ car::N }>), InitialStateError> {
     match initial {
         InitialState::Rest => Ok((Car::rest(), Vector::zeros())),
+        InitialState::CarOffset { car_offset } => {
+            let mut q = Car::rest();
+            q[0] += car_offset;
+            Ok((q, Vector::zeros()))
+        }
         InitialState::Feedforward => feedforward.ok_or(InitialStateError::FeedforwardMissing),
         InitialState::TipOffset { .. } => Err(InitialStateError::NotForModel {
             kind: "\"tip-offset\"",
@@ -121,6 +127,10 @@ pub fn fivebar_initial(
                 .ok_or(InitialStateError::TipUnreachable { x: tip.x, y: tip.y })?;
             Ok((q, Vector::zeros()))
         }
+        InitialState::CarOffset { .. } => Err(InitialStateError::NotForModel {
+            kind: "\"car-offset\"",
+            model: "fivebar",
+        }),
         InitialState::Feedforward => feedforward.ok_or(InitialStateError::FeedforwardMissing),
     }
 }

@@ -499,6 +499,12 @@ pub enum InitialState {
         /// Displacement of the tip from the nominal rest tip (m).
         tip_offset: [f64; 2],
     },
+    /// Car only: at rest (v = 0) with the car displaced by `car_offset` (m) from q = 0; the
+    /// output y = x + κ s starts `car_offset` off the rest output.
+    CarOffset {
+        /// Displacement of the car position x (m).
+        car_offset: f64,
+    },
 }
 
 /// A constant generalized force switched on at `t_start`, acting inside the plant (it is not part
@@ -688,6 +694,13 @@ impl Scenario {
             return Err(err.parse(
                 "plant.initial: kind = \"tip-offset\" is for the fivebar model only".into(),
             ));
+        }
+        if let (InitialState::CarOffset { .. }, System::FiveBar { .. }) =
+            (&raw.plant.initial, &system)
+        {
+            return Err(
+                err.parse("plant.initial: kind = \"car-offset\" is for the car model only".into())
+            );
         }
         let sweep = raw.sweep.map(|sweep| {
             crate::sweep::SweepSpec::parse(sweep, &raw.params, &plant_params, &system, path)

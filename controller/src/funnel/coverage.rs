@@ -28,7 +28,7 @@ use crate::internal::{InternalCoordinates, ZeroDynamics};
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 
-use super::certificate::{LevelBounds, funnel_growth_rate};
+use super::certificate::{LevelBounds, SampledCriterion, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
 use super::non_minimum_phase::{ChainDesign, ChainSizingError, TOP_LEVEL_RANGE};
 use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleSample};
@@ -307,10 +307,13 @@ where
     let x_rate = (reference_point(rows[2]) - reference_point(rows[0])) / (2.0 * spacing);
     let (q0, v0) = chart.state::<L, M>(&x0)?;
     let scales = chart.scales::<L, M>(&q0);
+    // The internal rates on the true plant include the disturbances' generalized forces on
+    // every coordinate: η2′ = N (Ṁ v + f + f_ext) (the unactuated ones enter only here).
+    let external = (coords.momentum * f_ext)[0];
     let eta_rate = |x: &DVector<f64>| {
         let (q, v) = chart.state::<L, M>(x)?;
         let (r1, r2) = coords.eta_rates(plant, &q, &v);
-        Some(DVector::from_column_slice(&[r1[0], r2[0]]))
+        Some(DVector::from_column_slice(&[r1[0], r2[0] + external]))
     };
     let jac = jacobian(&x0, &scales, 2, eta_rate)?;
     let cols = |idx: &[usize]| DMatrix::from_fn(2, idx.len(), |i, j| jac[(i, idx[j])]);
@@ -714,6 +717,53 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             |s, q, v, y| momentum_chart_chi::<Mo, N, L, M>(self.model, &self.coords, s, q, v, y),
         );
         PlantCoverage::from_rows(&checks, &self.design, &self.funnel)
+    }
+
+    /// The sampled-data criterion of the scenario's chain at `rate_hz` for a law that runs
+    /// with (`true`) or without the feedforward (`docs/funnel-feedback.md` §6).
+    pub fn sampled(&self, rate_hz: f64, with_feedforward: bool) -> SampledCriterion {
+        SampledCriterion::evaluate(
+            &self.design,
+            &self.schedule,
+            &self.funnel,
+            &self.rows,
+            rate_hz,
+            with_feedforward,
+        )
+    }
+
+    /// Estimated standard deviation of the χ chain's top level that white velocity noise of
+    /// standard deviation `v_std` (on every coordinate) causes through the momentum observer
+    /// (`docs/funnel-feedback.md` §4 item 4): the measured momentum η2 = N M(q) v carries
+    /// σ_η ≤ ‖N M(q)‖₂ σ_v, the third stage's rate passes σ_η √(Δt/(2τ2))/(τ1 τ3), times |n|
+    /// into level 2 and ϕχ/ω² into the top level at the narrowest funnel ε∞. `None` without a
+    /// third stage (the two-stage observer passes the noise with 1/(τ1 τ2), not estimated here).
+    pub fn velocity_noise_level<const L: usize>(&self, v_std: f64, rate_hz: f64) -> Option<f64>
+    where
+        Mo: Model<N, L, M>,
+    {
+        let d = &self.design;
+        let [tau1, tau2, tau3] = [
+            d.rate_time_constant,
+            d.residual_time_constant,
+            d.smoothing_time_constant,
+        ];
+        if v_std == 0.0 {
+            return Some(0.0);
+        }
+        if tau3 <= 0.0 {
+            return None;
+        }
+        let mut mass = Matrix::<N, N>::zeros();
+        let mut worst = 0.0f64;
+        for (row, sample) in self.rows.iter().zip(self.schedule.samples()) {
+            self.model.mass_matrix(&row.q, &mut mass);
+            let eta_gain = (self.coords.momentum * mass).norm();
+            worst = worst.max(eta_gain * sample.n[0].abs());
+        }
+        let per_sample = (1.0 / rate_hz / (2.0 * tau2)).sqrt() / (tau1 * tau3);
+        let phi = 1.0 / (d.scale_chi * self.funnel.eps_inf);
+        Some(phi * worst * v_std * per_sample / (d.omega * d.omega))
     }
 
     /// For each parameter of `parameters` alone, the largest relative decrease and increase

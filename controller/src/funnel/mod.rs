@@ -15,6 +15,7 @@ pub mod minimum_phase;
 pub mod non_minimum_phase;
 pub mod schedule;
 pub mod setup;
+pub mod start;
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};

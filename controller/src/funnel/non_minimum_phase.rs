@@ -45,6 +45,7 @@ use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
 use super::schedule::NewOutputSchedule;
+use super::start::StartWidening;
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
 use crate::internal::InternalCoordinates;
@@ -95,6 +96,10 @@ pub struct ChainDesign {
     /// Bound ē0 on the chains' level 0 (the lemma's, `docs/funnel-feedback.md` §5a), which
     /// sizes the funnels.
     pub level0_bound: f64,
+    /// Bound ē1 on the χ chain's level 1 (the lemma's; 1, the funnel itself, until
+    /// [`Self::for_scenario`] sets it): the first sample's levels must start inside it
+    /// (hypothesis (I), [`super::start::StartWidening`]).
+    pub level1_bound: f64,
     /// Q̄: the lemma's bound on S = ϕχ |χ1 − λχ| (1/s), which sizes the χ funnel.
     pub reach: f64,
     /// R = max_t ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂: ‖δy‖ ≤ R ‖(c_jᵀδy, p̂ᵀδy)‖ (dimensionless).
@@ -155,6 +160,7 @@ impl ChainDesign {
             [levels.level0, levels.reach],
         )
         .map_err(ChainSizingError::Rate)?;
+        design.level1_bound = levels.level1;
         if let Some(spec) = &c.adaptive_bias {
             let observer = [c.rate_time_constant, c.residual_time_constant];
             design.adaptive_bias = Some(
@@ -214,6 +220,7 @@ impl ChainDesign {
             alpha: FunnelGain::new(spec.alpha_max),
             top,
             level0_bound,
+            level1_bound: 1.0,
             reach,
             recovery,
             scale_other,
@@ -241,6 +248,22 @@ impl ChainDesign {
         }
     }
 
+    /// [`Self::gain_factor`] with the exponent β/G for a start whose level funnels were widened
+    /// by G ≥ 1 ([`super::start::StartWidening`]): the gentle early gain is for a start that fits;
+    /// a start that needs widening is corrected at nearly the full gain, which the
+    /// non-minimum-phase undershoot of a large offset needs (`docs/funnel-feedback.md` §5c). In
+    /// [(ε∞/ε0)^β, 1] like the share itself, so the theorem's gain bounds are unchanged.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn started_gain_factor(&self, funnel: &ExponentialFunnel, t: f64, widening: f64) -> f64 {
+        if self.funnel_gain_exponent == 0.0 || widening == 1.0 {
+            self.gain_factor(funnel, t)
+        } else {
+            (funnel.eps_inf / funnel.radius(t)).powf(self.funnel_gain_exponent / widening)
+        }
+    }
+
     /// The radius of y, per unit ρ_y, that the chains certify with this design's funnel sizes
     /// while every level 0 stays within ē0 and S within Q̄ (the residual term of (5.2) aside):
     /// max_t R √((M − 1)(ē0 ρc)² + (ρχ Q̄/|p|)²) per unit ρ_y, row by row along the reference.
@@ -256,6 +279,72 @@ impl ChainDesign {
             })
             .fold(0.0, f64::max)
     }
+}
+
+impl ChainDesign {
+    /// The chains' levels for `signals` on the radius `rho` (the level funnels are ρχ = βχ ρ and
+    /// ρc = βc ρ): e0 = ϕ x0, e1 = ϕ x1/ω + α(e0²) e0, e2 = ϕ x2/ω² + α(e1²) e1 for χ, and the
+    /// first two for each c chain (only the first M − 1 entries of `signals.other` are used).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn levels<const M: usize>(
+        &self,
+        signals: &ChainSignals<M>,
+        rho: f64,
+        status: &mut ControlStatus,
+    ) -> ([f64; 3], [[f64; 2]; M]) {
+        let w = self.omega;
+        let phi = 1.0 / (self.scale_chi * rho);
+        let [x0, x1, x2] = signals.chi;
+        let e0 = phi * x0;
+        let e1 = phi * x1 / w + self.alpha.scaled(e0, status);
+        let e2 = phi * x2 / (w * w) + self.alpha.scaled(e1, status);
+        let phi = 1.0 / (self.scale_other * rho);
+        let mut other = [[0.0; 2]; M];
+        for (slot, [y0, y1]) in other.iter_mut().zip(signals.other).take(M - 1) {
+            let e0 = phi * y0;
+            *slot = [e0, phi * y1 / w + self.alpha.scaled(e0, status)];
+        }
+        ([e0, e1, e2], other)
+    }
+
+    /// The largest share |e_k|/bound_k of the levels on the radius `rho`, over the bounds the
+    /// theorem's hypothesis (I) asks of the start: ē0 on every level 0, ē1 on χ's level 1, Q̄
+    /// on S = ϕχ |χ1 − λχ|, ē_top = [`TOP_LEVEL_RANGE`] on every top level (where the sampled
+    /// top level keeps the continuous-time gain function, §6). NaN for a non-finite level.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn start_share<const M: usize>(&self, signals: &ChainSignals<M>, rho: f64) -> f64 {
+        let mut ignored = ControlStatus::OK;
+        let ([e0, e1, e2], other) = self.levels(signals, rho, &mut ignored);
+        let [x0, x1, _] = signals.chi;
+        let reach = (x1 - signals.lambda * x0).abs() / (self.scale_chi * rho);
+        let mut worst = (e0.abs() / self.level0_bound)
+            .max(e1.abs() / self.level1_bound)
+            .max(reach / self.reach)
+            .max(e2.abs() / TOP_LEVEL_RANGE);
+        for [c0, c1] in other.iter().take(M - 1) {
+            worst = worst
+                .max(c0.abs() / self.level0_bound)
+                .max(c1.abs() / TOP_LEVEL_RANGE);
+        }
+        let finite = [e0, e1, e2, reach].iter().all(|x| x.is_finite());
+        if finite { worst } else { f64::NAN }
+    }
+}
+
+/// The chains' unscaled signals at one step: (χ, χ1, χ2), (c_jᵀδy, c_jᵀδy′) per c chain (the
+/// first M − 1 entries) and the unstable mode's rate λ(t) (1/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChainSignals<const M: usize> {
+    /// χ, level 1 χ1 and level 2 χ2 of the new output.
+    pub chi: [f64; 3],
+    /// c_jᵀδy and c_jᵀδy′.
+    pub other: [[f64; 2]; M],
+    /// λ(t).
+    pub lambda: f64,
 }
 
 /// max_t ‖[c_jᵀ; p̂(t)ᵀ]⁻¹‖₂ along the reference: the factor from the new outputs to ‖δy‖ in
@@ -339,6 +428,8 @@ pub struct NonMinimumPhaseState<const M: usize> {
     pub first_breach: Option<FirstBreach>,
     /// The bias that follows the plant, if the design has one.
     pub bias: Option<AdaptiveBias>,
+    /// The widening of the level funnels chosen at the first sample (hypothesis (I)).
+    pub start: Option<StartWidening>,
 }
 
 /// The non-minimum-phase funnel law for one internal degree of freedom: immutable parameters
@@ -372,6 +463,7 @@ where
                 ]),
                 first_breach: None,
                 bias: d.adaptive_bias.map(AdaptiveBias::new),
+                start: None,
             },
         }
     }
@@ -454,23 +546,30 @@ where
         let [chi, model1, model2] = s.new_output(&dev);
         let chi1 = model1 + s.n[0] * r_hat;
         let chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
-        let rho = self.funnel.radius(t);
-        let (w, w2, w3) = (d.omega, d.omega * d.omega, d.omega * d.omega * d.omega);
-        let k = d.gain * d.gain_factor(&self.funnel, t);
+        let (w2, w3) = (d.omega * d.omega, d.omega * d.omega * d.omega);
+        let mut signals = ChainSignals {
+            chi: [chi, chi1, chi2],
+            other: [[0.0; 2]; M],
+            lambda: s.lambda,
+        };
+        for (j, slot) in signals.other.iter_mut().enumerate().take(M - 1) {
+            let c = self.schedule.directions.row(j).transpose();
+            *slot = [c.dot(&dev.y[0]), c.dot(&dev.y[1])];
+        }
+        // Hypothesis (I): the level funnels start wide enough for the first sample's levels
+        // (`super::start`); ρ̃ = ρ_y when the start fits.
+        let start = *state.start.get_or_insert_with(|| {
+            StartWidening::choose(&self.funnel, t, |r| d.start_share(&signals, r))
+        });
+        let rho = start.radius(&self.funnel, t);
+        let k = d.gain * d.started_gain_factor(&self.funnel, t, start.factor);
+        let ([e0, e1, e2], levels) = d.levels(&signals, rho, status);
         let mut cmd = Vector::<M>::zeros();
-
         let phi = 1.0 / (d.scale_chi * rho);
-        let e0 = phi * chi;
-        let e1 = phi * chi1 / w + d.alpha.scaled(e0, status);
-        let e2 = phi * chi2 / w2 + d.alpha.scaled(e1, status);
         cmd[M - 1] = w3 / phi * k * d.top.scaled(e2, status);
-
         let phi = 1.0 / (d.scale_other * rho);
         let mut other = [0.0f64; 2];
-        for j in 0..M - 1 {
-            let c = self.schedule.directions.row(j).transpose();
-            let e0 = phi * c.dot(&dev.y[0]);
-            let e1 = phi * c.dot(&dev.y[1]) / w + d.alpha.scaled(e0, status);
+        for (j, [e0, e1]) in levels.iter().copied().enumerate().take(M - 1) {
             cmd[j] = w2 / phi * k * d.top.scaled(e1, status);
             other = [other[0].max(e0.abs()), other[1].max(e1.abs())];
         }
@@ -481,7 +580,7 @@ where
         };
         let tracking = Tracking {
             e: dev.y[0],
-            funnel: rho,
+            funnel: self.funnel.radius(t),
         };
         (-(s.gain_inv * cmd), Some(tracking))
     }
@@ -774,8 +873,13 @@ where
         self.state.first_breach
     }
 
+    /// The setup certificate with the first sample's check of hypothesis (I) under `initial`.
     fn certificate(&self) -> Option<serde_json::Value> {
-        serde_json::to_value(&self.params.certificate).ok()
+        let mut value = serde_json::to_value(&self.params.certificate).ok()?;
+        if let (Some(map), Some(start)) = (value.as_object_mut(), self.state.start) {
+            map.insert("initial".into(), serde_json::to_value(start).ok()?);
+        }
+        Some(value)
     }
 }
 

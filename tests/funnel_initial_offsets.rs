@@ -1,0 +1,153 @@
+//! Starts inside the funnel (`docs/funnel-feedback.md` §5c, hypothesis (I)): B-mismatch from rest
+//! with the tip displaced in 12 directions, and A2-mismatch with the car displaced by ±½ ε0 and
+//! ±¼ ε0, under fb and ff+fb. Every run must never measure one of the law's levels on or outside
+//! its funnel (`funnel_breaches` = 0), report hypothesis (I) as holding at the first sample
+//! (`certificate.initial.holds`) and keep the loop; at 0.45 ε0 (9 mm) on B and at every A2
+//! offset the TRUE error must also stay inside the prescribed funnel (min margin > 0). At 0.5 ε0
+//! (10 mm) on B the directions along ±x leave it by 0.2 % at t ≈ 0.1 s (the non-minimum-phase
+//! undershoot, §5c), so that case asserts the levels and the loop only. Before the level
+//! funnels started wide, 5 of 8 directions at 10 mm lost the loop and the other 3 breached the
+//! levels 170–300 times. Each run's figures are printed (`--nocapture`).
+
+mod common;
+
+use std::path::PathBuf;
+
+use funnelrt::record::Summary;
+use funnelrt::simulate::simulate_scenario;
+use funnelrt_controller::choice::ControllerChoice;
+use funnelrt_shared::scenario::Scenario;
+
+const B_INITIAL: &str = "initial = { kind = \"tip-offset\", tip_offset = [0.001, 0.0] }";
+const A2_INITIAL: &str = "initial = { kind = \"feedforward\" }";
+
+/// `scenarios/<file>` with the line `filed` replaced by `line`.
+fn variant(file: &str, filed: &str, line: &str) -> Scenario {
+    let path = common::scenario(file);
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains(filed), "{file} has no `{filed}`");
+    Scenario::parse(&text.replacen(filed, line, 1), &path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every (tag, scenario) under fb and ff+fb, two at a time; the summaries in input order.
+fn run_all(cases: Vec<(String, Scenario)>) -> Vec<(String, &'static str, Summary)> {
+    let jobs: Vec<_> = cases
+        .into_iter()
+        .flat_map(|(tag, s)| {
+            [
+                ("fb", ControllerChoice::Fb),
+                ("ff+fb", ControllerChoice::FfFb),
+            ]
+            .map(|(name, c)| (tag.clone(), name, c, s.clone()))
+        })
+        .collect();
+    let mut out = Vec::new();
+    for chunk in jobs.chunks(2) {
+        let handles: Vec<_> = chunk
+            .iter()
+            .cloned()
+            .map(|(tag, name, choice, s)| {
+                std::thread::spawn(move || {
+                    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+                        .join(format!("initial-offsets-{tag}-{name}"));
+                    let _ = std::fs::remove_dir_all(&dir);
+                    let summary = match simulate_scenario(&s, choice, &dir) {
+                        Ok(summary) => summary,
+                        Err(funnelrt::simulate::SimError::Run { summary, .. }) => *summary,
+                        Err(e) => panic!("{tag} {name}: {e}"),
+                    };
+                    (tag, name, summary)
+                })
+            })
+            .collect();
+        out.extend(handles.into_iter().map(|h| h.join().unwrap()));
+    }
+    out
+}
+
+/// Prints every run and asserts the promise on each (`funnel`: the prescribed funnel too, else
+/// the levels and the loop: max ‖e‖ below ε0).
+fn check(runs: &[(String, &'static str, Summary)], eps0: f64, funnel: bool) {
+    let mut failures = Vec::new();
+    for (tag, name, s) in runs {
+        let initial = s
+            .certificate
+            .as_ref()
+            .and_then(|c| c.get("initial"))
+            .cloned()
+            .unwrap_or_default();
+        eprintln!(
+            "{tag:>14} {name:>6}: max |e| {:.4e} m, min margin {:+.3}, level breaches {}, \
+             widening {:.3}, (I) {}",
+            s.max_e,
+            s.min_margin,
+            s.funnel_breaches,
+            initial["factor"].as_f64().unwrap_or(f64::NAN),
+            initial["holds"]
+        );
+        let held = s.completed
+            && (if funnel {
+                s.min_margin > 0.0
+            } else {
+                s.max_e < eps0
+            })
+            && s.funnel_breaches == 0
+            && initial["holds"].as_bool() == Some(true);
+        if !held {
+            failures.push(format!("{tag} {name}"));
+        }
+    }
+    assert!(failures.is_empty(), "not held: {failures:?}");
+}
+
+/// B-mismatch from rest with the tip `share` ε0 off in 12 directions.
+fn b_mismatch_in_twelve_directions(share: f64) -> (f64, Vec<(String, &'static str, Summary)>) {
+    let eps0 = variant("b-mismatch.toml", B_INITIAL, B_INITIAL).funnel.eps0;
+    let cases = (0..12)
+        .map(|i| {
+            let (s, c) = (std::f64::consts::TAU * i as f64 / 12.0).sin_cos();
+            let (dx, dy) = (share * eps0 * c, share * eps0 * s);
+            let line = format!(
+                "initial = {{ kind = \"tip-offset\", tip_offset = [{dx:.17e}, {dy:.17e}] }}"
+            );
+            (
+                format!("B {share} eps0 {:>3} deg", 30 * i),
+                variant("b-mismatch.toml", B_INITIAL, &line),
+            )
+        })
+        .collect();
+    (eps0, run_all(cases))
+}
+
+#[test]
+fn b_mismatch_started_half_a_funnel_off_in_twelve_directions_holds_every_level_and_the_loop() {
+    let (eps0, runs) = b_mismatch_in_twelve_directions(0.5);
+    check(&runs, eps0, false);
+}
+
+#[test]
+fn b_mismatch_started_nine_tenths_of_half_a_funnel_off_holds_the_funnel_and_every_level() {
+    let (eps0, runs) = b_mismatch_in_twelve_directions(0.45);
+    check(&runs, eps0, true);
+}
+
+#[test]
+fn a2_mismatch_started_up_to_half_a_funnel_off_holds_the_funnel_and_every_level() {
+    let eps0 = variant("a2-mismatch.toml", A2_INITIAL, A2_INITIAL)
+        .funnel
+        .eps0;
+    let cases = [-0.5, -0.25, 0.25, 0.5]
+        .into_iter()
+        .map(|share| {
+            let line = format!(
+                "initial = {{ kind = \"car-offset\", car_offset = {:.17e} }}",
+                share * eps0
+            );
+            (
+                format!("A2 {share:+.2} eps0"),
+                variant("a2-mismatch.toml", A2_INITIAL, &line),
+            )
+        })
+        .collect();
+    check(&run_all(cases), eps0, true);
+}
