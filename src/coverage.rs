@@ -166,6 +166,7 @@ impl RunVerdict {
         plant: &PlantCoverage,
         sampled: &funnelrt_controller::funnel::certificate::SampledCriterion,
         noise_level: Option<f64>,
+        jump_level: f64,
     ) -> Self {
         let c = &scenario.control;
         let p = &scenario.plant;
@@ -226,6 +227,15 @@ impl RunVerdict {
                 "{:.3} of the funnel at the reference state, disturbances on every coordinate \
                  included",
                 plant.residual_floor
+            ),
+        ));
+        claims.push(plant_claim(
+            "(H5) disturbance steps",
+            jump_level <= 1.0 - TOP_LEVEL_RANGE,
+            format!(
+                "jump of the top level before the observer follows {jump_level:.3} (needs <= \
+                 {:.2}); steps on actuated coordinates do not enter the momentum",
+                1.0 - TOP_LEVEL_RANGE
             ),
         ));
         claims.push(Claim {
@@ -340,12 +350,13 @@ pub fn run_verdict(
 ) -> Result<RunVerdict, CoverageError> {
     let rate = scenario.control.rate_hz;
     let v_std = scenario.plant.noise.v_std;
-    let (sampled, noise) = match &scenario.system {
+    let (sampled, noise, jump) = match &scenario.system {
         System::Car { model, .. } => {
             let law = NominalLaw::new::<0>(scenario, model, table)?;
             (
                 law.sampled(rate, with_feedforward),
                 law.velocity_noise_level::<0>(v_std, rate),
+                law.disturbance_jump_level(),
             )
         }
         System::FiveBar { model, .. } => {
@@ -353,6 +364,7 @@ pub fn run_verdict(
             (
                 law.sampled(rate, with_feedforward),
                 law.velocity_noise_level::<2>(v_std, rate),
+                law.disturbance_jump_level(),
             )
         }
     };
@@ -361,6 +373,7 @@ pub fn run_verdict(
         plant,
         &sampled,
         noise.map(|l| 3.0 * l),
+        jump,
     ))
 }
 

@@ -1,6 +1,7 @@
 //! The certificate judges the run as configured (`docs/funnel-feedback.md` §5b, claims (S),
-//! (B), (N)): `certificate.covered` is false below the lowest admissible rate, with the adaptive
-//! bias on, and with velocity noise the observer passes to the top level beyond its room; and
+//! (B), (N), (H5)): `certificate.covered` is false below the lowest admissible rate, with the
+//! adaptive bias on, with velocity noise the observer passes to the top level beyond its room,
+//! and with a torque step on the unactuated tool coordinate; and
 //! lowering the rate until the simulation breaks finds the certificate refusing first.
 
 mod common;
@@ -71,6 +72,15 @@ fn the_filed_b_mismatch_is_covered_and_each_unmet_run_hypothesis_is_refused() {
     );
     let s = run("bias", &bias, ControllerChoice::FfFb).unwrap();
     assert_eq!(verdict(&s, "(B)"), (false, false));
+    // A tool torque step (coordinate 4, unactuated): the χ top level breaches while the
+    // momentum observer catches up (issue 23); the crank disturbance of the file does not enter.
+    let tool = b_mismatch_with(
+        "[plant.noise]",
+        "[[plant.disturbance]]\ncoordinate = 4\nvalue = 0.002\nt_start = 1.5\n\n[plant.noise]",
+    );
+    let s = run("tool-step", &tool, ControllerChoice::FfFb).unwrap();
+    assert_eq!(verdict(&s, "(H5)"), (false, false));
+    assert_eq!(verdict(&filed, "(H5)"), (true, true));
     let noisy = b_mismatch_with("y_std = 1e-5", "y_std = 1e-5\nv_std = 3e-4");
     let s = run("noise", &noisy, ControllerChoice::FfFb).unwrap();
     assert_eq!(verdict(&s, "(N)"), (false, false));

@@ -766,6 +766,33 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
         Some(phi * worst * v_std * per_sample / (d.omega * d.omega))
     }
 
+    /// Estimated jump of the χ chain's top level that the scenario's disturbance steps cause
+    /// before the momentum observer follows them (`docs/funnel-feedback.md` §5b, claim (H5)): a
+    /// step f on coordinate i jumps the unactuated momentum's rate by Δd = N_i f (zero on an
+    /// actuated coordinate, N B = 0), which level 1 misses by n Δd and level 2 by about λ n Δd
+    /// until the observer's stages catch up; in top-level units at the step's time,
+    /// ϕχ |n| |Δd| (λ/ω² + 1/ω) (the second term through A(e1) with A′ ≥ 1). The largest over
+    /// the disturbances; 0 without any.
+    pub fn disturbance_jump_level(&self) -> f64 {
+        let d = &self.design;
+        let samples = self.schedule.samples();
+        let period = self.schedule.period();
+        let t0 = self.rows.first().map_or(0.0, |r| r.t);
+        self.disturbances
+            .iter()
+            .map(|dist| {
+                let jump = (self.coords.momentum[(0, dist.coordinate)] * dist.value).abs();
+                let i = (((dist.t_start - t0) / period).round().max(0.0) as usize)
+                    .min(samples.len().saturating_sub(1));
+                let Some(s) = samples.get(i) else {
+                    return 0.0;
+                };
+                let phi = 1.0 / (d.scale_chi * self.funnel.radius(dist.t_start));
+                phi * s.n[0].abs() * jump * (s.lambda.abs() / (d.omega * d.omega) + 1.0 / d.omega)
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// For each parameter of `parameters` alone, the largest relative decrease and increase
     /// (up to `limit`, resolution `limit/2⁸`) for which the plant stays covered, by bisection
     /// on the verdict (`perturb(name, factor)` builds the nominal model with that parameter
