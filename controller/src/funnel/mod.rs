@@ -13,9 +13,9 @@ pub mod coverage;
 pub mod gain;
 pub mod minimum_phase;
 pub mod non_minimum_phase;
-pub mod reentry;
 pub mod schedule;
 pub mod setup;
+pub mod start;
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};

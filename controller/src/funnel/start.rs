@@ -1,0 +1,209 @@
+//! Level funnels that start wide enough for the initial state (`docs/funnel-feedback.md` §5c):
+//! hypothesis (I) of the theorem, checked and made true at the first sample.
+//!
+//! The chains' funnels are constant multiples of one radius ρ_y (the output's funnel). A start
+//! inside ρ_y does not put the levels inside theirs: the sizing (5.1) gives each new output a
+//! share of ρ_y, and the upper levels carry α(e²) e of the lower ones. The law therefore runs
+//! its chains on the radius
+//!
+//! ```text
+//! ρ̃(t) = ρ_y(t) + w0 e^{−c (t − t0)},   c = sup_t (−ρ_y′/ρ_y) = (ε0 − ε∞)/(τ ε0),
+//! ```
+//!
+//! with w0 ≥ 0 chosen at the first sample t0 as the smallest value (on a geometric grid) that
+//! puts every level inside its lemma bound with the margin [`START_MARGIN`]. Because the extra
+//! term decays at the rate c, −ρ̃′/ρ̃ is a mediant of −ρ_y′/ρ_y ≤ c and c, so it never exceeds c:
+//! μ̄ and with it the lemma's bounds ē0, ē1, Q̄ and the sizing are those of ρ_y, unchanged.
+//! The chains then certify ‖δy‖ < F ρ̃(t) + residual, wider than ρ_y by F w0 e^{−c(t−t0)}
+//! while the extra term lasts; w0 = 0 when the start already fits (the filed runs).
+//!
+//! The same choice is made again at the first sample after a gap in the measurements (a paused
+//! plant or controller, a lost link: [`crate::ControlLaw::resume`]) or after a restart, with t0
+//! that sample's time. Where the output error itself is on or outside the funnel of y there
+//! (‖δy‖ ≥ ρ_y(t0)), the widening also puts ‖δy‖ at most at [`REOPENED_LEVEL`] of ρ̃(t0), and
+//! the funnel of y is **re-opened** to ρ̃ — funnel control's own answer to an error outside the
+//! funnel — until ρ̃ − ρ_y is below [`REOPENED_END`] of ρ_y; the law reports that radius in its
+//! tracking, so the recordings show the interval in which the prescribed funnel was suspended
+//! (`docs/faults.md` §2).
+
+use super::certificate::funnel_growth_rate;
+use funnelrt_shared::funnel::ExponentialFunnel;
+
+/// Each level must start inside this share of its bound (ē0, ē1, Q̄, ē_top): the chains then
+/// start where α(e²) ≈ 1, so a widened start is corrected by the linear chain (at 0.9 the
+/// lower levels' α of up to 1.6 made the non-minimum-phase undershoot of a 10 mm start on
+/// B-mismatch 13.6 mm instead of 13.0 mm, `docs/funnel-feedback.md` §5c).
+pub const START_MARGIN: f64 = 0.3;
+
+/// Ratio between successive widening factors tried at the first sample (the grid of w0).
+pub const WIDENING_STEP: f64 = 1.05;
+
+/// Largest widening factor ρ̃(t0)/ρ_y(t0) tried; a start that needs more is reported as not
+/// satisfying (I) and runs with this widening.
+pub const WIDENING_LIMIT: f64 = 1.0e4;
+
+/// Where the output error is outside the funnel of y at t0, the widened radius puts it at
+/// most at this share of ρ̃(t0): the middle of the re-opened funnel, where α is still mild
+/// (α(0.25) = 4/3).
+pub const REOPENED_LEVEL: f64 = 0.5;
+
+/// A re-opened funnel of y counts as closed back onto the prescribed one once ρ̃ − ρ_y is below
+/// this share of ρ_y: the law then reports ρ_y again (a jump of at most that share).
+pub const REOPENED_END: f64 = 1e-3;
+
+/// What the first sample decided: the widening of the level funnels and whether (I) holds.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct StartWidening {
+    /// First sample time t0 (s).
+    pub t0: f64,
+    /// ρ̃(t0)/ρ_y(t0) ≥ 1 (1: the start fits the unwidened funnels).
+    pub factor: f64,
+    /// w0 = (factor − 1) ρ_y(t0) (m-scaled like ρ_y).
+    pub extra: f64,
+    /// Decay rate c of the extra term (1/s).
+    pub decay: f64,
+    /// Whether every level starts inside START_MARGIN of its bound with this widening
+    /// (hypothesis (I)).
+    pub holds: bool,
+    /// The largest share |e_k(t0)|/bound_k over the levels after the widening.
+    pub worst_share: f64,
+    /// Whether the output error was on or outside the funnel of y at t0, so that the funnel of
+    /// y is re-opened to ρ̃ (the prescribed funnel suspended) while the widening lasts.
+    pub reopened: bool,
+}
+
+impl StartWidening {
+    /// The smallest factor G on the grid 1, 1.05, 1.05², … (up to [`WIDENING_LIMIT`]) with
+    /// `share(G ρ_y(t0)) ≤ START_MARGIN`, where `share(ρ̃)` is the largest |e_k|/bound_k of the
+    /// sample's levels on the radius ρ̃; where the output error `error` = ‖δy(t0)‖ is on or
+    /// outside ρ_y(t0), also `error ≤ REOPENED_LEVEL G ρ_y(t0)` (the funnel of y re-opened).
+    ///
+    /// # Allocation
+    /// None (a bounded loop of at most ~190 evaluations, at the first sample after a start,
+    /// a gap or a restart only).
+    pub fn choose(
+        funnel: &ExponentialFunnel,
+        t0: f64,
+        error: f64,
+        mut share: impl FnMut(f64) -> f64,
+    ) -> Self {
+        let rho = funnel.radius(t0);
+        let reopened = error >= rho;
+        let mut share = |r: f64| {
+            let levels = share(r);
+            if reopened {
+                levels.max(START_MARGIN * error / (REOPENED_LEVEL * r))
+            } else {
+                levels
+            }
+        };
+        let fits = |worst: f64| worst <= START_MARGIN; // false for NaN
+        let mut factor = 1.0;
+        let mut worst = share(rho);
+        while !fits(worst) && factor < WIDENING_LIMIT {
+            factor *= WIDENING_STEP;
+            worst = share(factor * rho);
+        }
+        Self {
+            t0,
+            factor,
+            extra: (factor - 1.0) * rho,
+            decay: funnel_growth_rate(funnel),
+            holds: fits(worst),
+            worst_share: worst,
+            reopened,
+        }
+    }
+
+    /// The radius of y's funnel in force at the prescribed radius `prescribed` and the widened
+    /// radius `widened` (= [`Self::radius`]) of the same time: the widened one while a re-opened
+    /// funnel lasts (more than [`REOPENED_END`] above the prescribed), else the prescribed one.
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn output_radius(&self, prescribed: f64, widened: f64) -> f64 {
+        if self.reopened && widened - prescribed >= REOPENED_END * prescribed {
+            widened
+        } else {
+            prescribed
+        }
+    }
+
+    /// ρ̃(t) = ρ_y(t) + w0 e^{−c (t − t0)}: the radius the chains' funnels are multiples of.
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn radius(&self, funnel: &ExponentialFunnel, t: f64) -> f64 {
+        let rho = funnel.radius(t);
+        if self.extra == 0.0 {
+            rho
+        } else {
+            rho + self.extra * (-self.decay * (t - self.t0).max(0.0)).exp()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn funnel() -> ExponentialFunnel {
+        ExponentialFunnel {
+            eps0: 0.02,
+            eps_inf: 0.002,
+            tau: 0.2,
+        }
+    }
+
+    #[test]
+    fn the_widened_radius_decays_no_faster_than_the_funnel_allows() {
+        let f = funnel();
+        let start = StartWidening::choose(&f, 0.0, 0.0, |rho| 0.05 / rho);
+        assert!(start.holds && start.factor > 2.0, "{start:?}");
+        let c = funnel_growth_rate(&f);
+        let h = 1e-6;
+        for i in 0..3000 {
+            let t = i as f64 * 1e-3 + h;
+            let r = start.radius(&f, t);
+            let rate = -(start.radius(&f, t + h) - start.radius(&f, t - h)) / (2.0 * h) / r;
+            assert!(rate <= c * (1.0 + 1e-6), "t = {t}: {rate} > {c}");
+            assert!(r >= f.radius(t));
+        }
+    }
+
+    /// An error of 6 mm against a 2 mm funnel (a resume after a gap): the funnel of y is
+    /// re-opened so that the error sits at REOPENED_LEVEL of it, reported until its excess has
+    /// decayed below REOPENED_END; an error inside keeps the prescribed funnel of y.
+    #[test]
+    fn an_error_outside_reopens_the_funnel_of_y_until_the_widening_has_decayed() {
+        let f = funnel();
+        let t0 = 4.0;
+        let rho = f.radius(t0);
+        let error = 3.0 * rho;
+        let start = StartWidening::choose(&f, t0, error, |_| 0.0);
+        assert!(start.reopened && start.holds, "{start:?}");
+        let widened = start.radius(&f, t0);
+        assert!(error <= REOPENED_LEVEL * widened, "{error} vs {widened}");
+        assert!(error > REOPENED_LEVEL * widened / WIDENING_STEP, "not the smallest widening");
+        assert_eq!(start.output_radius(rho, widened), widened);
+        let end = t0 + ((start.extra / (REOPENED_END * rho)).ln()) / start.decay;
+        let later = |t: f64| start.output_radius(f.radius(t), start.radius(&f, t));
+        assert!(later(end - 0.05) > f.radius(end - 0.05));
+        assert_eq!(later(end + 0.05), f.radius(end + 0.05));
+        let inside = StartWidening::choose(&f, t0, 0.5 * rho, |r| 0.6 * rho / r);
+        assert!(!inside.reopened && inside.factor > 1.0, "{inside:?}");
+        assert_eq!(inside.output_radius(rho, inside.radius(&f, t0)), rho);
+    }
+
+    #[test]
+    fn a_start_that_fits_is_not_widened_and_one_that_cannot_is_reported() {
+        let f = funnel();
+        let fits = StartWidening::choose(&f, 0.0, 0.0, |_| 0.5 * START_MARGIN);
+        assert_eq!((fits.factor, fits.extra, fits.holds), (1.0, 0.0, true));
+        assert_eq!(fits.radius(&f, 0.3), f.radius(0.3));
+        let never = StartWidening::choose(&f, 0.0, 0.0, |_| f64::NAN);
+        assert!(!never.holds && never.factor >= WIDENING_LIMIT, "{never:?}");
+    }
+}
