@@ -45,7 +45,7 @@ use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
 use super::schedule::NewOutputSchedule;
-use super::start::StartWidening;
+use super::start::{REOPENED_LEVEL, START_MARGIN, StartWidening};
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
 use crate::internal::InternalCoordinates;
@@ -335,6 +335,31 @@ impl ChainDesign {
     }
 }
 
+impl ChainDesign {
+    /// The largest |e_k| of the chains' levels and of ‖δy‖/ρ on the radius `rho` (as a share of
+    /// each one's funnel; NaN for a non-finite level).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn largest_level<const M: usize>(
+        &self,
+        signals: &ChainSignals<M>,
+        dy: &Vector<M>,
+        rho: f64,
+    ) -> f64 {
+        let mut ignored = ControlStatus::OK;
+        let (chi, other) = self.levels(signals, rho, &mut ignored);
+        other
+            .iter()
+            .take(M - 1)
+            .flatten()
+            .chain(chi.iter())
+            .fold(dy.norm() / rho, |w, e| {
+                if e.is_nan() { f64::NAN } else { w.max(e.abs()) }
+            })
+    }
+}
+
 /// The chains' unscaled signals at one step: (χ, χ1, χ2), (c_jᵀδy, c_jᵀδy′) per c chain (the
 /// first M − 1 entries) and the unstable mode's rate λ(t) (1/s).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -431,14 +456,17 @@ pub struct NonMinimumPhaseState<const M: usize> {
     /// The widening of the level funnels chosen at the first sample, and again at the first
     /// sample after a resume (hypothesis (I); [`super::start`]).
     pub start: Option<StartWidening>,
+    /// Whether the next step is the first after a resume: it keeps the widening in force while
+    /// every level is inside its funnel, and chooses it again from the error otherwise.
+    pub resumed: bool,
 }
 
 impl<const M: usize> NonMinimumPhaseState<M> {
     /// After a gap in the measurements ([`ControlLaw::resume`]): every filter starts over from
     /// the next sample instead of integrating across the gap; the learned residual and bias
-    /// are kept (bumpless); the next step chooses the level funnels' widening again from the
-    /// error it measures, as at the first sample, and re-opens the funnel of y if the error is
-    /// outside it ([`StartWidening`]).
+    /// are kept (bumpless); the next step keeps the level funnels' widening while every level
+    /// is inside its funnel, else chooses it again from the error it measures, as at the first
+    /// sample, and re-opens the funnel of y if the error is outside it ([`StartWidening`]).
     ///
     /// # Allocation
     /// None.
@@ -449,7 +477,7 @@ impl<const M: usize> NonMinimumPhaseState<M> {
         if let Some(bias) = self.bias.as_mut() {
             bias.resume();
         }
-        self.start = None;
+        self.resumed = true;
     }
 }
 
@@ -485,6 +513,7 @@ where
                 first_breach: None,
                 bias: d.adaptive_bias.map(AdaptiveBias::new),
                 start: None,
+                resumed: false,
             },
         }
     }
@@ -581,15 +610,37 @@ where
         // and again for the first after a gap or a restart (`super::start`); ρ̃ = ρ_y when
         // the start fits. An error outside the funnel of y re-opens that funnel too.
         let prescribed = self.funnel.radius(t);
-        if state.start.is_some_and(|start| t < start.t0) {
-            state.start = None;
+        let resumed = std::mem::take(&mut state.resumed);
+        if let Some(start) = state.start {
+            let restarted = t < start.t0;
+            if restarted || (resumed && !self.inside(&start, &signals, &dev.y[0], t)) {
+                state.start = None;
+            }
         }
         let start = *state.start.get_or_insert_with(|| {
             let error = dev.y[0].norm();
-            StartWidening::choose(&self.funnel, t, error, |r| d.start_share(&signals, r))
+            let mut start = if resumed {
+                // After a gap: the smallest widening that puts the error and every level at
+                // most at REOPENED_LEVEL of its funnel (`docs/faults.md` §2).
+                StartWidening::choose(&self.funnel, t, error, |r| {
+                    START_MARGIN / REOPENED_LEVEL * d.largest_level(&signals, &dev.y[0], r)
+                })
+            } else {
+                StartWidening::choose(&self.funnel, t, error, |r| d.start_share(&signals, r))
+            };
+            start.after_gap = resumed;
+            start
         });
         let rho = start.radius(&self.funnel, t);
-        let k = d.gain * d.started_gain_factor(&self.funnel, t, start.factor);
+        // After a gap the gain follows the widened radius, k (ε∞/ρ̃)^β, so that a loop that
+        // resumes far from its reference corrects gently (the input bound of `docs/faults.md`);
+        // at the first sample [`ChainDesign::started_gain_factor`].
+        let share = if start.after_gap {
+            d.gain_factor(&self.funnel, t) * (prescribed / rho).powf(d.funnel_gain_exponent)
+        } else {
+            d.started_gain_factor(&self.funnel, t, start.factor)
+        };
+        let k = d.gain * share;
         let ([e0, e1, e2], levels) = d.levels(&signals, rho, status);
         let mut cmd = Vector::<M>::zeros();
         let phi = 1.0 / (d.scale_chi * rho);
@@ -617,6 +668,24 @@ impl<Mo, const N: usize, const L: usize, const M: usize> NonMinimumPhaseParams<M
 where
     Mo: Model<N, L, M>,
 {
+    /// Whether the error `dy` and every level of the chains (`signals`) are strictly inside
+    /// their funnels at `t` under the widening `start` in force: after a gap the law keeps that
+    /// widening then (no jump of the command), and chooses it again from the error otherwise.
+    ///
+    /// # Allocation
+    /// None.
+    fn inside(
+        &self,
+        start: &StartWidening,
+        signals: &ChainSignals<M>,
+        dy: &Vector<M>,
+        t: f64,
+    ) -> bool {
+        let rho = start.radius(&self.funnel, t);
+        let output = dy.norm() / start.output_radius(self.funnel.radius(t), rho);
+        output < 1.0 && self.design.largest_level(signals, dy, rho) < 1.0
+    }
+
     /// The accelerations of the nominal model at (q, v) whose output acceleration is `ddy`:
     /// v' = a0 + W S⁻¹ (ddy − b). Where the nominal dynamics cannot be evaluated (a measurement
     /// far off the model's manifold) the zero-input accelerations or zero, with
@@ -973,8 +1042,9 @@ where
 
     /// The rate observer, the tip sensor's filter and the momentum observer start over on the
     /// next sample; the momentum residual r̂ and the adaptive bias (estimate and b) are kept;
-    /// the level funnels are widened again from the next sample's error, and an error outside
-    /// the funnel re-opens it ([`StartWidening`]).
+    /// the next step keeps the widening of the level funnels in force while every level is
+    /// inside its funnel, else chooses it again from the error, and an error outside the
+    /// funnel re-opens it ([`StartWidening`]).
     fn resume(&mut self) {
         self.state.resume();
     }

@@ -70,6 +70,9 @@ pub struct StartWidening {
     /// Whether the output error was on or outside the funnel of y at t0, so that the funnel of
     /// y is re-opened to ρ̃ (the prescribed funnel suspended) while the widening lasts.
     pub reopened: bool,
+    /// Whether it was chosen at the first sample after a gap (the law's resume) rather than at
+    /// the start: the law's gain then follows ρ̃ (`docs/faults.md` §2).
+    pub after_gap: bool,
 }
 
 impl StartWidening {
@@ -112,6 +115,7 @@ impl StartWidening {
             holds: fits(worst),
             worst_share: worst,
             reopened,
+            after_gap: false,
         }
     }
 
@@ -186,7 +190,10 @@ mod tests {
         assert!(start.reopened && start.holds, "{start:?}");
         let widened = start.radius(&f, t0);
         assert!(error <= REOPENED_LEVEL * widened, "{error} vs {widened}");
-        assert!(error > REOPENED_LEVEL * widened / WIDENING_STEP, "not the smallest widening");
+        assert!(
+            error > REOPENED_LEVEL * widened / WIDENING_STEP,
+            "not the smallest widening"
+        );
         assert_eq!(start.output_radius(rho, widened), widened);
         let end = t0 + ((start.extra / (REOPENED_END * rho)).ln()) / start.decay;
         let later = |t: f64| start.output_radius(f.radius(t), start.radius(&f, t));
