@@ -235,3 +235,22 @@ fn an_input_that_answers_a_state_older_than_the_timeout_is_aged_however_recent_i
         }
     });
 }
+
+#[test]
+fn an_infinite_input_is_refused_as_non_finite_not_as_out_of_range() {
+    // ±∞ is beyond every bound too; the reason counted must still be the non-finite value.
+    with_plant_loop("input_infinite", 3, |lp, tx| {
+        for (k, u) in [(0i64, f64::INFINITY), (1, f64::NEG_INFINITY)] {
+            let published = lp.publish_state(k as u64, || at(k));
+            tx.send(&input(k as u64, k as u64, u)).unwrap();
+            let status = lp
+                .apply_and_step(published, at(k) + Nanos(500_000), true)
+                .unwrap();
+            assert!(status.contains(PlantStatus::INPUT_REJECTED), "{status:?}");
+            assert_eq!(lp.log().rows().last().unwrap().command.u[0], SAFE);
+        }
+        let rejected = lp.counters().rejected;
+        assert_eq!(rejected[Reject::NonFinite as usize], 2);
+        assert_eq!(rejected[Reject::OutOfRange as usize], 0);
+    });
+}
