@@ -101,6 +101,9 @@ impl RowSpec {
 /// Command-line options of the measuring process.
 struct Options {
     quick: bool,
+    /// `--smoke`: every row for a few tenths of a second, nothing appended to BENCHMARKS.md
+    /// (CI's check that the bench runs to the end; its figures are no measurement).
+    smoke: bool,
     only: Option<String>,
 }
 
@@ -109,12 +112,17 @@ impl Options {
     fn parse(args: &[String]) -> Result<Self, String> {
         let mut opts = Options {
             quick: false,
+            smoke: false,
             only: None,
         };
         let mut it = args.iter();
         while let Some(a) = it.next() {
             match a.as_str() {
                 "--quick" => opts.quick = true,
+                "--smoke" => {
+                    opts.smoke = true;
+                    opts.quick = true;
+                }
                 "--bench" => {}
                 "--only" => {
                     let p = it
@@ -187,6 +195,8 @@ latency: funnelrt round-trip and loop-timing benchmarks (docs/benchmarks.md)
 
 usage: cargo bench --bench latency [-- OPTIONS]
   --quick        a short run (under 90 s) with the same rows
+  --smoke        every row for a few tenths of a second (about 30 s in all), to check that the
+                 bench runs to the end (CI); appends nothing to BENCHMARKS.md
   --only PREFIX  run only the rows whose name starts with PREFIX (e.g. rtt_, wake_; several
                  separated by commas: rtt_funnelrt_tunnel,rtt_udp); the goals table then
                  lists only the goals whose rows ran
@@ -246,15 +256,35 @@ struct Budget {
 }
 
 impl Budget {
-    fn new(quick: bool) -> Self {
+    fn new(quick: bool, smoke: bool) -> Self {
         let rtt = RowSpec {
             ping_core: PLANT_CORE,
             peer_core: CONTROLLER_CORE,
-            warmup_ms: if quick { 200 } else { 500 },
-            measure_ms: if quick { 500 } else { 2000 },
+            warmup_ms: if smoke {
+                20
+            } else if quick {
+                200
+            } else {
+                500
+            },
+            measure_ms: if smoke {
+                50
+            } else if quick {
+                500
+            } else {
+                2000
+            },
             policy: Policy("SCHED_OTHER (both sides)".into()),
         };
-        if quick {
+        if smoke {
+            Self {
+                rtt,
+                rtt_rounds: 1,
+                wake_1khz_s: 1,
+                wake_10khz_s: 1,
+                load_s: 1,
+            }
+        } else if quick {
             Self {
                 rtt,
                 rtt_rounds: 4,
@@ -410,10 +440,16 @@ fn run(opts: &Options) -> Result<(), String> {
     let started = std::time::Instant::now();
     println!(
         "latency bench, {} run, {when}\n{}\n",
-        if opts.quick { "quick" } else { "full" },
+        if opts.smoke {
+            "smoke"
+        } else if opts.quick {
+            "quick"
+        } else {
+            "full"
+        },
         machine.line()
     );
-    let budget = Budget::new(opts.quick);
+    let budget = Budget::new(opts.quick, opts.smoke);
     let mut run = Run {
         rows: Vec::new(),
         skipped: Vec::new(),
@@ -483,7 +519,13 @@ fn run(opts: &Options) -> Result<(), String> {
     // Compute: the per-cycle work of scenario B and the offline BVP, on the controller core.
     if wanted(opts, "compute_") {
         sys::pin(CONTROLLER_CORE)?;
-        let secs = if opts.quick { 0.5 } else { 3.0 };
+        let secs = if opts.smoke {
+            0.05
+        } else if opts.quick {
+            0.5
+        } else {
+            3.0
+        };
         match scenario_b::B::load() {
             Ok(b) => {
                 run.add("compute_plant_step_b", compute::plant_step(&b, secs));
@@ -553,6 +595,14 @@ fn run(opts: &Options) -> Result<(), String> {
         Some(p) => format!("{} --only {p}", base_command(opts.quick)),
         None => base_command(opts.quick).trim_end_matches(" --").to_string(),
     };
+    if opts.smoke {
+        println!(
+            "\nsmoke run: wrote {}, {}/*.svg; nothing appended to BENCHMARKS.md",
+            json.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
     let md = root.join("BENCHMARKS.md");
     let when = format!("{when} (run took {:.0} s)", started.elapsed().as_secs_f64());
     report::append_markdown(

@@ -3,7 +3,8 @@
 //!
 //! Criterion times one integrator step of B (projected RK4, h = 1 ms), one control period of
 //! the B-mismatch plant (disturbance and noise, default substeps = 1, and 4 substeps for
-//! comparison, with measurement), and one control period of A. Criterion keeps baselines
+//! comparison, with measurement), and one control period of the A2-mismatch plant from rest.
+//! Criterion keeps baselines
 //! (`-- --save-baseline before`, then `-- --baseline before`), so a later change can be compared
 //! against this one. After the timings the bench runs the whole in-process loop of B-mismatch
 //! (3 s, recording included) and prints the real-time factors side by side.
@@ -20,7 +21,7 @@ use funnelrt_plant::initial::{car_initial, fivebar_initial};
 use funnelrt_plant::{Plant, PlantConfig, PlantState, ProjectedRk4, SimulatedPlant};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::model::fivebar::FiveBar;
-use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::scenario::{InitialState, Scenario, System, rest_output};
 use funnelrt_shared::signals::Measurement;
 use funnelrt_shared::time::Nanos;
 use funnelrt_shared::timing::Timing;
@@ -105,7 +106,9 @@ fn benches(c: &mut Criterion) {
     let System::Car { plant, .. } = s.system else {
         panic!("car")
     };
-    let (q, v) = car_initial(&s.plant.initial, None).unwrap();
+    // A2-mismatch starts at the feedforward table's initial state, which this bench does not
+    // generate: the car starts at rest instead (the cost of a period does not depend on it).
+    let (q, v) = car_initial(&InitialState::Rest, None).unwrap();
     let car = SimulatedPlant::new(
         plant,
         &PlantConfig::from_spec(&s.plant),

@@ -40,7 +40,7 @@
 //! linearizes it along the reference (z' ≈ A z + B_y y + B_dy y' + B_ddy y'' around a sample).
 
 use funnelrt_shared::model::car::Car;
-use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError};
+use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError, StateTerms};
 use funnelrt_shared::model::fivebar::{FiveBar, idx};
 use funnelrt_shared::model::linalg::{solve, solve_vector};
 use funnelrt_shared::model::{Matrix, Model, Vector};
@@ -153,16 +153,20 @@ impl InternalCoordinates<5, 1> {
     }
 }
 
-/// Central 4th-order finite difference step for Ṁ[v] (relative to |v|).
-const MASS_DERIVATIVE_STEP: f64 = 1e-3;
-
-/// Time step of the central difference for η2'' along a trajectory (s).
-const MOMENTUM_RATE_STEP: f64 = 1e-4;
-
 impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
     /// η1 = C q − c.
     pub fn position_level(&self, q: &Vector<N>) -> Vector<K> {
         self.position * q - self.offset
+    }
+
+    /// η2 = N M v from the mass matrix M(q).
+    pub fn momentum_level(&self, mass: &Matrix<N, N>, v: &Vector<N>) -> Vector<K> {
+        self.momentum * mass * v
+    }
+
+    /// η2' = N (Ṁ[v] v + f) from `Ṁ(q)[v] v` and the forces f(q, v) (`docs/method.md` §3).
+    pub fn momentum_rate(&self, mass_rate_times_v: &Vector<N>, forces: &Vector<N>) -> Vector<K> {
+        self.momentum * (mass_rate_times_v + forces)
     }
 
     /// η = (η1, η2) at (q, v), written as two K-vectors.
@@ -177,28 +181,7 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
     ) -> (Vector<K>, Vector<K>) {
         let mut mass = Matrix::<N, N>::zeros();
         model.mass_matrix(q, &mut mass);
-        (self.position_level(q), self.momentum * mass * v)
-    }
-
-    /// `Ṁ(q)[v] v`: the mass matrix differentiated along v, by a five-point central difference
-    /// (truncation O(h⁴) with h = 1e-3/|v|, about 1e-12 relative).
-    pub fn mass_rate_times_v<const L: usize, const M: usize>(
-        &self,
-        model: &impl Model<N, L, M>,
-        q: &Vector<N>,
-        v: &Vector<N>,
-    ) -> Vector<N> {
-        let norm = v.norm();
-        if norm == 0.0 {
-            return Vector::<N>::zeros();
-        }
-        let h = MASS_DERIVATIVE_STEP / norm;
-        let mut m = [Matrix::<N, N>::zeros(); 4];
-        for (k, s) in [-2.0, -1.0, 1.0, 2.0].iter().enumerate() {
-            model.mass_matrix(&(q + v * (s * h)), &mut m[k]);
-        }
-        let dm = (m[0] - m[1] * 8.0 + m[2] * 8.0 - m[3]) / (12.0 * h);
-        dm * v
+        (self.position_level(q), self.momentum_level(&mass, v))
     }
 
     /// Rates (η1', η2') at (q, v): `docs/method.md` §3, independent of u and of the multipliers.
@@ -212,17 +195,16 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         v: &Vector<N>,
     ) -> (Vector<K>, Vector<K>) {
         let mut f = Vector::<N>::zeros();
+        let mut mass_rate = Vector::<N>::zeros();
         model.forces(q, v, &mut f);
-        (
-            self.position * v,
-            self.momentum * (self.mass_rate_times_v(model, q, v) + f),
-        )
+        model.mass_rate_times_v(q, v, &mut mass_rate);
+        (self.position * v, self.momentum_rate(&mass_rate, &f))
     }
 
     /// η2'' at (q, v) along the accelerations `accel`: the rate of η2'(q, v) on the trajectory
-    /// q' = v, v' = accel, by a central difference in time (step 1e-4 s: truncation about
-    /// 1e-9 relative, round-off of the inner difference of Ṁ about 1e-9). Used for the second
-    /// rate of the new output (`docs/funnel-feedback.md` §4).
+    /// q' = v, v' = accel, N times [`Model::free_momentum_rate_derivative`] (exact for the
+    /// five-bar, a central difference in time for models without the closed form). Used for
+    /// the second rate of the new output (`docs/funnel-feedback.md` §4).
     ///
     /// # Allocation
     /// None.
@@ -233,10 +215,28 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         v: &Vector<N>,
         accel: &Vector<N>,
     ) -> Vector<K> {
-        let h = MOMENTUM_RATE_STEP;
-        let (_, ahead) = self.eta_rates(model, &(q + v * h), &(v + accel * h));
-        let (_, behind) = self.eta_rates(model, &(q - v * h), &(v - accel * h));
-        (ahead - behind) / (2.0 * h)
+        let mut rate = Vector::<N>::zeros();
+        model.free_momentum_rate_derivative(q, v, accel, &mut rate);
+        self.momentum * rate
+    }
+
+    /// [`Self::momentum_rate_derivative`] with the model's `terms` at (q, v): from their
+    /// momentum-rate partials where the model has them (no second evaluation of the model),
+    /// otherwise by [`Model::free_momentum_rate_derivative`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn momentum_rate_derivative_from<const L: usize, const M: usize>(
+        &self,
+        model: &impl Model<N, L, M>,
+        terms: &StateTerms<N, L, M>,
+        (q, v): (&Vector<N>, &Vector<N>),
+        accel: &Vector<N>,
+    ) -> Vector<K> {
+        match &terms.momentum_rate_partials {
+            Some(partials) => self.momentum * partials.rate(accel),
+            None => self.momentum_rate_derivative(model, q, v, accel),
+        }
     }
 
     /// The N×N matrix [G; h'; C] at q and the position residual [g; h − y; C q − c − η1].

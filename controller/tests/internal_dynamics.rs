@@ -62,7 +62,9 @@ fn check_rates<const N: usize, const L: usize, const M: usize>(
         worst = worst
             .max((d1 - fd1).norm() / scale)
             .max((d2 - fd2).norm() / scale);
-        mass_term = mass_term.max((coords.momentum * coords.mass_rate_times_v(model, q, v)).norm());
+        let mut mass_rate = Vector::<N>::zeros();
+        model.mass_rate_times_v(q, v, &mut mass_rate);
+        mass_term = mass_term.max((coords.momentum * mass_rate).norm());
     }
     (worst, mass_term)
 }

@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use funnelrt_shared::model::dynamics::{AffineDynamics, constrained_acceleration};
+use funnelrt_shared::model::dynamics::{AffineDynamics, StateTerms, constrained_acceleration};
 use funnelrt_shared::model::fivebar::FiveBar;
 use funnelrt_shared::model::linalg::solve_vector;
 use funnelrt_shared::model::{Matrix, Model, Vector};
@@ -196,6 +196,78 @@ fn fivebar_dynamics_terms_equal_the_separate_evaluations() {
         (affine - direct).norm() < 1e-13 * affine.norm(),
         "{affine} vs {direct}"
     );
+}
+
+/// The five-bar's one-pass `state_terms` equals its separate evaluations to the last bit
+/// (what the law reads from it is what the single methods give).
+#[test]
+fn fivebar_state_terms_equal_the_separate_evaluations() {
+    let (model, q0) = fivebar();
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    let v = Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3);
+    let terms = StateTerms::of(&model, &q, &v);
+    let mut separate = StateTerms::zeros();
+    model.mass_matrix(&q, &mut separate.mass);
+    model.forces(&q, &v, &mut separate.forces);
+    model.constraint_jacobian(&q, &mut separate.constraint_jacobian);
+    model.constraint_curvature(&q, &v, &mut separate.constraint_curvature);
+    model.input_matrix(&q, &mut separate.input);
+    model.output_jacobian(&q, &mut separate.output_jacobian);
+    model.output_curvature(&q, &v, &mut separate.output_curvature);
+    model.mass_rate_times_v(&q, &v, &mut separate.mass_rate_times_v);
+    let partials = terms.momentum_rate_partials.expect("the five-bar has them");
+    separate.momentum_rate_partials = Some(partials);
+    assert_eq!(terms, separate);
+    let a = Vector::<5>::new(-3.0, 5.5, 12.0, -7.5, 20.0);
+    let mut rate = Vector::<5>::zeros();
+    model.free_momentum_rate_derivative(&q, &v, &a, &mut rate);
+    assert_eq!(partials.rate(&a), rate);
+}
+
+/// p(q, v) = Ṁ[v] v + f(q, v) from the model's closed forms, against finite differences:
+/// Ṁ[v] v against a central difference of M(q) along v, and the rate of p along (v, a)
+/// against a central difference of p in time along the trajectory q' = v, v' = a.
+fn check_momentum_rates(model: &FiveBar, q: &Vector<5>, v: &Vector<5>, a: &Vector<5>) {
+    let mass = |q: &Vector<5>| {
+        let mut m = Matrix::<5, 5>::zeros();
+        model.mass_matrix(q, &mut m);
+        m
+    };
+    let h = 1e-6;
+    let fd_mass_rate = (mass(&(q + v * h)) - mass(&(q - v * h))) / (2.0 * h) * v;
+    let mut mass_rate = Vector::<5>::zeros();
+    model.mass_rate_times_v(q, v, &mut mass_rate);
+    assert!(
+        (mass_rate - fd_mass_rate).norm() < 1e-8 * (1.0 + fd_mass_rate.norm()),
+        "Ṁ v = {mass_rate} against {fd_mass_rate}"
+    );
+    let p = |q: &Vector<5>, v: &Vector<5>| {
+        let (mut r, mut f) = (Vector::<5>::zeros(), Vector::<5>::zeros());
+        model.mass_rate_times_v(q, v, &mut r);
+        model.forces(q, v, &mut f);
+        r + f
+    };
+    let fd_rate = (p(&(q + v * h), &(v + a * h)) - p(&(q - v * h), &(v - a * h))) / (2.0 * h);
+    let mut rate = Vector::<5>::zeros();
+    model.free_momentum_rate_derivative(q, v, a, &mut rate);
+    assert!(
+        (rate - fd_rate).norm() < 1e-7 * (1.0 + fd_rate.norm()),
+        "p' = {rate} against {fd_rate}"
+    );
+}
+
+#[test]
+fn fivebar_momentum_rates_agree_with_finite_differences() {
+    let (nominal, q0) = fivebar();
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    let v = Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3);
+    let a = Vector::<5>::new(-3.0, 5.5, 12.0, -7.5, 20.0);
+    check_momentum_rates(&nominal, &q, &v, &a);
+    check_momentum_rates(&nominal, &q0, &(v * 0.01), &a);
+    let mut params = nominal.params;
+    params.g = 9.81;
+    let vertical = FiveBar::new(params, nominal.delta0).unwrap();
+    check_momentum_rates(&vertical, &q, &v, &a);
 }
 
 #[test]

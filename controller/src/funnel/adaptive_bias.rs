@@ -18,6 +18,7 @@
 //! was tried): 875 of 1000 wide draws held against 876, moderate and the filed plant unchanged;
 //! not kept, since the estimate's error is elsewhere (the regressor lacks the δy and δx terms).
 
+use super::decay::DecayFactor;
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::AdaptiveBiasSpec;
 
@@ -102,6 +103,8 @@ pub struct AdaptiveBias {
     theta: Vector<2>,
     bias: [f64; 3],
     t_prev: Option<f64>,
+    /// β of the observer's two stages and of the high-pass.
+    decay: [DecayFactor; 3],
 }
 
 impl AdaptiveBias {
@@ -116,6 +119,7 @@ impl AdaptiveBias {
             theta: Vector::<2>::zeros(),
             bias: [0.0; 3],
             t_prev: None,
+            decay: [design.observer[0], design.observer[1], design.high_pass].map(DecayFactor::new),
         }
     }
 
@@ -149,10 +153,9 @@ impl AdaptiveBias {
             return self.bias;
         };
         self.t_prev = Some(t);
-        let beta = |tau: f64| -(-dt / tau).exp_m1();
-        self.stage1 += (phi - self.stage1) * beta(d.observer[0]);
-        self.stage2 += (self.stage1 - self.stage2) * beta(d.observer[1]);
-        let bh = beta(d.high_pass);
+        let [b1, b2, bh] = self.decay.each_mut().map(|f| f.at(dt));
+        self.stage1 += (phi - self.stage1) * b1;
+        self.stage2 += (self.stage1 - self.stage2) * b2;
         self.slow_phi += (self.stage2 - self.slow_phi) * bh;
         self.slow_eps += (eps - self.slow_eps) * bh;
         let x = self.stage2 - self.slow_phi;

@@ -10,6 +10,7 @@
 pub mod adaptive_bias;
 pub mod certificate;
 pub mod coverage;
+pub mod decay;
 pub mod gain;
 pub mod minimum_phase;
 pub mod non_minimum_phase;

@@ -33,7 +33,7 @@
 //! differentiating a measurement, and level 2 is the exact rate of level 1.
 
 use funnelrt_shared::funnel::ExponentialFunnel;
-use funnelrt_shared::model::dynamics::AffineDynamics;
+use funnelrt_shared::model::dynamics::{AffineDynamics, StateTerms};
 use funnelrt_shared::model::linalg::solve_vector;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::{ControlSpec, Scenario};
@@ -41,6 +41,7 @@ use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
 use super::adaptive_bias::{AdaptiveBias, AdaptiveBiasDesign, BiasTooLarge};
 use super::certificate::{Certificate, LevelBounds, ModeRate};
+use super::decay::DecayFactor;
 use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
@@ -423,7 +424,9 @@ where
         let mut s = self.schedule.at(t, status);
         let d = &self.design;
         let (q, v) = (&meas.q, &meas.v);
-        let mut dev = s.deviation(&self.model, &self.coords, q, v, &meas.y);
+        // The nominal model at the measured state, evaluated once for every level.
+        let terms = StateTerms::of(&self.model, q, v);
+        let mut dev = s.deviation_from(&terms, &self.coords, q, v, &meas.y);
         // The tip sensor through the complementary filter with the kinematic rate δy'.
         dev.y[0] = state.sensor.update(t, &meas.y, &(dev.y[1] + s.y[1])) - s.y[0];
         // The momentum residual r̂ (what the nominal model's η2' misses) and its exact rate:
@@ -434,15 +437,15 @@ where
         // with it (and, with `residual_acceleration`, the residual r̂ in the unactuated
         // momentum's direction, which δy'' does not see) give δz'' and δη2''.
         dev.y[2] = state.output_rate.rate(t, &dev.y[1]);
-        let mut accel = self.acceleration(q, v, &(s.y[2] + dev.y[2]), status);
+        let mut accel = self.acceleration(&terms, &(s.y[2] + dev.y[2]), status);
         if d.residual_acceleration {
-            accel += self.residual_acceleration(q, r_hat, status);
+            accel += self.residual_acceleration(&terms, r_hat, status);
         }
         dev.z[2] = (self.coords.position * accel)[0] - s.z[2];
-        dev.eta2[2] = self
-            .coords
-            .momentum_rate_derivative(&self.model, q, v, &accel)[0]
-            - s.eta2[2];
+        dev.eta2[2] =
+            self.coords
+                .momentum_rate_derivative_from(&self.model, &terms, (q, v), &accel)[0]
+                - s.eta2[2];
         if let Some(bias) = state.bias.as_mut() {
             let scale = s.p.dot(&s.kappa[0]).signum() * s.kappa[0].norm();
             let c = self.schedule.directions.row(0).transpose();
@@ -491,21 +494,20 @@ impl<Mo, const N: usize, const L: usize, const M: usize> NonMinimumPhaseParams<M
 where
     Mo: Model<N, L, M>,
 {
-    /// The accelerations of the nominal model at (q, v) whose output acceleration is `ddy`:
-    /// v' = a0 + W S⁻¹ (ddy − b). Where the nominal dynamics cannot be evaluated (a measurement
-    /// far off the model's manifold) the zero-input accelerations or zero, with
-    /// [`ControlStatus::BAD_MEASUREMENT`].
+    /// The accelerations of the nominal model at the state of `terms` (the model's terms at the
+    /// measured (q, v)) whose output acceleration is `ddy`: v' = a0 + W S⁻¹ (ddy − b). Where
+    /// the nominal dynamics cannot be evaluated (a measurement far off the model's manifold)
+    /// the zero-input accelerations or zero, with [`ControlStatus::BAD_MEASUREMENT`].
     ///
     /// # Allocation
     /// None.
     pub fn acceleration(
         &self,
-        q: &Vector<N>,
-        v: &Vector<N>,
+        terms: &StateTerms<N, L, M>,
         ddy: &Vector<M>,
         status: &mut ControlStatus,
     ) -> Vector<N> {
-        match AffineDynamics::evaluate(&self.model, q, v, &Vector::<N>::zeros()) {
+        match AffineDynamics::from_terms(terms, &Vector::<N>::zeros()) {
             Ok(dynamics) => match dynamics.servo_input(ddy) {
                 Some(u) => dynamics.acceleration(&u),
                 None => {
@@ -520,21 +522,25 @@ where
         }
     }
 
-    /// [`residual_acceleration`] with this law's nominal model and chart; zero, with
-    /// [`ControlStatus::BAD_MEASUREMENT`], where the chart matrix is singular.
+    /// [`residual_acceleration`] with this law's chart, from the nominal model's `terms` at the
+    /// measured state; zero, with [`ControlStatus::BAD_MEASUREMENT`], where the chart matrix is
+    /// singular.
     ///
     /// # Allocation
     /// None.
     pub fn residual_acceleration(
         &self,
-        q: &Vector<N>,
+        terms: &StateTerms<N, L, M>,
         r: f64,
         status: &mut ControlStatus,
     ) -> Vector<N> {
-        residual_acceleration(&self.model, &self.coords, q, r).unwrap_or_else(|| {
-            status.insert(ControlStatus::BAD_MEASUREMENT);
-            Vector::<N>::zeros()
-        })
+        let (constraint, output) = (&terms.constraint_jacobian, &terms.output_jacobian);
+        residual_chart_solve(constraint, output, &terms.mass, &self.coords, r).unwrap_or_else(
+            || {
+                status.insert(ControlStatus::BAD_MEASUREMENT);
+                Vector::<N>::zeros()
+            },
+        )
     }
 }
 
@@ -564,9 +570,20 @@ where
     model.constraint_jacobian(q, &mut constraint);
     model.output_jacobian(q, &mut output);
     model.mass_matrix(q, &mut mass);
+    residual_chart_solve(&constraint, &output, &mass, coords, r)
+}
+
+/// [G; h′; N M] Δa = (0, 0, r) from G, h′ and M at one configuration.
+fn residual_chart_solve<const N: usize, const L: usize, const M: usize>(
+    constraint: &Matrix<L, N>,
+    output: &Matrix<M, N>,
+    mass: &Matrix<N, N>,
+    coords: &InternalCoordinates<N, 1>,
+    r: f64,
+) -> Option<Vector<N>> {
     let mut chart = Matrix::<N, N>::zeros();
-    chart.view_mut((0, 0), (L, N)).copy_from(&constraint);
-    chart.view_mut((L, 0), (M, N)).copy_from(&output);
+    chart.view_mut((0, 0), (L, N)).copy_from(constraint);
+    chart.view_mut((L, 0), (M, N)).copy_from(output);
     chart
         .view_mut((L + M, 0), (1, N))
         .copy_from(&(coords.momentum * mass));
@@ -585,7 +602,7 @@ where
 /// stage: r̂ = r2, r̂' = (r1 − r2)/τ2.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MomentumObserver {
-    tau: [f64; 3],
+    tau: [DecayFactor; 3],
     estimate: f64,
     rate: f64,
     correction: f64,
@@ -599,7 +616,7 @@ impl MomentumObserver {
     /// third stage); it starts at its first sample with zero residual.
     pub fn new(tau: [f64; 3]) -> Self {
         Self {
-            tau,
+            tau: tau.map(DecayFactor::new),
             estimate: 0.0,
             rate: 0.0,
             correction: 0.0,
@@ -635,10 +652,10 @@ impl MomentumObserver {
         let (first, third_rate) = match self.t_prev.filter(|&tp| t > tp) {
             Some(tp) => {
                 let dt = t - tp;
-                let first = -(-dt / self.tau[0]).exp_m1() * (eta2 - self.estimate) / dt;
-                self.filtered += -(-dt / self.tau[1]).exp_m1() * (first - self.filtered);
-                let step = if self.tau[2] > 0.0 {
-                    -(-dt / self.tau[2]).exp_m1() * (self.filtered - self.smoothed)
+                let first = self.tau[0].at(dt) * (eta2 - self.estimate) / dt;
+                self.filtered += self.tau[1].at(dt) * (first - self.filtered);
+                let step = if self.tau[2].tau() > 0.0 {
+                    self.tau[2].at(dt) * (self.filtered - self.smoothed)
                 } else {
                     0.0
                 };
@@ -650,10 +667,10 @@ impl MomentumObserver {
         self.rate = model_rate;
         self.correction = first;
         self.t_prev = Some(t);
-        if self.tau[2] > 0.0 {
+        if self.tau[2].tau() > 0.0 {
             (self.smoothed, third_rate)
         } else {
-            (self.filtered, (first - self.filtered) / self.tau[1])
+            (self.filtered, (first - self.filtered) / self.tau[1].tau())
         }
     }
 }
@@ -663,7 +680,7 @@ impl MomentumObserver {
 /// without lag (`docs/funnel-feedback.md` §4).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ComplementaryFilter<const K: usize> {
-    tau: f64,
+    tau: DecayFactor,
     estimate: Vector<K>,
     rate: Vector<K>,
     t_prev: Option<f64>,
@@ -673,7 +690,7 @@ impl<const K: usize> ComplementaryFilter<K> {
     /// A filter with time constant τ (s, > 0); it starts at its first sample.
     pub fn new(tau: f64) -> Self {
         Self {
-            tau,
+            tau: DecayFactor::new(tau),
             estimate: Vector::<K>::zeros(),
             rate: Vector::<K>::zeros(),
             t_prev: None,
@@ -689,7 +706,7 @@ impl<const K: usize> ComplementaryFilter<K> {
             Some(tp) => {
                 let dt = t - tp;
                 self.estimate += (self.rate + rate) * (0.5 * dt);
-                self.estimate += (y - self.estimate) * -(-dt / self.tau).exp_m1();
+                self.estimate += (y - self.estimate) * self.tau.at(dt);
             }
             None => self.estimate = *y,
         }
@@ -704,7 +721,7 @@ impl<const K: usize> ComplementaryFilter<K> {
 /// sample period: with β = 1 − e^{−Δt/τ}, the rate is β (x − x_f)/Δt and x_f ← x_f + β (x − x_f).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RateObserver<const K: usize> {
-    tau: f64,
+    tau: DecayFactor,
     filtered: Vector<K>,
     t_prev: Option<f64>,
 }
@@ -713,7 +730,7 @@ impl<const K: usize> RateObserver<K> {
     /// An observer with time constant τ (s, > 0); it starts at the first sample with rate 0.
     pub fn new(tau: f64) -> Self {
         Self {
-            tau,
+            tau: DecayFactor::new(tau),
             filtered: Vector::<K>::zeros(),
             t_prev: None,
         }
@@ -730,7 +747,7 @@ impl<const K: usize> RateObserver<K> {
             return Vector::<K>::zeros();
         };
         let dt = t - t_prev;
-        let beta = -(-dt / self.tau).exp_m1();
+        let beta = self.tau.at(dt);
         let rate = (x - self.filtered) * (beta / dt);
         self.filtered += (x - self.filtered) * beta;
         self.t_prev = Some(t);

@@ -23,7 +23,7 @@
 //! the nonlinear model is a function of the state alone (no u, no multiplier) at every state,
 //! and χ ≡ 0, δy ≡ 0 leaves the stable mode only.
 
-use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError};
+use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError, StateTerms};
 use funnelrt_shared::model::linalg::solve;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::signals::ControlStatus;
@@ -103,14 +103,33 @@ impl<const M: usize> ScheduleSample<M> {
         v: &Vector<N>,
         y: &Vector<M>,
     ) -> ChartDeviation<M> {
-        let mut h_jac = Matrix::<M, N>::zeros();
-        model.output_jacobian(q, &mut h_jac);
-        let (eta1, eta2) = coords.eta(model, q, v);
-        let (deta1, deta2) = coords.eta_rates(model, q, v);
+        self.deviation_from(&StateTerms::of(model, q, v), coords, q, v, y)
+    }
+
+    /// [`Self::deviation`] from the model's terms at (q, v), evaluated once by the caller.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn deviation_from<const N: usize, const L: usize>(
+        &self,
+        terms: &StateTerms<N, L, M>,
+        coords: &InternalCoordinates<N, 1>,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        y: &Vector<M>,
+    ) -> ChartDeviation<M> {
+        let eta1 = coords.position_level(q);
+        let eta2 = coords.momentum_level(&terms.mass, v);
+        let deta1 = coords.position * v;
+        let deta2 = coords.momentum_rate(&terms.mass_rate_times_v, &terms.forces);
         ChartDeviation {
             z: [eta1[0] - self.z[0], deta1[0] - self.z[1], 0.0],
             eta2: [eta2[0] - self.eta2[0], deta2[0] - self.eta2[1], 0.0],
-            y: [y - self.y[0], h_jac * v - self.y[1], Vector::<M>::zeros()],
+            y: [
+                y - self.y[0],
+                terms.output_jacobian * v - self.y[1],
+                Vector::<M>::zeros(),
+            ],
         }
     }
 

@@ -23,6 +23,79 @@ use nalgebra::Cholesky;
 use super::linalg::solve_vector;
 use super::{Matrix, Model, Vector};
 
+/// Every term of a model at one state (q, v), from one [`Model::state_terms`] call: the
+/// dynamics (M, f, G, (Gv)'v, B), the output's Jacobian and curvature, and Ṁ[v] v. A law that
+/// needs several of them at the measured state evaluates the model once and reads them here.
+/// Plain data, `Copy`, on the stack.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StateTerms<const N: usize, const L: usize, const M: usize> {
+    /// Mass matrix M(q).
+    pub mass: Matrix<N, N>,
+    /// Applied and velocity-dependent forces f(q, v).
+    pub forces: Vector<N>,
+    /// Constraint Jacobian G(q).
+    pub constraint_jacobian: Matrix<L, N>,
+    /// Constraint curvature (∂(G v)/∂q) v.
+    pub constraint_curvature: Vector<L>,
+    /// Input matrix B(q).
+    pub input: Matrix<N, M>,
+    /// Output Jacobian h'(q).
+    pub output_jacobian: Matrix<M, N>,
+    /// Output curvature (∂(h' v)/∂q) v.
+    pub output_curvature: Vector<M>,
+    /// Ṁ(q)[v] v.
+    pub mass_rate_times_v: Vector<N>,
+    /// The rate of p = Ṁ[v] v + f along q' = v, v' = a as an affine function of a, for a model
+    /// that has it in closed form (the five-bar); `None`: the caller differentiates with
+    /// [`Model::free_momentum_rate_derivative`].
+    pub momentum_rate_partials: Option<MomentumRatePartials<N>>,
+}
+
+/// The rate of p(q, v) = Ṁ(q)[v] v + f(q, v) along q' = v, v' = a at one state:
+/// ṗ = (∂p/∂q) v + (∂p/∂v) a, affine in a. Evaluated with the other terms of the state, it
+/// gives ṗ for any accelerations without evaluating the model again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MomentumRatePartials<const N: usize> {
+    /// (∂p/∂q) v.
+    pub drift: Vector<N>,
+    /// ∂p/∂v.
+    pub velocity_jacobian: Matrix<N, N>,
+}
+
+impl<const N: usize> MomentumRatePartials<N> {
+    /// ṗ along the accelerations `a`.
+    pub fn rate(&self, a: &Vector<N>) -> Vector<N> {
+        self.drift + self.velocity_jacobian * a
+    }
+}
+
+impl<const N: usize, const L: usize, const M: usize> StateTerms<N, L, M> {
+    /// All terms zero: storage for [`Model::state_terms`].
+    pub fn zeros() -> Self {
+        Self {
+            mass: Matrix::zeros(),
+            forces: Vector::zeros(),
+            constraint_jacobian: Matrix::zeros(),
+            constraint_curvature: Vector::zeros(),
+            input: Matrix::zeros(),
+            output_jacobian: Matrix::zeros(),
+            output_curvature: Vector::zeros(),
+            mass_rate_times_v: Vector::zeros(),
+            momentum_rate_partials: None,
+        }
+    }
+
+    /// The terms of `model` at (q, v).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn of(model: &impl Model<N, L, M>, q: &Vector<N>, v: &Vector<N>) -> Self {
+        let mut terms = Self::zeros();
+        model.state_terms(q, v, &mut terms);
+        terms
+    }
+}
+
 /// The affine-in-u dynamics of a model at one state (q, v). Plain data, `Copy`, on the stack.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AffineDynamics<const N: usize, const L: usize, const M: usize> {
@@ -63,25 +136,26 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
         v: &Vector<N>,
         f_ext: &Vector<N>,
     ) -> Result<Self, DynamicsError> {
-        let mut mass = Matrix::<N, N>::zeros();
-        let mut f = Vector::<N>::zeros();
-        let mut g_jac = Matrix::<L, N>::zeros();
-        let mut g_curv = Vector::<L>::zeros();
-        let mut b = Matrix::<N, M>::zeros();
-        let mut h_jac = Matrix::<M, N>::zeros();
-        let mut h_curv = Vector::<M>::zeros();
-        model.dynamics_terms(q, v, &mut mass, &mut f, &mut g_jac, &mut g_curv);
-        f += f_ext;
-        model.input_matrix(q, &mut b);
-        model.output_jacobian(q, &mut h_jac);
-        model.output_curvature(q, v, &mut h_curv);
+        Self::from_terms(&StateTerms::of(model, q, v), f_ext)
+    }
 
-        let mass_chol = Cholesky::new(mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
+    /// [`Self::evaluate`] from the terms of one [`Model::state_terms`] call (Ṁ[v] v is not
+    /// used): the same arithmetic, for a caller that needs the terms for more than this.
+    ///
+    /// # Allocation
+    /// None: two Cholesky factorizations of N×N and L×L stack matrices.
+    pub fn from_terms(
+        terms: &StateTerms<N, L, M>,
+        f_ext: &Vector<N>,
+    ) -> Result<Self, DynamicsError> {
+        let g_jac = &terms.constraint_jacobian;
+        let f = terms.forces + f_ext;
+        let mass_chol = Cholesky::new(terms.mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
         let minv_f = mass_chol.solve(&f);
         let minv_gt = mass_chol.solve(&g_jac.transpose());
-        let minv_b = mass_chol.solve(&b);
+        let minv_b = mass_chol.solve(&terms.input);
         let a_chol = Cholesky::new(g_jac * minv_gt).ok_or(DynamicsError::ConstraintsSingular)?;
-        let lambda0 = a_chol.solve(&(-g_curv - g_jac * minv_f));
+        let lambda0 = a_chol.solve(&(-terms.constraint_curvature - g_jac * minv_f));
         let lambda_gain = a_chol.solve(&(g_jac * minv_b));
         let a0 = minv_f + minv_gt * lambda0;
         let w = minv_b - minv_gt * lambda_gain;
@@ -90,8 +164,8 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
             w,
             lambda0,
             lambda_gain,
-            output_drift: h_jac * a0 + h_curv,
-            gain: h_jac * w,
+            output_drift: terms.output_jacobian * a0 + terms.output_curvature,
+            gain: terms.output_jacobian * w,
         })
     }
 

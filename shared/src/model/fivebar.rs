@@ -12,6 +12,7 @@
 use glam::DVec2;
 use serde::Deserialize;
 
+use super::dynamics::{MomentumRatePartials, StateTerms};
 use super::planar::{AngleChain, AngleInertia, put2, unit_vectors};
 use super::{Matrix, Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
@@ -272,6 +273,23 @@ impl FiveBar {
         out[idx::PSI] += tau;
         out[idx::PHI2] -= tau;
     }
+
+    /// The rate of p = Ṁ[v] v + f along (v, a) from the unit vectors `e` of the angles: the
+    /// inertia's part from the closed-form M(q) and f(q, v) plus the rate of the spring-damper
+    /// torque, τ' = −k(ψ' − φ2') − d(ψ'' − φ2''), with the signs of [`Self::add_spring_torque`].
+    fn momentum_rate_partials(&self, e: &[DVec2; N], v: &Vector<N>) -> MomentumRatePartials<N> {
+        use idx::{PHI2, PSI};
+        let mut p = self.inertia.momentum_rate_partials(e, v, self.params.g);
+        let stiffness = -self.params.k * (v[PSI] - v[PHI2]);
+        p.drift[PSI] += stiffness;
+        p.drift[PHI2] -= stiffness;
+        let d = self.params.d;
+        p.velocity_jacobian[(PSI, PSI)] -= d;
+        p.velocity_jacobian[(PSI, PHI2)] += d;
+        p.velocity_jacobian[(PHI2, PSI)] += d;
+        p.velocity_jacobian[(PHI2, PHI2)] -= d;
+        p
+    }
 }
 
 impl Model<N, L, M> for FiveBar {
@@ -300,6 +318,42 @@ impl Model<N, L, M> for FiveBar {
         self.add_spring_torque(q, v, forces);
         self.closure.jacobian_from(&e, g_jac);
         put2(g_curv, 0, self.closure.curvature_from(&e, v));
+    }
+
+    /// Exact, from the closed-form M(q) (one sin/cos per angle).
+    fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
+        self.inertia.mass_rate_times_v(&unit_vectors(q), v, out);
+    }
+
+    /// Exact: the closed-form rate of the state's momentum partials, applied to `a`.
+    fn free_momentum_rate_derivative(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        a: &Vector<N>,
+        out: &mut Vector<N>,
+    ) {
+        *out = self.momentum_rate_partials(&unit_vectors(q), v).rate(a);
+    }
+
+    /// One sin/cos per angle for every term.
+    fn state_terms(&self, q: &Vector<N>, v: &Vector<N>, out: &mut StateTerms<N, L, M>) {
+        let e = unit_vectors(q);
+        self.inertia.mass_matrix(&e, &mut out.mass);
+        self.inertia.forces(&e, v, self.params.g, &mut out.forces);
+        self.add_spring_torque(q, v, &mut out.forces);
+        self.closure.jacobian_from(&e, &mut out.constraint_jacobian);
+        put2(
+            &mut out.constraint_curvature,
+            0,
+            self.closure.curvature_from(&e, v),
+        );
+        self.input_matrix(q, &mut out.input);
+        self.tip.jacobian_from(&e, &mut out.output_jacobian);
+        put2(&mut out.output_curvature, 0, self.tip.curvature_from(&e, v));
+        self.inertia
+            .mass_rate_times_v(&e, v, &mut out.mass_rate_times_v);
+        out.momentum_rate_partials = Some(self.momentum_rate_partials(&e, v));
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {

@@ -14,19 +14,28 @@ pub fn solve<const K: usize, const C: usize>(
 ) -> Option<Matrix<K, C>> {
     let mut a = *a;
     let mut x = *b;
-    let scale = a.amax();
+    // max |a_ij| over the entries in storage order, NaN skipped (nalgebra's `amax`), written
+    // out over the slice: the generic matrix iterator costs more than the elimination.
+    let entries = a.as_slice();
+    let scale = entries
+        .iter()
+        .skip(1)
+        .fold(entries.first().map_or(0.0, |e| e.abs()), |m, e| {
+            m.max(e.abs())
+        });
     if !scale.is_finite() {
         return None;
     }
     let tiny = 1e-14 * scale;
     for col in 0..K {
-        let (pivot_row, pivot) =
-            (col..K)
-                .map(|r| (r, a[(r, col)].abs()))
-                .fold(
-                    (col, -1.0),
-                    |best, cand| if cand.1 > best.1 { cand } else { best },
-                );
+        // The first row with the largest |a_rc| (partial pivoting).
+        let (mut pivot_row, mut pivot) = (col, -1.0);
+        for r in col..K {
+            let candidate = a[(r, col)].abs();
+            if candidate > pivot {
+                (pivot_row, pivot) = (r, candidate);
+            }
+        }
         if pivot <= tiny {
             return None;
         }

@@ -26,6 +26,12 @@ pub type Vector<const N: usize> = SVector<f64, N>;
 /// A dense fixed-size matrix with `R` rows and `C` columns.
 pub type Matrix<const R: usize, const C: usize> = SMatrix<f64, R, C>;
 
+/// Step of the default [`Model::mass_rate_times_v`], relative to |v| (rad or m).
+const MASS_DERIVATIVE_STEP: f64 = 1e-3;
+
+/// Time step of the default [`Model::free_momentum_rate_derivative`] (s).
+const MOMENTUM_RATE_STEP: f64 = 1e-4;
+
 /// A multibody model with `N` generalized coordinates, `L` holonomic constraints, `M` inputs
 /// (and as many outputs) and `P` non-holonomic constraints (default 0).
 ///
@@ -76,6 +82,72 @@ pub trait Model<const N: usize, const L: usize, const M: usize, const P: usize =
     /// Total mechanical energy (kinetic plus potential, including springs) in J; conserved
     /// when dampers and inputs are zero. Used to check integrators.
     fn energy(&self, q: &Vector<N>, v: &Vector<N>) -> f64;
+
+    /// `Ṁ(q)[v] v`: the mass matrix differentiated along v, times v. The default is a
+    /// five-point central difference of [`Self::mass_matrix`] (truncation O(h⁴) with
+    /// h = 1e-3/|v|, about 1e-12 relative); a model with M(q) in closed form overrides it
+    /// with the exact derivative.
+    fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
+        let norm = v.norm();
+        if norm == 0.0 {
+            *out = Vector::<N>::zeros();
+            return;
+        }
+        let h = MASS_DERIVATIVE_STEP / norm;
+        let mut m = [Matrix::<N, N>::zeros(); 4];
+        for (k, s) in [-2.0, -1.0, 1.0, 2.0].iter().enumerate() {
+            self.mass_matrix(&(q + v * (s * h)), &mut m[k]);
+        }
+        let dm = (m[0] - m[1] * 8.0 + m[2] * 8.0 - m[3]) / (12.0 * h);
+        *out = dm * v;
+    }
+
+    /// The rate of p(q, v) = Ṁ(q)[v] v + f(q, v) (the rate of the momentum M v without the
+    /// inputs and the constraint reactions) along the trajectory q' = v, v' = `a`. The default
+    /// is a central difference in time (step 1e-4 s: truncation about 1e-9 relative, with the
+    /// round-off of the default [`Self::mass_rate_times_v`] about 1e-9); a model with M and f
+    /// in closed form overrides it with the exact derivative ∂p/∂q v + ∂p/∂v a.
+    fn free_momentum_rate_derivative(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        a: &Vector<N>,
+        out: &mut Vector<N>,
+    ) {
+        let h = MOMENTUM_RATE_STEP;
+        let p = |q: &Vector<N>, v: &Vector<N>| {
+            let mut rate = Vector::<N>::zeros();
+            let mut f = Vector::<N>::zeros();
+            self.mass_rate_times_v(q, v, &mut rate);
+            self.forces(q, v, &mut f);
+            rate + f
+        };
+        let ahead = p(&(q + v * h), &(v + a * h));
+        let behind = p(&(q - v * h), &(v - a * h));
+        *out = (ahead - behind) / (2.0 * h);
+    }
+
+    /// Every term of the dynamics and the output at one state in one call
+    /// ([`dynamics::StateTerms`]): what a control law needs of the model at the measured
+    /// state. The default calls [`Self::dynamics_terms`] and the single methods; a model whose
+    /// terms share work (the five-bar's sin and cos of each angle) overrides it.
+    ///
+    /// # Allocation
+    /// None.
+    fn state_terms(&self, q: &Vector<N>, v: &Vector<N>, out: &mut dynamics::StateTerms<N, L, M>) {
+        self.dynamics_terms(
+            q,
+            v,
+            &mut out.mass,
+            &mut out.forces,
+            &mut out.constraint_jacobian,
+            &mut out.constraint_curvature,
+        );
+        self.input_matrix(q, &mut out.input);
+        self.output_jacobian(q, &mut out.output_jacobian);
+        self.output_curvature(q, v, &mut out.output_curvature);
+        self.mass_rate_times_v(q, v, &mut out.mass_rate_times_v);
+    }
 
     /// Non-holonomic constraint matrix J(q). Models with `P = 0` keep the default.
     fn nonholonomic_jacobian(&self, q: &Vector<N>, out: &mut Matrix<P, N>) {

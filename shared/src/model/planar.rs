@@ -9,6 +9,7 @@
 
 use glam::DVec2;
 
+use super::dynamics::MomentumRatePartials;
 use super::{Matrix, Vector};
 
 /// A point `p(q) = base + Σᵢ coef[i] e(q[i])` of a planar mechanism, lengths in m.
@@ -167,6 +168,66 @@ impl<const N: usize> AngleInertia<N> {
                 }
             }
             out[i] = f;
+        }
+    }
+}
+
+impl<const N: usize> AngleInertia<N> {
+    /// Ṁ(q)[v] v from the unit vectors `e` of [`unit_vectors`], exactly: with
+    /// d/dt (e(qᵢ)·e(qⱼ)) = (e⊥(qᵢ)·e(qⱼ)) (vᵢ − vⱼ),
+    ///
+    /// ```text
+    /// (Ṁ v)ᵢ = Σⱼ Kᵢⱼ (e⊥(qᵢ)·e(qⱼ)) (vᵢ − vⱼ) vⱼ
+    /// ```
+    pub fn mass_rate_times_v(&self, e: &[DVec2; N], v: &Vector<N>, out: &mut Vector<N>) {
+        for i in 0..N {
+            let perp = e[i].perp();
+            let mut r = 0.0;
+            for j in 0..N {
+                if j != i {
+                    r += self.coupling[i][j] * perp.dot(e[j]) * (v[i] - v[j]) * v[j];
+                }
+            }
+            out[i] = r;
+        }
+    }
+
+    /// The rate of p = Ṁ(q)[v] v + f(q, v) (velocity-quadratic and gravity forces, g along −y
+    /// in m/s²) along q' = v, v' = a, exactly, from the unit vectors `e`. With
+    /// σᵢⱼ = e⊥(qᵢ)·e(qⱼ) = sin(qⱼ − qᵢ) and γᵢⱼ = e(qᵢ)·e(qⱼ), p is
+    /// pᵢ = vᵢ Σⱼ Kᵢⱼ σᵢⱼ vⱼ − g cᵢ cos qᵢ (cᵢ the gravity lever), σ̇ᵢⱼ = γᵢⱼ (vⱼ − vᵢ), so
+    ///
+    /// ```text
+    /// ṗᵢ = aᵢ Σⱼ Kᵢⱼ σᵢⱼ vⱼ + vᵢ Σⱼ Kᵢⱼ (γᵢⱼ (vⱼ − vᵢ) vⱼ + σᵢⱼ aⱼ) + g cᵢ sin qᵢ vᵢ
+    /// ```
+    ///
+    /// returned as its drift (the a-free part) and ∂p/∂v (the coefficients of a).
+    pub fn momentum_rate_partials(
+        &self,
+        e: &[DVec2; N],
+        v: &Vector<N>,
+        g: f64,
+    ) -> MomentumRatePartials<N> {
+        let mut drift = Vector::<N>::zeros();
+        let mut jac = Matrix::<N, N>::zeros();
+        for i in 0..N {
+            let perp = e[i].perp();
+            let (mut sigma_v, mut rest) = (0.0, 0.0);
+            for j in 0..N {
+                if j != i {
+                    let k = self.coupling[i][j];
+                    let sigma = perp.dot(e[j]);
+                    sigma_v += k * sigma * v[j];
+                    rest += k * e[i].dot(e[j]) * (v[j] - v[i]) * v[j];
+                    jac[(i, j)] = v[i] * k * sigma;
+                }
+            }
+            jac[(i, i)] = sigma_v;
+            drift[i] = v[i] * rest + g * self.gravity_lever[i] * e[i].y * v[i];
+        }
+        MomentumRatePartials {
+            drift,
+            velocity_jacobian: jac,
         }
     }
 }
