@@ -19,6 +19,7 @@ fn design() -> ChainDesign {
         alpha: FunnelGain::new(10.0),
         top: TopLevelGain::new(0.5),
         level0_bound: 0.5,
+        level1_bound: 1.0,
         reach: 1.0,
         recovery: 1.0,
         scale_other: 0.1,
