@@ -35,6 +35,7 @@ fn settings(draws: usize) -> SweepSettings {
         ranges: RangeSet::Moderate,
         threads: 1,
         progress: false,
+        falsify: false,
     }
 }
 

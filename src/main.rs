@@ -279,6 +279,13 @@ struct SweepArgs {
     /// created if missing), with sweep.svg copied to robustness/ beside it.
     #[arg(long)]
     doc: Option<PathBuf>,
+    /// Falsification sweep: every draw also draws its initial offset anywhere inside 0.9 ε0, a
+    /// velocity noise level up to 1e-3 and a control rate from 50 to 1000 Hz; fb and ff+fb rows
+    /// carry the run certificate's verdict (columns rate_hz, v_std, level_breaches,
+    /// held_levels, covered, refused_by: the first claim that fails), and sweep.json counts the covered-but-failed runs (must be 0)
+    /// and the covered share of the runs that held the funnel and every level.
+    #[arg(long)]
+    falsify: bool,
 }
 
 fn sweep(args: &SweepArgs) -> anyhow::Result<()> {
@@ -294,6 +301,7 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<()> {
         ranges: args.ranges,
         threads: args.threads,
         progress: true,
+        falsify: args.falsify,
     };
     let start = std::time::Instant::now();
     let result = funnelrt::sweep::sweep_to_files(&scenario, &settings, &out, args.doc.as_deref())

@@ -29,6 +29,7 @@ fn settings() -> SweepSettings {
         ranges: RangeSet::Wide,
         threads: 1,
         progress: false,
+        falsify: false,
     }
 }
 
@@ -316,4 +317,97 @@ fn a_draw_of_the_files_own_plant_reproduces_simulate_bit_for_bit() {
         );
         assert_eq!(row.outcome.held, summary.first_exit.is_none());
     }
+}
+
+/// The value of `column` in each line of `csv` (header first).
+fn csv_column<'a>(csv: &'a str, column: &str) -> Vec<&'a str> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header
+        .iter()
+        .position(|h| *h == column)
+        .unwrap_or_else(|| panic!("no column {column} in {header:?}"));
+    lines.map(|l| l.split(',').nth(at).unwrap()).collect()
+}
+
+#[test]
+fn a_falsify_sweep_draws_offsets_noise_and_rates_and_counts_covered_but_failed_from_its_rows() {
+    let s = load("b-mismatch.toml");
+    let settings = SweepSettings {
+        controllers: vec![ControllerChoice::Fb, ControllerChoice::FfFb],
+        threads: 2,
+        falsify: true,
+        ..settings()
+    };
+    let result = run_sweep(&s, &settings).unwrap();
+    let csv = report::csv(&result);
+    assert_eq!(csv.lines().count(), 1 + 8 * 2, "{csv}");
+    let eps0 = s.funnel.eps0;
+    let plain = s.sweep.as_ref().unwrap().ranges(RangeSet::Wide).unwrap();
+    let mut beyond_plain = 0;
+    for d in &result.draws {
+        let f = d.falsified.expect("falsified draw");
+        let r = d.offset[0].hypot(d.offset[1]);
+        assert!(
+            r <= 0.9 * eps0,
+            "draw {}: offset {r} beyond 0.9 eps0",
+            d.index
+        );
+        beyond_plain += usize::from(r > plain.initial_offset);
+        assert!((0.0..=1e-3).contains(&f.v_std), "{f:?}");
+        assert!(
+            (50.0..=1000.0).contains(&f.rate_hz) && f.rate_hz.fract() == 0.0,
+            "{f:?}"
+        );
+    }
+    assert!(beyond_plain > 0, "no offset beyond the plain sweep's reach");
+    let json: serde_json::Value = serde_json::from_str(&report::json(&result)).unwrap();
+    assert_eq!(json["falsify"], true);
+    let controllers = csv_column(&csv, "controller");
+    let held = csv_column(&csv, "held");
+    let breaches = csv_column(&csv, "level_breaches");
+    let held_levels = csv_column(&csv, "held_levels");
+    let covered = csv_column(&csv, "covered");
+    for c in ["fb", "ff+fb"] {
+        let (mut n_held, mut n_cov, mut n_cbf, mut n_cov_held) = (0, 0, 0, 0);
+        for i in (0..controllers.len()).filter(|&i| controllers[i] == c) {
+            let levels = held[i] == "true" && breaches[i] == "0";
+            assert_eq!(held_levels[i], levels.to_string(), "row {i}");
+            assert!(
+                matches!(covered[i], "true" | "false"),
+                "row {i}: {}",
+                covered[i]
+            );
+            let cov = covered[i] == "true";
+            n_held += usize::from(levels);
+            n_cov += usize::from(cov);
+            n_cbf += usize::from(cov && !levels);
+            n_cov_held += usize::from(cov && levels);
+        }
+        let f = &json["controllers"][c]["falsify"];
+        assert_eq!(f["held_levels"], n_held, "{c}: {f}");
+        assert_eq!(f["covered"], n_cov, "{c}: {f}");
+        assert_eq!(f["covered_but_failed"], n_cbf, "{c}: {f}");
+        if n_held > 0 {
+            let share = f["covered_share_of_held"].as_f64().unwrap();
+            assert!(
+                (share - n_cov_held as f64 / n_held as f64).abs() < 1e-12,
+                "{c}: {f}"
+            );
+        }
+    }
+    // The counting itself: a covered run that breached a level is covered-but-failed.
+    let mut stats = DrawStats {
+        samples: 10,
+        min_margin: 0.5,
+        breaches: 1,
+        ..DrawStats::default()
+    };
+    let mut o = Outcome::new(stats, None);
+    o.covered = Some(true);
+    assert!(o.held && !o.held_levels() && o.covered_but_failed());
+    stats.breaches = 0;
+    let mut o = Outcome::new(stats, None);
+    o.covered = Some(true);
+    assert!(o.held_levels() && !o.covered_but_failed());
 }

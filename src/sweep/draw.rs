@@ -23,6 +23,50 @@ pub struct Draw {
     /// Size of the model mismatch in [0, 1]: max over the swept parameters of
     /// |value/nominal − 1| / r (1 = at a corner of the range box; 0 without swept parameters).
     pub mismatch: f64,
+    /// What a falsification draw draws on top ([`falsified`]); `None` in a plain sweep.
+    pub falsified: Option<Falsified>,
+}
+
+/// The run settings a falsification draw (`sweep --falsify`) draws on top of a plain draw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Falsified {
+    /// Standard deviation of the velocity sensor noise, uniform in [0, [`MAX_V_STD`]].
+    pub v_std: f64,
+    /// Control rate (Hz), a whole number uniform in [`RATE_HZ`].
+    pub rate_hz: f64,
+}
+
+/// Share of the funnel's initial radius ε0 inside which a falsification draw puts the initial
+/// offset (any direction and length on the five-bar's disk; either sign on the car).
+pub const OFFSET_SHARE: f64 = 0.9;
+
+/// The largest velocity noise standard deviation a falsification draw draws.
+pub const MAX_V_STD: f64 = 1e-3;
+
+/// The control rates (Hz) a falsification draw draws from.
+pub const RATE_HZ: [f64; 2] = [50.0, 1000.0];
+
+/// Salt of the falsification stream, so that the plain draw's values stay those of `draw`.
+const FALSIFY_SALT: u64 = 0xF415_1F1E_D5EE_D000;
+
+/// Draw `plain` made a falsification draw: its initial offset redrawn inside
+/// [`OFFSET_SHARE`]·`eps0` and a velocity noise level and control rate drawn, from a second
+/// stream of (seed, index) so that the plain values are unchanged.
+pub fn falsified(mut plain: Draw, seed: u64, eps0: f64, planar: bool) -> Draw {
+    let mut rng = GaussianNoise::new(stream_seed(seed ^ FALSIFY_SALT, plain.index));
+    let reach = OFFSET_SHARE * eps0;
+    plain.offset = if planar {
+        let radius = reach * rng.uniform_open0().sqrt();
+        let (s, c) = (std::f64::consts::TAU * rng.uniform_open0()).sin_cos();
+        [radius * c, radius * s]
+    } else {
+        [between(-reach, reach, rng.uniform_open0()), 0.0]
+    };
+    plain.falsified = Some(Falsified {
+        v_std: between(0.0, MAX_V_STD, rng.uniform_open0()),
+        rate_hz: between(RATE_HZ[0], RATE_HZ[1], rng.uniform_open0()).round(),
+    });
+    plain
 }
 
 /// The seed of draw `index`'s stream: SplitMix64's increment times (index + 1) mixed into the
@@ -83,5 +127,6 @@ pub fn draw(ranges: &SweepRanges, seed: u64, index: usize, planar: bool) -> Draw
         offset,
         noise_seed,
         mismatch,
+        falsified: None,
     }
 }

@@ -49,6 +49,10 @@ pub struct SweepSettings {
     pub threads: usize,
     /// Show a progress bar on stderr (only drawn when stderr is a terminal).
     pub progress: bool,
+    /// Falsification sweep: every draw also draws its initial offset inside 0.9 ε0, a velocity
+    /// noise level and a control rate ([`draw::falsified`]), and each funnel controller's row
+    /// carries the run certificate's verdict for the draw as run.
+    pub falsify: bool,
 }
 
 /// The largest `--draws`.
@@ -124,6 +128,8 @@ pub struct SweepResult {
     pub planar: bool,
     /// The seed.
     pub seed: u64,
+    /// A falsification sweep (`--falsify`).
+    pub falsify: bool,
     /// The controllers, in row order.
     pub controllers: Vec<ControllerChoice>,
     /// The draws.
@@ -184,8 +190,16 @@ impl<'a> PreparedSweep<'a> {
             })?
             .clone();
         let planar = matches!(scenario.system, System::FiveBar { .. });
+        let eps0 = scenario.funnel.eps0;
         let draws = (0..settings.draws)
-            .map(|i| draw::draw(&ranges, settings.seed, i, planar))
+            .map(|i| {
+                let plain = draw::draw(&ranges, settings.seed, i, planar);
+                if settings.falsify {
+                    draw::falsified(plain, settings.seed, eps0, planar)
+                } else {
+                    plain
+                }
+            })
             .collect();
         let table = table_for_run(scenario, &FeedforwardOptions::default())?;
         Ok(Self {
@@ -250,6 +264,7 @@ impl<'a> PreparedSweep<'a> {
             ranges: self.ranges.clone(),
             planar,
             seed: settings.seed,
+            falsify: settings.falsify,
             controllers: settings.controllers.clone(),
             draws: draws.clone(),
             rows,
@@ -315,9 +330,21 @@ impl Context<'_> {
             .map(|job| {
                 let (d, c) = (job / per_draw, job % per_draw);
                 let draw = &draws[d];
-                let outcome = self.run_one(&draws[d], laws[c].as_ref(), &reference, |s| {
-                    plant_of(s, draw)
-                });
+                let choice = self.settings.controllers[c];
+                let outcome = if self.settings.falsify {
+                    self.run_falsified(draw, choice, model, &reference, |s| plant_of(s, draw))
+                } else {
+                    let spec = self.plant_spec(draw);
+                    self.run_one(
+                        self.scenario,
+                        spec,
+                        draw,
+                        laws[c].as_ref(),
+                        &reference,
+                        |s| plant_of(s, draw),
+                    )
+                    .0
+                };
                 self.bar.inc(1);
                 Row {
                     draw: d,
@@ -328,20 +355,99 @@ impl Context<'_> {
             .collect())
     }
 
-    /// One draw with one law.
-    fn run_one<Mo, const N: usize, const L: usize, const M: usize>(
+    /// One draw of a falsification sweep with one controller: the scenario made the draw's
+    /// (drawn plant, disturbance, noise level, rate), the law set up for that rate, the run,
+    /// and for a funnel controller the run certificate's verdict as `funnelrt simulate` gives
+    /// it (plant coverage, the run's claims, the first sample's initial check).
+    fn run_falsified<Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         draw: &Draw,
-        law: &dyn LawPrototype<N, M>,
+        choice: ControllerChoice,
+        model: &Mo,
         reference: &Reference<M>,
         plant_of: impl Fn(System) -> Result<(Mo, (Vector<N>, Vector<N>)), String>,
     ) -> Outcome
     where
+        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+    {
+        let falsified = draw
+            .falsified
+            .expect("a falsify sweep makes falsified draws");
+        let mut scenario = self.scenario.clone();
+        scenario.control.rate_hz = falsified.rate_hz;
+        scenario.plant = self.plant_spec(draw);
+        scenario.plant.noise.v_std = falsified.v_std;
+        let t0 = Timing::of(&scenario).t0.as_secs_f64();
+        let failed = || Outcome::new(DrawStats::default(), Some(t0));
+        let Ok(system) = self
+            .scenario
+            .sweep
+            .as_ref()
+            .expect("checked by run_sweep")
+            .plant_system(&self.scenario.system, &self.drawn_params(draw))
+        else {
+            return failed();
+        };
+        scenario.system = system;
+        let options = FeedforwardOptions::default();
+        let Ok(law) = law_prototype(
+            choice,
+            &scenario,
+            model,
+            reference,
+            Some(self.table),
+            &options,
+        ) else {
+            // A law that refuses the draw's setup runs nothing and covers nothing.
+            let mut outcome = failed();
+            outcome.covered = Some(false);
+            outcome.refused_by = Some("setup");
+            return outcome;
+        };
+        let spec = scenario.plant.clone();
+        let (mut outcome, certificate) =
+            self.run_one(&scenario, spec, draw, law.as_ref(), reference, plant_of);
+        if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
+            let with_ff = choice == ControllerChoice::FfFb;
+            let verdict = crate::coverage::scenario_coverage(&scenario, self.table)
+                .ok()
+                .flatten()
+                .and_then(|plant| {
+                    crate::coverage::run_verdict(&scenario, self.table, &plant, with_ff).ok()
+                })
+                .map(|v| v.with_initial(certificate.as_ref()));
+            // No verdict (a minimum-phase law or an estimate that failed): not covered.
+            outcome.covered = Some(verdict.as_ref().is_some_and(|v| v.covered));
+            outcome.refused_by = match &verdict {
+                Some(v) if v.covered => None,
+                Some(v) => Some(
+                    v.claims
+                        .iter()
+                        .find(|c| !c.holds)
+                        .map_or("plant", |c| claim_label(c.hypothesis)),
+                ),
+                None => Some("no verdict"),
+            };
+        }
+        outcome
+    }
+
+    /// One draw with one law on `scenario` (the sweep's own, or a falsification draw's) with
+    /// the plant spec `spec`: the outcome and the law's certificate at the end of the run.
+    fn run_one<Mo, const N: usize, const L: usize, const M: usize>(
+        &self,
+        scenario: &Scenario,
+        spec: PlantSpec,
+        draw: &Draw,
+        law: &dyn LawPrototype<N, M>,
+        reference: &Reference<M>,
+        plant_of: impl Fn(System) -> Result<(Mo, (Vector<N>, Vector<N>)), String>,
+    ) -> (Outcome, Option<serde_json::Value>)
+    where
         Mo: Model<N, L, M>,
     {
-        let timing = Timing::of(self.scenario);
+        let timing = Timing::of(scenario);
         let t0 = timing.t0.as_secs_f64();
-        let spec = self.plant_spec(draw);
         let setup = self
             .scenario
             .sweep
@@ -360,7 +466,7 @@ impl Context<'_> {
             });
         let mut plant = match setup {
             Ok(plant) => plant,
-            Err(_) => return Outcome::new(DrawStats::default(), Some(t0)),
+            Err(_) => return (Outcome::new(DrawStats::default(), Some(t0)), None),
         };
         let mut law = law.instance();
         let mut stats = DrawStats::default();
@@ -368,11 +474,14 @@ impl Context<'_> {
             &mut plant,
             law.as_mut(),
             reference,
-            &self.scenario.funnel,
+            &scenario.funnel,
             &timing,
             &mut stats,
         );
-        Outcome::new(stats, result.err().map(|(t, _)| t))
+        (
+            Outcome::new(stats, result.err().map(|(t, _)| t)),
+            law.certificate(),
+        )
     }
 
     /// The drawn parameters as (key, value).
@@ -394,6 +503,13 @@ impl Context<'_> {
         spec.noise.seed = draw.noise_seed;
         spec
     }
+}
+
+/// The label of a claim, `(H1)` of `(H1) zero dynamics`.
+fn claim_label(hypothesis: &'static str) -> &'static str {
+    hypothesis
+        .split_once(' ')
+        .map_or(hypothesis, |(label, _)| label)
 }
 
 /// Runs the sweep and writes `sweep.csv`, `sweep.json` and `sweep.svg` into `out`, and, with

@@ -29,6 +29,9 @@ pub fn header(ranges: &SweepRanges) -> String {
     h
 }
 
+/// The columns a falsification sweep appends to each CSV line.
+pub const FALSIFY_COLUMNS: &str = ",rate_hz,v_std,level_breaches,held_levels,covered,refused_by";
+
 fn opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
@@ -36,6 +39,9 @@ fn opt(x: Option<f64>) -> String {
 /// `sweep.csv`: the header and one line per row, in draw order.
 pub fn csv(result: &SweepResult) -> String {
     let mut s = header(&result.ranges);
+    if result.falsify {
+        s.push_str(FALSIFY_COLUMNS);
+    }
     s.push('\n');
     for row in &result.rows {
         let d = &result.draws[row.draw];
@@ -52,7 +58,7 @@ pub fn csv(result: &SweepResult) -> String {
             ),
             None => Default::default(),
         };
-        writeln!(
+        write!(
             s,
             ",{coord},{value},{t_start},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             d.offset[0],
@@ -71,6 +77,20 @@ pub fn csv(result: &SweepResult) -> String {
             opt(o.stats.t_warned),
         )
         .expect("write to String");
+        if let Some(f) = d.falsified {
+            let covered = o.covered.map(|c| c.to_string()).unwrap_or_default();
+            write!(
+                s,
+                ",{},{},{},{},{covered},{}",
+                f.rate_hz,
+                f.v_std,
+                o.stats.breaches,
+                o.held_levels(),
+                o.refused_by.unwrap_or_default()
+            )
+            .expect("write to String");
+        }
+        s.push('\n');
     }
     s
 }
@@ -111,6 +131,33 @@ pub struct ControllerSummary {
     pub max_e_p95: f64,
     /// Median of RMS ‖u_fb‖.
     pub rms_ufb_p50: f64,
+    /// Falsification sweep, funnel controllers: the certificate's counts.
+    pub falsify: Option<FalsifyCounts>,
+}
+
+/// What a falsification sweep reports per funnel controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FalsifyCounts {
+    /// Runs that held the funnel and every level (`funnel_breaches` = 0).
+    pub held_levels: usize,
+    /// Runs the certificate said covered.
+    pub covered: usize,
+    /// Covered runs that did not hold the funnel and every level: must be 0.
+    pub covered_but_failed: usize,
+    /// Covered runs among those that held the funnel and every level.
+    pub covered_held: usize,
+}
+
+impl FalsifyCounts {
+    /// Covered share of the runs that held the funnel and every level (NaN when none held):
+    /// how conservative the certificate is.
+    pub fn covered_share_of_held(&self) -> f64 {
+        if self.held_levels == 0 {
+            f64::NAN
+        } else {
+            self.covered_held as f64 / self.held_levels as f64
+        }
+    }
 }
 
 impl ControllerSummary {
@@ -159,6 +206,17 @@ pub fn summaries(result: &SweepResult) -> Vec<ControllerSummary> {
                     0.5,
                     f64::INFINITY,
                 ),
+                falsify: rows
+                    .clone()
+                    .any(|r| r.outcome.covered.is_some())
+                    .then(|| FalsifyCounts {
+                        held_levels: count(|r| r.outcome.held_levels()),
+                        covered: count(|r| r.outcome.covered == Some(true)),
+                        covered_but_failed: count(|r| r.outcome.covered_but_failed()),
+                        covered_held: count(|r| {
+                            r.outcome.covered == Some(true) && r.outcome.held_levels()
+                        }),
+                    }),
             }
         })
         .collect()
@@ -166,14 +224,15 @@ pub fn summaries(result: &SweepResult) -> Vec<ControllerSummary> {
 
 /// `sweep.json`: `{"scenario", "draws", "seed", "ranges", "controllers": {"<name>": {"held",
 /// "held_fraction", "min_margin_p05", "min_margin_p50", "max_e_p95", "rms_ufb_p50", "runs",
-/// "completed", "lost", "lost_without_warning"}}}`; non-finite numbers as `null`.
+/// "completed", "lost", "lost_without_warning"}}, "falsify"}`, and in a falsification sweep per
+/// funnel controller `"falsify": {"held_levels", "covered", "covered_but_failed",
+/// "covered_share_of_held"}`; non-finite numbers as `null`.
 pub fn json(result: &SweepResult) -> String {
     let controllers: serde_json::Map<String, serde_json::Value> = summaries(result)
         .iter()
         .map(|s| {
-            (
-                s.controller.name().to_owned(),
-                json!({
+            (s.controller.name().to_owned(), {
+                let mut entry = json!({
                     "held": s.held,
                     "held_fraction": s.held_fraction(),
                     "min_margin_p05": s.min_margin_p05,
@@ -184,8 +243,17 @@ pub fn json(result: &SweepResult) -> String {
                     "completed": s.completed,
                     "lost": s.lost,
                     "lost_without_warning": s.lost_without_warning,
-                }),
-            )
+                });
+                if let Some(f) = s.falsify {
+                    entry["falsify"] = json!({
+                        "held_levels": f.held_levels,
+                        "covered": f.covered,
+                        "covered_but_failed": f.covered_but_failed,
+                        "covered_share_of_held": f.covered_share_of_held(),
+                    });
+                }
+                entry
+            })
         })
         .collect();
     let mut text = serde_json::to_string_pretty(&json!({
@@ -193,6 +261,7 @@ pub fn json(result: &SweepResult) -> String {
         "draws": result.draws.len(),
         "seed": result.seed,
         "ranges": result.set.name(),
+        "falsify": result.falsify,
         "controllers": controllers,
     }))
     .expect("plain data");
@@ -200,12 +269,14 @@ pub fn json(result: &SweepResult) -> String {
     text
 }
 
-/// The block's name: `sweep-<scenario name, lower case>-<range set>`.
+/// The block's name: `sweep-<scenario name, lower case>-<range set>`, with `-falsify` for a
+/// falsification sweep.
 pub fn block_name(result: &SweepResult) -> String {
     format!(
-        "sweep-{}-{}",
+        "sweep-{}-{}{}",
         result.scenario.to_lowercase(),
-        result.set.name()
+        result.set.name(),
+        if result.falsify { "-falsify" } else { "" }
     )
 }
 
@@ -276,6 +347,7 @@ pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
         .map(|p| p.key.as_str())
         .collect();
     summary_section(w, result);
+    falsify_section(w, result);
     if !keys.is_empty() {
         held_by_third(w, result, &keys);
     }
@@ -296,6 +368,59 @@ pub fn markdown(result: &SweepResult, plot: Option<&str>) -> String {
     s
 }
 
+/// A falsification sweep's counts per funnel controller and its covered-but-failed draws.
+fn falsify_section(w: &mut String, result: &SweepResult) {
+    if !result.falsify {
+        return;
+    }
+    writeln!(
+        w,
+        "\nFalsification: initial offset inside {} ε0, velocity noise up to {:e}, rate {}–{} Hz \
+         drawn per draw; covered = the run certificate's verdict.\n\n\
+         | controller | held funnel and levels | covered | covered but failed | covered share of held |\n|---|---|---|---|---|",
+        super::draw::OFFSET_SHARE,
+        super::draw::MAX_V_STD,
+        super::draw::RATE_HZ[0],
+        super::draw::RATE_HZ[1]
+    )
+    .unwrap();
+    for c in summaries(result) {
+        if let Some(f) = c.falsify {
+            writeln!(
+                w,
+                "| {} | {} | {} | {} | {} |",
+                c.controller,
+                f.held_levels,
+                f.covered,
+                f.covered_but_failed,
+                percent(f.covered_share_of_held())
+            )
+            .unwrap();
+        }
+    }
+    let failed: Vec<&Row> = result
+        .rows
+        .iter()
+        .filter(|r| r.outcome.covered_but_failed())
+        .take(10)
+        .collect();
+    for r in failed {
+        let d = &result.draws[r.draw];
+        writeln!(
+            w,
+            "- covered but failed: {} draw {}, offset ({:.4}, {:.4}) m, min margin {}, level \
+             breaches {}",
+            r.controller,
+            d.index,
+            d.offset[0],
+            d.offset[1],
+            num(r.outcome.stats.min_margin),
+            r.outcome.stats.breaches
+        )
+        .unwrap();
+    }
+}
+
 /// The heading, the command, the ranges, one summary row per controller and the winner.
 fn summary_section(w: &mut String, result: &SweepResult) {
     let names: Vec<&str> = result.controllers.iter().map(|c| c.name()).collect();
@@ -310,12 +435,13 @@ fn summary_section(w: &mut String, result: &SweepResult) {
     .unwrap();
     writeln!(
         w,
-        "Command: `funnelrt sweep {} --ranges {} --draws {} --seed {} --controllers {} --doc <this file>`\n",
+        "Command: `funnelrt sweep {} --ranges {} --draws {} --seed {} --controllers {}{} --doc <this file>`\n",
         result.file.display(),
         result.set.name(),
         result.draws.len(),
         result.seed,
         names.join(","),
+        if result.falsify { " --falsify" } else { "" },
     )
     .unwrap();
     writeln!(w, "Ranges: {}.\n", ranges_text(&result.ranges, planar)).unwrap();

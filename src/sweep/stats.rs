@@ -33,6 +33,9 @@ pub struct DrawStats {
     pub t_lost: Option<f64>,
     /// First sample time with a [`WARNING_BITS`] status (s).
     pub t_warned: Option<f64>,
+    /// Samples at which the law reported a level of its funnel breached (`funnel_breaches`
+    /// of `summary.json`).
+    pub breaches: u64,
 }
 
 impl Default for DrawStats {
@@ -45,6 +48,7 @@ impl Default for DrawStats {
             max_u: 0.0,
             t_lost: None,
             t_warned: None,
+            breaches: 0,
         }
     }
 }
@@ -75,6 +79,7 @@ impl<const N: usize, const M: usize> SampleSink<N, M> for DrawStats {
         if self.t_lost.is_none() && !within {
             self.t_lost = Some(s.t);
         }
+        self.breaches += u64::from(s.command.status.contains(ControlStatus::FUNNEL_BREACH));
         if self.t_warned.is_none() && s.command.status.0 & WARNING_BITS != 0 {
             self.t_warned = Some(s.t);
         }
@@ -105,6 +110,12 @@ pub struct Outcome {
     pub warned: bool,
     /// When the loop was lost (s), if it was.
     pub t_lost: Option<f64>,
+    /// The run certificate's verdict (`certificate.covered`) in a falsification sweep, for the
+    /// funnel controllers; `None` otherwise.
+    pub covered: Option<bool>,
+    /// The first claim of the certificate that does not hold (its label, e.g. `(N)`), for a
+    /// run judged not covered; `None` otherwise.
+    pub refused_by: Option<&'static str>,
 }
 
 impl Outcome {
@@ -127,6 +138,19 @@ impl Outcome {
             lost: t_lost.is_some(),
             warned,
             t_lost,
+            covered: None,
+            refused_by: None,
         }
+    }
+
+    /// Held the funnel and every level of it (no sample with `funnel_breaches`).
+    pub fn held_levels(&self) -> bool {
+        self.held && self.stats.breaches == 0
+    }
+
+    /// The certificate said covered but the run did not hold the funnel and every level: the
+    /// count a falsification sweep must find 0.
+    pub fn covered_but_failed(&self) -> bool {
+        self.covered == Some(true) && !self.held_levels()
     }
 }
