@@ -444,7 +444,17 @@ fn summary_section(w: &mut String, result: &SweepResult) {
         if result.falsify { " --falsify" } else { "" },
     )
     .unwrap();
-    writeln!(w, "Ranges: {}.\n", ranges_text(&result.ranges, planar)).unwrap();
+    let redrawn = if result.falsify {
+        " (a falsification sweep redraws the initial offset, see below)"
+    } else {
+        ""
+    };
+    writeln!(
+        w,
+        "Ranges: {}{redrawn}.\n",
+        ranges_text(&result.ranges, planar)
+    )
+    .unwrap();
     writeln!(
         w,
         "| controller | held | held fraction | lost | lost without warning | min margin p05 | min margin p50 | max ‖e‖ p95 (m) | RMS ‖u_fb‖ p50 |\n|---|---|---|---|---|---|---|---|---|"
