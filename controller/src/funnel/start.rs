@@ -62,8 +62,10 @@ pub struct StartWidening {
     pub extra: f64,
     /// Decay rate c of the extra term (1/s).
     pub decay: f64,
-    /// Whether every level starts inside START_MARGIN of its bound with this widening
-    /// (hypothesis (I)).
+    /// Whether the criterion the law chose by holds with this widening: at the first sample
+    /// every level inside START_MARGIN of its lemma bound (hypothesis (I)); after a gap the
+    /// error and every level at most at REOPENED_LEVEL of their funnels (the law scales that
+    /// share onto START_MARGIN).
     pub holds: bool,
     /// The largest share |e_k(t0)|/bound_k over the levels after the widening.
     pub worst_share: f64,
