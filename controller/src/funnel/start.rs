@@ -67,7 +67,7 @@ pub struct StartWidening {
     /// error and every level at most at REOPENED_LEVEL of their funnels (the law scales that
     /// share onto START_MARGIN).
     pub holds: bool,
-    /// The largest share |e_k(t0)|/bound_k over the levels after the widening.
+    /// The largest share of the chosen criterion after the widening (see [`Self::holds`]).
     pub worst_share: f64,
     /// Whether the output error was on or outside the funnel of y at t0, so that the funnel of
     /// y is re-opened to ρ̃ (the prescribed funnel suspended) while the widening lasts.
