@@ -75,13 +75,22 @@ fn a_stalled_plant_gets_the_feedforward_for_the_grace_period_then_the_safe_input
     );
     let (u1, u2, ufb1, ufb2) = (col("u1"), col("u2"), col("ufb1"), col("ufb2"));
     let num = |s: &str| s.parse::<f64>().unwrap();
-    // The last state before the stall: seq 1099 (t = 1.099 s); the next one answered is 1110.
+    // The last state before the stall: seq 1099 (t = 1.099 s). The withheld states 1100..=1109
+    // are never answered; the first one answered after the stall is 1110, or a later one when the
+    // controller's cycle after the stall came late and read the newest state (a loaded machine).
+    // (Rows of cycles that had no state yet leave the column empty.)
+    let seq = |i: usize| state_seq[i].parse::<u64>().ok();
     let last = (0..rows.len())
-        .find(|&i| state_seq[i] == "1099")
+        .find(|&i| seq(i) == Some(1099))
         .expect("state 1099 answered");
-    let back = (0..rows.len())
-        .find(|&i| state_seq[i] == "1110")
-        .expect("state 1110 answered after the stall");
+    let back = (last + 1..rows.len())
+        .find(|&i| seq(i) > Some(1099))
+        .expect("a state answered after the stall");
+    assert!(
+        seq(back) >= Some(1110),
+        "state {:?} answered, but the plant withheld 1100..=1109",
+        seq(back)
+    );
     let (t_last, stamp_last) = (num(state_t[last]) as i64, num(stamp[last]) as i64);
     let (mut open_loop, mut safe) = (0, 0);
     let mut u_ff = Vector::<2>::zeros();
