@@ -1,9 +1,12 @@
 //! Every citation in the documentation points at something in the repository: the files in
-//! `docs/`, `README.md` and `scenarios/README.md` are read, and each Markdown link `[..](path)`
-//! (relative to the file, with its `#anchor` checked against the target's headings) and each
-//! backticked `*.md` path (relative to the repository root, with a following `§N` or
-//! `section N` checked against a heading numbered `N.`) must resolve. A failure names the file
-//! and the line.
+//! `docs/`, `README.md`, `CONTRIBUTING.md` and `scenarios/README.md` are read, and each Markdown
+//! link `[..](path)` (relative to the file, with its `#anchor` checked against the target's
+//! headings) and each backticked `*.md` path (relative to the repository root, with a following
+//! `§N` or `section N` checked against a heading numbered `N.`) must resolve. The code comments
+//! (`//`, `///`, `//!` in every `*.rs` file of the crates, tests and benches) are read too: a
+//! backticked `*.md` path in them must resolve the same way (outputs under `out/` aside), and
+//! neither the docs nor the comments may name a file outside the repository (`/work/`,
+//! `shared/style.md`, `shared/spec/`, `../shared`). A failure names the file and the line.
 
 use std::path::{Path, PathBuf};
 
@@ -22,8 +25,103 @@ fn documents() -> Vec<PathBuf> {
         .collect();
     files.sort();
     files.push(root.join("README.md"));
+    files.push(root.join("CONTRIBUTING.md"));
     files.push(root.join("scenarios/README.md"));
     files
+}
+
+/// The folders whose Rust files' comments are checked (each searched below, `target/` aside).
+const CODE_FOLDERS: [&str; 7] = [
+    "shared",
+    "plant",
+    "controller",
+    "bridge",
+    "src",
+    "tests",
+    "benches",
+];
+
+/// Text that names a file outside the repository: the workplace's paths and the project brief's
+/// files, which a reader of the repository does not have.
+const OUTSIDE: [&str; 4] = ["/work/", "shared/style.md", "shared/spec/", "../shared"];
+
+/// Every `*.rs` file below the code folders, sorted.
+fn rust_files() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        for entry in entries {
+            let path = entry.expect("a directory entry").path();
+            if path.is_dir() {
+                if path.file_name().is_some_and(|n| n != "target") {
+                    walk(&path, out);
+                }
+            } else if path.extension().is_some_and(|ext| ext == "rs") {
+                out.push(path);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    for folder in CODE_FOLDERS {
+        walk(&root().join(folder), &mut files);
+    }
+    files.sort();
+    files
+}
+
+/// The comment of one line of Rust: the text from the first `//` outside a string literal.
+fn line_comment(line: &str) -> Option<&str> {
+    let bytes = line.as_bytes();
+    let mut in_string = false;
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'\\' if in_string => i += 1,
+            b'"' => in_string = !in_string,
+            b'\'' if !in_string && bytes.get(i + 2) == Some(&b'\'') => i += 2,
+            b'\'' if !in_string && bytes.get(i + 1) == Some(&b'\\') => i += 3,
+            b'/' if !in_string && bytes.get(i + 1) == Some(&b'/') => return Some(&line[i..]),
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
+/// What one line names outside the repository, as messages.
+fn outside_citations(line: &str) -> Vec<String> {
+    OUTSIDE
+        .iter()
+        .filter(|pattern| line.contains(*pattern))
+        .map(|pattern| format!("names `{pattern}`, outside the repository"))
+        .collect()
+}
+
+/// Every problem of the comments of the Rust text `text` (read from `file`), as `file:line: what`:
+/// a file outside the repository, or a backticked `*.md` path that does not resolve.
+fn check_code(file: &Path, text: &str) -> Vec<String> {
+    let mut problems = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let Some(comment) = line_comment(line) else {
+            continue;
+        };
+        let mut why = outside_citations(comment);
+        for citation in citations(comment) {
+            if let Citation::Path(path, _) = &citation
+                && !path.starts_with("out/")
+                && let Some(broken) = broken(file, &citation)
+            {
+                why.push(format!("{citation:?}: {broken}"));
+            }
+        }
+        for w in why {
+            problems.push(format!(
+                "{}:{}: {w}",
+                file.strip_prefix(root()).unwrap_or(file).display(),
+                i + 1
+            ));
+        }
+    }
+    problems
 }
 
 /// GitHub's anchor of a heading: lower case, punctuation dropped, spaces turned into hyphens.
@@ -149,6 +247,13 @@ fn check(file: &Path, text: &str) -> Vec<String> {
         if fenced {
             continue;
         }
+        for why in outside_citations(line) {
+            problems.push(format!(
+                "{}:{}: {why}",
+                file.strip_prefix(root()).unwrap_or(file).display(),
+                i + 1
+            ));
+        }
         for citation in citations(line) {
             if let Some(why) = broken(file, &citation) {
                 problems.push(format!(
@@ -182,6 +287,54 @@ fn every_citation_in_the_docs_points_at_a_file_and_section_of_the_repository() {
         problems.len(),
         problems.join("\n")
     );
+}
+
+#[test]
+fn no_code_comment_cites_a_file_outside_the_repository_or_a_missing_one() {
+    let mut problems = Vec::new();
+    let mut files = 0;
+    for file in rust_files() {
+        // This file's own comments describe the citations it checks.
+        if file.ends_with("tests/docs_links.rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file)
+            .unwrap_or_else(|e| panic!("{}: cannot read: {e}", file.display()));
+        files += 1;
+        problems.extend(check_code(&file, &text));
+    }
+    assert!(
+        files > 100,
+        "only {files} Rust files found: is the walk broken?"
+    );
+    assert!(
+        problems.is_empty(),
+        "{} code comments cite what the repository does not hold:\n{}",
+        problems.len(),
+        problems.join("\n")
+    );
+}
+
+#[test]
+fn the_comment_checker_flags_outside_and_missing_files_and_reads_only_comments() {
+    let file = root().join("shared/src/lib.rs");
+    let text = "/// As `shared/style.md` §1 says.\n\
+                let path = \"/work/shared\"; // see `docs/no-such-file.md`\n\
+                //! Fine: `docs/method.md` §4, `out/results.md`, [`Model`](crate::model::Model).\n\
+                let s = \"// `docs/no-such-file.md` in a string\";\n\
+                // From ../shared/spec/theory.md.\n";
+    let problems = check_code(&file, text);
+    assert_eq!(problems.len(), 5, "{problems:#?}");
+    let has = |line: &str, what: &str| {
+        problems
+            .iter()
+            .any(|p| p.starts_with(&format!("shared/src/lib.rs:{line}:")) && p.contains(what))
+    };
+    assert!(has("1", "`shared/style.md`, outside"), "{problems:#?}");
+    assert!(has("1", "style.md does not exist"), "{problems:#?}");
+    assert!(has("2", "no-such-file.md does not exist"), "{problems:#?}");
+    assert!(has("5", "`../shared`, outside"), "{problems:#?}");
+    assert!(has("5", "`shared/spec/`, outside"), "{problems:#?}");
 }
 
 #[test]

@@ -223,7 +223,7 @@ pub fn tunnel_ping(prefix: &str, warmup_ms: u64, measure_ms: u64, out: &str) -> 
 /// The controller peer: the controller's ports, loop and best available law for B, answering
 /// every new state at once, until SIGTERM or `limit_ns`.
 pub fn controller(prefix: &str, mode: Mode, limit_ns: i64) -> Result<(), String> {
-    realtime::install_termination_handler()?;
+    realtime::install_termination_handler().map_err(|e| e.to_string())?;
     let b = B::load()?;
     let mut law = b.law()?;
     let (node, ports) =

@@ -19,7 +19,7 @@ pub fn now_ns() -> i64 {
 /// in which the other core would not be listed.
 pub fn pin(core: usize) -> Result<(), String> {
     unpin();
-    realtime::pin_to_core(core)
+    realtime::pin_to_core(core).map_err(|e| e.to_string())
 }
 
 /// Lets the calling thread run on every core again.

@@ -243,7 +243,7 @@ pub fn tunnel(spec: &RowSpec) -> Result<Row, String> {
 
 /// The UDP pong peer: answers every datagram with an input-sized one until SIGTERM or the limit.
 pub fn udp_pong(addr: &str, limit_ns: i64) -> Result<(), String> {
-    funnelrt_shared::realtime::install_termination_handler()?;
+    funnelrt_shared::realtime::install_termination_handler().map_err(|e| e.to_string())?;
     let sock = UdpSocket::bind(addr).map_err(|e| format!("bind {addr}: {e}"))?;
     sock.set_read_timeout(Some(Duration::from_millis(100)))
         .map_err(|e| e.to_string())?;

@@ -136,7 +136,7 @@ fn channel_index(c: Channel) -> usize {
 
 /// Runs the bridge until SIGINT/SIGTERM or its time limit; writes `bridge-<role>.json`.
 pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
-    realtime::install_termination_handler().map_err(BridgeError::Other)?;
+    realtime::install_termination_handler().map_err(|e| BridgeError::Other(e.to_string()))?;
     // Before zenoh starts its threads, so that they inherit SCHED_FIFO.
     let rt_warnings = match config.fifo_priority {
         Some(p) => realtime::elevate(p, WaitMode::Sleep).warnings,

@@ -37,7 +37,7 @@ impl LookupPoint {
 
 /// `--controller ff`: u = u_ff from the table, no feedback.
 ///
-/// Parameters only (`shared/style.md` §1): the law has no state, so its lookup
+/// Parameters only (`CONTRIBUTING.md` §1): the law has no state, so its lookup
 /// ([`Self::command_at`]) borrows it immutably.
 #[derive(Clone, Debug)]
 pub struct FeedforwardLaw<const M: usize> {

@@ -111,7 +111,7 @@ pub trait ControlLaw<const N: usize, const M: usize> {
 }
 
 /// The zero input (`--controller none`): the plant runs open loop. It has neither parameters
-/// nor state (`shared/style.md` §1: nothing to split).
+/// nor state (`CONTRIBUTING.md` §1: nothing to split).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ZeroInput;
 

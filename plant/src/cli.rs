@@ -6,9 +6,9 @@
 use std::path::PathBuf;
 
 use clap::{Parser, ValueEnum};
-use funnelrt_shared::model::{Model, Vector, car, fivebar};
+use funnelrt_shared::model::{Dimensions, Model, Vector};
 use funnelrt_shared::process_args::ProcessArgs;
-use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario, System};
+use funnelrt_shared::scenario::{InitialState, NoiseSpec, Scenario};
 use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::time::Nanos;
 use funnelrt_shared::timing::Timing;
@@ -103,12 +103,9 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
     let timing = Timing::of(&scenario);
     let config = process_config(args, &timing)?;
     if let Some(path) = &args.replay {
-        return match &scenario.system {
-            System::Car { .. } => replay::<{ car::N }, { car::M }>(path, &timing, args, &config),
-            System::FiveBar { .. } => {
-                replay::<{ fivebar::N }, { fivebar::M }>(path, &timing, args, &config)
-            }
-        };
+        return with_system!(&scenario.system, Mdl, |_, _, _| {
+            replay::<{ Mdl::N }, { Mdl::M }>(path, &timing, args, &config)
+        });
     }
     let mut spec = PlantConfig::from_spec(&scenario.plant);
     let choice = args.plant;

@@ -1,5 +1,5 @@
-//! A counting global allocator for the allocation-free proofs of `style.md` (4): a test binary
-//! installs it with
+//! A counting global allocator for the allocation-free proofs of `CONTRIBUTING.md` §4: a test
+//! binary installs it with
 //!
 //! ```text
 //! #[global_allocator]

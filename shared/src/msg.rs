@@ -3,8 +3,10 @@
 //! Every payload is `#[repr(C)]`, `Copy` and [`ZeroCopySend`], built from fixed-size integers and
 //! `f64` arrays sized for the largest model ([`MAX_COORDS`] coordinates, [`MAX_IO`] inputs and
 //! outputs) with a dimension field saying how many entries are used. The type name of each
-//! payload carries [`SCHEMA_VERSION`], so peers built against different layouts cannot even
-//! connect; the `schema_version` field is checked again on every message. The byte layout is
+//! payload carries its layout version ([`SCHEMA_VERSION`] for the state and the input,
+//! [`TELEMETRY_SCHEMA_VERSION`] for the telemetry), so peers built against different layouts
+//! cannot even connect; the `schema_version` field carries the same number and the receivers of
+//! the state and the input check it again on every message. The byte layout is
 //! written down in `docs/protocol.md` for peers in other languages, and the compile-time
 //! assertions at the end of this file keep this code and that document in step.
 //!
@@ -19,8 +21,13 @@ use crate::model::Vector;
 use crate::signals::{Command, ControlStatus, Measurement};
 use crate::time::Nanos;
 
-/// Version of the byte layout below; part of every type name and header.
+/// Version of the byte layout of [`StateMsg`] and [`ControlInput`]: the `.v1` of their type
+/// names and the `schema_version` of their headers, checked by every receiver.
 pub const SCHEMA_VERSION: u32 = 1;
+/// Version of the byte layout of [`ControllerTelemetry`]: the `.v2` of its type name and the
+/// `schema_version` of its header (v2 added `rejected_by_reason`). A reader built for v1 cannot
+/// open the service (iceoryx2 compares type names and sizes); no reader checks the field.
+pub const TELEMETRY_SCHEMA_VERSION: u32 = 2;
 /// Capacity of the coordinate arrays q, v (the five-bar has 5).
 pub const MAX_COORDS: usize = 8;
 /// Capacity of the input and output arrays u, y, e (the five-bar has 2).
@@ -140,7 +147,7 @@ pub struct ControlInput {
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("funnelrt::ControllerTelemetry.v2")]
 pub struct ControllerTelemetry {
-    /// Must equal [`SCHEMA_VERSION`].
+    /// [`TELEMETRY_SCHEMA_VERSION`].
     pub schema_version: u32,
     /// [`ControlStatus`] bits of the cycle.
     pub status: u32,
@@ -368,7 +375,7 @@ impl ControlInput {
 impl Default for ControllerTelemetry {
     fn default() -> Self {
         Self {
-            schema_version: SCHEMA_VERSION,
+            schema_version: TELEMETRY_SCHEMA_VERSION,
             status: 0,
             session: 0,
             seq: 0,
@@ -474,3 +481,39 @@ const _: () = {
     assert!(offset_of!(ControllerTelemetry, deadline_misses) == 120);
     assert!(offset_of!(ControllerTelemetry, gains) == 144);
 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The iceoryx2 type name of a payload.
+    fn type_name<T: ZeroCopySend>() -> &'static str {
+        // SAFETY: `type_name` only returns the name given in `#[type_name(..)]`.
+        unsafe { T::type_name() }
+    }
+
+    #[test]
+    fn every_type_name_ends_with_the_schema_version_of_its_header() {
+        let headers = [
+            (
+                type_name::<StateMsg>(),
+                StateMsg::from_measurement(&Measurement::<2, 1>::default(), &Vector::zeros())
+                    .schema_version,
+            ),
+            (
+                type_name::<ControlInput>(),
+                ControlInput::from_command(&Command::<1>::default()).schema_version,
+            ),
+            (
+                type_name::<ControllerTelemetry>(),
+                ControllerTelemetry::default().schema_version,
+            ),
+        ];
+        for (name, version) in headers {
+            assert!(
+                name.ends_with(&format!(".v{version}")),
+                "{name} carries schema_version {version}"
+            );
+        }
+    }
+}

@@ -46,9 +46,9 @@ pub enum ProcessError {
     /// A port could not be opened.
     #[error(transparent)]
     Setup(#[from] SetupError),
-    /// A setting could not be applied.
-    #[error("{0}")]
-    Config(String),
+    /// The real-time preparation failed (the termination handler could not be installed).
+    #[error(transparent)]
+    Realtime(#[from] realtime::RealtimeError),
     /// A log file could not be written.
     #[error(transparent)]
     Output(RecordingError),

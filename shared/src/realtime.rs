@@ -10,6 +10,57 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::time::Nanos;
 
+/// Why a real-time preparation could not be made, with the offending value; the messages are
+/// the lines the processes print as warnings or errors.
+#[derive(Debug, thiserror::Error)]
+pub enum RealtimeError {
+    /// `--wait` named no wait mode.
+    #[error("unknown wait mode `{0}` (allowed: sleep, spin, hybrid)")]
+    UnknownWaitMode(String),
+    /// The OS did not list the cores.
+    #[error("cannot list the cores of this machine")]
+    NoCoreList,
+    /// The requested core is not one of the machine's.
+    #[error("core {core} does not exist (cores: {})", list(cores))]
+    NoSuchCore {
+        /// The core asked for.
+        core: usize,
+        /// The cores the OS lists.
+        cores: Vec<usize>,
+    },
+    /// The OS refused to set the thread's affinity.
+    #[error("the OS refused to pin this thread to core {core}")]
+    PinRefused {
+        /// The core asked for.
+        core: usize,
+    },
+    /// The PM QoS file could not be opened or written.
+    #[error("{path}: {error}")]
+    WakeupLatency {
+        /// The file (`/dev/cpu_dma_latency`).
+        path: &'static str,
+        /// What the OS said.
+        error: std::io::Error,
+    },
+    /// A signal handler could not be installed.
+    #[error("cannot install the handler for signal {signal}: {error}")]
+    SignalHandler {
+        /// The signal number.
+        signal: libc::c_int,
+        /// What the OS said.
+        error: std::io::Error,
+    },
+}
+
+/// `0, 1, 2`: the cores of [`RealtimeError::NoSuchCore`]'s message.
+fn list(cores: &[usize]) -> String {
+    cores
+        .iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// `CLOCK_MONOTONIC` now, the clock of every deadline and stamp of a run.
 ///
 /// # Allocation
@@ -61,15 +112,13 @@ pub fn hybrid_spin(period: Nanos) -> Nanos {
 }
 
 impl std::str::FromStr for WaitMode {
-    type Err = String;
+    type Err = RealtimeError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "sleep" => Ok(Self::Sleep),
             "spin" => Ok(Self::Spin),
             "hybrid" => Ok(Self::Hybrid),
-            other => Err(format!(
-                "unknown wait mode `{other}` (allowed: sleep, spin, hybrid)"
-            )),
+            other => Err(RealtimeError::UnknownWaitMode(other.to_owned())),
         }
     }
 }
@@ -128,16 +177,20 @@ pub fn wait_until(deadline: Nanos, mode: WaitMode, period: Nanos) -> Nanos {
 }
 
 /// Pins the calling thread to the core with the given id (as listed by the OS, 0-based).
-pub fn pin_to_core(core: usize) -> Result<(), String> {
-    let ids = core_affinity::get_core_ids().ok_or("cannot list the cores of this machine")?;
-    let id = ids.iter().find(|c| c.id == core).copied().ok_or_else(|| {
-        let all: Vec<String> = ids.iter().map(|c| c.id.to_string()).collect();
-        format!("core {core} does not exist (cores: {})", all.join(", "))
-    })?;
+pub fn pin_to_core(core: usize) -> Result<(), RealtimeError> {
+    let ids = core_affinity::get_core_ids().ok_or(RealtimeError::NoCoreList)?;
+    let id =
+        ids.iter()
+            .find(|c| c.id == core)
+            .copied()
+            .ok_or_else(|| RealtimeError::NoSuchCore {
+                core,
+                cores: ids.iter().map(|c| c.id).collect(),
+            })?;
     if core_affinity::set_for_current(id) {
         Ok(())
     } else {
-        Err(format!("the OS refused to pin this thread to core {core}"))
+        Err(RealtimeError::PinRefused { core })
     }
 }
 
@@ -223,7 +276,7 @@ static WAKEUP_LATENCY_REQUEST: std::sync::OnceLock<std::fs::File> = std::sync::O
 /// idle state instead of halting. In a VM a halted vCPU is descheduled by the hypervisor and
 /// its wake-up at the next deadline is late by 0.1–6 ms (docs/benchmarks.md, "Idle states");
 /// the price is that idle CPUs poll (host CPU time, no guest task is delayed).
-pub fn request_zero_wakeup_latency() -> Result<(), String> {
+pub fn request_zero_wakeup_latency() -> Result<(), RealtimeError> {
     if WAKEUP_LATENCY_REQUEST.get().is_some() {
         return Ok(());
     }
@@ -231,9 +284,9 @@ pub fn request_zero_wakeup_latency() -> Result<(), String> {
     let mut file = std::fs::OpenOptions::new()
         .write(true)
         .open(path)
-        .map_err(|e| format!("{path}: {e}"))?;
+        .map_err(|error| RealtimeError::WakeupLatency { path, error })?;
     std::io::Write::write_all(&mut file, &0i32.to_ne_bytes())
-        .map_err(|e| format!("{path}: {e}"))?;
+        .map_err(|error| RealtimeError::WakeupLatency { path, error })?;
     let _ = WAKEUP_LATENCY_REQUEST.set(file);
     Ok(())
 }
@@ -246,7 +299,7 @@ extern "C" fn on_termination(_signal: libc::c_int) {
 
 /// Installs handlers for SIGINT and SIGTERM that only set a flag ([`termination_requested`]), so
 /// the loops end at their next check and flush their recordings. Async-signal-safe.
-pub fn install_termination_handler() -> Result<(), String> {
+pub fn install_termination_handler() -> Result<(), RealtimeError> {
     for signal in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: a zeroed sigaction with a valid handler and an empty mask; no SA_RESTART, so
         // a sleeping clock_nanosleep returns EINTR and the loop sees the flag.
@@ -257,10 +310,10 @@ pub fn install_termination_handler() -> Result<(), String> {
             libc::sigaction(signal, &action, std::ptr::null_mut()) == 0
         };
         if !ok {
-            return Err(format!(
-                "cannot install the handler for signal {signal}: {}",
-                std::io::Error::last_os_error()
-            ));
+            return Err(RealtimeError::SignalHandler {
+                signal,
+                error: std::io::Error::last_os_error(),
+            });
         }
     }
     Ok(())

@@ -13,41 +13,11 @@ use serde::Deserialize;
 use crate::funnel::ExponentialFunnel;
 use crate::model::car::{self, Car, CarParams};
 use crate::model::fivebar::{self, FiveBar, FiveBarParams};
+pub use crate::model::system::System;
 use crate::model::{Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
 use crate::reference::Reference;
-
-/// Why a scenario file could not be used. Every variant names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("{}: cannot read: {error}", file.display())]
-    Io {
-        /// The scenario file.
-        file: PathBuf,
-        /// The underlying I/O error (in the message, not a separate cause, so that a report
-        /// of the error chain says it once).
-        error: std::io::Error,
-    },
-    /// The file is not valid TOML or does not match the schema (unknown or missing field, wrong
-    /// type); the message carries the line and the key.
-    #[error("{}: {message}", file.display())]
-    Parse {
-        /// The scenario file.
-        file: PathBuf,
-        /// What the TOML reader reported.
-        message: String,
-    },
-    /// A number outside its allowed range.
-    #[error("{}: {param}", file.display())]
-    Range {
-        /// The scenario file.
-        file: PathBuf,
-        /// The field, its value and the allowed range (in the message, not a separate cause,
-        /// so that a report of the error chain says it once).
-        param: ParamError,
-    },
-}
+pub use crate::scenario_error::ScenarioError;
 
 /// The models a scenario can name in its `model` field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -576,59 +546,6 @@ pub struct PlantSpec {
 
 /// The largest measurement delay a scenario may ask for (samples).
 pub const MAX_DELAY_SAMPLES: u32 = 100;
-
-/// The model of a scenario: the controller's nominal one and the plant's true one.
-// Built once at setup and matched on to pick the generic code path; its size does not matter.
-#[allow(clippy::large_enum_variant)]
-#[derive(Clone, Debug, PartialEq)]
-pub enum System {
-    /// Benchmark A.
-    Car {
-        /// The controller's and feedforward's model.
-        model: Car,
-        /// The plant's true model.
-        plant: Car,
-        /// Rest configuration q0 ([`Car::rest`]).
-        rest: Vector<{ car::N }>,
-    },
-    /// Benchmark B.
-    FiveBar {
-        /// The controller's and feedforward's model.
-        model: FiveBar,
-        /// The plant's true model (δ0 is the nominal one: a property of the joint).
-        plant: FiveBar,
-        /// Nominal rest configuration q0 (the `[rest]` section, assembled in the nominal model).
-        rest: Vector<{ fivebar::N }>,
-    },
-}
-
-/// Runs `$body` with the scenario's models bound by the three patterns (`&model`, `&plant`,
-/// `&rest`, each of the model's own type): the one match on the model kind for code that is
-/// generic over the model. Each arm is monomorphized for its model.
-///
-/// ```
-/// # use funnelrt_shared::{scenario::{Scenario, rest_output}, with_system};
-/// # fn rest_tip(scenario: &Scenario) -> f64 {
-/// with_system!(&scenario.system, |model, _, rest| rest_output(model, rest)[0])
-/// # }
-/// ```
-#[macro_export]
-macro_rules! with_system {
-    ($system:expr, |$model:pat_param, $plant:pat_param, $rest:pat_param| $body:expr) => {
-        match $system {
-            $crate::scenario::System::Car {
-                model: $model,
-                plant: $plant,
-                rest: $rest,
-            } => $body,
-            $crate::scenario::System::FiveBar {
-                model: $model,
-                plant: $plant,
-                rest: $rest,
-            } => $body,
-        }
-    };
-}
 
 /// A validated scenario.
 #[derive(Clone, Debug, PartialEq)]

@@ -4,58 +4,64 @@
 
 use std::path::Path;
 
-use crate::model::car::CarParams;
-use crate::model::fivebar::FiveBarParams;
-use crate::scenario::{Scenario, System, rest_output};
+use crate::model::Dimensions;
+use crate::model::car::Car;
+use crate::model::fivebar::FiveBar;
+use crate::scenario::{Scenario, rest_output};
 use crate::table::{FeedforwardTable, Fnv64, TableError, TableIdentity, hash_reference, hex};
+use crate::with_system;
 
-fn hash_car(p: &CarParams) -> u64 {
-    [p.m1, p.m2, p.k, p.d, p.alpha, p.kappa]
-        .iter()
-        .fold(Fnv64::default().str("car"), |h, &x| h.f64(x))
-        .finish()
+/// What a model adds to a table's identity: a hash of its parameters (FNV-1a over the name and
+/// every parameter), so that a table made for other parameters is refused.
+trait ParameterHash {
+    /// The hash of the model's name and parameters.
+    fn parameter_hash(&self) -> u64;
 }
 
-fn hash_fivebar(p: &FiveBarParams, delta0: f64) -> u64 {
-    [
-        p.a,
-        p.l1,
-        p.l2,
-        p.tool_length,
-        p.mc,
-        p.md,
-        p.mt,
-        p.k,
-        p.d,
-        p.g,
-        delta0,
-    ]
-    .iter()
-    .fold(Fnv64::default().str("fivebar"), |h, &x| h.f64(x))
-    .finish()
+impl ParameterHash for Car {
+    fn parameter_hash(&self) -> u64 {
+        let p = &self.params;
+        [p.m1, p.m2, p.k, p.d, p.alpha, p.kappa]
+            .iter()
+            .fold(Fnv64::default().str(Car::NAME), |h, &x| h.f64(x))
+            .finish()
+    }
+}
+
+impl ParameterHash for FiveBar {
+    fn parameter_hash(&self) -> u64 {
+        let p = &self.params;
+        [
+            p.a,
+            p.l1,
+            p.l2,
+            p.tool_length,
+            p.mc,
+            p.md,
+            p.mt,
+            p.k,
+            p.d,
+            p.g,
+            self.delta0,
+        ]
+        .iter()
+        .fold(Fnv64::default().str(FiveBar::NAME), |h, &x| h.f64(x))
+        .finish()
+    }
 }
 
 impl TableIdentity {
     /// The identity of the table that the scenario's nominal model and reference call for.
     pub fn of_scenario(scenario: &Scenario) -> Self {
-        let (model, model_hash, reference_hash) = match &scenario.system {
-            System::Car { model, rest, .. } => {
+        let (model, model_hash, reference_hash) =
+            with_system!(&scenario.system, Mdl, |model, _, rest| {
                 let y0 = rest_output(model, rest);
                 (
-                    "car",
-                    hash_car(&model.params),
-                    hash_reference(&scenario.reference::<1>(y0)),
+                    Mdl::NAME,
+                    model.parameter_hash(),
+                    hash_reference(&scenario.reference::<{ Mdl::M }>(y0)),
                 )
-            }
-            System::FiveBar { model, rest, .. } => {
-                let y0 = rest_output(model, rest);
-                (
-                    "fivebar",
-                    hash_fivebar(&model.params, model.delta0),
-                    hash_reference(&scenario.reference::<2>(y0)),
-                )
-            }
-        };
+            });
         Self {
             model: model.into(),
             model_hash: hex(model_hash),
@@ -76,9 +82,8 @@ impl FeedforwardTable {
 
     /// Checks that the table has the dimensions of the scenario's model.
     pub fn check_scenario_dimensions(&self, scenario: &Scenario) -> Result<(), TableError> {
-        match &scenario.system {
-            System::Car { .. } => self.check_dimensions::<2, 1, 2>(),
-            System::FiveBar { .. } => self.check_dimensions::<5, 2, 2>(),
-        }
+        with_system!(&scenario.system, Mdl, |_, _, _| {
+            self.check_dimensions::<{ Mdl::N }, { Mdl::M }, { 2 * Mdl::K }>()
+        })
     }
 }

@@ -39,7 +39,13 @@ impl ControlStatus {
     pub const OK: Self = Self(0);
     /// The measured error was on or outside the funnel boundary (ϕ‖e‖ ≥ 1).
     pub const FUNNEL_BREACH: Self = Self(1);
-    /// The measurement held a non-finite number; the safe input was commanded.
+    /// A feedback law could not use the measurement: it held a non-finite number (the law's
+    /// feedback u_fb is then 0, so the command is the feedforward alone, if the controller has
+    /// one: not the safe input), or the non-minimum-phase law could not evaluate the nominal
+    /// dynamics at the measured state (its acceleration estimate falls back to the zero-input
+    /// accelerations or zero). The controller process rejects a non-finite state before the law
+    /// sees it (`Reject::NonFinite`); only a state that then stays missing gets the safe input
+    /// ([`Self::STALE_MEASUREMENT`]).
     pub const BAD_MEASUREMENT: Self = Self(1 << 1);
     /// The feedforward table had no sample for this time (before its start or after its end).
     pub const OUTSIDE_TABLE: Self = Self(1 << 2);

@@ -20,10 +20,13 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crate::model::Dimensions;
 use crate::model::car::{Car, CarParams};
 use crate::model::fivebar::{FiveBar, FiveBarParams};
+use crate::model::system::{System, SystemModel};
 use crate::param::{ParamError, check_nonnegative};
-use crate::scenario::{ScenarioError, System};
+use crate::scenario_error::ScenarioError;
+use crate::with_system;
 
 /// Which range set of `[sweep]` a sweep draws from (`--ranges`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
@@ -114,10 +117,7 @@ fn check_disturbance(
     system: &System,
     section: &str,
 ) -> Result<(), ParamError> {
-    let n = match system {
-        System::Car { .. } => crate::model::car::N,
-        System::FiveBar { .. } => crate::model::fivebar::N,
-    };
+    let n = with_system!(system, Mdl, |_, _, _| Mdl::N);
     if d.coordinates.is_empty() {
         return Err(ParamError::new(
             format!("{section}.coordinates"),
@@ -273,27 +273,35 @@ impl SweepSpec {
         for &(key, value) in values {
             table.insert(key.to_owned(), toml::Value::Float(value));
         }
-        // The keys and types were checked when the scenario was read: only the values changed.
-        let decode_error = |_: toml::de::Error| {
-            ParamError::new("params", f64::NAN, "parameters the model accepts")
-        };
-        match system {
-            System::Car { model, rest, .. } => {
-                let params: CarParams = table.try_into().map_err(decode_error)?;
-                Ok(System::Car {
-                    model: *model,
-                    plant: Car::new(params)?,
-                    rest: *rest,
-                })
-            }
-            System::FiveBar { model, rest, .. } => {
-                let params: FiveBarParams = table.try_into().map_err(decode_error)?;
-                Ok(System::FiveBar {
-                    model: *model,
-                    plant: FiveBar::new(params, model.delta0)?,
-                    rest: *rest,
-                })
-            }
-        }
+        with_system!(system, Mdl, |model, _, rest| {
+            Ok(Mdl::system(*model, model.with_params(table)?, *rest))
+        })
+    }
+}
+
+/// A model rebuilt from a parameter table shaped as the scenario's `[params]`: how a draw
+/// makes its plant, one way per model.
+trait WithParams: Sized {
+    /// The model with the parameters of `table`; what the table does not hold (the five-bar's
+    /// spring rest angle δ0, a property of the joint) is the nominal `self`'s.
+    fn with_params(&self, table: toml::Table) -> Result<Self, ParamError>;
+}
+
+/// The keys and types were checked when the scenario was read (only the values of a draw
+/// change), so a table that does not decode is reported as a range error of `params`.
+fn decode_error(_: toml::de::Error) -> ParamError {
+    ParamError::new("params", f64::NAN, "parameters the model accepts")
+}
+
+impl WithParams for Car {
+    fn with_params(&self, table: toml::Table) -> Result<Self, ParamError> {
+        Car::new(table.try_into::<CarParams>().map_err(decode_error)?)
+    }
+}
+
+impl WithParams for FiveBar {
+    fn with_params(&self, table: toml::Table) -> Result<Self, ParamError> {
+        let params: FiveBarParams = table.try_into().map_err(decode_error)?;
+        FiveBar::new(params, self.delta0)
     }
 }

@@ -29,11 +29,13 @@ pub mod forward;
 
 use std::time::Instant;
 
-use funnelrt_shared::model::{Matrix, Model, Vector};
+use funnelrt_shared::model::{Dimensions, Matrix, Model, Vector};
 use funnelrt_shared::reference::Reference;
-use funnelrt_shared::scenario::{Scenario, System, rest_output};
+use funnelrt_shared::scenario::{Scenario, rest_output};
 use funnelrt_shared::table::{FeedforwardTable, GeneratorInfo, TableIdentity, TableSample};
+use funnelrt_shared::with_system;
 
+use crate::funnel::setup::InternalModel;
 use crate::internal::{InternalCoordinates, InternalError, OutputSample, ZeroDynamics};
 use boundary::{Splitting, real_eigenvalues_2x2, row_basis};
 use bvp::{BoundaryConditions, BoundaryRow, BvpError, BvpOptions, BvpSystem};
@@ -288,38 +290,21 @@ pub fn generate(
         });
     }
     let name = scenario.name.clone();
-    match &scenario.system {
-        System::Car { model, rest, .. } => {
-            let reference = scenario.reference::<1>(rest_output(model, rest));
-            generate_for::<_, 2, 0, 1, 1, 2>(
-                model,
-                InternalCoordinates::car(model),
-                reference,
-                scenario.horizon,
-                *rest,
-                name,
-                identity,
-                period,
-                opts,
-                progress,
-            )
-        }
-        System::FiveBar { model, rest, .. } => {
-            let reference = scenario.reference::<2>(rest_output(model, rest));
-            generate_for::<_, 5, 2, 2, 1, 2>(
-                model,
-                InternalCoordinates::fivebar(model),
-                reference,
-                scenario.horizon,
-                *rest,
-                name,
-                identity,
-                period,
-                opts,
-                progress,
-            )
-        }
-    }
+    with_system!(&scenario.system, Mdl, |model, _, rest| {
+        let reference = scenario.reference::<{ Mdl::M }>(rest_output(model, rest));
+        generate_for::<_, { Mdl::N }, { Mdl::L }, { Mdl::M }, { Mdl::K }, { 2 * Mdl::K }>(
+            model,
+            model.internal_coordinates(),
+            reference,
+            scenario.horizon,
+            *rest,
+            name,
+            identity,
+            period,
+            opts,
+            progress,
+        )
+    })
 }
 
 /// The generator for one model; D = 2K is the internal state dimension (and the η columns).

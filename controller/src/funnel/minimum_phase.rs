@@ -83,7 +83,7 @@ pub fn check_minimum_phase<const N: usize, const L: usize, const M: usize>(
 }
 
 /// What is fixed after setup: the nominal kinematics (h'(q) for y' only), the reference, the
-/// funnel and the gains. Borrowed immutably by the step (`shared/style.md` §1).
+/// funnel and the gains. Borrowed immutably by the step (`CONTRIBUTING.md` §1).
 #[derive(Clone, Debug)]
 pub struct MinimumPhaseParams<Mo, const N: usize, const L: usize, const M: usize> {
     /// The nominal model (only h'(q) is used online).
@@ -110,7 +110,7 @@ pub struct MinimumPhaseState {
 }
 
 /// The relative-degree-2 funnel law on y: immutable parameters and a small state
-/// (`shared/style.md` §1).
+/// (`CONTRIBUTING.md` §1).
 #[derive(Clone, Debug)]
 pub struct MinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize> {
     /// Fixed after setup.

@@ -90,7 +90,7 @@ pub(crate) fn feedback_command<const N: usize, const M: usize>(
 
 /// The two-degrees-of-freedom controller `ff+fb`: both laws see the same measurement, the
 /// command is the sum, the status the union of both, the tracking error the feedback law's. It adds no parameters or state of its own:
-/// the split into an immutable part and a state part (`shared/style.md` §1) is the one of the
+/// the split into an immutable part and a state part (`CONTRIBUTING.md` §1) is the one of the
 /// two laws it holds.
 #[derive(Clone, Debug)]
 pub struct WithFeedforward<F, B> {

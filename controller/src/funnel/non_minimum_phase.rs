@@ -483,7 +483,7 @@ impl<const M: usize> NonMinimumPhaseState<M> {
 }
 
 /// The non-minimum-phase funnel law for one internal degree of freedom: immutable parameters
-/// and a small state (`shared/style.md` §1).
+/// and a small state (`CONTRIBUTING.md` §1).
 #[derive(Clone, Debug)]
 pub struct NonMinimumPhaseFunnel<Mo, const N: usize, const L: usize, const M: usize> {
     /// Fixed after setup.

@@ -1,7 +1,7 @@
 //! The fixed-rate controller process: wakes at absolute deadlines `start + k·T`, reads the
 //! newest plant state over iceoryx2, runs the law, publishes the input and telemetry.
 //!
-//! Set up, then loop (`shared/style.md` §3): the law, the ports and the logs are built and
+//! Set up, then loop (`CONTRIBUTING.md` §3): the law, the ports and the logs are built and
 //! preallocated first, then the process is pinned, raised to SCHED_FIFO and locked in memory,
 //! and only then enters the loop, whose body ([`ControllerLoop::cycle`]) allocates nothing. The
 //! loop ends when a state at the horizon's end was answered, at the cycle limit, when no state
@@ -14,6 +14,7 @@
 //! input with the feedback off (before the first state: the safe input); a non-finite, out-of-range, wrong-schema or backwards state is
 //! rejected and counted, never passed to the law.
 
+mod counters;
 mod cycle;
 mod record;
 
@@ -27,7 +28,8 @@ use funnelrt_shared::recording::write_recording;
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
-pub use cycle::{ControllerLoop, Counters, CycleOutcome, LoopModel};
+pub use counters::Counters;
+pub use cycle::{ControllerLoop, CycleOutcome, LoopModel};
 pub use record::{ControllerReport, CycleLog, CycleRecord, StaleEpisode, StaleLog};
 
 use crate::ControlLaw;
@@ -73,7 +75,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
     law: &mut L,
     config: &ProcessConfig,
 ) -> Result<ControllerReport, ProcessError> {
-    realtime::install_termination_handler().map_err(ProcessError::Config)?;
+    realtime::install_termination_handler()?;
     let (_node, ports) = open_ports("funnelrt_controller", &config.runtime.prefix)?;
     let period = model.period;
     let mut lp = ControllerLoop::new(

@@ -9,7 +9,7 @@ use funnelrt_shared::time::Nanos;
 use serde::Serialize;
 use std::fmt::Write as _;
 
-use super::cycle::Counters;
+use super::counters::Counters;
 
 /// One controller cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -24,6 +24,7 @@
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
 //! is rejected and counted, never applied.
 
+mod counters;
 mod record;
 mod step;
 
@@ -36,8 +37,9 @@ use funnelrt_shared::recording::write_recording;
 use funnelrt_shared::services::{self, Latest, Sender, SetupError};
 use funnelrt_shared::time::Nanos;
 
+pub use counters::PlantCounters;
 pub use record::{PlantLog, PlantRecord, PlantReport, read_plant_csv};
-pub use step::{PlantCounters, PlantLoop, PlantLoopModel};
+pub use step::{PlantLoop, PlantLoopModel};
 
 use crate::Plant;
 
@@ -108,7 +110,7 @@ pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     steps: u64,
     config: &PlantProcessConfig,
 ) -> Result<PlantReport, ProcessError> {
-    realtime::install_termination_handler().map_err(ProcessError::Config)?;
+    realtime::install_termination_handler()?;
     let (_node, ports) = open_ports("funnelrt_plant", &config.runtime.prefix)?;
     let period = model.period;
     let mut lp = PlantLoop::new(

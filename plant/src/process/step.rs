@@ -2,12 +2,13 @@
 //! record, integrate one hold interval.
 
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, REJECT_KINDS, Reject, StateMsg};
+use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, Reject, StateMsg};
 use funnelrt_shared::process::{Inbox, Received};
 use funnelrt_shared::services::Sender;
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
 
+use super::counters::PlantCounters;
 use super::record::{PlantLog, PlantRecord};
 use crate::{Plant, StepError};
 
@@ -25,26 +26,6 @@ pub struct PlantLoopModel<const M: usize> {
     pub safe_input: Vector<M>,
     /// Inputs with any |u| entry beyond this are rejected as out of range (actuator limit).
     pub input_bound: f64,
-}
-
-/// Counters of a plant run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct PlantCounters {
-    /// Steps integrated.
-    pub steps: u64,
-    /// Steps that ran with the safe input (no valid input yet, or stale).
-    pub safe_steps: u64,
-    /// Steps whose input did not answer the state published just before (held from earlier).
-    pub late_inputs: u64,
-    /// Steps on the safe input because the newest input, though it arrived within the
-    /// timeout, answered a state older than the timeout (see [`PlantLoopModel::input_timeout`]).
-    pub aged_inputs: u64,
-    /// Rejected inputs per [`Reject`] kind.
-    pub rejected: [u64; REJECT_KINDS],
-    /// Controller sessions seen.
-    pub sessions: u64,
-    /// Failed sends or receives.
-    pub io_faults: u64,
 }
 
 /// The mutable state of a plant loop and its ports.

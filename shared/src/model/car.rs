@@ -9,7 +9,7 @@
 
 use serde::Deserialize;
 
-use super::{Matrix, Model, Vector};
+use super::{Dimensions, Matrix, Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
 
 /// Number of generalized coordinates of the car model.
@@ -91,6 +91,14 @@ impl Car {
         let p = &self.params;
         (1.0 - p.kappa * p.alpha.cos()) / (p.m1 + p.m2 * p.alpha.sin().powi(2))
     }
+}
+
+impl Dimensions for Car {
+    const N: usize = N;
+    const L: usize = L;
+    const M: usize = M;
+    const P: usize = 0;
+    const NAME: &'static str = "car";
 }
 
 impl Model<N, L, M> for Car {

@@ -14,7 +14,7 @@ use serde::Deserialize;
 
 use super::dynamics::{MomentumRatePartials, StateTerms};
 use super::planar::{AngleChain, AngleInertia, put2, unit_vectors};
-use super::{Matrix, Model, Vector};
+use super::{Dimensions, Matrix, Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
 
 /// Number of generalized coordinates of the five-bar.
@@ -290,6 +290,14 @@ impl FiveBar {
         p.velocity_jacobian[(PHI2, PHI2)] -= d;
         p
     }
+}
+
+impl Dimensions for FiveBar {
+    const N: usize = N;
+    const L: usize = L;
+    const M: usize = M;
+    const P: usize = 0;
+    const NAME: &'static str = "fivebar";
 }
 
 impl Model<N, L, M> for FiveBar {

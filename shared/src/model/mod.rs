@@ -11,13 +11,15 @@
 //! A model is an immutable value built once from its parameters; every evaluation writes into
 //! caller-owned fixed-size storage, allocates nothing and cannot fail. Dimensions are const
 //! generic parameters of the [`Model`] trait, so solvers written against it work on stack
-//! matrices of the right size for every model.
+//! matrices of the right size for every model, and associated constants of [`Dimensions`], so
+//! that the one place that picks a model ([`system`]) can name them.
 
 pub mod car;
 pub mod dynamics;
 pub mod fivebar;
 pub mod linalg;
 pub mod planar;
+pub mod system;
 
 use nalgebra::{SMatrix, SVector};
 
@@ -25,6 +27,32 @@ use nalgebra::{SMatrix, SVector};
 pub type Vector<const N: usize> = SVector<f64, N>;
 /// A dense fixed-size matrix with `R` rows and `C` columns.
 pub type Matrix<const R: usize, const C: usize> = SMatrix<f64, R, C>;
+
+/// The dimensions of a mechanism as associated constants, and its name: what code that picked
+/// the model once ([`with_system!`](crate::with_system) with a type name) passes as const generic arguments,
+/// `f::<{ Mdl::N }, { Mdl::M }>()`, instead of writing each model's numbers at the call site.
+///
+/// Apart from [`Model`], whose dimensions are const generic parameters: stable Rust cannot bound
+/// `Model<{ Self::N }, ..>`. The two agree wherever it matters: a call `f::<Mdl, { Mdl::N },
+/// ..>` whose bound is `Mdl: Model<N, L, M, P>` does not compile for a model whose constants
+/// differ from its [`Model`] impl.
+pub trait Dimensions {
+    /// Generalized coordinates N.
+    const N: usize;
+    /// Holonomic constraints L.
+    const L: usize;
+    /// Inputs M (and as many outputs).
+    const M: usize;
+    /// Non-holonomic constraints P.
+    const P: usize;
+    /// Internal coordinates K = N − L − M of the position level η1 (`docs/method.md` §3): what
+    /// the M servo constraints y = y_ref leave free. With P = 0 the velocity level η2 has as
+    /// many, and the internal state (η1, η2) 2K entries.
+    const K: usize = Self::N - Self::L - Self::M;
+    /// The name of the model as a scenario's `model` field and a feedforward table's identity
+    /// write it.
+    const NAME: &'static str;
+}
 
 /// Step of the default [`Model::mass_rate_times_v`], relative to |v| (rad or m).
 const MASS_DERIVATIVE_STEP: f64 = 1e-3;
