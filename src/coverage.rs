@@ -2,12 +2,16 @@
 //! hypotheses of the non-minimum-phase theorem hold for the scenario's TRUE plant, and how far
 //! each model parameter may move alone before they fail. Setup only.
 
+use funnelrt_controller::funnel::certificate::SampledCriterion;
 use funnelrt_controller::funnel::coverage::{
-    CoverageError, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
+    CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
+use funnelrt_controller::funnel::gain::TopLevelGain;
+use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
 use funnelrt_shared::model::car::{Car, CarParams};
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
 use funnelrt_shared::scenario::{FeedbackLaw, Scenario, System};
+use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::table::FeedforwardTable;
 
 use crate::record::Summary;
@@ -160,13 +164,18 @@ pub struct RunVerdict {
 impl RunVerdict {
     /// The verdict from the plant's coverage and the run's own hypotheses (`sampled`: the
     /// sampled criterion for the controller that runs; `noise_level`: the estimated three-sigma
-    /// share of the top level the velocity noise takes, `None` where not estimated).
+    /// share of the top level the velocity noise takes, `None` where not estimated;
+    /// `jump_level`: (H5)'s jump; `lower_level_drift`: the lemma's worst case of the lower
+    /// levels' drift on the top levels relative to the gain, [χ, c]; `with_feedforward`: ff+fb,
+    /// else fb, whose top levels carry the whole input).
     pub fn of(
         scenario: &Scenario,
         plant: &PlantCoverage,
-        sampled: &funnelrt_controller::funnel::certificate::SampledCriterion,
+        sampled: &SampledCriterion,
         noise_level: Option<f64>,
         jump_level: f64,
+        lower_level_drift: [f64; 2],
+        with_feedforward: bool,
     ) -> Self {
         let c = &scenario.control;
         let p = &scenario.plant;
@@ -213,6 +222,19 @@ impl RunVerdict {
             format!("ratio {:.3}", plant.gain_ratio),
         ));
         claims.push(plant_claim(
+            "(H2') coupling of the top levels",
+            plant.coupling.dominance >= DOMINANCE_MARGIN,
+            format!(
+                "row dominance {:.3} of D G_true G^-1 D^-1 (needs >= {DOMINANCE_MARGIN}; diagonal \
+                 {:.3} ... {:.3}, off-diagonal row sum <= {:.3}): the box of the top levels is \
+                 invariant only for a row-dominant coupling",
+                plant.coupling.dominance,
+                plant.coupling.diagonal[0],
+                plant.coupling.diagonal[1],
+                plant.coupling.off_diagonal
+            ),
+        ));
+        claims.push(plant_claim(
             "(H3) top-level drift",
             plant.top_drift <= plant.drift_limit,
             format!(
@@ -247,15 +269,12 @@ impl RunVerdict {
                 sampled.rate_hz, sampled.lowest_admissible_rate_hz
             ),
         });
-        claims.push(Claim {
-            hypothesis: "(S') sampled top level stays within e_top",
-            standing: Standing::Estimated,
-            holds: true,
-            detail: format!(
-                "argued per sample from (H3) and T w k A'(e*) = 1.5 on |e| <= {TOP_LEVEL_RANGE}, \
-                 not proven"
-            ),
-        });
+        claims.push(sampled_top_level_claim(
+            plant,
+            sampled,
+            lower_level_drift,
+            with_feedforward,
+        ));
         claims.push(Claim {
             hypothesis: "(B) adaptive bias",
             standing: Standing::Checked,
@@ -340,6 +359,73 @@ impl RunVerdict {
     }
 }
 
+/// Claim (S′): the box the sampled top levels keep per sample (`docs/funnel-feedback.md` §10,
+/// step T3), derived from (H3)'s drift (fb: the drift without the feedforward) and (H2′)'s
+/// coupling at the run's rate and linear point e*; it holds when the box is within e* (the
+/// top levels stay where the implemented gain is the barrier's A, the premise of the sampled
+/// criterion of §6; the box is below 1 between samples too, the lemma's premise).
+/// Estimated: the drift is (H3)'s estimate at the reference state, and the lemma's worst case of
+/// the lower levels' share (in the detail) is not within the authority, so it does not bound it.
+fn sampled_top_level_claim(
+    plant: &PlantCoverage,
+    sampled: &SampledCriterion,
+    lower_level_drift: [f64; 2],
+    with_feedforward: bool,
+) -> Claim {
+    let drift = if with_feedforward {
+        plant.relative_drift
+    } else {
+        plant.relative_feedback_drift
+    };
+    let top = TopLevelGain::new(sampled.linear_point);
+    let boxed = sampled_box(
+        sampled.product,
+        sampled.least_gain_share,
+        &plant.coupling,
+        drift,
+        &top,
+    );
+    let lowest = lowest_rate_for_box(
+        sampled.product * sampled.rate_hz,
+        sampled.least_gain_share,
+        &plant.coupling,
+        drift,
+        None,
+        sampled.contraction_limit,
+    );
+    let mut unit = ControlStatus::OK;
+    let authority = plant.coupling.dominance * top.scaled(1.0, &mut unit);
+    let lemma = format!(
+        "the lemma's worst case of the lower levels' drift {:.3e} (chi) / {:.3} (c) of the \
+         authority delta A_top(1) = {authority:.2} is not used: the drift is (H3)'s estimate",
+        lower_level_drift[0], lower_level_drift[1]
+    );
+    let rate = match lowest {
+        Some(r) => format!("lowest rate for a box within e*: {r:.1} Hz"),
+        None => "no rate keeps a box within e*".into(),
+    };
+    let (holds, figures) = match boxed {
+        Some(b) => (
+            b.level <= sampled.linear_point,
+            format!(
+                "|e_top| <= {:.4} at and between samples (the derived e_top; needs <= e* = {:.3}; \
+                 (S) assumes {:.3}), from the drift {drift:.3} k",
+                b.level, sampled.linear_point, sampled.needed_level
+            ),
+        ),
+        None => (
+            false,
+            format!("no box below 1 for the drift {drift:.3} k and this coupling"),
+        ),
+    };
+    Claim {
+        hypothesis: "(S') sampled top level stays within e_top",
+        standing: Standing::Estimated,
+        holds,
+        detail: format!("{figures}; {rate}; {lemma}"),
+    }
+}
+
 /// The verdict for the run of `scenario` with or without the feedforward: the plant's coverage
 /// and the run's own hypotheses; `None` for a minimum-phase law.
 pub fn run_verdict(
@@ -350,21 +436,27 @@ pub fn run_verdict(
 ) -> Result<RunVerdict, CoverageError> {
     let rate = scenario.control.rate_hz;
     let v_std = scenario.plant.noise.v_std;
-    let (sampled, noise, jump) = match &scenario.system {
+    let (sampled, noise, jump, lower) = match &scenario.system {
         System::Car { model, .. } => {
             let law = NominalLaw::new::<0>(scenario, model, table)?;
+            let sampled = law.sampled(rate, with_feedforward);
+            let lower = law.lower_level_drift(sampled.needed_level);
             (
-                law.sampled(rate, with_feedforward),
+                sampled,
                 law.velocity_noise_level::<0>(v_std, rate),
                 law.disturbance_jump_level(),
+                lower,
             )
         }
         System::FiveBar { model, .. } => {
             let law = NominalLaw::new::<2>(scenario, model, table)?;
+            let sampled = law.sampled(rate, with_feedforward);
+            let lower = law.lower_level_drift(sampled.needed_level);
             (
-                law.sampled(rate, with_feedforward),
+                sampled,
                 law.velocity_noise_level::<2>(v_std, rate),
                 law.disturbance_jump_level(),
+                lower,
             )
         }
     };
@@ -374,6 +466,8 @@ pub fn run_verdict(
         &sampled,
         noise.map(|l| 3.0 * l),
         jump,
+        lower,
+        with_feedforward,
     ))
 }
 

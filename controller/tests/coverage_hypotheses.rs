@@ -8,6 +8,7 @@ use funnelrt_controller::funnel::coverage::{
 };
 use funnelrt_controller::funnel::gain::{FunnelGain, TopLevelGain, chain_gain};
 use funnelrt_controller::funnel::non_minimum_phase::{ChainDesign, TOP_LEVEL_RANGE};
+use funnelrt_controller::funnel::top_level::Coupling;
 use funnelrt_shared::funnel::ExponentialFunnel;
 use nalgebra::Complex;
 
@@ -53,7 +54,9 @@ fn good_row(t: f64) -> RowCheck {
         t,
         zeros: vec![Complex::new(-5.0, 0.0)],
         gain_ratio: 1.0,
+        coupling: Coupling::nominal(),
         top_drift: 0.1 * drift_limit(),
+        feedback_drift: 0.1 * drift_limit(),
         residual_floor: 0.1 * FLOOR_SHARE,
     }
 }
@@ -119,6 +122,15 @@ fn a_gain_ratio_below_its_margin_fails_h2_alone() {
 #[test]
 fn a_wrong_sign_of_the_gain_fails_h2_alone() {
     fails_alone("(H2)", |r| r.gain_ratio = -1.0);
+}
+
+#[test]
+fn a_coupling_that_is_not_row_dominant_fails_h2_prime_alone_while_h2_passes() {
+    // The issue-23 counterexample: symmetric part I (so (H2)'s ratio is 1), row dominance −2.
+    let m = nalgebra::Matrix2::new(1.0, 3.0, -3.0, 1.0);
+    let v = fails_alone("(H2')", |r| r.coupling = Coupling::of(&m));
+    assert_eq!(v.gain_ratio, 1.0);
+    assert_eq!(v.coupling.dominance, -2.0);
 }
 
 #[test]

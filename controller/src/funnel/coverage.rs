@@ -33,6 +33,7 @@ use super::gain::{chain_gain, chain_gain_slope};
 use super::non_minimum_phase::{ChainDesign, ChainSizingError, TOP_LEVEL_RANGE};
 use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleSample};
 use super::setup::InternalModel;
+use super::top_level::Coupling;
 
 /// Relative central-difference step of the linearization (per unit of each coordinate's scale).
 const STEP: f64 = 1e-6;
@@ -254,11 +255,19 @@ pub struct RowCheck {
     /// scaling (1 for the nominal plant): the true top levels are driven with the right sign
     /// and this fraction of the nominal authority.
     pub gain_ratio: f64,
+    /// Bounds of D Γ̃_true Γ̃⁻¹ D⁻¹ itself, the coupling of the top levels: its row dominance
+    /// must be positive for the top levels' box to be invariant (`docs/funnel-feedback.md`
+    /// §10; the symmetric part of (H2) is not enough for per-chain gains).
+    pub coupling: Coupling,
     /// The drift the feedforward's output-acceleration error b_true + S_true u_ff − y_ref″
     /// (with the plant's disturbances) puts on the top levels at the reference state, in units of the top level (per unit of
     /// the scaled time) per unit of the row's gain share k(t)/k: max of ϕχ|p_trueᵀ Δÿ|/ω³ and
     /// ϕc|c_jᵀ Δÿ|/ω², divided by k(t)/k, so that it compares with ½ k A(ē_top) at every row.
     pub top_drift: f64,
+    /// The same drift without the feedforward (fb alone: the top levels carry the whole input),
+    /// a_true (b_true − y_ref″) in the same units (`docs/funnel-feedback.md` §10, the sampled
+    /// box of fb).
+    pub feedback_drift: f64,
     /// The residual floor of the y error, R |r|/|p| per unit ρ_y (`docs/funnel-feedback.md`
     /// (5.2)): r = γᵀ(η′_true − η′_ref) the rate of χ the model error produces at the reference
     /// state, R the design's recovery factor ‖[c_jᵀ; p̂ᵀ]⁻¹‖₂.
@@ -272,6 +281,7 @@ struct RowLinearization<const M: usize> {
     form: LinearForm,
     gain: Matrix<M, M>,
     y_acc: DVector<f64>,
+    y_acc_without_feedforward: DVector<f64>,
     chi_residual: f64,
 }
 
@@ -345,6 +355,9 @@ where
         form,
         gain: dynamics.gain,
         y_acc: DVector::from_column_slice(y_acc.as_slice()),
+        y_acc_without_feedforward: DVector::from_column_slice(
+            (dynamics.output_drift - row.ddy).as_slice(),
+        ),
         chi_residual,
     })
 }
@@ -482,17 +495,28 @@ where
                 .symmetric_eigenvalues()
                 .iter()
                 .fold(f64::INFINITY, |m, &e| m.min(e));
+            let coupling = Coupling::of(&Matrix::<M, M>::from_fn(|a, b| {
+                ratio[(a, b)] * level_scale(a) / level_scale(b)
+            }));
             let drift = a_true * Vector::<M>::from_column_slice(mid.y_acc.as_slice());
             // Per unit of the row's share k(t)/k of the top-level gain (§4 item 5): the
             // authority at t is ½ k(t) A(ē_top).
             let share = design.gain_factor(funnel, mid.t);
-            let top_drift =
-                (0..M).fold(0.0f64, |m, j| m.max((drift[j] * level_scale(j)).abs())) / share;
+            let in_levels = |d: &Vector<M>| {
+                (0..M).fold(0.0f64, |m, j| m.max((d[j] * level_scale(j)).abs())) / share
+            };
+            let top_drift = in_levels(&drift);
+            let feedback_drift = in_levels(
+                &(a_true
+                    * Vector::<M>::from_column_slice(mid.y_acc_without_feedforward.as_slice())),
+            );
             Some(RowCheck {
                 t: mid.t,
                 zeros: zeros_of(&mid.lin, &mid.form, &schedule.directions),
                 gain_ratio,
+                coupling,
                 top_drift,
+                feedback_drift,
                 residual_floor: design.recovery * mid.chi_residual.abs()
                     / (schedule.samples()[i].p.norm() * rho),
             })
@@ -502,6 +526,10 @@ where
 
 /// Margin on the smallest true-to-nominal gain ratio (H2).
 pub const GAIN_RATIO_MARGIN: f64 = 0.2;
+
+/// Margin on the row dominance of the top levels' coupling (H2′): the same as (H2)'s, which it
+/// equals for one output.
+pub const DOMINANCE_MARGIN: f64 = GAIN_RATIO_MARGIN;
 
 /// Fraction of the top level's authority k A(ē_top) the feedforward's drift may take (H3).
 pub const DRIFT_SHARE: f64 = 0.5;
@@ -525,11 +553,19 @@ pub struct PlantCoverage {
     pub stable_margin: f64,
     /// Smallest true-to-nominal gain ratio along the reference; must be ≥ [`GAIN_RATIO_MARGIN`].
     pub gain_ratio: f64,
+    /// The worst coupling of the top levels along the reference; its row dominance must be
+    /// ≥ [`DOMINANCE_MARGIN`] (H2′).
+    pub coupling: Coupling,
     /// Largest top-level drift of the feedforward error per unit of the gain share k(t)/k;
     /// must be ≤ [`DRIFT_SHARE`] k A(ē_top).
     pub top_drift: f64,
     /// The drift limit [`DRIFT_SHARE`] k A(ē_top).
     pub drift_limit: f64,
+    /// `top_drift` / k: the drift relative to the gain, which the top levels' box of
+    /// [`super::top_level`] compares with the gain function Â(E).
+    pub relative_drift: f64,
+    /// The largest [`RowCheck::feedback_drift`] / k: the same for fb alone.
+    pub relative_feedback_drift: f64,
     /// Largest residual floor of the y error per unit ρ_y; must be ≤ [`FLOOR_SHARE`].
     pub residual_floor: f64,
     /// Every hypothesis holds with its margin.
@@ -550,12 +586,20 @@ impl PlantCoverage {
         let drift_limit = DRIFT_SHARE * design.gain * chain_gain(TOP_LEVEL_RANGE);
         let mut worst_zero = f64::NEG_INFINITY;
         let (mut gain_ratio, mut top_drift, mut floor) = (f64::INFINITY, 0.0f64, 0.0f64);
+        let mut feedback_drift = 0.0f64;
+        let mut coupling = Coupling {
+            diagonal: [f64::INFINITY, f64::NEG_INFINITY],
+            off_diagonal: 0.0,
+            dominance: f64::INFINITY,
+        };
         for c in checks {
+            coupling = coupling.worst(c.coupling);
             for z in c.zeros.iter().filter(|z| z.norm() < band) {
                 worst_zero = worst_zero.max(z.re);
             }
             gain_ratio = gain_ratio.min(c.gain_ratio);
             top_drift = top_drift.max(c.top_drift);
+            feedback_drift = feedback_drift.max(c.feedback_drift);
             floor = floor.max(c.residual_floor);
         }
         let mut failed = Vec::new();
@@ -574,6 +618,16 @@ impl PlantCoverage {
                  {GAIN_RATIO_MARGIN})"
             ));
         }
+        if coupling.dominance.is_nan() || coupling.dominance < DOMINANCE_MARGIN {
+            failed.push(format!(
+                "(H2') row dominance of the top levels' coupling {:.3} (needs >= \
+                 {DOMINANCE_MARGIN}): diagonal {:.3} ... {:.3}, off-diagonal row sum up to {:.3}",
+                coupling.dominance,
+                coupling.diagonal[0],
+                coupling.diagonal[1],
+                coupling.off_diagonal
+            ));
+        }
         if top_drift > drift_limit {
             failed.push(format!(
                 "(H3) feedforward drift on the top level {top_drift:.3} (needs <= {drift_limit:.3})"
@@ -590,8 +644,11 @@ impl PlantCoverage {
             worst_zero,
             stable_margin,
             gain_ratio,
+            coupling,
             top_drift,
             drift_limit,
+            relative_drift: top_drift / design.gain,
+            relative_feedback_drift: feedback_drift / design.gain,
             residual_floor: floor,
             covered: failed.is_empty(),
             failed,
@@ -791,6 +848,16 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
                 phi * s.n[0].abs() * jump * (s.lambda.abs() / (d.omega * d.omega) + 1.0 / d.omega)
             })
             .fold(0.0, f64::max)
+    }
+
+    /// The lemma's worst case of the lower levels' share of the top levels' drift relative to
+    /// the gain, [χ, c] / k, with the top levels in |e| ≤ `top`
+    /// ([`super::top_level::lower_level_drift`]; `docs/funnel-feedback.md` §10, step T2).
+    pub fn lower_level_drift(&self, top: f64) -> [f64; 2] {
+        let d = &self.design;
+        let mu = funnel_growth_rate(&self.funnel) / d.omega;
+        super::top_level::lower_level_drift(mu, [d.level0_bound, d.level1_bound], top)
+            .map(|x| x / d.gain)
     }
 
     /// For each parameter of `parameters` alone, the largest relative decrease and increase

@@ -17,6 +17,7 @@ pub mod non_minimum_phase;
 pub mod schedule;
 pub mod setup;
 pub mod start;
+pub mod top_level;
 
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
