@@ -29,6 +29,9 @@ fn top_at(omega_gain: f64, rate: f64) -> TopLevelGain {
     ))
 }
 
+/// An adversarial drift g(e, τ) of the top levels.
+type Drift<'a> = dyn Fn(&Vector2<f64>, f64) -> Vector2<f64> + 'a;
+
 /// One RK4 step of de/dτ = −k M Â(e) + g(e) (g frozen over the step, chosen from the state).
 fn rk4(e: Vector2<f64>, h: f64, rate: &impl Fn(&Vector2<f64>) -> Vector2<f64>) -> Vector2<f64> {
     let k1 = rate(&e);
@@ -71,7 +74,7 @@ fn the_issue_coupling_is_refused_and_leaves_the_box_that_dominant_couplings_keep
         let drift = 0.9 * c.dominance * gain(&top, edge);
         let inner = continuous_box(&c, drift, &top).unwrap();
         assert!(inner < edge);
-        let adversaries: [&dyn Fn(&Vector2<f64>, f64) -> Vector2<f64>; 3] = [
+        let adversaries: [&Drift<'_>; 3] = [
             &|e, _| drift * e.map(f64::signum),
             &|e, _| drift * Vector2::new(e[0].signum(), -e[1].signum()),
             &|_, t| drift * Vector2::new((3.0 * t).sin().signum(), (7.0 * t).cos().signum()),
