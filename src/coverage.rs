@@ -2,6 +2,7 @@
 //! hypotheses of the non-minimum-phase theorem hold for the scenario's TRUE plant, and how far
 //! each model parameter may move alone before they fail. Setup only.
 
+use funnelrt_controller::funnel::bias_range::BiasRange;
 use funnelrt_controller::funnel::coverage::{
     CoverageError, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
@@ -117,6 +118,9 @@ pub fn describe(coverage: &PlantCoverage) -> String {
     }
 }
 
+/// Rounding allowed on the certified radius of y (it is 1 by construction of the sizing).
+const RADIUS_TOLERANCE: f64 = 1e-9;
+
 /// Share of the room 1 − ē_top above the sampled top level's range that three standard
 /// deviations of the velocity noise's share of the top level may take (an estimate).
 pub const NOISE_SHARE: f64 = 1.0;
@@ -160,13 +164,16 @@ pub struct RunVerdict {
 impl RunVerdict {
     /// The verdict from the plant's coverage and the run's own hypotheses (`sampled`: the
     /// sampled criterion for the controller that runs; `noise_level`: the estimated three-sigma
-    /// share of the top level the velocity noise takes, `None` where not estimated).
+    /// share of the top level the velocity noise takes, `None` where not estimated; `bias`: with
+    /// the adaptive bias, the bounds over its range and the radius of y certified for every bias
+    /// of it, [`NominalLaw::bias_certificate`]).
     pub fn of(
         scenario: &Scenario,
         plant: &PlantCoverage,
         sampled: &funnelrt_controller::funnel::certificate::SampledCriterion,
         noise_level: Option<f64>,
         jump_level: f64,
+        bias: Option<(BiasRange, f64)>,
     ) -> Self {
         let c = &scenario.control;
         let p = &scenario.plant;
@@ -256,16 +263,36 @@ impl RunVerdict {
                  not proven"
             ),
         });
+        let biases = plant
+            .biases
+            .iter()
+            .map(|b| format!("{b}"))
+            .collect::<Vec<_>>()
+            .join(", ");
         claims.push(Claim {
             hypothesis: "(B) adaptive bias",
             standing: Standing::Checked,
-            holds: c.adaptive_bias.is_none(),
-            detail: if c.adaptive_bias.is_some() {
-                "on: the funnel sizes and (H1)-(H4) are computed at b = 0; not covered while \
-                 it is on"
-                    .into()
-            } else {
-                "off".into()
+            holds: match (&c.adaptive_bias, bias) {
+                (None, _) => true,
+                (Some(_), Some((_, radius))) => radius <= 1.0 + RADIUS_TOLERANCE,
+                (Some(_), None) => false,
+            },
+            detail: match (&c.adaptive_bias, bias) {
+                (None, _) => "off".into(),
+                (Some(_), Some((range, radius))) => format!(
+                    "on: funnels sized for every b in [0, {}] with |b'| <= {:.4} 1/s (interval \
+                     bounds |p| >= {:.1}, R <= {:.3}; unbiased {:.1}, {:.3}): certified radius \
+                     of y {radius:.4} (needs <= 1); (H1)-(H4) and (S) at b = {biases} in their \
+                     claims; the rates b'' and b''' in the top level's rate are not bounded \
+                     (docs/funnel-feedback.md 3b)",
+                    range.max,
+                    range.rate,
+                    range.p_min,
+                    range.recovery,
+                    range.unbiased[0],
+                    range.unbiased[1]
+                ),
+                (Some(_), None) => "on, but the law was sized without its range".into(),
             },
         });
         claims.push(Claim {
@@ -350,13 +377,14 @@ pub fn run_verdict(
 ) -> Result<RunVerdict, CoverageError> {
     let rate = scenario.control.rate_hz;
     let v_std = scenario.plant.noise.v_std;
-    let (sampled, noise, jump) = match &scenario.system {
+    let (sampled, noise, jump, bias) = match &scenario.system {
         System::Car { model, .. } => {
             let law = NominalLaw::new::<0>(scenario, model, table)?;
             (
                 law.sampled(rate, with_feedforward),
                 law.velocity_noise_level::<0>(v_std, rate),
                 law.disturbance_jump_level(),
+                law.bias_certificate(),
             )
         }
         System::FiveBar { model, .. } => {
@@ -365,6 +393,7 @@ pub fn run_verdict(
                 law.sampled(rate, with_feedforward),
                 law.velocity_noise_level::<2>(v_std, rate),
                 law.disturbance_jump_level(),
+                law.bias_certificate(),
             )
         }
     };
@@ -374,6 +403,7 @@ pub fn run_verdict(
         &sampled,
         noise.map(|l| 3.0 * l),
         jump,
+        bias,
     ))
 }
 

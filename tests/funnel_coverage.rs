@@ -28,13 +28,25 @@ fn scenario(name: &str) -> Scenario {
     .unwrap()
 }
 
-/// `scenarios/b-mismatch.toml` with the plant's parameters replaced by `params` (TOML inline
-/// table body), written into the test's temporary directory and loaded.
-fn b_variant(label: &str, params: &str) -> Scenario {
-    let base = std::fs::read_to_string(
+/// `scenarios/b-mismatch.toml` without its `[control.adaptive_bias]` section: these tests judge
+/// the plant estimate of the law sized at b = 0 (the bias's range has its own tests,
+/// `tests/funnel_bias_range.rs`, `tests/funnel_run_coverage.rs`).
+fn b_mismatch_text_without_bias() -> String {
+    let text = std::fs::read_to_string(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/b-mismatch.toml"),
     )
     .unwrap();
+    let start = text
+        .find("[control.adaptive_bias]")
+        .expect("the file has the bias");
+    let end = start + text[start..].find("\n[plant]").expect("[plant] follows");
+    format!("{}{}", &text[..start], &text[end..])
+}
+
+/// `scenarios/b-mismatch.toml` (without the bias) with the plant's parameters replaced by
+/// `params` (TOML inline table body), written into the test's temporary directory and loaded.
+fn b_variant(label: &str, params: &str) -> Scenario {
+    let base = b_mismatch_text_without_bias();
     let line = base
         .lines()
         .find(|l| l.starts_with("params = {"))
@@ -192,7 +204,8 @@ fn the_biased_new_output_keeps_the_zeros_of_the_moderate_box_in_the_left_half_pl
     // mode. p shrinks by the factor 1 - lambda b of §3b. The l2 corners are left out: a length
     // error changes the output map and gives a fast zero near the band's edge (+123 1/s at
     // l2 +1 %) that the bias does not move (§3b).
-    let s = scenario("b-mismatch.toml");
+    let s = b_variant("unbiased", "mt = 0.48, k = 0.085, d = 0.0075, l2 = 0.2525");
+    assert!(s.control.adaptive_bias.is_none());
     let table = generate(&s, &GeneratorOptions::default(), &mut |_| {})
         .unwrap()
         .table;

@@ -21,6 +21,22 @@ fn b_mismatch_with(from: &str, to: &str) -> Scenario {
     Scenario::parse(&text.replacen(from, to, 1), &path).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// [`b_mismatch_with`] on the file without its `[control.adaptive_bias]` section (the
+/// filed plant is covered only without the bias, `docs/funnel-feedback.md` §3b).
+fn b_mismatch_unbiased_with(from: &str, to: &str) -> Scenario {
+    let path = common::scenario("b-mismatch.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let start = text
+        .find("[control.adaptive_bias]")
+        .expect("the file has the bias");
+    let end = start + text[start..].find("\n[plant]").expect("[plant] follows");
+    let text = format!("{}{}", &text[..start], &text[end..]);
+    assert!(text.contains(from), "b-mismatch.toml has no `{from}`");
+    let s = Scenario::parse(&text.replacen(from, to, 1), &path).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.control.adaptive_bias.is_none());
+    s
+}
+
 /// The summary of `choice` on `s` (also of a run that failed midway); `None` when setup refused.
 fn run(tag: &str, s: &Scenario, choice: ControllerChoice) -> Option<Summary> {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("run-coverage-{tag}"));
@@ -53,12 +69,13 @@ fn verdict(s: &Summary, claim: &str) -> (bool, bool) {
 fn the_filed_b_mismatch_is_covered_and_each_unmet_run_hypothesis_is_refused() {
     let filed = run(
         "filed",
-        &b_mismatch_with("rate_hz = 1000.0", "rate_hz = 1000.0"),
+        &b_mismatch_unbiased_with("rate_hz = 1000.0", "rate_hz = 1000.0"),
         ControllerChoice::FfFb,
     )
     .unwrap();
     assert_eq!(verdict(&filed, "(S)"), (true, true));
-    let slow = b_mismatch_with("rate_hz = 1000.0", "rate_hz = 80.0");
+    assert_eq!(verdict(&filed, "(B)"), (true, true));
+    let slow = b_mismatch_unbiased_with("rate_hz = 1000.0", "rate_hz = 80.0");
     for (tag, choice) in [
         ("80-fb", ControllerChoice::Fb),
         ("80-ff+fb", ControllerChoice::FfFb),
@@ -66,22 +83,31 @@ fn the_filed_b_mismatch_is_covered_and_each_unmet_run_hypothesis_is_refused() {
         let s = run(tag, &slow, choice).unwrap();
         assert_eq!(verdict(&s, "(S)"), (false, false), "{tag}");
     }
-    let bias = b_mismatch_with(
-        "[plant]\n",
-        "[control.adaptive_bias]\nmax = 0.04\ntarget = 0.01\n\n[plant]\n",
-    );
+    // The file's bias (b_max = 0.04), funnels sized at b = 0: over the bias's range they
+    // certify y only within about 3 ρ_y, (B) refuses.
+    let bias = b_mismatch_with("rate_hz = 1000.0", "rate_hz = 1000.0");
     let s = run("bias", &bias, ControllerChoice::FfFb).unwrap();
     assert_eq!(verdict(&s, "(B)"), (false, false));
+    // Sized for the whole range, (B) holds, but the narrower χ funnel leaves the feedforward
+    // drift (H3) beyond the top level's authority (and the residual floor (H4) beyond its share
+    // at b = b_max).
+    let sized = b_mismatch_with(
+        "\ntarget = 0.01 ",
+        "\ntarget = 0.01\nsize_for_range = true ",
+    );
+    let s = run("bias-sized", &sized, ControllerChoice::FfFb).unwrap();
+    assert_eq!(verdict(&s, "(B)"), (false, true));
+    assert_eq!(verdict(&s, "(H3)"), (false, false));
     // A tool torque step (coordinate 4, unactuated): the χ top level breaches while the
     // momentum observer catches up (issue 23); the crank disturbance of the file does not enter.
-    let tool = b_mismatch_with(
+    let tool = b_mismatch_unbiased_with(
         "[plant.noise]",
         "[[plant.disturbance]]\ncoordinate = 4\nvalue = 0.002\nt_start = 1.5\n\n[plant.noise]",
     );
     let s = run("tool-step", &tool, ControllerChoice::FfFb).unwrap();
     assert_eq!(verdict(&s, "(H5)"), (false, false));
     assert_eq!(verdict(&filed, "(H5)"), (true, true));
-    let noisy = b_mismatch_with("y_std = 1e-5", "y_std = 1e-5\nv_std = 3e-4");
+    let noisy = b_mismatch_unbiased_with("y_std = 1e-5", "y_std = 1e-5\nv_std = 3e-4");
     let s = run("noise", &noisy, ControllerChoice::FfFb).unwrap();
     assert_eq!(verdict(&s, "(N)"), (false, false));
 }
@@ -92,7 +118,7 @@ fn lowering_the_rate_until_fb_breaks_finds_the_certificate_refusing_first() {
     for rate in [
         1000.0, 400.0, 200.0, 150.0, 110.0, 80.0, 60.0, 50.0, 40.0, 35.0,
     ] {
-        let s = b_mismatch_with("rate_hz = 1000.0", &format!("rate_hz = {rate:.1}"));
+        let s = b_mismatch_unbiased_with("rate_hz = 1000.0", &format!("rate_hz = {rate:.1}"));
         let Some(summary) = run(&format!("rate-{rate}"), &s, ControllerChoice::Fb) else {
             // Setup refused the rate outright: refused before any run.
             broke.get_or_insert(rate);

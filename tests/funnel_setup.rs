@@ -74,14 +74,10 @@ fn gain_fields_out_of_range_are_refused_by_name() {
             "rate_hz = 1000.0\nnew_output_bias = -0.01",
             "control.new_output_bias",
         ),
+        ("\nmax = 0.04 ", "\nmax = 0.0 ", "control.adaptive_bias.max"),
         (
-            "[plant]\n",
-            "[control.adaptive_bias]\nmax = 0.0\ntarget = 0.01\n\n[plant]\n",
-            "control.adaptive_bias.max",
-        ),
-        (
-            "[plant]\n",
-            "[control.adaptive_bias]\nmax = 0.04\ntarget = 0.01\ngain = -20.0\n\n[plant]\n",
+            "\ntarget = 0.01 ",
+            "\ntarget = 0.01\ngain = -20.0 ",
             "control.adaptive_bias.gain",
         ),
     ] {
@@ -145,11 +141,7 @@ fn a_new_output_bias_that_cancels_p_is_refused_naming_the_field_and_lambda() {
             "rate_hz = 1000.0\nnew_output_bias = 0.5",
             "control.new_output_bias",
         ),
-        (
-            "[plant]\n",
-            "[control.adaptive_bias]\nmax = 0.5\ntarget = 0.01\n\n[plant]\n",
-            "control.adaptive_bias.max",
-        ),
+        ("\nmax = 0.04 ", "\nmax = 0.5 ", "control.adaptive_bias.max"),
     ] {
         let err = setup_error(&with_control("b-mismatch", from, to).unwrap());
         assert!(

@@ -30,6 +30,7 @@ fn design() -> ChainDesign {
         residual_acceleration: false,
         sensor_time_constant: 0.02,
         adaptive_bias: None,
+        bias_range: None,
     }
 }
 

@@ -300,6 +300,13 @@ pub struct AdaptiveBiasSpec {
     /// (unit of the internal coordinate per s, > 0) and y_ref′ = 0. Default 1e-4.
     #[serde(default = "default_bias_rest_tolerance")]
     pub rest_tolerance: f64,
+    /// Whether the funnels of the new outputs are sized for the bias's whole range
+    /// (`docs/funnel-feedback.md` §3b): (5.1) with the smallest |p| and the largest recovery
+    /// factor over b ∈ [0, max] and |b′| ≤ bandwidth · max / e, so that the certificate's (B)
+    /// holds; narrower χ funnels. Default false: sized at b = 0, and (B) reports the radius of
+    /// y the funnels certify over the range (not covered while it exceeds the funnel).
+    #[serde(default)]
+    pub size_for_range: bool,
 }
 
 fn default_bias_max() -> f64 {

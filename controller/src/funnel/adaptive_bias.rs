@@ -179,15 +179,39 @@ impl AdaptiveBias {
         }
         self.theta = self.theta.map(|w| w.clamp(d.bounds[0], d.bounds[1]));
         let command = (d.target - self.theta[0]).clamp(0.0, d.max);
-        // b″ = ω_b² (b_cmd − b) − 2 ω_b b′, semi-implicit Euler.
-        let w = d.bandwidth;
-        let [b, db, _] = self.bias;
-        let ddb = w * w * (command - b) - 2.0 * w * db;
-        let db = db + dt * ddb;
-        let b = b + dt * db;
-        self.bias = [b, db, w * w * (command - b) - 2.0 * w * db];
+        self.bias = filter_step(self.bias, command, d.bandwidth, dt);
         self.bias
     }
+}
+
+/// One step `dt` of the bias filter b″ = ω_b² (b_cmd − b) − 2 ω_b b′ (critically damped,
+/// bandwidth `w` = ω_b) towards `command`, semi-implicit Euler; returns (b, b′, b″) with b″
+/// the filter's value at the new (b, b′), so that b′ is the exact rate of b over the step.
+///
+/// # Allocation
+/// None.
+fn filter_step(bias: [f64; 3], command: f64, w: f64, dt: f64) -> [f64; 3] {
+    let [b, db, _] = bias;
+    let ddb = w * w * (command - b) - 2.0 * w * db;
+    let db = db + dt * ddb;
+    let b = b + dt * db;
+    [b, db, w * w * (command - b) - 2.0 * w * db]
+}
+
+/// Bounds of the bias filter's rates for every command history in [0, `max`] from rest at 0
+/// (`docs/funnel-feedback.md` §3b): |b′| ≤ ω_b b_max / e and |b″| ≤ ω_b² b_max (1 + e⁻²).
+/// With h(τ) = ω_b² τ e^{−ω_b τ} the filter's impulse response, b′ = ∫ h′(τ) b_cmd(t − τ) dτ
+/// and b″ = ω_b² b_cmd(t) + ∫ h″(τ) b_cmd(t − τ) dτ; ∫ h′ = 0 and ∫ h″ = −ω_b², so the worst
+/// command is b_max where the kernel is positive and 0 where it is negative: the positive part
+/// of h′ integrates to h(1/ω_b) = ω_b/e, and b″ is extreme with b_cmd(t) = b_max and the
+/// positive part of h″ (ω_b² e⁻², on τ > 2/ω_b) or with b_cmd(t) = 0 and its negative part
+/// (−ω_b² (1 + e⁻²)). Returns [rate, acceleration] (1/s, 1/s²).
+pub fn filter_rate_bounds(max: f64, bandwidth: f64) -> [f64; 2] {
+    let e2 = (-2.0f64).exp();
+    [
+        bandwidth * max / std::f64::consts::E,
+        bandwidth * bandwidth * max * (1.0 + e2),
+    ]
 }
 
 #[cfg(test)]
@@ -277,5 +301,62 @@ mod tests {
         // The filter's rate stays below bandwidth · max / e (critically damped step).
         let peak = b.iter().map(|b| b[1].abs()).fold(0.0, f64::max);
         assert!(peak <= 10.0 * 0.01 / std::f64::consts::E * 1.02, "{peak}");
+    }
+
+    /// Runs the filter (ω_b = 10, b_max = 0.04, step `dt`) on `command(i)` for 4 s and returns
+    /// the largest |b′| and |b″| and the range of b.
+    fn extremes(dt: f64, command: impl Fn(usize) -> f64) -> [f64; 4] {
+        let mut bias = [0.0; 3];
+        let mut out = [0.0f64, 0.0, f64::INFINITY, f64::NEG_INFINITY];
+        for i in 0..(4.0 / dt) as usize {
+            bias = filter_step(bias, command(i), 10.0, dt);
+            out[0] = out[0].max(bias[1].abs());
+            out[1] = out[1].max(bias[2].abs());
+            out[2] = out[2].min(bias[0]);
+            out[3] = out[3].max(bias[0]);
+        }
+        out
+    }
+
+    #[test]
+    fn the_filter_rates_stay_within_their_bounds_and_the_worst_command_reaches_them() {
+        let [rate, accel] = filter_rate_bounds(0.04, 10.0);
+        assert!((rate - 0.04 * 10.0 / std::f64::consts::E).abs() < 1e-15);
+        for dt in [1e-3, 1e-4] {
+            let n = |t: f64| (t / dt).round() as usize;
+            // Adversaries in [0, b_max]: the worst command for b′ at t = 2 s (b_max on the
+            // kernel's positive part, τ < 1/ω_b), the worst for b″ at t = 1.8 s (b_max on the
+            // negative part of h″, τ < 2/ω_b, and 0 at t), bang-bang square waves of periods
+            // 0.01 … 2 s, and pseudo-random switching every 20 ms.
+            let worst_rate = extremes(dt, |i| if i >= n(1.9) && i < n(2.0) { 0.04 } else { 0.0 });
+            let worst_accel = extremes(dt, |i| if i >= n(1.6) && i < n(1.8) { 0.04 } else { 0.0 });
+            assert!(worst_rate[0] > 0.98 * rate, "{worst_rate:?} {rate}");
+            assert!(worst_accel[1] > 0.98 * accel, "{worst_accel:?} {accel}");
+            let mut all = vec![worst_rate, worst_accel];
+            for period in [0.01, 0.05, 0.1, 0.2, 0.314, 0.5, 1.0, 2.0] {
+                let half = n(period / 2.0).max(1);
+                all.push(extremes(
+                    dt,
+                    |i| if (i / half) % 2 == 0 { 0.04 } else { 0.0 },
+                ));
+            }
+            let mut state = 1u64;
+            let bits: Vec<bool> = (0..n(4.0) + 1)
+                .map(|i| {
+                    if i % n(0.02).max(1) == 0 {
+                        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    }
+                    state >> 63 == 1
+                })
+                .collect();
+            all.push(extremes(dt, |i| if bits[i] { 0.04 } else { 0.0 }));
+            for e in &all {
+                // The discrete filter overshoots the continuous bound by O(ω_b dt).
+                let slack = 1.0 + 20.0 * dt;
+                assert!(e[0] <= rate * slack, "dt {dt}: |b'| {} > {rate}", e[0]);
+                assert!(e[1] <= accel * slack, "dt {dt}: |b''| {} > {accel}", e[1]);
+                assert!(e[2] >= -1e-12 && e[3] <= 0.04 + 1e-12, "dt {dt}: b {e:?}");
+            }
+        }
     }
 }

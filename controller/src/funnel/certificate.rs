@@ -5,6 +5,7 @@
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::table::TableSample;
 
+use super::bias_range::BiasRange;
 use super::gain::{chain_gain, chain_gain_slope, first_reaching};
 use super::non_minimum_phase::{CONTRACTION_LIMIT, ChainDesign, TOP_LEVEL_RANGE};
 use super::schedule::NewOutputSchedule;
@@ -220,6 +221,13 @@ pub struct FunnelSizing {
     /// evaluated row by row from the funnel sizes ([`ChainDesign::certified_radius`]); at most
     /// 1: the prescribed funnel.
     pub certified_radius_factor: f64,
+    /// With the adaptive bias: the range's bounds of |p| and R (`docs/funnel-feedback.md` §3b;
+    /// the funnels are sized with them under `size_for_range`); `None` without it.
+    pub bias: Option<BiasRange>,
+    /// With the adaptive bias: the radius of y certified for every bias of its range
+    /// ([`ChainDesign::certified_radius_biased`]; at most 1 under `size_for_range`, above 1
+    /// when the funnels are sized at b = 0); `None` without it.
+    pub certified_radius_factor_biased: Option<f64>,
 }
 
 impl FunnelSizing {
@@ -230,6 +238,8 @@ impl FunnelSizing {
             scale_chi: design.scale_chi,
             scale_other: design.scale_other,
             certified_radius_factor: design.certified_radius(schedule),
+            bias: design.bias_range,
+            certified_radius_factor_biased: design.certified_radius_biased::<M>(),
         }
     }
 }
@@ -252,7 +262,7 @@ impl std::fmt::Display for Certificate {
             f,
             "levels: e0 <= {:.3} (C0 slack {:.3}), e1 <= {:.3} (C1 slack {:.3}), \
              |phi (chi1 - lambda chi)| <= {:.2} 1/s (C2; box {:.2}), mu = {:.3}; \
-             certified radius of y {:.4} of the funnel (R = {:.3}); ",
+             certified radius of y {:.4} of the funnel (R = {:.3}{}); ",
             l.level0,
             l.level0_slack,
             l.level1,
@@ -261,7 +271,15 @@ impl std::fmt::Display for Certificate {
             l.box_reach,
             l.mu,
             z.certified_radius_factor,
-            z.recovery
+            z.recovery,
+            match (z.bias, z.certified_radius_factor_biased) {
+                (Some(b), Some(f)) => format!(
+                    "; for every adaptive bias b <= {}, |b'| <= {:.3} 1/s: {f:.4}, |p| >= {:.3}, \
+                     R <= {:.3}",
+                    b.max, b.rate, b.p_min, b.recovery
+                ),
+                _ => String::new(),
+            }
         )?;
         write!(
             f,

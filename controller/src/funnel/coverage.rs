@@ -28,6 +28,7 @@ use crate::internal::{InternalCoordinates, ZeroDynamics};
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 
+use super::bias_range::BiasRange;
 use super::certificate::{LevelBounds, SampledCriterion, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
 use super::non_minimum_phase::{ChainDesign, ChainSizingError, TOP_LEVEL_RANGE};
@@ -500,6 +501,11 @@ where
         .collect()
 }
 
+/// The constant biases, per unit of b_max, at which the plant hypotheses (H1)–(H4) and the
+/// sampled criterion are evaluated besides b = 0 when the adaptive bias is on
+/// (`docs/funnel-feedback.md` §3b): an estimate on a grid, like the hypotheses themselves.
+pub const BIAS_GRID: [f64; 2] = [0.5, 1.0];
+
 /// Margin on the smallest true-to-nominal gain ratio (H2).
 pub const GAIN_RATIO_MARGIN: f64 = 0.2;
 
@@ -532,6 +538,9 @@ pub struct PlantCoverage {
     pub drift_limit: f64,
     /// Largest residual floor of the y error per unit ρ_y; must be ≤ [`FLOOR_SHARE`].
     pub residual_floor: f64,
+    /// The constant biases b the rows were checked at: 0 alone without the adaptive bias,
+    /// 0, b_max/2 and b_max with it ([`BIAS_GRID`]; b′ = 0, frozen like the rest).
+    pub biases: Vec<f64>,
     /// Every hypothesis holds with its margin.
     pub covered: bool,
     /// The hypotheses that fail, in words (empty when covered).
@@ -593,6 +602,7 @@ impl PlantCoverage {
             top_drift,
             drift_limit,
             residual_floor: floor,
+            biases: vec![0.0],
             covered: failed.is_empty(),
             failed,
         }
@@ -617,6 +627,9 @@ pub enum CoverageError {
     /// The adaptive bias's largest value cancels p somewhere.
     #[error(transparent)]
     Bias(super::adaptive_bias::BiasTooLarge),
+    /// The adaptive bias's range may cancel p or turn it into the c directions.
+    #[error(transparent)]
+    BiasRange(super::bias_range::BiasRangeError),
 }
 
 /// The nominal side of a coverage estimate, built once per scenario: the law's schedule and
@@ -625,6 +638,8 @@ pub struct NominalLaw<'a, Mo, const N: usize, const M: usize> {
     model: &'a Mo,
     coords: InternalCoordinates<N, 1>,
     schedule: NewOutputSchedule<M>,
+    /// The schedule at the constant biases [`BIAS_GRID`] · b_max (empty without the bias).
+    biased: Vec<(f64, NewOutputSchedule<M>)>,
     design: ChainDesign,
     funnel: ExponentialFunnel,
     disturbances: Vec<Disturbance>,
@@ -672,11 +687,22 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             ChainSizingError::Levels(levels) => CoverageError::Levels(levels),
             ChainSizingError::Rate(rate) => CoverageError::Rate(rate),
             ChainSizingError::Bias(bias) => CoverageError::Bias(bias),
+            ChainSizingError::BiasRange(range) => CoverageError::BiasRange(range),
         })?;
+        let biased = design
+            .bias_range
+            .map(|range| {
+                BIAS_GRID
+                    .iter()
+                    .map(|f| (f * range.max, schedule.with_constant_bias(f * range.max)))
+                    .collect()
+            })
+            .unwrap_or_default();
         Ok(Self {
             model,
             coords,
             schedule,
+            biased,
             design,
             funnel: scenario.funnel,
             disturbances: scenario.plant.disturbances.clone(),
@@ -695,41 +721,69 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
         &self.schedule
     }
 
-    /// The verdict for the true `plant`, checking every `stride`-th reference row.
+    /// The schedules the checks run on: the law's (b = 0) and, with the adaptive bias, those at
+    /// the constant biases of [`BIAS_GRID`], each with its b.
+    fn schedules(&self) -> impl Iterator<Item = (f64, &NewOutputSchedule<M>)> {
+        std::iter::once((0.0, &self.schedule)).chain(self.biased.iter().map(|(b, s)| (*b, s)))
+    }
+
+    /// The bounds of |p| and R over the adaptive bias's range and the radius of y the funnels
+    /// certify for every bias of it (`docs/funnel-feedback.md` §3b); `None` without the bias.
+    pub fn bias_certificate(&self) -> Option<(BiasRange, f64)> {
+        self.design
+            .bias_range
+            .zip(self.design.certified_radius_biased::<M>())
+    }
+
+    /// The verdict for the true `plant`, checking every `stride`-th reference row, at b = 0
+    /// and, with the adaptive bias, at the biases of [`BIAS_GRID`] (the worst of all).
     pub fn coverage<const L: usize>(&self, plant: &Mo, stride: usize) -> PlantCoverage
     where
         Mo: Model<N, L, M> + InternalModel<N>,
     {
-        let checks = check_rows::<Mo, N, L, M>(
-            plant,
-            &self.schedule,
-            &self.design,
-            &self.funnel,
-            &self.rows,
-            stride,
-            |t| {
-                let mut f = Vector::<N>::zeros();
-                for d in self.disturbances.iter().filter(|d| t >= d.t_start) {
-                    f[d.coordinate] += d.value;
-                }
-                f
-            },
-            |s, q, v, y| momentum_chart_chi::<Mo, N, L, M>(self.model, &self.coords, s, q, v, y),
-        );
-        PlantCoverage::from_rows(&checks, &self.design, &self.funnel)
+        let mut checks = Vec::new();
+        for (_, schedule) in self.schedules() {
+            checks.extend(check_rows::<Mo, N, L, M>(
+                plant,
+                schedule,
+                &self.design,
+                &self.funnel,
+                &self.rows,
+                stride,
+                |t| {
+                    let mut f = Vector::<N>::zeros();
+                    for d in self.disturbances.iter().filter(|d| t >= d.t_start) {
+                        f[d.coordinate] += d.value;
+                    }
+                    f
+                },
+                |s, q, v, y| {
+                    momentum_chart_chi::<Mo, N, L, M>(self.model, &self.coords, s, q, v, y)
+                },
+            ));
+        }
+        let mut coverage = PlantCoverage::from_rows(&checks, &self.design, &self.funnel);
+        coverage.biases = self.schedules().map(|(b, _)| b).collect();
+        coverage
     }
 
     /// The sampled-data criterion of the scenario's chain at `rate_hz` for a law that runs
     /// with (`true`) or without the feedforward (`docs/funnel-feedback.md` §6).
+    /// With the adaptive bias, the worst (least rate slack) over b = 0 and [`BIAS_GRID`].
     pub fn sampled(&self, rate_hz: f64, with_feedforward: bool) -> SampledCriterion {
-        SampledCriterion::evaluate(
-            &self.design,
-            &self.schedule,
-            &self.funnel,
-            &self.rows,
-            rate_hz,
-            with_feedforward,
-        )
+        self.schedules()
+            .map(|(_, schedule)| {
+                SampledCriterion::evaluate(
+                    &self.design,
+                    schedule,
+                    &self.funnel,
+                    &self.rows,
+                    rate_hz,
+                    with_feedforward,
+                )
+            })
+            .min_by(|a, b| a.rate_slack_hz.total_cmp(&b.rate_slack_hz))
+            .expect("the law's own schedule is always there")
     }
 
     /// Estimated standard deviation of the χ chain's top level that white velocity noise of

@@ -8,6 +8,7 @@
 //! - [`WithFeedforward`]: u = u_ff + u_fb from a feedforward law and a feedback law.
 
 pub mod adaptive_bias;
+pub mod bias_range;
 pub mod certificate;
 pub mod coverage;
 pub mod decay;

@@ -39,7 +39,8 @@ use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::{ControlSpec, Scenario};
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 
-use super::adaptive_bias::{AdaptiveBias, AdaptiveBiasDesign, BiasTooLarge};
+use super::adaptive_bias::{AdaptiveBias, AdaptiveBiasDesign, BiasTooLarge, filter_rate_bounds};
+use super::bias_range::{BiasRange, BiasRangeError};
 use super::certificate::{Certificate, LevelBounds, ModeRate};
 use super::decay::DecayFactor;
 use super::gain::{
@@ -123,6 +124,9 @@ pub struct ChainDesign {
     pub sensor_time_constant: f64,
     /// The bias that follows the plant (`[control.adaptive_bias]`), if any.
     pub adaptive_bias: Option<AdaptiveBiasDesign>,
+    /// With the adaptive bias: the bounds of |p| and R over its range (the funnels are sized
+    /// with them when `size_for_range` is set, [`Self::size_for_bias`]).
+    pub bias_range: Option<BiasRange>,
 }
 
 /// Why the chain could not be sized for a scenario ([`ChainDesign::for_scenario`]).
@@ -134,6 +138,8 @@ pub enum ChainSizingError {
     Rate(SampledCriterionError),
     /// The adaptive bias's largest value cancels p somewhere (b_max λ ≥ 1).
     Bias(BiasTooLarge),
+    /// The adaptive bias's range (b and b′) may cancel p or turn it into the c directions.
+    BiasRange(BiasRangeError),
 }
 
 impl ChainDesign {
@@ -168,8 +174,40 @@ impl ChainDesign {
                 AdaptiveBiasDesign::of(spec, observer, schedule.lambda_max)
                     .map_err(ChainSizingError::Bias)?,
             );
+            let [rate, acceleration] = filter_rate_bounds(spec.max, spec.bandwidth);
+            let range = BiasRange::of(schedule, spec.max, rate, acceleration)
+                .map_err(ChainSizingError::BiasRange)?;
+            design.bias_range = Some(range);
+            if spec.size_for_range {
+                design.size_for_bias(range);
+            }
         }
         Ok((levels, design))
+    }
+
+    /// Resizes the funnels of the new outputs for every bias the adaptive bias can produce
+    /// (`docs/funnel-feedback.md` §3b): (5.1) with the range's lower bound of |p| and upper
+    /// bound of R in place of the unbiased min |p| and R, so that (5.2) holds with F ≤ 1 for
+    /// every b ∈ [0, b_max] and |b′| ≤ b′_max. The χ funnel narrows by
+    /// (p_min,b / p_min,0)(R₀ / R_b), the c funnels by R₀ / R_b.
+    pub fn size_for_bias(&mut self, range: BiasRange) {
+        let [p_min0, _] = range.unbiased;
+        let ratio = self.recovery / range.recovery;
+        self.scale_chi *= ratio * range.p_min / p_min0;
+        self.scale_other *= ratio;
+        self.recovery = range.recovery;
+        self.bias_range = Some(range);
+    }
+
+    /// The radius of y, per unit ρ_y, that the chains certify with this design's funnel sizes
+    /// for every bias of its range (the residual term of (5.2) aside): R_b √((M − 1)(ē0 ρc)²
+    /// + (ρχ Q̄/p_min,b)²) with the range's bounds; `None` without the adaptive bias.
+    pub fn certified_radius_biased<const M: usize>(&self) -> Option<f64> {
+        self.bias_range.map(|range| {
+            let others = (M - 1) as f64 * (self.level0_bound * self.scale_other).powi(2);
+            let chi = self.scale_chi * self.reach / range.p_min;
+            range.recovery * (others + chi * chi).sqrt()
+        })
     }
 
     /// Sizes the new outputs' funnels (`docs/funnel-feedback.md` §5, (5.1)) with the level
@@ -232,6 +270,7 @@ impl ChainDesign {
             residual_acceleration: spec.residual_acceleration,
             sensor_time_constant: spec.sensor_time_constant,
             adaptive_bias: None,
+            bias_range: None,
         })
     }
 
@@ -1297,6 +1336,7 @@ mod observer_tests {
             residual_acceleration: false,
             sensor_time_constant: 0.02,
             adaptive_bias: None,
+            bias_range: None,
         }
     }
 

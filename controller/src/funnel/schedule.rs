@@ -682,6 +682,32 @@ impl<const M: usize> NewOutputSchedule<M> {
         })
     }
 
+    /// The schedule as the law sees it with a constant adaptive bias `b` (b′ = b″ = 0): every
+    /// sample through [`ScheduleSample::apply_bias`], p_min and the Frobenius recovery factor
+    /// recomputed. For the coverage check of the bias's range (`docs/funnel-feedback.md` §3b).
+    /// Setup only (allocates).
+    pub fn with_constant_bias(&self, b: f64) -> Self {
+        let mut out = self.clone();
+        for s in &mut out.samples {
+            s.apply_bias([b, 0.0, 0.0], &self.directions);
+        }
+        out.p_min = out
+            .samples
+            .iter()
+            .map(|s| s.p.norm())
+            .fold(f64::INFINITY, f64::min);
+        out.recovery = out
+            .samples
+            .iter()
+            .filter_map(|s| {
+                let mut a = self.directions;
+                a.set_row(M - 1, &(s.p / s.p.norm()).transpose());
+                a.try_inverse().map(|inv| inv.norm())
+            })
+            .fold(0.0, f64::max);
+        out
+    }
+
     /// The rows of the schedule (one per table row).
     pub fn samples(&self) -> &[ScheduleSample<M>] {
         &self.samples

@@ -72,6 +72,15 @@ pub enum FeedbackSetupError {
         /// What fails.
         source: super::adaptive_bias::BiasTooLarge,
     },
+    /// The adaptive bias's range may cancel p or turn it into the c directions, so no funnel
+    /// sizing covers it (`docs/funnel-feedback.md` §3b).
+    #[error("{file}: [control] law = \"non-minimum-phase\": {source}")]
+    BiasRange {
+        /// The scenario file.
+        file: String,
+        /// What fails.
+        source: super::bias_range::BiasRangeError,
+    },
     /// The sampled top level cannot contract at the scenario's rate (`docs/funnel-feedback.md` §6).
     #[error(
         "{file}: control.rate_hz = {rate_hz}: {source}; raise control.rate_hz or lower \
@@ -280,6 +289,10 @@ where
                         source,
                     },
                     ChainSizingError::Bias(source) => FeedbackSetupError::Bias {
+                        file: file.clone(),
+                        source,
+                    },
+                    ChainSizingError::BiasRange(source) => FeedbackSetupError::BiasRange {
                         file: file.clone(),
                         source,
                     },
