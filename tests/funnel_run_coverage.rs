@@ -140,3 +140,48 @@ fn lowering_the_rate_until_fb_breaks_finds_the_certificate_refusing_first() {
         "no rate tried breaks fb: the test cannot fail"
     );
 }
+
+#[test]
+fn a_tool_torque_pulse_while_the_bias_learns_is_refused_or_held() {
+    // Issue 23: −2e-3 N·m on the tool (coordinate 4, unactuated) on [0.2, 0.36] s, while the
+    // adaptive bias's estimate forms (the reference rests until 0.369 s): two steps.
+    let pulse = "[[plant.disturbance]]\ncoordinate = 4\nvalue = -0.002\nt_start = 0.2\n\n\
+                 [[plant.disturbance]]\ncoordinate = 4\nvalue = 0.002\nt_start = 0.36\n\n\
+                 [plant.noise]";
+    let path = common::scenario("b-mismatch.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let sized_text = text.replacen(
+        "\ntarget = 0.01 ",
+        "\ntarget = 0.01\nsize_for_range = true ",
+        1,
+    );
+    let with_pulse = |t: &str| {
+        Scenario::parse(&t.replacen("[plant.noise]", pulse, 1), &path)
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let cases = [
+        ("pulse-bias", with_pulse(&text)),
+        ("pulse-bias-sized", with_pulse(&sized_text)),
+        (
+            "pulse-unbiased",
+            b_mismatch_unbiased_with("[plant.noise]", pulse),
+        ),
+    ];
+    for (tag, s) in &cases {
+        assert_eq!(s.plant.disturbances.len(), 3, "{tag}");
+        for (name, choice) in [
+            ("fb", ControllerChoice::Fb),
+            ("ff+fb", ControllerChoice::FfFb),
+        ] {
+            let summary = run(&format!("{tag}-{name}"), s, choice).unwrap();
+            let (covered, _) = verdict(&summary, "(B)");
+            let held =
+                summary.completed && summary.funnel_breaches == 0 && summary.min_margin > 0.0;
+            eprintln!(
+                "{tag} {name}: covered {covered}, held {held} (breaches {}, margin {:+.3})",
+                summary.funnel_breaches, summary.min_margin
+            );
+            assert!(!covered || held, "{tag} {name}: covered but not held");
+        }
+    }
+}

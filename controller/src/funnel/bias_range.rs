@@ -59,9 +59,9 @@ impl BiasRange {
     /// does not enter p).
     ///
     /// Per row, with v = κ′ − λκ and a cell [b_i, b_i + h] of centre b_c,
-    /// |p_b| ≥ |p₀ + b_c v| − (h/2)|v| − b′_max |κ| and ‖C p_b‖ ≤ ‖C(p₀ + b_c v)‖ + (h/2)‖C v‖
-    /// + b′_max ‖C κ‖ (κ is along the free direction, so the last term vanishes up to
-    /// rounding), C the rows c_jᵀ. [C; p̂ᵀ] has the singular values 1 and √(1 ± ‖C p̂‖), hence
+    /// |p_b| ≥ |p₀ + b_c v| − (h/2)|v| − b′_max |κ| and ‖C p_b‖ ≤ ‖C(p₀ + b_c v)‖ +
+    /// (h/2)‖C v‖ + b′_max ‖C κ‖ (κ is along the free direction, so the last term vanishes up
+    /// to rounding), C the rows c_jᵀ. [C; p̂ᵀ] has the singular values 1 and √(1 ± ‖C p̂‖), hence
     /// R ≤ 1/√(1 − a) with a the ratio of the two bounds.
     pub fn of<const M: usize>(
         schedule: &NewOutputSchedule<M>,
