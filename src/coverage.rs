@@ -3,6 +3,7 @@
 //! each model parameter may move alone before they fail. Setup only.
 
 use funnelrt_controller::funnel::certificate::SampledCriterion;
+use funnelrt_controller::funnel::bias_range::BiasRange;
 use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
@@ -121,6 +122,9 @@ pub fn describe(coverage: &PlantCoverage) -> String {
     }
 }
 
+/// Rounding allowed on the certified radius of y (it is 1 by construction of the sizing).
+const RADIUS_TOLERANCE: f64 = 1e-9;
+
 /// Share of the room 1 − ē_top above the sampled top level's range that three standard
 /// deviations of the velocity noise's share of the top level may take (an estimate).
 pub const NOISE_SHARE: f64 = 1.0;
@@ -167,7 +171,9 @@ impl RunVerdict {
     /// share of the top level the velocity noise takes, `None` where not estimated;
     /// `jump_level`: (H5)'s jump; `lower_level_drift`: the lemma's worst case of the lower
     /// levels' drift on the top levels relative to the gain, [χ, c]; `with_feedforward`: ff+fb,
-    /// else fb, whose top levels carry the whole input).
+    /// else fb, whose top levels carry the whole input; `bias`: with the adaptive bias, the
+    /// bounds over its range and the radius of y certified for every bias of it,
+    /// [`NominalLaw::bias_certificate`]).
     pub fn of(
         scenario: &Scenario,
         plant: &PlantCoverage,
@@ -176,6 +182,7 @@ impl RunVerdict {
         jump_level: f64,
         lower_level_drift: [f64; 2],
         with_feedforward: bool,
+        bias: Option<(BiasRange, f64)>,
     ) -> Self {
         let c = &scenario.control;
         let p = &scenario.plant;
@@ -275,16 +282,36 @@ impl RunVerdict {
             lower_level_drift,
             with_feedforward,
         ));
+        let biases = plant
+            .biases
+            .iter()
+            .map(|b| format!("{b}"))
+            .collect::<Vec<_>>()
+            .join(", ");
         claims.push(Claim {
             hypothesis: "(B) adaptive bias",
             standing: Standing::Checked,
-            holds: c.adaptive_bias.is_none(),
-            detail: if c.adaptive_bias.is_some() {
-                "on: the funnel sizes and (H1)-(H4) are computed at b = 0; not covered while \
-                 it is on"
-                    .into()
-            } else {
-                "off".into()
+            holds: match (&c.adaptive_bias, bias) {
+                (None, _) => true,
+                (Some(_), Some((_, radius))) => radius <= 1.0 + RADIUS_TOLERANCE,
+                (Some(_), None) => false,
+            },
+            detail: match (&c.adaptive_bias, bias) {
+                (None, _) => "off".into(),
+                (Some(_), Some((range, radius))) => format!(
+                    "on: funnels sized for every b in [0, {}] with |b'| <= {:.4} 1/s (interval \
+                     bounds |p| >= {:.1}, R <= {:.3}; unbiased {:.1}, {:.3}): certified radius \
+                     of y {radius:.4} (needs <= 1); (H1)-(H4) and (S) at b = {biases} in their \
+                     claims; the rates b'' and b''' in the top level's rate are not bounded \
+                     (docs/funnel-feedback.md 3b)",
+                    range.max,
+                    range.rate,
+                    range.p_min,
+                    range.recovery,
+                    range.unbiased[0],
+                    range.unbiased[1]
+                ),
+                (Some(_), None) => "on, but the law was sized without its range".into(),
             },
         });
         claims.push(Claim {
@@ -436,7 +463,7 @@ pub fn run_verdict(
 ) -> Result<RunVerdict, CoverageError> {
     let rate = scenario.control.rate_hz;
     let v_std = scenario.plant.noise.v_std;
-    let (sampled, noise, jump, lower) = match &scenario.system {
+    let (sampled, noise, jump, lower, bias) = match &scenario.system {
         System::Car { model, .. } => {
             let law = NominalLaw::new::<0>(scenario, model, table)?;
             let sampled = law.sampled(rate, with_feedforward);
@@ -446,6 +473,7 @@ pub fn run_verdict(
                 law.velocity_noise_level::<0>(v_std, rate),
                 law.disturbance_jump_level(),
                 lower,
+                law.bias_certificate(),
             )
         }
         System::FiveBar { model, .. } => {
@@ -457,6 +485,7 @@ pub fn run_verdict(
                 law.velocity_noise_level::<2>(v_std, rate),
                 law.disturbance_jump_level(),
                 lower,
+                law.bias_certificate(),
             )
         }
     };
@@ -468,6 +497,7 @@ pub fn run_verdict(
         jump,
         lower,
         with_feedforward,
+        bias,
     ))
 }
 
