@@ -296,16 +296,16 @@ impl ChainDesign {
         status: &mut ControlStatus,
     ) -> ([f64; 3], [[f64; 2]; M]) {
         let w = self.omega;
-        let phi = 1.0 / (self.scale_chi * rho);
+        let phi_chi = 1.0 / (self.scale_chi * rho);
         let [x0, x1, x2] = signals.chi;
-        let e0 = phi * x0;
-        let e1 = phi * x1 / w + self.alpha.scaled(e0, status);
-        let e2 = phi * x2 / (w * w) + self.alpha.scaled(e1, status);
-        let phi = 1.0 / (self.scale_other * rho);
+        let e0 = phi_chi * x0;
+        let e1 = phi_chi * x1 / w + self.alpha.scaled(e0, status);
+        let e2 = phi_chi * x2 / (w * w) + self.alpha.scaled(e1, status);
+        let phi_other = 1.0 / (self.scale_other * rho);
         let mut other = [[0.0; 2]; M];
         for (slot, [y0, y1]) in other.iter_mut().zip(signals.other).take(M - 1) {
-            let e0 = phi * y0;
-            *slot = [e0, phi * y1 / w + self.alpha.scaled(e0, status)];
+            let e0 = phi_other * y0;
+            *slot = [e0, phi_other * y1 / w + self.alpha.scaled(e0, status)];
         }
         ([e0, e1, e2], other)
     }
@@ -422,7 +422,8 @@ impl ChainLevels {
 /// along the reference, the funnel and the chain design. Borrowed immutably by the step.
 #[derive(Clone, Debug)]
 pub struct NonMinimumPhaseParams<Mo, const N: usize, const L: usize, const M: usize> {
-    /// The nominal model (only h'(q) is used online).
+    /// The nominal model: the step evaluates all its terms at the measured state once
+    /// ([`StateTerms`]) for every level.
     pub model: Mo,
     /// η1 = C q − c.
     pub coords: InternalCoordinates<N, 1>,
@@ -496,7 +497,7 @@ impl<Mo, const N: usize, const L: usize, const M: usize> NonMinimumPhaseFunnel<M
 where
     Mo: Model<N, L, M>,
 {
-    /// The law for the schedule built along the reference (model: h'(q) only online).
+    /// The law for the schedule built along the reference.
     pub fn new(params: NonMinimumPhaseParams<Mo, N, L, M>) -> Self {
         let d = params.design;
         Self {
@@ -591,9 +592,9 @@ where
         if let Some(bias) = state.bias.as_mut() {
             let scale = s.p.dot(&s.kappa[0]).signum() * s.kappa[0].norm();
             let c = self.schedule.directions.row(0).transpose();
-            let phi = Vector::<2>::new(s.kappa[0].dot(&dev.y[1]), scale * c.dot(&dev.y[1]));
+            let regressor = Vector::<2>::new(s.kappa[0].dot(&dev.y[1]), scale * c.dot(&dev.y[1]));
             let at_rest = s.z[1].abs() < bias.rest_tolerance() && s.y[1].norm() < 1e-9;
-            let b = bias.update(t, &phi, s.n[0] * r_hat, at_rest);
+            let b = bias.update(t, &regressor, s.n[0] * r_hat, at_rest);
             s.apply_bias(b, &self.schedule.directions);
         }
         let [chi, model1, model2] = s.new_output(&dev);
@@ -646,12 +647,13 @@ where
         let k = d.gain * share;
         let ([e0, e1, e2], levels) = d.levels(&signals, rho, status);
         let mut cmd = Vector::<M>::zeros();
-        let phi = 1.0 / (d.scale_chi * rho);
-        cmd[M - 1] = w3 / phi * k * d.top.scaled(e2, status);
-        let phi = 1.0 / (d.scale_other * rho);
+        // The level funnels' scalings ϕχ = 1/(βχ ρ̃) and ϕc = 1/(βc ρ̃) of [`ChainDesign::levels`].
+        let phi_chi = 1.0 / (d.scale_chi * rho);
+        cmd[M - 1] = w3 / phi_chi * k * d.top.scaled(e2, status);
+        let phi_other = 1.0 / (d.scale_other * rho);
         let mut other = [0.0f64; 2];
         for (j, [e0, e1]) in levels.iter().copied().enumerate().take(M - 1) {
-            cmd[j] = w2 / phi * k * d.top.scaled(e1, status);
+            cmd[j] = w2 / phi_other * k * d.top.scaled(e1, status);
             other = [other[0].max(e0.abs()), other[1].max(e1.abs())];
         }
         state.last = ChainLevels {

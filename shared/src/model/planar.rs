@@ -201,7 +201,9 @@ impl<const N: usize> AngleInertia<N> {
     /// ṗᵢ = aᵢ Σⱼ Kᵢⱼ σᵢⱼ vⱼ + vᵢ Σⱼ Kᵢⱼ (γᵢⱼ (vⱼ − vᵢ) vⱼ + σᵢⱼ aⱼ) + g cᵢ sin qᵢ vᵢ
     /// ```
     ///
-    /// returned as its drift (the a-free part) and ∂p/∂v (the coefficients of a).
+    /// returned as its drift (the a-free part) and ∂p/∂v (the coefficients of a). Pairs with
+    /// Kᵢⱼ = 0 (angles of no common body: 6 of the five-bar's 10) are skipped: their terms
+    /// are zero, so the sums are the same, at about two thirds of the cost.
     pub fn momentum_rate_partials(
         &self,
         e: &[DVec2; N],
@@ -214,8 +216,8 @@ impl<const N: usize> AngleInertia<N> {
             let perp = e[i].perp();
             let (mut sigma_v, mut rest) = (0.0, 0.0);
             for j in 0..N {
-                if j != i {
-                    let k = self.coupling[i][j];
+                let k = self.coupling[i][j];
+                if j != i && k != 0.0 {
                     let sigma = perp.dot(e[j]);
                     sigma_v += k * sigma * v[j];
                     rest += k * e[i].dot(e[j]) * (v[j] - v[i]) * v[j];
