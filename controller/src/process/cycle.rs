@@ -92,6 +92,8 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     /// The newest state refused as aged and when: to tell a backlog from a shifted sender.
     last_aged: Option<(u64, Nanos)>,
     stale: bool,
+    /// The deadline misses counted when the open stale episode was detected.
+    misses_at_stale: u64,
     done: bool,
     previous_wake: Option<Nanos>,
     counters: Counters,
@@ -155,6 +157,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             received_at: Nanos::ZERO,
             last_aged: None,
             stale: false,
+            misses_at_stale: 0,
             done: false,
             previous_wake: None,
             counters: Counters::default(),
@@ -275,6 +278,10 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             },
         };
         let publish = self.publish_input(cycle, &answered, deadline, now);
+        if self.stale {
+            self.stale_log
+                .count_misses(self.counters.deadline_misses - self.misses_at_stale);
+        }
         let (e_norm, funnel) = self.publish_telemetry(cycle, &answered, deadline, wake, publish);
         self.previous_wake = Some(wake);
         self.log.push(&CycleRecord {
@@ -368,7 +375,9 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                         detected_cycle: cycle,
                         detected_at: deadline,
                         recovered_cycle: None,
+                        deadline_misses: 0,
                     });
+                    self.misses_at_stale = self.counters.deadline_misses;
                 }
             }
         }

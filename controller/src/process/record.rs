@@ -114,6 +114,9 @@ pub struct StaleEpisode {
     pub detected_at: Nanos,
     /// First cycle with a valid new state again, if any.
     pub recovered_cycle: Option<u64>,
+    /// Deadlines the controller missed from the detection to the recovery (or the end): the
+    /// misses of this episode, not of the whole run.
+    pub deadline_misses: u64,
 }
 
 fn nanos<S: serde::Serializer>(n: &Nanos, s: S) -> Result<S::Ok, S::Error> {
@@ -145,6 +148,18 @@ impl StaleLog {
             self.episodes.push(episode);
         } else {
             self.not_stored += 1;
+        }
+    }
+
+    /// Sets the open episode's deadline misses to `misses` (those since its detection).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn count_misses(&mut self, misses: u64) {
+        if let Some(last) = self.episodes.last_mut()
+            && last.recovered_cycle.is_none()
+        {
+            last.deadline_misses = misses;
         }
     }
 
