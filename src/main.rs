@@ -173,10 +173,15 @@ enum Command {
     /// `funnelrt run` (a reader only: the loop does not wait for it; attach and detach at any
     /// time). Shows |e| against the funnel over the last 5 s (log scale), the minimum margin
     /// so far, the law's gains, deadline misses, stale cycles, rejected states, the status
-    /// bits of the controller and the plant, and a wake-up lateness histogram. Ends when the
-    /// run ends (no telemetry for --idle seconds), on q, Esc or Ctrl-C.
+    /// bits of the controller and the plant, and a wake-up lateness histogram. Started before
+    /// the run, it says "waiting for a funnelrt run…" once and attaches when the run appears.
+    /// Figures over the samples seen say "since attach" when it attached late. When the run
+    /// ends (no telemetry for --idle seconds) it shows the run's own figures from its
+    /// summary.json and waits for the next run; q, Esc or Ctrl-C end it.
     ///   --plain       one `key=value` line per 100 ms on stdout instead of the screen
     ///   --csv FILE    every telemetry sample seen, one row each (columns: docs/monitoring.md)
+    ///   --once        one run only: --plain exits when it ends
+    ///   --wait-for S  give up when no run appeared within S seconds
     /// Without --services it attaches to the only running run, or lists the running ones.
     #[command(verbatim_doc_comment)]
     Monitor(MonitorArgs),
@@ -343,17 +348,32 @@ struct MonitorArgs {
     /// End after this many seconds without telemetry (the run is over).
     #[arg(long, default_value_t = 2.0)]
     idle: f64,
+    /// Watch one run: with --plain exit when it ends; the screen keeps its last picture until
+    /// a key instead of following the next run.
+    #[arg(long)]
+    once: bool,
+    /// Give up after this many seconds when no run appears [default: wait as long as it takes;
+    /// 0: refuse at once when none runs].
+    #[arg(long, value_name = "SECONDS")]
+    wait_for: Option<f64>,
 }
 
 fn monitor(args: &MonitorArgs) -> anyhow::Result<()> {
     if !(args.idle.is_finite() && args.idle > 0.0 && args.idle <= 3600.0) {
         anyhow::bail!("--idle {}: allowed 0 to 3600 (s)", args.idle);
     }
+    if let Some(w) = args.wait_for
+        && !(w.is_finite() && (0.0..=86_400.0).contains(&w))
+    {
+        anyhow::bail!("--wait-for {w}: allowed 0 to 86400 (s)");
+    }
     let view = funnelrt::monitor::run(&funnelrt::monitor::MonitorOptions {
         prefix: args.services.clone(),
         plain: args.plain,
         csv: args.csv.clone(),
         idle: std::time::Duration::from_secs_f64(args.idle),
+        wait_for: args.wait_for.map(std::time::Duration::from_secs_f64),
+        once: args.once,
     })?;
     eprintln!(
         "funnelrt monitor: {} telemetry samples seen, {} missed ({:.1} % seen)",
@@ -552,6 +572,12 @@ struct RunArgs {
     /// `funnelrt controller`) [default: 10].
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=1000))]
     stale_grace_periods: Option<u32>,
+    /// The controller calls the state stale after this many periods without a new valid one
+    /// (1 to 1000000; passed to `funnelrt controller`). A replay reproduces a recording bit
+    /// for bit when both ran with a value that covers the machine's stalls (docs/protocol.md)
+    /// [default: 3].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    stale_periods: Option<u32>,
     /// Start no plant: wait for an external one speaking docs/protocol.md (e.g.
     /// python/plant_a1.py) on the service prefix printed at start (see --services).
     #[arg(long)]
@@ -702,6 +728,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         out,
         table: args.table.clone(),
         stale_grace_periods: args.stale_grace_periods,
+        stale_periods: args.stale_periods,
         external_plant: args.external_plant,
         plant: args.plant.clone(),
         wait: args.wait,
@@ -751,6 +778,7 @@ fn default_run() -> anyhow::Result<()> {
         out: None,
         table: None,
         stale_grace_periods: None,
+        stale_periods: None,
         external_plant: false,
         plant: PlantSelection::Ours(PlantChoice::Scenario),
         wait: WaitMode::Hybrid,

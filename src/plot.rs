@@ -1,4 +1,6 @@
-//! `plot.svg`: the tracking error inside the funnel (log scale) and the inputs over time.
+//! `plot.svg`: the tracking error inside the funnel (log scale) and the inputs over time, with
+//! the intervals of a real-time run in which the loop was not closed as designed shaded in
+//! both panels ([`Marks`]): stale states, the plant's safe input, the funnel suspended.
 //!
 //! Drawn with plotters' SVG backend without its font features: text is emitted as SVG `<text>`
 //! elements and laid out with plotters' built-in size estimate, so no system font is needed to
@@ -40,10 +42,114 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(other)
 }
 
-/// Writes the plot of a recording to `path`: the error panel above the input panel.
+/// Intervals [from, to] (s, the recording's time) to shade in the plot, one kind each. Empty
+/// for `simulate`, which has no such intervals.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Marks {
+    /// The controller's state was stale (status `STALE_MEASUREMENT`: open loop or its safe
+    /// input).
+    pub stale: Vec<(f64, f64)>,
+    /// The plant applied its safe input (no valid fresh input: status `SAFE_INPUT`).
+    pub safe_input: Vec<(f64, f64)>,
+    /// The law acted on a funnel re-opened after a gap instead of the prescribed one.
+    pub suspended: Vec<(f64, f64)>,
+}
+
+/// The kinds of [`Marks`]: label, fill colour (drawn at [`MARK_OPACITY`]).
+pub const MARK_KINDS: [(&str, RGBColor); 3] = [
+    ("stale state", RGBColor(255, 165, 0)),
+    ("plant safe input", RGBColor(220, 20, 60)),
+    ("funnel suspended", RGBColor(128, 128, 128)),
+];
+
+/// Opacity of the shading (the curves stay readable through it).
+pub const MARK_OPACITY: f64 = 0.25;
+
+impl Marks {
+    /// The marks of each kind, in [`MARK_KINDS`] order.
+    fn kinds(&self) -> [&[(f64, f64)]; 3] {
+        [&self.stale, &self.safe_input, &self.suspended]
+    }
+}
+
+/// The maximal runs of consecutive samples with `flag` set, as [from, to] of their sample
+/// times `t`, `to` extended by one sample period `dt` (the interval a flagged sample holds).
+pub fn flagged_intervals(t: &[f64], flag: impl Fn(usize) -> bool, dt: f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut open: Option<f64> = None;
+    for (i, &ti) in t.iter().enumerate() {
+        match (flag(i), open) {
+            (true, None) => open = Some(ti),
+            (false, Some(from)) => {
+                out.push((from, ti));
+                open = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(from), Some(&last)) = (open, t.last()) {
+        out.push((from, last + dt));
+    }
+    out
+}
+
+/// Shades `marks` over the full height `(lo, hi)` of `chart`, each kind in its colour, with a
+/// legend entry for each kind that has an interval.
+fn draw_marks<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+    marks: &Marks,
+    (lo, hi): (f64, f64),
+) -> io::Result<()> {
+    for ((label, color), intervals) in MARK_KINDS.iter().zip(marks.kinds()) {
+        if intervals.is_empty() {
+            continue;
+        }
+        let fill = color.mix(MARK_OPACITY).filled();
+        chart
+            .draw_series(
+                intervals
+                    .iter()
+                    .map(|&(a, b)| Rectangle::new([(a, lo), (b, hi)], fill)),
+            )
+            .map_err(other)?
+            .label(*label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], fill));
+    }
+    Ok(())
+}
+
+/// Room (px) kept right of a chart's plotting area for [`draw_legend_beside`].
+pub(crate) const LEGEND_WIDTH: u32 = 150;
+
+/// Draws a legend of `entries` (label, line style) in the strip [`LEGEND_WIDTH`] wide at the
+/// right edge of `area`, outside the plotting area, so that no curve hides under it (the
+/// chart on `area` must keep that strip free: `margin_right(LEGEND_WIDTH)`).
+pub(crate) fn draw_legend_beside(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    entries: &[(String, ShapeStyle)],
+) -> io::Result<()> {
+    let (width, _) = area.dim_in_pixel();
+    let x = width as i32 - LEGEND_WIDTH as i32 + 14;
+    for (i, (label, style)) in entries.iter().enumerate() {
+        let y = 60 + 22 * i as i32;
+        area.draw(&PathElement::new(vec![(x, y), (x + 24, y)], *style))
+            .map_err(other)?;
+        area.draw(&Text::new(
+            label.clone(),
+            (x + 30, y - 7),
+            ("sans-serif", 14).into_font(),
+        ))
+        .map_err(other)?;
+    }
+    Ok(())
+}
+
+/// Writes the plot of a recording to `path`: the error panel above the input panel, `marks`
+/// shaded in both.
 pub fn write_svg<const N: usize, const M: usize>(
     rec: &Recording<N, M>,
     meta: &RunMeta,
+    marks: &Marks,
     path: &Path,
 ) -> io::Result<()> {
     let t: Vec<f64> = rec.column(0).collect();
@@ -57,8 +163,8 @@ pub fn write_svg<const N: usize, const M: usize>(
         )
         .map_err(other)?;
     let (upper, lower) = root.split_vertically(360);
-    draw_error_panel(&upper, rec, &t, span)?;
-    draw_input_panel(&lower, rec, &t, span)?;
+    draw_error_panel(&upper, rec, &t, span, marks)?;
+    draw_input_panel(&lower, rec, &t, span, marks)?;
     root.present().map_err(other)
 }
 
@@ -78,6 +184,7 @@ fn draw_error_panel<const N: usize, const M: usize>(
     rec: &Recording<N, M>,
     t: &[f64],
     (t0, t1): (f64, f64),
+    marks: &Marks,
 ) -> io::Result<()> {
     let e_col = Recording::<N, M>::e_column();
     let e: Vec<f64> = rec.column(e_col).collect();
@@ -113,6 +220,7 @@ fn draw_error_panel<const N: usize, const M: usize>(
         .y_label_formatter(&|y| format!("{y:.0e}"))
         .draw()
         .map_err(other)?;
+    draw_marks(&mut chart, marks, (lo, hi))?;
     chart
         .draw_series(LineSeries::new(
             t.iter().zip(&radius).map(|(&t, &r)| (t, clamp(r))),
@@ -166,6 +274,7 @@ fn draw_input_panel<const N: usize, const M: usize>(
     rec: &Recording<N, M>,
     t: &[f64],
     (t0, t1): (f64, f64),
+    marks: &Marks,
 ) -> io::Result<()> {
     let series = input_series::<N, M>();
     let values = series
@@ -187,6 +296,7 @@ fn draw_input_panel<const N: usize, const M: usize>(
         .y_desc("N·m (or N)")
         .draw()
         .map_err(other)?;
+    draw_marks(&mut chart, marks, (umin - pad, umax + pad))?;
     for (label, col, style) in &series {
         let style = *style;
         chart
@@ -202,4 +312,20 @@ fn draw_input_panel<const N: usize, const M: usize>(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
     draw_legend(&mut chart)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flagged_samples_become_intervals_closed_by_the_next_unflagged_sample() {
+        let t = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
+        let flags = [false, true, true, false, false, true];
+        assert_eq!(
+            flagged_intervals(&t, |i| flags[i], 1.0),
+            vec![(1.0, 3.0), (5.0, 6.0)]
+        );
+        assert!(flagged_intervals(&t, |_| false, 1.0).is_empty());
+    }
 }

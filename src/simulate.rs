@@ -146,8 +146,13 @@ pub fn run_and_record<const N: usize, const M: usize>(
                 .map_err(|source| (out_dir.join("summary.json"), source))
         })
         .and_then(|()| {
-            plot::write_svg(&rec, &meta, &out_dir.join("plot.svg"))
-                .map_err(|source| (out_dir.join("plot.svg"), source))
+            plot::write_svg(
+                &rec,
+                &meta,
+                &plot::Marks::default(),
+                &out_dir.join("plot.svg"),
+            )
+            .map_err(|source| (out_dir.join("plot.svg"), source))
         });
     if let Err((path, source)) = written {
         return Err(SimError::Output { path, source });

@@ -5,29 +5,38 @@
 mod common;
 
 use std::collections::HashMap;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// Starts the monitor on `prefix` until it attaches (the run's services appear only after its
-/// setup) and returns its output when it ends with the run.
-fn monitor_until_the_run_ends(prefix: &str, csv: &std::path::Path) -> Output {
+/// Starts `funnelrt monitor --services PREFIX --plain --once ARGS..` (stdout and stderr
+/// captured), before the run it watches exists.
+fn start_monitor_first(prefix: &str, args: &[&str]) -> std::process::Child {
+    Command::new(common::funnelrt_bin())
+        .args(["monitor", "--services", prefix, "--plain", "--once"])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the monitor starts")
+}
+
+/// The monitor's output once it exited by itself within `limit` (killed and failed otherwise).
+fn monitor_output(mut monitor: std::process::Child, limit: Duration) -> Output {
     let start = Instant::now();
-    loop {
-        let out = Command::new(common::funnelrt_bin())
-            .args(["monitor", "--services", prefix, "--plain", "--csv"])
-            .arg(csv)
-            .output()
-            .expect("the monitor runs");
-        let err = common::text(&out.stderr);
-        if out.status.success() || !err.contains("cannot attach") {
-            return out;
+    while monitor.try_wait().expect("wait for the monitor").is_none() {
+        if start.elapsed() > limit {
+            let _ = monitor.kill();
+            let out = monitor.wait_with_output().unwrap();
+            panic!(
+                "the monitor did not exit within {limit:?} of the run's end:\n{}\n{}",
+                common::text(&out.stdout),
+                common::text(&out.stderr)
+            );
         }
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "the monitor never attached: {err}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(20));
     }
+    monitor.wait_with_output().unwrap()
 }
 
 #[test]
@@ -36,12 +45,35 @@ fn the_monitor_records_the_telemetry_of_the_span_it_was_attached() {
     let scenario = common::with_horizon("b-mismatch.toml", 3.0, &dir);
     let out = dir.join("run");
     let prefix = common::unique_prefix("monitor");
-    let mut run = common::start_launcher(common::funnelrt_bin(), &scenario, &out, &prefix, &[]);
     let csv = dir.join("telemetry.csv");
-    let monitor = monitor_until_the_run_ends(&prefix, &csv);
+    // The monitor first: it waits for the run, then follows it to its end.
+    let monitor = start_monitor_first(&prefix, &["--csv", csv.to_str().unwrap()]);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut run = common::start_launcher(common::funnelrt_bin(), &scenario, &out, &prefix, &[]);
+    // A second monitor attaches late, once the first has seen a second of the run.
+    let late = {
+        let start = Instant::now();
+        while !std::fs::read_to_string(&csv).is_ok_and(|t| t.lines().count() > 1000) {
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "no telemetry recorded"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        start_monitor_first(&prefix, &[])
+    };
     assert!(
         common::wait_bounded(&mut run, Duration::from_secs(120)),
         "the run failed"
+    );
+    let monitor = monitor_output(monitor, Duration::from_secs(30));
+    let late = monitor_output(late, Duration::from_secs(30));
+    // Attached a second into the run, its minimum covers only what it saw, and says so.
+    let late_plain = common::text(&late.stdout);
+    let late_last = late_plain.lines().rev().nth(1).expect("a plain line");
+    assert!(
+        late_last.contains("min_margin_over=since_attach"),
+        "{late_last}"
     );
     assert!(
         monitor.status.success(),
@@ -64,8 +96,28 @@ fn the_monitor_records_the_telemetry_of_the_span_it_was_attached() {
             cycles.push(c.parse::<u64>().expect("cycle is a number"));
         }
     }
-    assert!(cycles.len() >= 5, "too few plain lines:\n{plain}");
+    // Started before a 3 s run, it printed a line per 100 ms while the run ran.
+    assert!(cycles.len() >= 20, "too few plain lines:\n{plain}");
     assert!(cycles.windows(2).all(|w| w[0] <= w[1]), "{cycles:?}");
+    // It said once that it waited, and printed no NaN (unused gain slots are left out).
+    let err = common::text(&monitor.stderr);
+    assert_eq!(
+        err.matches("waiting for a funnelrt run").count(),
+        1,
+        "{err}"
+    );
+    assert!(!plain.contains("NaN"), "{plain}");
+    // Its last line gives the run's own figures, those of summary.json.
+    let end = plain.lines().last().unwrap();
+    let summary = common::json(&out.join("summary.json"));
+    let expected = format!(
+        "run_min_margin={:.4} ",
+        summary["min_margin"].as_f64().unwrap()
+    );
+    assert!(
+        end.starts_with("ended=run ") && end.contains(&expected),
+        "{end}\n{summary}"
+    );
 
     // The CSV: every field parses; the rows cover ≥ 95 % of the cycles of the attached span.
     let (header, rows) = common::csv(&csv);
@@ -110,13 +162,20 @@ fn the_monitor_records_the_telemetry_of_the_span_it_was_attached() {
 }
 
 #[test]
-fn the_monitor_refuses_a_prefix_where_nothing_runs() {
+fn the_monitor_gives_up_after_wait_for_when_nothing_runs_on_its_prefix() {
     let prefix = common::unique_prefix("monitor_nothing");
-    let out = common::funnelrt(&["monitor", "--services", &prefix, "--plain"]);
+    let out = common::funnelrt(&[
+        "monitor",
+        "--services",
+        &prefix,
+        "--plain",
+        "--wait-for",
+        "0.5",
+    ]);
     assert_eq!(out.status.code(), Some(1));
     let err = common::text(&out.stderr);
     assert!(
-        err.contains("cannot attach") && err.contains(&prefix),
+        err.contains("no running funnelrt run found") && err.contains(&prefix),
         "{err}"
     );
 }

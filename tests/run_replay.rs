@@ -2,7 +2,9 @@
 //! states a recorded controller ran its law on, in order at the rate, whatever the controller
 //! commands. The same controller, fed the states it once answered, commands what it commanded
 //! then, bit for bit: a regression check for control-law changes that needs no plant. The
-//! recorded run is B-mismatch's scenario plant, sensor noise included.
+//! recorded run is B-mismatch's scenario plant, sensor noise included. The replay runs in
+//! lock-step (the next state once the answer to the last arrived), so the whole run is
+//! compared, every state, on a loaded machine too.
 
 mod common;
 
@@ -28,15 +30,10 @@ fn commands(dir: &Path) -> BTreeMap<u64, Vec<String>> {
     out
 }
 
-/// The states answered without a gap from state 0: the law's filters see the same sequence
-/// of states in both runs only up to the first state the replaying controller skipped
-/// (machine load).
-fn gapless(commands: &BTreeMap<u64, Vec<String>>) -> u64 {
-    (0..).take_while(|k| commands.contains_key(k)).count() as u64
-}
-
-/// How often the replay is run when its controller missed the first state.
-const REPLAYS: u32 = 3;
+/// The stale threshold of both runs (periods): far beyond any stall of the machine, so that
+/// neither controller ever calls a state stale and resumes its law after a gap, which would
+/// make its commands depend on the timing of that run and not only on the states answered.
+const STALE_PERIODS: &str = "100000";
 
 #[test]
 fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_commanded() {
@@ -47,49 +44,56 @@ fn a_replayed_recording_makes_the_controller_command_bit_for_bit_what_it_command
         &scenario,
         &recorded,
         "replay_rec",
-        &["--controller", "ff+fb", "--plant", "scenario"]
+        &[
+            "--controller",
+            "ff+fb",
+            "--plant",
+            "scenario",
+            "--stale-periods",
+            STALE_PERIODS
+        ]
     ));
     let replay = format!("replay:{}", recorded.join("controller.csv").display());
     // Replayed state i is the i-th state the recorded controller ran its law on.
     let recorded_commands: Vec<Vec<String>> = commands(&recorded).into_values().collect();
     let states = recorded_commands.len() as u64;
+    assert!(states > 1000, "only {states} states recorded");
 
-    // A replaying controller that wakes late for the very first state (machine load at start)
-    // never sees state 0 and so nothing can be compared: replay again, up to REPLAYS times,
-    // saying so each time.
-    let mut attempt = 0;
-    let (replayed_commands, compared) = loop {
-        attempt += 1;
-        assert!(common::run_launcher(
-            &scenario,
-            &replayed,
-            "replay_play",
-            &["--controller", "ff+fb", "--plant", &replay]
-        ));
-        let replayed_commands = commands(&replayed);
-        let compared = gapless(&replayed_commands).min(states);
-        if compared > 0 || attempt == REPLAYS {
-            break (replayed_commands, compared);
-        }
-        common::say(&format!(
-            "run_replay: replay {attempt} of {REPLAYS}: the replaying controller skipped state 0 \
-             (machine load); replaying again"
-        ));
-    };
-    for k in 0..compared {
+    // In lock-step every replayed state is answered, in order, whatever the load: the whole
+    // run is compared.
+    assert!(common::run_launcher(
+        &scenario,
+        &replayed,
+        "replay_play",
+        &[
+            "--controller",
+            "ff+fb",
+            "--plant",
+            &replay,
+            "--stale-periods",
+            STALE_PERIODS
+        ]
+    ));
+    let replayed_commands = commands(&replayed);
+    let answered: Vec<u64> = replayed_commands.keys().copied().collect();
+    assert_eq!(
+        answered,
+        (0..states).collect::<Vec<_>>(),
+        "every replayed state answered, in order"
+    );
+    let equal = (0..states)
+        .take_while(|&k| recorded_commands[k as usize] == replayed_commands[&k])
+        .count();
+    println!("replay: {equal} of {states} commands equal bit for bit");
+    for k in 0..states {
         assert_eq!(
             recorded_commands[k as usize], replayed_commands[&k],
             "command answering replayed state {k}"
         );
     }
-    println!("replay: {compared} of {states} commands equal bit for bit");
-    assert!(compared > 0, "no replayed state answered");
-    // Every replayed state answered in order: the whole run compared. Otherwise say how much
-    // load left uncompared.
-    common::load_guard(
-        "run_replay: the whole run",
-        "states after the first one the replaying controller skipped",
-        states - compared,
-        0,
+    let plant = common::json(&replayed.join("plant.json"));
+    assert_eq!(
+        plant["completed"], true,
+        "the replay reached its end: {plant}"
     );
 }

@@ -75,10 +75,11 @@ pub struct PlantArgs {
     /// `plant.initial.kind = "feedforward"` (its first row is the initial state); required then.
     #[arg(long)]
     pub table: Option<PathBuf>,
-    /// Replay a recorded run instead of simulating, one state per period whatever the
-    /// controller commands: a plant.csv (its true states) or a controller.csv (the measured
-    /// states its law ran on, in order; reproduces that controller's commands bit for bit).
-    /// --plant does not apply.
+    /// Replay a recorded run instead of simulating, whatever the controller commands, in
+    /// lock-step: the next recorded state is published once the answer to the last one
+    /// arrived (at most 5 s later), so none is skipped. A plant.csv (its true states) or a
+    /// controller.csv (the measured states its law ran on, in order; reproduces that
+    /// controller's commands bit for bit). --plant does not apply.
     #[arg(long)]
     pub replay: Option<PathBuf>,
     /// Fault injection: stop publishing states at this simulated time (s, within the horizon)
@@ -182,8 +183,13 @@ fn process_config(args: &PlantArgs, timing: &Timing) -> anyhow::Result<PlantProc
         lead,
         input_delay,
         stall,
+        // A replay runs in lock-step: every recorded state is answered, in order.
+        lock_step: args.replay.as_ref().map(|_| REPLAY_ANSWER_TIMEOUT),
     })
 }
+
+/// How long a replay waits for the answer to a state before it gives up (lock-step).
+pub const REPLAY_ANSWER_TIMEOUT: Nanos = Nanos(5_000_000_000);
 
 /// The plant process publishing the recorded states of `path` (`--replay`).
 fn replay<const N: usize, const M: usize>(

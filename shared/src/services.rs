@@ -13,6 +13,7 @@
 
 use core::fmt::Debug;
 
+use iceoryx2::node::NodeView as _;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -198,6 +199,7 @@ fn foreign_root_hint() -> Option<String> {
 /// iceoryx2's root directory (its default configuration: `/tmp/iceoryx2/`), which a test
 /// host of `funnelrt run --two-hosts` mounts a private tmpfs on, beside `/dev/shm`.
 pub fn root_dir() -> String {
+    quiet();
     Config::global_config().global.root_path().to_string()
 }
 
@@ -258,26 +260,58 @@ fn channel_builder<T: ChannelPayload, S: Service>(
 /// The prefixes of the runs whose telemetry service exists and has a live node (iceoryx2
 /// service discovery, `Service::list`), sorted. Services of dead runs are left out.
 pub fn running_prefixes() -> Result<Vec<String>, SetupError> {
+    let mut prefixes: Vec<String> = running_runs()?.into_iter().map(|r| r.prefix).collect();
+    prefixes.dedup();
+    Ok(prefixes)
+}
+
+/// A run found by service discovery: its prefix and the processes with a live node on its
+/// telemetry service (the controller, and readers such as the launcher or a monitor).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunningRun {
+    /// The run's service prefix.
+    pub prefix: String,
+    /// Process ids of the live nodes on `<prefix>/telemetry`, sorted.
+    pub pids: Vec<i32>,
+}
+
+/// The runs whose telemetry service has a live node, sorted by prefix (see
+/// [`running_prefixes`]); the process ids let a reader tell a new run on the same prefix from
+/// the one it saw end.
+pub fn running_runs() -> Result<Vec<RunningRun>, SetupError> {
     quiet();
     let suffix = format!("/{}", Channel::Telemetry.suffix());
-    let mut prefixes = Vec::new();
+    let mut runs = Vec::new();
     Ipc::list(Config::global_config(), |service| {
         let name = service.static_details.name().to_string();
-        let alive = service
+        let mut pids: Vec<i32> = service
             .dynamic_details
             .as_ref()
-            .is_some_and(|d| d.nodes.iter().any(|n| matches!(n, NodeState::Alive(_))));
+            .map(|d| {
+                d.nodes
+                    .iter()
+                    .filter_map(|n| match n {
+                        NodeState::Alive(view) => Some(view.id().pid().value()),
+                        _ => None,
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        pids.sort_unstable();
+        pids.dedup();
         if let Some(prefix) = name.strip_suffix(&suffix)
-            && alive
+            && !pids.is_empty()
         {
-            prefixes.push(prefix.to_owned());
+            runs.push(RunningRun {
+                prefix: prefix.to_owned(),
+                pids,
+            });
         }
         CallbackProgression::Continue
     })
     .map_err(|e| SetupError::new("service list", "", e))?;
-    prefixes.sort();
-    prefixes.dedup();
-    Ok(prefixes)
+    runs.sort_by(|a, b| a.prefix.cmp(&b.prefix));
+    Ok(runs)
 }
 
 /// Opens (or creates) the event service announcing new samples of `channel`.

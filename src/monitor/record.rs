@@ -58,29 +58,61 @@ pub fn write_csv_row(out: &mut impl Write, s: &ControllerTelemetry) -> std::io::
     writeln!(out)
 }
 
-/// The `--plain` line for the view: `key=value` fields, NaN where nothing is known yet.
-/// `late_max_us` is the largest lateness since the previous line.
+/// A figure for a `--plain` field: `-` where nothing is known (no NaN in the line).
+fn known(x: f64, digits: usize) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.digits$}")
+    }
+}
+
+/// The law's gains of `s`, comma-separated, without the unused slots (NaN); `none` when the
+/// law reports none.
+fn gains_field(s: &ControllerTelemetry) -> String {
+    let gains: Vec<String> = s
+        .gains
+        .iter()
+        .filter(|g| !g.is_nan())
+        .map(|g| format!("{g:.4e}"))
+        .collect();
+    if gains.is_empty() {
+        "none".into()
+    } else {
+        gains.join(",")
+    }
+}
+
+/// The `--plain` line for the view: `key=value` fields, `-` where nothing is known yet.
+/// `late_max_us` is the largest lateness since the previous line (NaN: no sample since).
+/// `min_margin_over` says what the minimum covers: `whole_run`, or `since_attach` when the
+/// monitor attached late or missed samples.
 pub fn plain_line(view: &View, late_max_us: f64) -> String {
     let Some(s) = &view.latest else {
         return format!("waiting=telemetry received=0 missed={}", view.missed);
     };
     let (min_margin, min_margin_t) = view.min_margin.unwrap_or((f64::NAN, f64::NAN));
-    let gains: Vec<String> = s.gains.iter().map(|g| format!("{g:.4e}")).collect();
     let plant = view
         .plant
         .map_or("none".to_owned(), |p| plant_bits(p.status));
     format!(
-        "t={:.3} cycle={} e_norm={:.4e} funnel={:.4e} min_margin={min_margin:.4} \
-         min_margin_t={min_margin_t:.3} gains={} late_max_us={late_max_us:.1} \
-         late_p99_bin_us={:.0} misses={} stale={} rejected={} rejected_by={} status={} plant={} \
-         received={} \
-         missed={} coverage={:.4}",
+        "t={:.3} cycle={} e_norm={:.4e} funnel={:.4e} min_margin={} min_margin_t={} \
+         min_margin_over={} gains={} late_max_us={} late_p99_bin_us={} misses={} stale={} \
+         rejected={} rejected_by={} status={} plant={} received={} missed={} coverage={:.4}",
         s.t.as_secs_f64(),
         s.seq,
         s.e_norm,
         s.funnel,
-        gains.join(","),
-        view.lateness_quantile_bound_us(0.99).unwrap_or(f64::NAN),
+        known(min_margin, 4),
+        known(min_margin_t, 3),
+        if view.covers_whole_run() {
+            "whole_run"
+        } else {
+            "since_attach"
+        },
+        gains_field(s),
+        known(late_max_us, 1),
+        known(view.lateness_quantile_bound_us(0.99).unwrap_or(f64::NAN), 0),
         s.deadline_misses,
         s.stale_cycles,
         s.rejected,
@@ -91,6 +123,25 @@ pub fn plain_line(view: &View, late_max_us: f64) -> String {
         view.missed,
         view.coverage(),
     )
+}
+
+/// The `--plain` line printed when a run has ended: the run's own figures from its
+/// `summary.json` (`summary=none` when it did not appear in time).
+pub fn plain_end_line(view: &View) -> String {
+    match &view.run_figures {
+        Some(f) => format!(
+            "ended=run run_min_margin={} run_max_e={} run_max_u={} first_exit={} completed={} \
+             run_deadline_misses={} summary={}",
+            known(f.min_margin, 4),
+            known(f.max_e, 4),
+            known(f.max_u, 4),
+            known(f.first_exit.unwrap_or(f64::NAN), 3),
+            f.completed,
+            f.deadline_misses,
+            f.path.display()
+        ),
+        None => "ended=run summary=none".into(),
+    }
 }
 
 #[cfg(test)]
@@ -134,5 +185,25 @@ mod tests {
             assert!(!k.is_empty() && !v.is_empty(), "{field}");
         }
         assert!(line.contains("cycle=1 ") && line.contains("min_margin=0.9000"));
+        // The law reports no gains here (all slots NaN), and no lateness: no NaN printed.
+        assert!(!line.contains("NaN"), "{line}");
+        assert!(line.contains("gains=none ") && line.contains("min_margin_over=since_attach"));
+    }
+
+    #[test]
+    fn the_plain_line_lists_only_the_gains_in_use() {
+        let mut s = ControllerTelemetry {
+            seq: 0,
+            state_seq: 0,
+            e_norm: 0.01,
+            funnel: 0.1,
+            ..ControllerTelemetry::default()
+        };
+        s.gains = [2.0, 0.5, f64::NAN, f64::NAN];
+        let mut view = View::default();
+        view.telemetry(&s);
+        let line = plain_line(&view, 1.0);
+        assert!(line.contains("gains=2.0000e0,5.0000e-1 "), "{line}");
+        assert!(line.contains("min_margin_over=whole_run"), "{line}");
     }
 }

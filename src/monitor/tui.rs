@@ -79,7 +79,11 @@ fn draw_chart(frame: &mut Frame, area: ratatui::layout::Rect, view: &View) {
             .data(&error),
     ];
     let chart = Chart::new(datasets)
-        .block(Block::bordered().title(format!("|e| and the funnel (m, log), last {WINDOW_S} s")))
+        // The legend is in the title: ratatui's legend box would cover the curves.
+        .legend_position(None)
+        .block(Block::bordered().title(format!(
+            "|e| (cyan) and the funnel (yellow), m, log scale, last {WINDOW_S} s"
+        )))
         .x_axis(
             Axis::default()
                 .title("t (s)")
@@ -100,6 +104,11 @@ fn figures(view: &View) -> Vec<Line<'static>> {
         Line::from(match view.min_margin {
             Some((m, t)) => format!("min margin {m:.4} at t = {t:.3} s"),
             None => "min margin -".into(),
+        }),
+        Line::from(if view.covers_whole_run() {
+            "  (every cycle so far)"
+        } else {
+            "  (since attach: over the samples seen)"
         }),
         Line::from(format!(
             "gains {}",
@@ -135,6 +144,25 @@ fn figures(view: &View) -> Vec<Line<'static>> {
         view.missed,
         100.0 * view.coverage()
     )));
+    if let Some(f) = &view.run_figures {
+        lines.push(Line::from("whole run (summary.json):"));
+        lines.push(Line::from(format!(
+            "  min margin {:.4}   max |e| {:.3e}",
+            f.min_margin, f.max_e
+        )));
+        lines.push(Line::from(format!(
+            "  max |u| {:.3}   completed {}",
+            f.max_u, f.completed
+        )));
+        lines.push(Line::from(match f.first_exit {
+            None => "  |e| inside the funnel throughout".to_owned(),
+            Some(t) => format!("  |e| left the funnel at t = {t:.3} s"),
+        }));
+        lines.push(Line::from(format!(
+            "  deadline misses {}",
+            f.deadline_misses
+        )));
+    }
     lines
 }
 

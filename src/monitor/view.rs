@@ -8,6 +8,8 @@ use std::collections::VecDeque;
 use funnelrt_shared::msg::{ControllerTelemetry, NO_SEQ, PlantStatus, Reject, StateMsg};
 use funnelrt_shared::signals::ControlStatus;
 
+use super::summary::RunFigures;
+
 /// Upper edges of the lateness histogram's bins (µs); the last bin holds everything above.
 pub const LATENESS_EDGES_US: [f64; 8] = [2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 1000.0];
 
@@ -49,6 +51,12 @@ pub struct View {
     pub missed: u64,
     /// Controller sessions seen (more than 1 after a controller restart).
     pub sessions: u64,
+    /// The plant state (`state_seq`) answered by the first sample seen that answered one: above
+    /// 0 when the monitor attached after the law had run, so its figures cover only the
+    /// samples since then (states are answered in order, so with 0 none was missed before).
+    pub first_state_seq: Option<u64>,
+    /// The run's own figures from its `summary.json`, once the run has ended and written it.
+    pub run_figures: Option<RunFigures>,
 }
 
 /// The plant status bits the view counts, with their names.
@@ -82,6 +90,9 @@ impl View {
             _ => self.sessions += 1,
         }
         self.received += 1;
+        if s.state_seq != NO_SEQ {
+            self.first_state_seq.get_or_insert(s.state_seq);
+        }
         self.latest = Some(*s);
         let late_us = s.lateness.0 as f64 / 1e3;
         let bin = LATENESS_EDGES_US
@@ -121,6 +132,14 @@ impl View {
             }
         }
         self.plant = Some(*s);
+    }
+
+    /// Whether the figures folded from the samples cover the whole run so far: the answer to
+    /// the plant's first state was seen, no sample was missed, and the controller did not
+    /// restart. Otherwise they cover only the samples seen since the monitor attached, and
+    /// the screen says so.
+    pub fn covers_whole_run(&self) -> bool {
+        self.first_state_seq == Some(0) && self.missed == 0 && self.sessions <= 1
     }
 
     /// The share of published samples the reader saw while attached (1 before any).
@@ -245,6 +264,29 @@ mod tests {
         v.telemetry(&sample(8, 0, 0.1, 1.0, 1000));
         assert_eq!((v.received, v.missed, v.sessions), (6, 2, 2));
         assert!((v.coverage() - 6.0 / 8.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn figures_cover_the_whole_run_only_when_the_first_cycle_was_seen_and_none_missed() {
+        let mut v = View::default();
+        v.telemetry(&sample(1, 0, 0.1, 1.0, 0));
+        v.telemetry(&sample(1, 1, 0.1, 1.0, 0));
+        assert!(v.covers_whole_run());
+        v.telemetry(&sample(1, 3, 0.1, 1.0, 0));
+        assert!(!v.covers_whole_run(), "a cycle was missed");
+        let mut late = View::default();
+        late.telemetry(&sample(1, 500, 0.1, 1.0, 0));
+        assert!(!late.covers_whole_run(), "attached at cycle 500");
+        // Cycles before the first state carry no margin: attaching after some of them is
+        // still the whole run.
+        let mut early = View::default();
+        let mut waiting = sample(1, 7, f64::NAN, 1.0, 0);
+        waiting.state_seq = NO_SEQ;
+        early.telemetry(&waiting);
+        let mut first = sample(1, 8, 0.1, 1.0, 0);
+        first.state_seq = 0;
+        early.telemetry(&first);
+        assert!(early.covers_whole_run());
     }
 
     #[test]

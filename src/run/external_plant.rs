@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use std::process::{Child, Command};
 
 use funnelrt_plant::initial::fivebar_initial;
-use funnelrt_shared::model::Vector;
+use funnelrt_plant::replay::ReplayPlant;
+use funnelrt_shared::model::{Vector, car, fivebar};
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
 use funnelrt_shared::table::FeedforwardTable;
 
@@ -95,6 +96,75 @@ pub struct PlantLaunch<'a> {
     /// The run's feedforward table file, solved once by the launcher (a plant that starts on the
     /// table's initial state takes it from there).
     pub table: Option<&'a std::path::Path>,
+}
+
+/// Checks, before any setup work (the feedforward solve), that `selection` can run behind
+/// `scenario` (loaded from `scenario_path`): the Python plant is benchmark A (a car), MuJoCo's
+/// is benchmark B (a five-bar), and a replay file exists and is a `controller.csv` or
+/// `plant.csv` of the scenario's model (its columns). Refusals in words, naming the file.
+pub fn check_selection(
+    selection: &PlantSelection,
+    scenario: &Scenario,
+    scenario_path: &std::path::Path,
+) -> anyhow::Result<()> {
+    let car = matches!(scenario.system, System::Car { .. });
+    match selection {
+        PlantSelection::Ours(_) => Ok(()),
+        PlantSelection::Python if !car => anyhow::bail!(
+            "--plant python is benchmark A (python/plant_a1.py): {} is not a car scenario \
+             (for a five-bar scenario: --plant mujoco)",
+            scenario_path.display()
+        ),
+        PlantSelection::Mujoco if car => anyhow::bail!(
+            "--plant mujoco is benchmark B (python/plant_mujoco.py): {} is not a five-bar \
+             scenario (for a car scenario: --plant python)",
+            scenario_path.display()
+        ),
+        PlantSelection::Python | PlantSelection::Mujoco => Ok(()),
+        PlantSelection::Replay(path) => {
+            let file = std::fs::File::open(path).map_err(|e| {
+                anyhow::anyhow!("--plant replay:{}: cannot be read ({e})", path.display())
+            })?;
+            let input = std::io::BufReader::new(file);
+            let read = match &scenario.system {
+                System::Car { .. } => {
+                    ReplayPlant::<{ car::N }, { car::M }>::read_csv(input).map(|_| ())
+                }
+                System::FiveBar { .. } => {
+                    ReplayPlant::<{ fivebar::N }, { fivebar::M }>::read_csv(input).map(|_| ())
+                }
+            };
+            read.map_err(|e| {
+                anyhow::anyhow!(
+                    "--plant replay:{}: not a recording of {}'s model ({e}); give the \
+                     controller.csv or plant.csv of a run of a scenario of the same system",
+                    path.display(),
+                    scenario_path.display()
+                )
+            })
+        }
+    }
+}
+
+/// The command that starts an external plant for `scenario` on `prefix`, as the launcher
+/// suggests it with `--external-plant`: benchmark A's Python plant for a car, MuJoCo's for a
+/// five-bar.
+pub fn external_plant_hint(
+    scenario: &Scenario,
+    scenario_path: &std::path::Path,
+    prefix: &str,
+) -> String {
+    match scenario.system {
+        System::Car { .. } => format!(
+            "python3 python/plant_a1.py {} --services {prefix}",
+            scenario_path.display()
+        ),
+        System::FiveBar { .. } => format!(
+            "python3 python/plant_mujoco.py {} --services {prefix} --q0=.. --v0=.. \
+             (docs/protocol.md)",
+            scenario_path.display()
+        ),
+    }
 }
 
 /// The command that starts `selection`. `ours` is our plant process's command with the

@@ -22,12 +22,14 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::funnel::coverage::PlantCoverage;
 use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
-use funnelrt_plant::process::{PlantLog, read_plant_csv};
+use funnelrt_plant::process::{PlantLog, PlantRecord, read_plant_csv};
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::msg::PlantStatus;
 use funnelrt_shared::realtime::{self, WaitMode};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{Scenario, rest_output};
+use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::time::Nanos;
 use funnelrt_shared::with_system;
 
@@ -49,6 +51,8 @@ pub struct RunSettings {
     pub table: Option<PathBuf>,
     /// The controller's `--stale-grace-periods` [default: the controller's].
     pub stale_grace_periods: Option<u32>,
+    /// The controller's `--stale-periods` [default: the controller's].
+    pub stale_periods: Option<u32>,
     /// Do not start a plant; wait for one that speaks `docs/protocol.md`.
     pub external_plant: bool,
     /// Which plant runs behind the controller.
@@ -210,6 +214,9 @@ fn start_processes(
     if let Some(grace) = settings.stale_grace_periods {
         ctrl_cmd.args(["--stale-grace-periods", &grace.to_string()]);
     }
+    if let Some(periods) = settings.stale_periods {
+        ctrl_cmd.args(["--stale-periods", &periods.to_string()]);
+    }
     let controller = match two.as_deref_mut() {
         Some(t) => t.spawn(hosts::Side::Controller, ctrl_cmd, "controller")?,
         None => spawn(ctrl_cmd, "controller")?,
@@ -217,8 +224,8 @@ fn start_processes(
     let plant = if settings.external_plant {
         eprintln!(
             "funnelrt run: waiting for an external plant on service prefix `{prefix}` \
-             (docs/protocol.md), e.g.\n  python3 python/plant_a1.py {} --services {prefix}",
-            settings.scenario.display()
+             (docs/protocol.md), e.g.\n  {}",
+            external_plant::external_plant_hint(scenario, &settings.scenario, prefix)
         );
         None
     } else {
@@ -252,6 +259,9 @@ fn start_processes(
 /// Runs the scenario in real time and writes the recording; see the module docs.
 pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     let scenario = Scenario::load(&settings.scenario)?;
+    if !settings.external_plant {
+        external_plant::check_selection(&settings.plant, &scenario, &settings.scenario)?;
+    }
     let out = &settings.out;
     clear_outputs(out)?;
     let prefix = settings
@@ -482,10 +492,23 @@ where
     Mo: Model<N, L, M>,
 {
     let reference = scenario.reference(rest_output(model, rest));
+    let mut marks = plot::Marks {
+        suspended: suspended::suspended_intervals(&out.join("controller.csv"), &scenario.funnel)
+            .iter()
+            .map(|s| (s.from_s, s.to_s))
+            .collect(),
+        ..plot::Marks::default()
+    };
     let rec = match std::fs::File::open(out.join("plant.csv")) {
         Ok(file) => {
             let log = read_plant_csv::<N, M>(std::io::BufReader::new(file))?;
             eprintln!("funnelrt run: run.csv from plant.csv (the plant's true state)");
+            marks.stale = plant_log_intervals(&log, scenario.control_period(), |r| {
+                r.command.status.contains(ControlStatus::STALE_MEASUREMENT)
+            });
+            marks.safe_input = plant_log_intervals(&log, scenario.control_period(), |r| {
+                r.status.contains(PlantStatus::SAFE_INPUT)
+            });
             recording_from_plant(&log, &reference, &scenario.funnel)
         }
         Err(_) => {
@@ -501,8 +524,20 @@ where
     let summary = rec.summary(meta, deadline_misses);
     rec.write_csv_file(out)?;
     summary.write_file(out)?;
-    plot::write_svg(&rec, meta, &out.join("plot.svg"))?;
+    plot::write_svg(&rec, meta, &marks, &out.join("plot.svg"))?;
     Ok(summary)
+}
+
+/// The intervals (s, plant time) of the plant log's periods with `flag`, for the plot's
+/// shading; each period holds `period` s.
+fn plant_log_intervals<const N: usize, const M: usize>(
+    log: &PlantLog<N, M>,
+    period: f64,
+    flag: impl Fn(&PlantRecord<N, M>) -> bool,
+) -> Vec<(f64, f64)> {
+    let rows = log.rows();
+    let t: Vec<f64> = rows.iter().map(|r| r.t.as_secs_f64()).collect();
+    plot::flagged_intervals(&t, |i| flag(&rows[i]), period)
 }
 
 /// One recording row per plant period: the true state at t_k and the input held over

@@ -1,6 +1,9 @@
 //! `sweep.svg`: per controller, the held fraction against the size of the model mismatch (ten
 //! bins of [`super::draw::Draw::mismatch`]) and the distribution of the min margins (empirical
-//! CDF, margins clipped to [−1, 1]). Drawn like every funnelrt plot (`crate::plot`).
+//! CDF, margins clipped to [−1, 1]). Drawn like every funnelrt plot (`crate::plot`), with the
+//! legend beside the plotting area (the curves crowd near 1, where a legend inside would cover
+//! them) and each controller's line thinner than the one drawn before it, so that equal curves
+//! stay visible one inside the other.
 
 use std::io;
 use std::path::Path;
@@ -9,10 +12,27 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::SweepResult;
-use crate::plot::{COLORS, draw_legend, other};
+use crate::plot::{COLORS, LEGEND_WIDTH, draw_legend_beside, other};
 
 /// Mismatch bins of the upper panel.
 const BINS: usize = 10;
+
+/// The line style of the `i`-th of `count` controllers: its colour, thinner the later it is
+/// drawn (so a curve equal to an earlier one shows inside it).
+fn controller_style(i: usize, count: usize) -> ShapeStyle {
+    COLORS[i % COLORS.len()].stroke_width(2 + 2 * (count - 1 - i) as u32)
+}
+
+/// The legend entries of the controllers of `result`.
+fn legend_entries(result: &SweepResult) -> Vec<(String, ShapeStyle)> {
+    let n = result.controllers.len();
+    result
+        .controllers
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.name().to_owned(), controller_style(i, n)))
+        .collect()
+}
 
 /// Writes the plot of `result` to `path`.
 pub fn write_svg(result: &SweepResult, path: &Path) -> io::Result<()> {
@@ -42,6 +62,7 @@ fn draw_held_panel(
 ) -> io::Result<()> {
     let mut chart = ChartBuilder::on(area)
         .margin(12)
+        .margin_right(LEGEND_WIDTH)
         .x_label_area_size(36)
         .y_label_area_size(70)
         .caption(
@@ -57,7 +78,7 @@ fn draw_held_panel(
         .draw()
         .map_err(other)?;
     for (i, &c) in result.controllers.iter().enumerate() {
-        let style = COLORS[i % COLORS.len()].stroke_width(2);
+        let style = controller_style(i, result.controllers.len());
         let mut bins = [(0usize, 0usize); BINS];
         for r in result.rows.iter().filter(|r| r.controller == c) {
             let m = result.draws[r.draw].mismatch;
@@ -73,14 +94,12 @@ fn draw_held_panel(
             .collect();
         chart
             .draw_series(LineSeries::new(points.iter().copied(), style))
-            .map_err(other)?
-            .label(c.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            .map_err(other)?;
         chart
             .draw_series(points.iter().map(|&p| Circle::new(p, 3, style.filled())))
             .map_err(other)?;
     }
-    draw_legend(&mut chart)
+    draw_legend_beside(area, &legend_entries(result))
 }
 
 /// The lower panel: per controller, the empirical CDF of the min margins, with the line at 0.
@@ -90,6 +109,7 @@ fn draw_margin_panel(
 ) -> io::Result<()> {
     let mut chart = ChartBuilder::on(area)
         .margin(12)
+        .margin_right(LEGEND_WIDTH)
         .x_label_area_size(36)
         .y_label_area_size(70)
         .caption(
@@ -105,7 +125,7 @@ fn draw_margin_panel(
         .draw()
         .map_err(other)?;
     for (i, &c) in result.controllers.iter().enumerate() {
-        let style = COLORS[i % COLORS.len()].stroke_width(2);
+        let style = controller_style(i, result.controllers.len());
         let mut margins: Vec<f64> = result
             .rows
             .iter()
@@ -126,9 +146,7 @@ fn draw_margin_panel(
         let steps: Vec<(f64, f64)> = steps.chain(std::iter::once((1.0, 1.0))).collect();
         chart
             .draw_series(LineSeries::new(steps, style))
-            .map_err(other)?
-            .label(c.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            .map_err(other)?;
     }
     chart
         .draw_series(LineSeries::new(
@@ -136,5 +154,5 @@ fn draw_margin_panel(
             BLACK.stroke_width(1),
         ))
         .map_err(other)?;
-    draw_legend(&mut chart)
+    draw_legend_beside(area, &legend_entries(result))
 }

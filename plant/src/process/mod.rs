@@ -20,6 +20,10 @@
 //! clock, a fixed offset; it never drifts. When a restarted controller (a new session) is
 //! heard, the plant re-aligns to its grid from the next period on.
 //!
+//! Lock-step (a replay, [`PlantProcessConfig::lock_step`]): instead of its own grid, the plant
+//! publishes state k + 1 only after the answer to state k arrived (bounded by a timeout), so a
+//! controller that wakes late skips no state and every recorded state is answered, in order.
+//!
 //! Faults: no new valid input within `input_timeout` (controller dead or late) → the safe input
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
 //! is rejected and counted, never applied.
@@ -54,6 +58,9 @@ pub struct PlantProcessConfig {
     pub input_delay: Nanos,
     /// A fault injected on purpose: periods whose state is not published.
     pub stall: Option<Stall>,
+    /// Lock-step: publish the next state only once the answer to the last one arrived, giving
+    /// up after this long without it (the replay's mode); `None`: the real-time grid.
+    pub lock_step: Option<Nanos>,
 }
 
 /// A stall of the plant's publishing, injected to test the controller's stale-state handling:
@@ -124,7 +131,10 @@ pub fn run<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     let end_reason = match wait_for_controller(&mut lp, config) {
         None if realtime::termination_requested() => "termination signal".to_owned(),
         None => "no controller input arrived within the start timeout".to_owned(),
-        Some(first) => run_periods(&mut lp, config, steps, first, &mut periods),
+        Some(first) => match config.lock_step {
+            Some(timeout) => run_lock_step(&mut lp, config, steps, first, timeout, &mut periods),
+            None => run_periods(&mut lp, config, steps, first, &mut periods),
+        },
     };
 
     let report = PlantReport::new(
@@ -245,6 +255,52 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         }
     }
     "horizon integrated".into()
+}
+
+/// How often the lock-step loop looks for the answer to its state.
+const LOCK_STEP_POLL: Nanos = Nanos(50_000);
+
+/// Runs the periods 0..=steps in lock-step from the first publication time `first`: state k + 1
+/// is published as soon as the answer to state k arrived (its input's `state_seq` is k); no
+/// answer within `timeout` ends the run, saying so. The end reason.
+fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
+    lp: &mut PlantLoop<'_, N, M, P>,
+    config: &PlantProcessConfig,
+    steps: u64,
+    first: Nanos,
+    timeout: Nanos,
+    periods: &mut Periods,
+) -> String {
+    let period = lp.period();
+    realtime::wait_until(first, config.runtime.wait, period);
+    for k in 0..=steps {
+        if realtime::termination_requested() {
+            return "termination signal".into();
+        }
+        let published = lp.publish_state(k, realtime::now);
+        let give_up = published + timeout;
+        loop {
+            let now = realtime::now();
+            lp.poll_input(now);
+            if lp.input().is_some_and(|i| i.state_seq == k) {
+                break;
+            }
+            if now >= give_up || realtime::termination_requested() {
+                return format!(
+                    "lock-step: no answer to state {k} within {:.3} s",
+                    timeout.0 as f64 * 1e-9
+                );
+            }
+            realtime::wait_until(now + LOCK_STEP_POLL, WaitMode::Sleep, LOCK_STEP_POLL);
+        }
+        if let Err(e) = lp.apply_and_step(published, realtime::now(), k < steps) {
+            return format!("plant step {k} failed: {e}");
+        }
+        if k == steps {
+            periods.completed = true;
+        }
+    }
+    "horizon replayed in lock-step".into()
 }
 
 /// Writes `plant.csv` and `plant.json` into `dir` (created if missing).
