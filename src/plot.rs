@@ -328,4 +328,64 @@ mod tests {
         );
         assert!(flagged_intervals(&t, |_| false, 1.0).is_empty());
     }
+
+    #[test]
+    fn the_svg_shades_each_marked_interval_in_both_panels_with_its_legend() {
+        use crate::record::{Sample, SampleSink as _};
+        use funnelrt_shared::model::Vector;
+        use funnelrt_shared::signals::Command;
+        let mut rec = Recording::<1, 1>::with_capacity(100);
+        let (q, v, y) = (
+            Vector::<1>::zeros(),
+            Vector::<1>::zeros(),
+            Vector::<1>::zeros(),
+        );
+        for k in 0..100 {
+            let y_ref = Vector::<1>::new(1e-3 * (1.0 + k as f64));
+            rec.push_sample(&Sample {
+                t: k as f64 * 0.01,
+                q: &q,
+                v: &v,
+                command: &Command::default(),
+                y: &y,
+                y_ref: &y_ref,
+                funnel: 0.1,
+                g_norm: 0.0,
+                gv_norm: 0.0,
+            });
+        }
+        let meta = RunMeta {
+            scenario: "test".into(),
+            controller: "ff+fb".into(),
+            rate_hz: 100.0,
+        };
+        let dir = std::env::temp_dir().join(format!("plot_marks_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let shaded = |marks: &Marks| {
+            let path = dir.join("plot.svg");
+            write_svg(&rec, &meta, marks, &path).unwrap();
+            std::fs::read_to_string(&path).unwrap()
+        };
+        let plain = shaded(&Marks::default());
+        let marks = Marks {
+            stale: vec![(0.2, 0.3), (0.5, 0.55)],
+            safe_input: vec![(0.6, 0.7)],
+            suspended: Vec::new(),
+        };
+        let svg = shaded(&marks);
+        std::fs::remove_dir_all(&dir).unwrap();
+        let fill = |c: RGBColor| format!("fill=\"#{:02X}{:02X}{:02X}\"", c.0, c.1, c.2);
+        let count = |text: &str, c: RGBColor| text.matches(&fill(c)).count();
+        let (stale, safe, suspended) = (MARK_KINDS[0].1, MARK_KINDS[1].1, MARK_KINDS[2].1);
+        // Two stale intervals in each of the two panels, plus one legend swatch per panel.
+        assert_eq!(
+            count(&svg, stale) - count(&plain, stale),
+            2 * (2 + 1),
+            "{svg}"
+        );
+        assert_eq!(count(&svg, safe) - count(&plain, safe), 2 * (1 + 1));
+        assert_eq!(count(&svg, suspended), count(&plain, suspended));
+        assert!(svg.contains("stale state") && svg.contains("plant safe input"));
+        assert!(!svg.contains("funnel suspended") && !plain.contains("stale state"));
+    }
 }
