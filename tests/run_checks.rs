@@ -90,6 +90,64 @@ fn the_python_plant_on_a_five_bar_scenario_is_refused_before_the_feedforward_sol
 }
 
 #[test]
+fn an_output_directory_this_user_may_not_write_is_refused_in_words() {
+    // SAFETY: plain syscall.
+    let root = unsafe { libc::geteuid() } == 0;
+    let runuser = std::process::Command::new("runuser")
+        .arg("--help")
+        .output()
+        .is_ok();
+    if !common::require(
+        "an_output_directory_this_user_may_not_write_is_refused_in_words",
+        if root && runuser {
+            Ok(())
+        } else {
+            Err("needs root and runuser, to run as another user".into())
+        },
+    ) {
+        return;
+    }
+    // A copy of the binary and the scenario the other user can read, and a directory of root's
+    // (0755) it may not write into.
+    let dir = common::out_dir("check_out_dir_perm");
+    let bin = dir.join("funnelrt");
+    std::fs::copy(common::funnelrt_bin(), &bin).unwrap();
+    let scenario = dir.join("b.toml");
+    std::fs::copy(common::scenario("b-mismatch.toml"), &scenario).unwrap();
+    let closed = dir.join("closed");
+    std::fs::create_dir_all(&closed).unwrap();
+    use std::os::unix::fs::PermissionsExt as _;
+    for (path, mode) in [
+        (dir.parent().unwrap(), 0o755),
+        (dir.as_path(), 0o755),
+        (closed.as_path(), 0o755),
+        (scenario.as_path(), 0o644),
+    ] {
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
+    }
+    let out = std::process::Command::new("runuser")
+        .args(["-u", "nobody", "--"])
+        .arg(&bin)
+        .arg("run")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(closed.join("run"))
+        .output()
+        .unwrap();
+    let err = common::text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(
+        err.matches("this user may not write there").count(),
+        1,
+        "{err}"
+    );
+    assert!(
+        err.contains("--out DIR") && err.contains("closed/run"),
+        "{err}"
+    );
+}
+
+#[test]
 fn the_external_plant_hint_names_the_plant_of_the_scenarios_model() {
     let dir = common::out_dir("check_external_hint");
     let prefix = common::unique_prefix("check_external_hint");

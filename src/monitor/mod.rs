@@ -155,6 +155,9 @@ fn watch_runs(
     screen: &mut Screen,
     mut csv: Option<&mut impl std::io::Write>,
 ) -> anyhow::Result<View> {
+    // A node first: iceoryx2's directory owned by another user is said now, in words, not
+    // after waiting for a run this user could never attach to.
+    drop(services::create_node("funnelrt_monitor")?);
     let mut view = View::default();
     let mut ended: Option<RunningRun> = None;
     let started = Instant::now();

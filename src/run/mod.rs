@@ -168,7 +168,11 @@ fn terminate(child: &Child) {
 
 /// Creates the output directory and removes what an earlier run left in it.
 fn clear_outputs(out: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out)?;
+    std::fs::create_dir_all(out).map_err(|e| output_dir_error(out, &e))?;
+    // A directory this user may not write is said now, not when the first log is written.
+    let probe = out.join(".funnelrt-write-probe");
+    std::fs::write(&probe, b"").map_err(|e| output_dir_error(out, &e))?;
+    let _ = std::fs::remove_file(&probe);
     for stale in [
         "run.csv",
         "summary.json",
@@ -183,6 +187,20 @@ fn clear_outputs(out: &Path) -> anyhow::Result<()> {
         let _ = std::fs::remove_file(out.join(stale));
     }
     Ok(())
+}
+
+/// The refusal of an output directory that cannot be created or written, in words.
+fn output_dir_error(out: &Path, e: &std::io::Error) -> anyhow::Error {
+    let why = match e.kind() {
+        std::io::ErrorKind::PermissionDenied => {
+            "this user may not write there (a clone owned by another user, e.g. root?)"
+        }
+        _ => "it cannot be created or written",
+    };
+    anyhow::anyhow!(
+        "output directory {}: {why} ({e}); choose one with --out DIR",
+        out.display()
+    )
 }
 
 /// Starts the controller process and, unless the plant is external, the plant process, with
