@@ -54,6 +54,8 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     /// The newest state refused as aged and when: to tell a backlog from a shifted sender.
     last_aged: Option<(u64, Nanos)>,
     stale: bool,
+    /// The deadline misses counted when the open stale episode was detected.
+    misses_at_stale: u64,
     done: bool,
     previous_wake: Option<Nanos>,
     counters: Counters,
@@ -117,6 +119,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             received_at: Nanos::ZERO,
             last_aged: None,
             stale: false,
+            misses_at_stale: 0,
             done: false,
             previous_wake: None,
             counters: Counters::default(),
@@ -237,6 +240,10 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             },
         };
         let publish = self.publish_input(cycle, &answered, deadline, now);
+        if self.stale {
+            self.stale_log
+                .count_misses(self.counters.deadline_misses - self.misses_at_stale);
+        }
         let (e_norm, funnel) = self.publish_telemetry(cycle, &answered, deadline, wake, publish);
         self.previous_wake = Some(wake);
         self.log.push(&CycleRecord {
@@ -330,7 +337,9 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                         detected_cycle: cycle,
                         detected_at: deadline,
                         recovered_cycle: None,
+                        deadline_misses: 0,
                     });
+                    self.misses_at_stale = self.counters.deadline_misses;
                 }
             }
         }
