@@ -348,33 +348,45 @@ pub fn run_verdict(
     plant: &PlantCoverage,
     with_feedforward: bool,
 ) -> Result<RunVerdict, CoverageError> {
+    Ok(match &scenario.system {
+        System::Car { model, .. } => run_verdict_of::<_, 2, 0, 1>(
+            &NominalLaw::new::<0>(scenario, model, table)?,
+            scenario,
+            plant,
+            with_feedforward,
+        ),
+        System::FiveBar { model, .. } => run_verdict_of::<_, 5, 2, 2>(
+            &NominalLaw::new::<2>(scenario, model, table)?,
+            scenario,
+            plant,
+            with_feedforward,
+        ),
+    })
+}
+
+/// [`run_verdict`] with the nominal side `law` already built for `scenario`'s model, funnel,
+/// control settings and rate (only the plant section of `scenario` may differ from the one
+/// `law` was built for: its disturbances, noise and limits are read here). `funnelrt sweep
+/// --falsify` builds `law` once per rate and calls this per draw.
+pub fn run_verdict_of<Mo, const N: usize, const L: usize, const M: usize>(
+    law: &NominalLaw<'_, Mo, N, M>,
+    scenario: &Scenario,
+    plant: &PlantCoverage,
+    with_feedforward: bool,
+) -> RunVerdict
+where
+    Mo: funnelrt_shared::model::Model<N, L, M>,
+{
     let rate = scenario.control.rate_hz;
-    let v_std = scenario.plant.noise.v_std;
-    let (sampled, noise, jump) = match &scenario.system {
-        System::Car { model, .. } => {
-            let law = NominalLaw::new::<0>(scenario, model, table)?;
-            (
-                law.sampled(rate, with_feedforward),
-                law.velocity_noise_level::<0>(v_std, rate),
-                law.disturbance_jump_level(),
-            )
-        }
-        System::FiveBar { model, .. } => {
-            let law = NominalLaw::new::<2>(scenario, model, table)?;
-            (
-                law.sampled(rate, with_feedforward),
-                law.velocity_noise_level::<2>(v_std, rate),
-                law.disturbance_jump_level(),
-            )
-        }
-    };
-    Ok(RunVerdict::of(
+    let disturbances = &scenario.plant.disturbances;
+    RunVerdict::of(
         scenario,
         plant,
-        &sampled,
-        noise.map(|l| 3.0 * l),
-        jump,
-    ))
+        &law.sampled(rate, with_feedforward),
+        law.velocity_noise_level::<L>(scenario.plant.noise.v_std, rate)
+            .map(|l| 3.0 * l),
+        law.disturbance_jump_level_under(disturbances),
+    )
 }
 
 /// Puts `verdict` into the summary's certificate (key `run`).

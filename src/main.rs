@@ -288,10 +288,12 @@ struct SweepArgs {
     #[arg(long)]
     doc: Option<PathBuf>,
     /// Falsification sweep: every draw also draws its initial offset anywhere inside 0.9 ε0, a
-    /// velocity noise level up to 1e-3 and a control rate from 50 to 1000 Hz; fb and ff+fb rows
-    /// carry the run certificate's verdict (columns rate_hz, v_std, level_breaches,
-    /// held_levels, covered, refused_by: the first claim that fails), and sweep.json counts the covered-but-failed runs (must be 0)
-    /// and the covered share of the runs that held the funnel and every level.
+    /// velocity noise level up to 1e-3, a control rate from the R10 grid 50..1000 Hz and, with
+    /// the range set's falsify_disturbance, a step or pulse on any coordinate; fb and ff+fb rows
+    /// carry the run certificate's verdict (columns rate_hz, v_std, added_*, level_breaches,
+    /// held_levels, covered, refused_by: the first claim that fails), and sweep.json counts the
+    /// covered-but-failed runs (must be 0), the covered share of the runs that held the funnel
+    /// and every level, and which claim refused how many runs (refused_by).
     #[arg(long)]
     falsify: bool,
 }

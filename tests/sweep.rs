@@ -7,11 +7,13 @@ use std::path::Path;
 mod common;
 
 use common::{funnelrt, out_dir, scenario, text};
+use funnelrt::coverage::{run_verdict, scenario_coverage};
 use funnelrt::sweep::draw::draw;
 use funnelrt::sweep::report;
 use funnelrt::sweep::stats::{DrawStats, Outcome};
-use funnelrt::sweep::{PreparedSweep, SweepSettings, run_sweep};
+use funnelrt::sweep::{PreparedSweep, SweepSettings, falsified_scenario, run_sweep};
 use funnelrt_controller::choice::ControllerChoice;
+use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::scenario::{InitialState, Scenario, ScenarioError, System};
@@ -395,6 +397,36 @@ fn a_falsify_sweep_draws_offsets_noise_and_rates_and_counts_covered_but_failed_f
                 "{c}: {f}"
             );
         }
+        // The refusal table counts every run not covered once, by its first failing claim.
+        let refused = f["refused_by"].as_array().unwrap();
+        let sum = |key: &str| -> u64 { refused.iter().map(|r| r[key].as_u64().unwrap()).sum() };
+        assert_eq!(
+            sum("all"),
+            (n_runs(&controllers, c) - n_cov) as u64,
+            "{c}: {f}"
+        );
+        assert_eq!(sum("held"), (n_held - n_cov_held) as u64, "{c}: {f}");
+    }
+    // Every draw adds a step or pulse inside the file's falsify_disturbance.
+    let added = plain
+        .falsify_disturbance
+        .as_ref()
+        .expect("b-mismatch wide has one");
+    for d in &result.draws {
+        let a = d.falsified.unwrap().added.expect("an added disturbance");
+        let amplitude = added.amplitudes[a.step.coordinate];
+        assert!(amplitude > 0.0 && a.step.value.abs() <= amplitude, "{a:?}");
+        assert!(
+            (added.t_start[0]..=added.t_start[1]).contains(&a.step.t_start),
+            "{a:?}"
+        );
+        if let Some(t_end) = a.t_end {
+            let width = t_end - a.step.t_start;
+            assert!(
+                (added.pulse_width[0] - 1e-12..=added.pulse_width[1] + 1e-12).contains(&width),
+                "{a:?}"
+            );
+        }
     }
     // The counting itself: a covered run that breached a level is covered-but-failed.
     let mut stats = DrawStats {
@@ -410,4 +442,111 @@ fn a_falsify_sweep_draws_offsets_noise_and_rates_and_counts_covered_but_failed_f
     let mut o = Outcome::new(stats, None);
     o.covered = Some(true);
     assert!(o.held_levels() && !o.covered_but_failed());
+}
+
+/// Rows of controller `c` in the CSV's controller column.
+fn n_runs(controllers: &[&str], c: &str) -> usize {
+    controllers.iter().filter(|&&x| x == c).count()
+}
+
+#[test]
+fn a_falsify_row_carries_the_verdict_the_certificate_gives_the_draws_own_scenario() {
+    // The sweep sets each law and the certificate's nominal side up once per rate and the plant
+    // coverage once per draw; the verdict must be the one `funnelrt simulate` computes from
+    // scratch for the draw's scenario (scenario_coverage + run_verdict), up to the first
+    // sample's check of (I), which only the run knows.
+    let s = load("b-mismatch.toml");
+    let settings = SweepSettings {
+        draws: 6,
+        seed: 11,
+        controllers: vec![ControllerChoice::Fb, ControllerChoice::FfFb],
+        falsify: true,
+        ..settings()
+    };
+    let result = run_sweep(&s, &settings).unwrap();
+    let table = table_for_run(&s, &FeedforwardOptions::default()).unwrap();
+    let mut judged = 0;
+    for row in &result.rows {
+        let d = &result.draws[row.draw];
+        let drawn = falsified_scenario(&s, &result.ranges, d).unwrap();
+        let added: Vec<_> = d.falsified.unwrap().added.unwrap().steps().collect();
+        assert!(
+            drawn.plant.disturbances.ends_with(&added),
+            "draw {}",
+            d.index
+        );
+        let o = &row.outcome;
+        if o.refused_by == Some("setup") {
+            assert!(
+                scenario_coverage(&drawn, &table).is_err(),
+                "draw {}: the sweep's setup refused, the certificate's did not",
+                d.index
+            );
+            continue;
+        }
+        let plant = scenario_coverage(&drawn, &table).unwrap().unwrap();
+        let with_ff = row.controller == ControllerChoice::FfFb;
+        let verdict = run_verdict(&drawn, &table, &plant, with_ff).unwrap();
+        let first = verdict
+            .claims
+            .iter()
+            .find(|c| !c.holds)
+            .map(|c| c.hypothesis.split(' ').next().unwrap());
+        let label = o.refused_by;
+        let context = format!(
+            "draw {} {}: row {label:?}, certificate {first:?}",
+            d.index, row.controller
+        );
+        if verdict.covered {
+            assert!(matches!(label, None | Some("(I)")), "{context}");
+        } else {
+            assert_eq!(o.covered, Some(false), "{context}");
+            assert!(
+                label == Some(first.unwrap_or("plant")) || label == Some("(I)"),
+                "{context}"
+            );
+        }
+        assert_eq!(
+            o.covered == Some(true),
+            verdict.covered && label.is_none(),
+            "{context}"
+        );
+        judged += 1;
+    }
+    assert!(judged > 0, "no row reached the certificate");
+}
+
+#[test]
+#[ignore = "covered but failed (issue 23): B-mismatch wide falsify seed 1 draw 619, a 15.4 mm \
+            start with a distal-link step, is certified covered and the tip leaves the funnel \
+            (min margin -0.30, no level breached); fails until the certificate refuses it"]
+fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
+    let s = load("b-mismatch.toml");
+    let ranges = s.sweep.as_ref().unwrap().ranges(RangeSet::Wide).unwrap();
+    let d = funnelrt::sweep::draw::falsified(
+        draw(ranges, 1, 619, true),
+        1,
+        s.funnel.eps0,
+        true,
+        ranges.falsify_disturbance.as_ref(),
+    );
+    let mut drawn = falsified_scenario(&s, ranges, &d).unwrap();
+    drawn.plant.initial = InitialState::TipOffset {
+        tip_offset: d.offset,
+    };
+    let dir = out_dir("sweep-falsify-619");
+    let summary =
+        funnelrt::simulate::simulate_scenario(&drawn, ControllerChoice::Fb, &dir).unwrap();
+    let covered = summary
+        .certificate
+        .as_ref()
+        .and_then(|c| c["covered"].as_bool())
+        == Some(true);
+    let held = summary.first_exit.is_none() && summary.funnel_breaches == 0;
+    assert!(
+        !covered || held,
+        "covered, but first exit {:?}, {} level breaches",
+        summary.first_exit,
+        summary.funnel_breaches
+    );
 }

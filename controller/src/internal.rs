@@ -308,18 +308,36 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         eta: (&Vector<K>, &Vector<K>),
         q_guess: &Vector<N>,
     ) -> Result<(Vector<N>, Vector<N>), InternalError> {
-        let (q, mut jac) = self.recover_configuration(model, y, eta.0, q_guess)?;
+        let (q, jac) = self.recover_configuration(model, y, eta.0, q_guess)?;
+        let v = self.recover_velocity(model, &q, jac, dy, eta.1)?;
+        Ok((q, v))
+    }
+
+    /// The velocity half of [`Self::recover`]: v from [G; h'; N M] v = (0, y', η2) at the
+    /// configuration `q`, with `jac` the chart Jacobian [`Self::recover_configuration`] returned
+    /// with it. Split off so that a caller that moves only (y', η2) (the coverage's difference
+    /// quotients) solves for q once.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn recover_velocity<const L: usize, const M: usize>(
+        &self,
+        model: &impl Model<N, L, M>,
+        q: &Vector<N>,
+        mut jac: Matrix<N, N>,
+        dy: &Vector<M>,
+        eta2: &Vector<K>,
+    ) -> Result<Vector<N>, InternalError> {
         let mut mass = Matrix::<N, N>::zeros();
-        model.mass_matrix(&q, &mut mass);
+        model.mass_matrix(q, &mut mass);
         jac.view_mut((L + M, 0), (K, N))
             .copy_from(&(self.momentum * mass));
         let mut rhs = Vector::<N>::zeros();
         rhs.rows_mut(L, M).copy_from(dy);
-        rhs.rows_mut(L + M, K).copy_from(eta.1);
-        let v = solve_vector(&jac, &rhs).ok_or(InternalError::ChartSingular {
+        rhs.rows_mut(L + M, K).copy_from(eta2);
+        solve_vector(&jac, &rhs).ok_or(InternalError::ChartSingular {
             condition: condition_number(&jac),
-        })?;
-        Ok((q, v))
+        })
     }
 }
 

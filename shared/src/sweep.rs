@@ -12,6 +12,11 @@
 //!   angle, assembled in the drawn plant's geometry; car: the car position starts displaced by
 //!   a value uniform in [−initial_offset, initial_offset] (m) from the scenario's initial state.
 //!
+//! - `falsify_disturbance` (optional, read by `funnelrt sweep --falsify` only): amplitudes per
+//!   coordinate, actuated or not, a switch-on interval and a pulse-width interval; a
+//!   falsification draw adds a step or a pulse on one of those coordinates
+//!   ([`FalsifyDisturbanceRange`]).
+//!
 //! Every draw also gets a fresh noise seed. Validated once, at load, like the rest of the
 //! scenario: an error names the file, the field and the allowed range.
 
@@ -61,6 +66,24 @@ struct RawRanges {
     disturbance: Option<DisturbanceRange>,
     #[serde(default)]
     initial_offset: f64,
+    falsify_disturbance: Option<FalsifyDisturbanceRange>,
+}
+
+/// The disturbance a falsification draw (`funnelrt sweep --falsify`) adds to the range set's:
+/// on one coordinate of the model, actuated or not (drawn uniformly among those with a
+/// non-zero amplitude), a step or a pulse (each with probability ½) of a value uniform in
+/// [−amplitude, amplitude], switched on at a time uniform in `t_start`; a pulse is switched off
+/// again after a width uniform in `pulse_width`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FalsifyDisturbanceRange {
+    /// Largest |value| per generalized coordinate (N or N·m), one per coordinate of the model;
+    /// 0 never draws that coordinate; at least one positive.
+    pub amplitudes: Vec<f64>,
+    /// Interval of the switch-on time (s).
+    pub t_start: [f64; 2],
+    /// Interval of a pulse's width (s), 0 < width.
+    pub pulse_width: [f64; 2],
 }
 
 /// The relative range of one plant parameter.
@@ -95,6 +118,8 @@ pub struct SweepRanges {
     pub disturbance: Option<DisturbanceRange>,
     /// Largest initial offset (m): tip distance (five-bar) or car position (car).
     pub initial_offset: f64,
+    /// The disturbance a falsification draw adds, if the range set has one.
+    pub falsify_disturbance: Option<FalsifyDisturbanceRange>,
 }
 
 /// A validated `[sweep]` section.
@@ -107,6 +132,14 @@ pub struct SweepSpec {
     plant_params: toml::Table,
 }
 
+/// The number n of generalized coordinates of the system's model.
+fn coordinate_count(system: &System) -> usize {
+    match system {
+        System::Car { .. } => crate::model::car::N,
+        System::FiveBar { .. } => crate::model::fivebar::N,
+    }
+}
+
 /// The disturbance range of section `section`: coordinates of the model, a non-negative
 /// amplitude, an ordered start interval.
 fn check_disturbance(
@@ -114,10 +147,7 @@ fn check_disturbance(
     system: &System,
     section: &str,
 ) -> Result<(), ParamError> {
-    let n = match system {
-        System::Car { .. } => crate::model::car::N,
-        System::FiveBar { .. } => crate::model::fivebar::N,
-    };
+    let n = coordinate_count(system);
     if d.coordinates.is_empty() {
         return Err(ParamError::new(
             format!("{section}.coordinates"),
@@ -140,6 +170,55 @@ fn check_disturbance(
             b,
             "finite, t_start[0] <= t_start[1] (s)",
         ));
+    }
+    Ok(())
+}
+
+/// The falsification disturbance of section `section`: one non-negative amplitude per
+/// coordinate of the model, at least one positive; ordered finite intervals, positive widths.
+fn check_falsify_disturbance(
+    d: &FalsifyDisturbanceRange,
+    system: &System,
+    section: &str,
+) -> Result<(), ParamError> {
+    let n = coordinate_count(system);
+    if d.amplitudes.len() != n {
+        return Err(ParamError::new(
+            format!("{section}.amplitudes"),
+            d.amplitudes.len() as f64,
+            "one amplitude per generalized coordinate of the model (its length n)",
+        ));
+    }
+    if let Some((i, &a)) = d
+        .amplitudes
+        .iter()
+        .enumerate()
+        .find(|(_, a)| !(a.is_finite() && **a >= 0.0))
+    {
+        return Err(ParamError::new(
+            format!("{section}.amplitudes[{i}]"),
+            a,
+            ">= 0 (N or N m)",
+        ));
+    }
+    if !d.amplitudes.iter().any(|&a| a > 0.0) {
+        return Err(ParamError::new(
+            format!("{section}.amplitudes"),
+            0.0,
+            "at least one positive amplitude (N or N m)",
+        ));
+    }
+    for (field, [a, b], low) in [
+        ("t_start", d.t_start, f64::NEG_INFINITY),
+        ("pulse_width", d.pulse_width, 0.0),
+    ] {
+        if !(a.is_finite() && b.is_finite() && a > low && a <= b) {
+            return Err(ParamError::new(
+                format!("{section}.{field}[1]"),
+                b,
+                "finite, [0] <= [1] (s); a width above 0",
+            ));
+        }
     }
     Ok(())
 }
@@ -246,10 +325,15 @@ impl SweepSpec {
         }
         check_nonnegative("initial_offset", raw.initial_offset)
             .map_err(|e| range_err(e.in_section(&section)))?;
+        if let Some(d) = &raw.falsify_disturbance {
+            check_falsify_disturbance(d, system, &format!("{section}.falsify_disturbance"))
+                .map_err(range_err)?;
+        }
         Ok(SweepRanges {
             params: ranges,
             disturbance: raw.disturbance,
             initial_offset: raw.initial_offset,
+            falsify_disturbance: raw.falsify_disturbance,
         })
     }
 

@@ -4,7 +4,7 @@
 
 use funnelrt_plant::noise::GaussianNoise;
 use funnelrt_shared::scenario::Disturbance;
-use funnelrt_shared::sweep::SweepRanges;
+use funnelrt_shared::sweep::{FalsifyDisturbanceRange, SweepRanges};
 
 /// One drawn plant variant.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,8 +32,33 @@ pub struct Draw {
 pub struct Falsified {
     /// Standard deviation of the velocity sensor noise, uniform in [0, [`MAX_V_STD`]].
     pub v_std: f64,
-    /// Control rate (Hz), a whole number uniform in [`RATE_HZ`].
+    /// Control rate (Hz), one of [`RATE_GRID_HZ`] (each equally likely).
     pub rate_hz: f64,
+    /// The step or pulse added on any coordinate, when the range set has a
+    /// `falsify_disturbance`.
+    pub added: Option<AddedDisturbance>,
+}
+
+/// A falsification draw's added disturbance: a step, or a pulse (the step switched off again).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AddedDisturbance {
+    /// The coordinate, the value and the switch-on time.
+    pub step: Disturbance,
+    /// A pulse's switch-off time (s); `None` for a step.
+    pub t_end: Option<f64>,
+}
+
+impl AddedDisturbance {
+    /// As the plant's constant disturbances: the step, and for a pulse the opposite step at its
+    /// end (the plant sums the disturbances switched on).
+    pub fn steps(&self) -> impl Iterator<Item = Disturbance> {
+        let off = self.t_end.map(|t_start| Disturbance {
+            value: -self.step.value,
+            t_start,
+            ..self.step
+        });
+        std::iter::once(self.step).chain(off)
+    }
 }
 
 /// Share of the funnel's initial radius ε0 inside which a falsification draw puts the initial
@@ -43,16 +68,28 @@ pub const OFFSET_SHARE: f64 = 0.9;
 /// The largest velocity noise standard deviation a falsification draw draws.
 pub const MAX_V_STD: f64 = 1e-3;
 
-/// The control rates (Hz) a falsification draw draws from.
-pub const RATE_HZ: [f64; 2] = [50.0, 1000.0];
+/// The control rates (Hz) a falsification draw draws from: the R10 preferred numbers from 50
+/// to 1000 Hz (ten per decade, about 26 % apart). A grid, not a continuum, so that a sweep sets
+/// the law up once per rate (fourteen designs) instead of once per draw; the grid's steps are
+/// finer than the spread of the lowest admissible rates the certificate compares with.
+pub const RATE_GRID_HZ: [f64; 14] = [
+    50.0, 63.0, 80.0, 100.0, 125.0, 160.0, 200.0, 250.0, 315.0, 400.0, 500.0, 630.0, 800.0, 1000.0,
+];
 
 /// Salt of the falsification stream, so that the plain draw's values stay those of `draw`.
 const FALSIFY_SALT: u64 = 0xF415_1F1E_D5EE_D000;
 
 /// Draw `plain` made a falsification draw: its initial offset redrawn inside
-/// [`OFFSET_SHARE`]·`eps0` and a velocity noise level and control rate drawn, from a second
-/// stream of (seed, index) so that the plain values are unchanged.
-pub fn falsified(mut plain: Draw, seed: u64, eps0: f64, planar: bool) -> Draw {
+/// [`OFFSET_SHARE`]·`eps0`, a velocity noise level, a control rate and, with `added`, a step or
+/// pulse on any coordinate drawn, from a second stream of (seed, index) so that the plain
+/// values are unchanged.
+pub fn falsified(
+    mut plain: Draw,
+    seed: u64,
+    eps0: f64,
+    planar: bool,
+    added: Option<&FalsifyDisturbanceRange>,
+) -> Draw {
     let mut rng = GaussianNoise::new(stream_seed(seed ^ FALSIFY_SALT, plain.index));
     let reach = OFFSET_SHARE * eps0;
     plain.offset = if planar {
@@ -64,7 +101,30 @@ pub fn falsified(mut plain: Draw, seed: u64, eps0: f64, planar: bool) -> Draw {
     };
     plain.falsified = Some(Falsified {
         v_std: between(0.0, MAX_V_STD, rng.uniform_open0()),
-        rate_hz: between(RATE_HZ[0], RATE_HZ[1], rng.uniform_open0()).round(),
+        rate_hz: RATE_GRID_HZ[grid_index(rng.uniform_open0(), RATE_GRID_HZ.len())],
+        added: added.map(|range| {
+            let drawn: Vec<usize> = (0..range.amplitudes.len())
+                .filter(|&i| range.amplitudes[i] > 0.0)
+                .collect();
+            let coordinate = drawn[grid_index(rng.uniform_open0(), drawn.len())];
+            let amplitude = range.amplitudes[coordinate];
+            let value = between(-amplitude, amplitude, rng.uniform_open0());
+            let t_start = between(range.t_start[0], range.t_start[1], rng.uniform_open0());
+            let pulse = rng.uniform_open0() <= 0.5;
+            let width = between(
+                range.pulse_width[0],
+                range.pulse_width[1],
+                rng.uniform_open0(),
+            );
+            AddedDisturbance {
+                step: Disturbance {
+                    coordinate,
+                    value,
+                    t_start,
+                },
+                t_end: pulse.then_some(t_start + width),
+            }
+        }),
     });
     plain
 }
@@ -73,6 +133,11 @@ pub fn falsified(mut plain: Draw, seed: u64, eps0: f64, planar: bool) -> Draw {
 /// sweep seed (the stream's own SplitMix64 seeding decorrelates neighbouring seeds).
 fn stream_seed(seed: u64, index: usize) -> u64 {
     seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// The index in 0..`len` that `u` in (0, 1] picks, each equally likely.
+fn grid_index(u: f64, len: usize) -> usize {
+    ((u * len as f64).ceil() as usize).clamp(1, len) - 1
 }
 
 /// Uniform in [lo, hi] from `u` in (0, 1].
@@ -97,9 +162,9 @@ pub fn draw(ranges: &SweepRanges, seed: u64, index: usize, planar: bool) -> Draw
         })
         .collect();
     let disturbance = ranges.disturbance.as_ref().map(|d| {
-        let pick = (rng.uniform_open0() * d.coordinates.len() as f64).ceil() as usize;
+        let pick = grid_index(rng.uniform_open0(), d.coordinates.len());
         Disturbance {
-            coordinate: d.coordinates[pick.clamp(1, d.coordinates.len()) - 1],
+            coordinate: d.coordinates[pick],
             value: between(-d.amplitude, d.amplitude, rng.uniform_open0()),
             t_start: between(d.t_start[0], d.t_start[1], rng.uniform_open0()),
         }

@@ -17,19 +17,23 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use funnelrt_controller::choice::{ControllerChoice, ControllerError, LawPrototype, law_prototype};
+use funnelrt_controller::funnel::coverage::{NominalLaw, ROW_STRIDE};
 use funnelrt_controller::funnel::setup::InternalModel;
 use funnelrt_controller::run_table::{FeedforwardOptions, FeedforwardSetupError, table_for_run};
 use funnelrt_plant::initial::{InitialStateError, car_initial, fivebar_initial};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::reference::Reference;
-use funnelrt_shared::scenario::{InitialState, PlantSpec, Scenario, System, rest_output};
+use funnelrt_shared::scenario::{
+    FeedbackLaw, InitialState, PlantSpec, Scenario, System, rest_output,
+};
 use funnelrt_shared::sweep::{RangeSet, SweepRanges};
 use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::timing::Timing;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
+use crate::coverage::run_verdict_of;
 use crate::simulate::run_loop;
 use draw::Draw;
 use stats::{DrawStats, Outcome};
@@ -195,7 +199,13 @@ impl<'a> PreparedSweep<'a> {
             .map(|i| {
                 let plain = draw::draw(&ranges, settings.seed, i, planar);
                 if settings.falsify {
-                    draw::falsified(plain, settings.seed, eps0, planar)
+                    draw::falsified(
+                        plain,
+                        settings.seed,
+                        eps0,
+                        planar,
+                        ranges.falsify_disturbance.as_ref(),
+                    )
                 } else {
                     plain
                 }
@@ -293,36 +303,45 @@ struct Context<'a> {
     bar: &'a ProgressBar,
 }
 
+/// The set-up of a falsification sweep at one rate of [`draw::RATE_GRID_HZ`]: what does not
+/// depend on the draw's plant, disturbances, offset or noise, built once and shared by every
+/// draw at that rate.
+struct RateDesign<'m, Mo, const N: usize, const M: usize> {
+    /// The scenario at this rate (its `[plant]` is replaced per draw).
+    scenario: Scenario,
+    /// Each controller's law, in the sweep's order; `None` where its setup refuses the rate.
+    laws: Vec<Option<Box<dyn LawPrototype<N, M>>>>,
+    /// The nominal side of the run certificate at this rate; `None` for a minimum-phase law or
+    /// when the estimate cannot be set up (the draw is then not covered).
+    nominal: Option<NominalLaw<'m, Mo, N, M>>,
+}
+
+/// A draw's plant model and initial state (q, v), or why it cannot be formed.
+type DrawnPlant<Mo, const N: usize> = Result<(Mo, (Vector<N>, Vector<N>)), String>;
+
 impl Context<'_> {
-    /// Sets every controller up once against the nominal `model` and runs every draw with each
-    /// of them in parallel; `plant_of` turns a draw's system into the plant model and its
-    /// initial state (or says why it cannot).
+    /// Sets every controller up once against the nominal `model` (a falsification sweep: once
+    /// per drawn rate) and runs every draw with each of them in parallel; `plant_of` turns a
+    /// draw's system into the plant model and its initial state (or says why it cannot).
     fn run<Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         model: &Mo,
         rest: &Vector<N>,
         draws: &[Draw],
-        plant_of: impl Fn(System, &Draw) -> Result<(Mo, (Vector<N>, Vector<N>)), String> + Sync,
+        plant_of: impl Fn(System, &Draw) -> DrawnPlant<Mo, N> + Sync,
     ) -> Result<Vec<Row>, SweepError>
     where
         Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
     {
         let reference = self.scenario.reference(rest_output(model, rest));
+        if self.settings.falsify {
+            return Ok(self.run_falsify::<Mo, N, L, M>(model, &reference, draws, plant_of));
+        }
         let laws = self
-            .settings
-            .controllers
-            .iter()
-            .map(|&choice| {
-                law_prototype(
-                    choice,
-                    self.scenario,
-                    model,
-                    &reference,
-                    Some(self.table),
-                    &FeedforwardOptions::default(),
-                )
-                .map_err(|source| SweepError::Controller { choice, source })
-            })
+            .laws_for(self.scenario, model, &reference)
+            .into_iter()
+            .zip(&self.settings.controllers)
+            .map(|(law, &choice)| law.map_err(|source| SweepError::Controller { choice, source }))
             .collect::<Result<Vec<_>, _>>()?;
         let per_draw = laws.len();
         Ok((0..draws.len() * per_draw)
@@ -330,21 +349,11 @@ impl Context<'_> {
             .map(|job| {
                 let (d, c) = (job / per_draw, job % per_draw);
                 let draw = &draws[d];
-                let choice = self.settings.controllers[c];
-                let outcome = if self.settings.falsify {
-                    self.run_falsified(draw, choice, model, &reference, |s| plant_of(s, draw))
-                } else {
-                    let spec = self.plant_spec(draw);
-                    self.run_one(
-                        self.scenario,
-                        spec,
-                        draw,
-                        laws[c].as_ref(),
-                        &reference,
-                        |s| plant_of(s, draw),
-                    )
-                    .0
-                };
+                let spec = plant_spec(self.scenario, draw);
+                let plant =
+                    drawn_system(self.scenario, self.ranges, draw).and_then(|s| plant_of(s, draw));
+                let (outcome, _) =
+                    self.run_one(self.scenario, &spec, plant, laws[c].as_ref(), &reference);
                 self.bar.inc(1);
                 Row {
                     draw: d,
@@ -355,115 +364,215 @@ impl Context<'_> {
             .collect())
     }
 
-    /// One draw of a falsification sweep with one controller: the scenario made the draw's
-    /// (drawn plant, disturbance, noise level, rate), the law set up for that rate, the run,
-    /// and for a funnel controller the run certificate's verdict as `funnelrt simulate` gives
-    /// it (plant coverage, the run's claims, the first sample's initial check).
+    /// The falsification sweep: the laws and the certificate's nominal side set up once per
+    /// rate the draws use, then every draw in parallel, its controllers in turn sharing the
+    /// draw's plant coverage.
+    fn run_falsify<Mo, const N: usize, const L: usize, const M: usize>(
+        &self,
+        model: &Mo,
+        reference: &Reference<M>,
+        draws: &[Draw],
+        plant_of: impl Fn(System, &Draw) -> DrawnPlant<Mo, N> + Sync,
+    ) -> Vec<Row>
+    where
+        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+    {
+        let used = |rate: f64| {
+            draws
+                .iter()
+                .any(|d| d.falsified.is_some_and(|f| f.rate_hz == rate))
+        };
+        let designs: Vec<Option<RateDesign<'_, Mo, N, M>>> = draw::RATE_GRID_HZ
+            .par_iter()
+            .map(|&rate| {
+                used(rate).then(|| self.rate_design::<Mo, N, L, M>(rate, model, reference))
+            })
+            .collect();
+        let per_draw: Vec<Vec<Row>> = draws
+            .par_iter()
+            .enumerate()
+            .map(|(d, draw)| {
+                let outcomes = self
+                    .run_falsified::<Mo, N, L, M>(draw, &designs, reference, |s| plant_of(s, draw));
+                self.bar.inc(outcomes.len() as u64);
+                outcomes
+                    .into_iter()
+                    .zip(&self.settings.controllers)
+                    .map(|(outcome, &controller)| Row {
+                        draw: d,
+                        controller,
+                        outcome,
+                    })
+                    .collect()
+            })
+            .collect();
+        per_draw.into_iter().flatten().collect()
+    }
+
+    /// Each controller's law set up for `scenario` (the sweep's, or at a falsification rate)
+    /// against the nominal `model`, in the sweep's order.
+    fn laws_for<Mo, const N: usize, const L: usize, const M: usize>(
+        &self,
+        scenario: &Scenario,
+        model: &Mo,
+        reference: &Reference<M>,
+    ) -> Vec<Result<Box<dyn LawPrototype<N, M>>, ControllerError>>
+    where
+        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+    {
+        let options = FeedforwardOptions::default();
+        self.settings
+            .controllers
+            .iter()
+            .map(|&choice| {
+                law_prototype(
+                    choice,
+                    scenario,
+                    model,
+                    reference,
+                    Some(self.table),
+                    &options,
+                )
+            })
+            .collect()
+    }
+
+    /// The scenario at `rate` (Hz), each controller's law for it and the certificate's nominal
+    /// side for it.
+    fn rate_design<'m, Mo, const N: usize, const L: usize, const M: usize>(
+        &self,
+        rate: f64,
+        model: &'m Mo,
+        reference: &Reference<M>,
+    ) -> RateDesign<'m, Mo, N, M>
+    where
+        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+    {
+        let mut scenario = self.scenario.clone();
+        scenario.control.rate_hz = rate;
+        let laws = self
+            .laws_for(&scenario, model, reference)
+            .into_iter()
+            .map(Result::ok)
+            .collect();
+        let nominal = (scenario.control.law == FeedbackLaw::NonMinimumPhase)
+            .then(|| NominalLaw::new::<L>(&scenario, model, self.table).ok())
+            .flatten();
+        RateDesign {
+            scenario,
+            laws,
+            nominal,
+        }
+    }
+
+    /// One draw of a falsification sweep with every controller, in the sweep's order: the
+    /// scenario made the draw's (drawn plant, disturbances, noise level, rate), each law as set
+    /// up for that rate, the run, and for a funnel controller the run certificate's verdict as
+    /// `funnelrt simulate` gives it (plant coverage, the run's claims, the first sample's
+    /// initial check), the plant coverage computed once for the draw.
     fn run_falsified<Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         draw: &Draw,
-        choice: ControllerChoice,
-        model: &Mo,
+        designs: &[Option<RateDesign<'_, Mo, N, M>>],
         reference: &Reference<M>,
-        plant_of: impl Fn(System) -> Result<(Mo, (Vector<N>, Vector<N>)), String>,
-    ) -> Outcome
+        plant_of: impl Fn(System) -> DrawnPlant<Mo, N>,
+    ) -> Vec<Outcome>
     where
         Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
     {
         let falsified = draw
             .falsified
             .expect("a falsify sweep makes falsified draws");
-        let mut scenario = self.scenario.clone();
-        scenario.control.rate_hz = falsified.rate_hz;
-        scenario.plant = self.plant_spec(draw);
-        scenario.plant.noise.v_std = falsified.v_std;
-        let t0 = Timing::of(&scenario).t0.as_secs_f64();
+        let design = draw::RATE_GRID_HZ
+            .iter()
+            .position(|&r| r == falsified.rate_hz)
+            .and_then(|i| designs[i].as_ref())
+            .expect("a design for every drawn rate");
+        let t0 = Timing::of(&design.scenario).t0.as_secs_f64();
         let failed = || Outcome::new(DrawStats::default(), Some(t0));
-        let Ok(system) = self
-            .scenario
-            .sweep
-            .as_ref()
-            .expect("checked by run_sweep")
-            .plant_system(&self.scenario.system, &self.drawn_params(draw))
-        else {
-            return failed();
+        let controllers = &self.settings.controllers;
+        let Ok(scenario) = falsified_scenario(&design.scenario, self.ranges, draw) else {
+            return vec![failed(); controllers.len()];
         };
-        scenario.system = system;
-        let options = FeedforwardOptions::default();
-        let Ok(law) = law_prototype(
-            choice,
-            &scenario,
-            model,
-            reference,
-            Some(self.table),
-            &options,
-        ) else {
-            // A law that refuses the draw's setup runs nothing and covers nothing.
-            let mut outcome = failed();
-            outcome.covered = Some(false);
-            outcome.refused_by = Some("setup");
-            return outcome;
-        };
-        let spec = scenario.plant.clone();
-        let (mut outcome, certificate) =
-            self.run_one(&scenario, spec, draw, law.as_ref(), reference, plant_of);
-        if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
-            let with_ff = choice == ControllerChoice::FfFb;
-            let verdict = crate::coverage::scenario_coverage(&scenario, self.table)
-                .ok()
-                .flatten()
-                .and_then(|plant| {
-                    crate::coverage::run_verdict(&scenario, self.table, &plant, with_ff).ok()
-                })
-                .map(|v| v.with_initial(certificate.as_ref()));
-            // No verdict (a minimum-phase law or an estimate that failed): not covered.
-            outcome.covered = Some(verdict.as_ref().is_some_and(|v| v.covered));
-            outcome.refused_by = match &verdict {
-                Some(v) if v.covered => None,
-                Some(v) => Some(
-                    v.claims
-                        .iter()
-                        .find(|c| !c.holds)
-                        .map_or("plant", |c| claim_label(c.hypothesis)),
-                ),
-                None => Some("no verdict"),
-            };
-        }
-        outcome
+        let plant = plant_of(scenario.system.clone());
+        let mut coverage = None;
+        controllers
+            .iter()
+            .zip(&design.laws)
+            .map(|(&choice, law)| {
+                let Some(law) = law else {
+                    // A law that refuses the draw's setup runs nothing and covers nothing.
+                    let mut outcome = failed();
+                    outcome.covered = Some(false);
+                    outcome.refused_by = Some("setup");
+                    return outcome;
+                };
+                let (mut outcome, certificate) = self.run_one(
+                    &scenario,
+                    &scenario.plant,
+                    plant.clone(),
+                    law.as_ref(),
+                    reference,
+                );
+                if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
+                    let with_ff = choice == ControllerChoice::FfFb;
+                    // The true plant's coverage, once per draw (it does not depend on the
+                    // controller).
+                    let verdict = design.nominal.as_ref().zip(plant.as_ref().ok()).map(
+                        |(nominal, (truth, _))| {
+                            let covers = coverage.get_or_insert_with(|| {
+                                nominal.coverage_under::<L>(
+                                    truth,
+                                    &scenario.plant.disturbances,
+                                    ROW_STRIDE,
+                                )
+                            });
+                            run_verdict_of::<Mo, N, L, M>(nominal, &scenario, covers, with_ff)
+                                .with_initial(certificate.as_ref())
+                        },
+                    );
+                    // No verdict (a minimum-phase law or an estimate that failed): not covered.
+                    outcome.covered = Some(verdict.as_ref().is_some_and(|v| v.covered));
+                    outcome.refused_by = match &verdict {
+                        Some(v) if v.covered => None,
+                        Some(v) => Some(
+                            v.claims
+                                .iter()
+                                .find(|c| !c.holds)
+                                .map_or("plant", |c| claim_label(c.hypothesis)),
+                        ),
+                        None => Some("no verdict"),
+                    };
+                }
+                outcome
+            })
+            .collect()
     }
 
-    /// One draw with one law on `scenario` (the sweep's own, or a falsification draw's) with
-    /// the plant spec `spec`: the outcome and the law's certificate at the end of the run.
+    /// One run of `law` on `scenario` (the sweep's own, or a falsification draw's) with the
+    /// plant spec `spec` and the drawn plant `plant`: the outcome and the law's certificate at
+    /// the end of the run.
     fn run_one<Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         scenario: &Scenario,
-        spec: PlantSpec,
-        draw: &Draw,
+        spec: &PlantSpec,
+        plant: DrawnPlant<Mo, N>,
         law: &dyn LawPrototype<N, M>,
         reference: &Reference<M>,
-        plant_of: impl Fn(System) -> Result<(Mo, (Vector<N>, Vector<N>)), String>,
     ) -> (Outcome, Option<serde_json::Value>)
     where
         Mo: Model<N, L, M>,
     {
         let timing = Timing::of(scenario);
         let t0 = timing.t0.as_secs_f64();
-        let setup = self
-            .scenario
-            .sweep
-            .as_ref()
-            .expect("checked by run_sweep")
-            .plant_system(&self.scenario.system, &self.drawn_params(draw))
+        let setup = plant.and_then(|(plant, (q, v))| {
+            SimulatedPlant::<Mo, N, L, M>::new(
+                plant,
+                &PlantConfig::from_spec(spec),
+                PlantState { t: timing.t0, q, v },
+            )
             .map_err(|e| e.to_string())
-            .and_then(plant_of)
-            .and_then(|(plant, (q, v))| {
-                SimulatedPlant::<Mo, N, L, M>::new(
-                    plant,
-                    &PlantConfig::from_spec(&spec),
-                    PlantState { t: timing.t0, q, v },
-                )
-                .map_err(|e| e.to_string())
-            });
+        });
         let mut plant = match setup {
             Ok(plant) => plant,
             Err(_) => return (Outcome::new(DrawStats::default(), Some(t0)), None),
@@ -483,26 +592,55 @@ impl Context<'_> {
             law.certificate(),
         )
     }
+}
 
-    /// The drawn parameters as (key, value).
-    fn drawn_params<'d>(&'d self, draw: &Draw) -> Vec<(&'d str, f64)> {
-        self.ranges
-            .params
-            .iter()
-            .zip(&draw.params)
-            .map(|(p, &v)| (p.key.as_str(), v))
-            .collect()
-    }
+/// The scenario a falsification draw runs, as `funnelrt simulate` would run it apart from the
+/// initial offset (which the sweep puts on the initial state): `scenario` at the draw's rate,
+/// with the draw's plant parameters, disturbances, noise seed and velocity noise level.
+pub fn falsified_scenario(
+    scenario: &Scenario,
+    ranges: &SweepRanges,
+    draw: &Draw,
+) -> Result<Scenario, String> {
+    let falsified = draw
+        .falsified
+        .ok_or("not a falsification draw (sweep --falsify)")?;
+    let mut drawn = scenario.clone();
+    drawn.control.rate_hz = falsified.rate_hz;
+    drawn.plant = plant_spec(scenario, draw);
+    drawn.plant.noise.v_std = falsified.v_std;
+    drawn.system = drawn_system(scenario, ranges, draw)?;
+    Ok(drawn)
+}
 
-    /// The scenario's `[plant]` with the draw's disturbance and noise seed.
-    fn plant_spec(&self, draw: &Draw) -> PlantSpec {
-        let mut spec = self.scenario.plant.clone();
-        if let Some(d) = draw.disturbance {
-            spec.disturbances = vec![d];
-        }
-        spec.noise.seed = draw.noise_seed;
-        spec
+/// The scenario's system with the draw's parameters in the plant.
+fn drawn_system(scenario: &Scenario, ranges: &SweepRanges, draw: &Draw) -> Result<System, String> {
+    let values: Vec<(&str, f64)> = ranges
+        .params
+        .iter()
+        .zip(&draw.params)
+        .map(|(p, &v)| (p.key.as_str(), v))
+        .collect();
+    scenario
+        .sweep
+        .as_ref()
+        .ok_or("the scenario has no [sweep] section")?
+        .plant_system(&scenario.system, &values)
+        .map_err(|e| e.to_string())
+}
+
+/// The scenario's `[plant]` with the draw's disturbances (a falsification draw's added step or
+/// pulse after the range set's) and noise seed.
+fn plant_spec(scenario: &Scenario, draw: &Draw) -> PlantSpec {
+    let mut spec = scenario.plant.clone();
+    if let Some(d) = draw.disturbance {
+        spec.disturbances = vec![d];
     }
+    if let Some(added) = draw.falsified.and_then(|f| f.added) {
+        spec.disturbances.extend(added.steps());
+    }
+    spec.noise.seed = draw.noise_seed;
+    spec
 }
 
 /// The label of a claim, `(H1)` of `(H1) zero dynamics`.

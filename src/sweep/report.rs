@@ -30,7 +30,8 @@ pub fn header(ranges: &SweepRanges) -> String {
 }
 
 /// The columns a falsification sweep appends to each CSV line.
-pub const FALSIFY_COLUMNS: &str = ",rate_hz,v_std,level_breaches,held_levels,covered,refused_by";
+pub const FALSIFY_COLUMNS: &str = ",rate_hz,v_std,added_coordinate,added_value,added_t_start,\
+     added_t_end,level_breaches,held_levels,covered,refused_by";
 
 fn opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
@@ -79,9 +80,18 @@ pub fn csv(result: &SweepResult) -> String {
         .expect("write to String");
         if let Some(f) = d.falsified {
             let covered = o.covered.map(|c| c.to_string()).unwrap_or_default();
+            let (coord, value, t_start, t_end) = match f.added {
+                Some(a) => (
+                    a.step.coordinate.to_string(),
+                    a.step.value.to_string(),
+                    a.step.t_start.to_string(),
+                    opt(a.t_end),
+                ),
+                None => Default::default(),
+            };
             write!(
                 s,
-                ",{},{},{},{},{covered},{}",
+                ",{},{},{coord},{value},{t_start},{t_end},{},{},{covered},{}",
                 f.rate_hz,
                 f.v_std,
                 o.stats.breaches,
@@ -222,11 +232,30 @@ pub fn summaries(result: &SweepResult) -> Vec<ControllerSummary> {
         .collect()
 }
 
+/// Per funnel controller of a falsification sweep: how often each claim was the first to refuse
+/// a run (`refused_by`), over the runs that held the funnel and every level and over all runs,
+/// most refusals of held runs first (ties by label).
+pub fn refusals(result: &SweepResult, c: ControllerChoice) -> Vec<(&'static str, usize, usize)> {
+    let mut counts: std::collections::BTreeMap<&'static str, (usize, usize)> = Default::default();
+    for r in rows_of(result, c) {
+        if let Some(by) = r.outcome.refused_by {
+            let entry = counts.entry(by).or_default();
+            entry.0 += usize::from(r.outcome.held_levels());
+            entry.1 += 1;
+        }
+    }
+    let mut v: Vec<(&'static str, usize, usize)> =
+        counts.into_iter().map(|(k, (h, a))| (k, h, a)).collect();
+    v.sort_by(|a, b| b.1.cmp(&a.1).then(b.2.cmp(&a.2)).then(a.0.cmp(b.0)));
+    v
+}
+
 /// `sweep.json`: `{"scenario", "draws", "seed", "ranges", "controllers": {"<name>": {"held",
 /// "held_fraction", "min_margin_p05", "min_margin_p50", "max_e_p95", "rms_ufb_p50", "runs",
 /// "completed", "lost", "lost_without_warning"}}, "falsify"}`, and in a falsification sweep per
 /// funnel controller `"falsify": {"held_levels", "covered", "covered_but_failed",
-/// "covered_share_of_held"}`; non-finite numbers as `null`.
+/// "covered_share_of_held", "refused_by": [{"claim", "held", "all"}]}` ([`refusals`]);
+/// non-finite numbers as `null`.
 pub fn json(result: &SweepResult) -> String {
     let controllers: serde_json::Map<String, serde_json::Value> = summaries(result)
         .iter()
@@ -250,6 +279,10 @@ pub fn json(result: &SweepResult) -> String {
                         "covered": f.covered,
                         "covered_but_failed": f.covered_but_failed,
                         "covered_share_of_held": f.covered_share_of_held(),
+                        "refused_by": refusals(result, s.controller)
+                            .iter()
+                            .map(|(by, held, all)| json!({"claim": by, "held": held, "all": all}))
+                            .collect::<Vec<_>>(),
                     });
                 }
                 entry
@@ -373,15 +406,23 @@ fn falsify_section(w: &mut String, result: &SweepResult) {
     if !result.falsify {
         return;
     }
+    let added = match &result.ranges.falsify_disturbance {
+        Some(d) => format!(
+            ", a step or pulse (width {}–{} s) on one coordinate drawn among those with a \
+             positive amplitude {:?} (N·m or N, per coordinate) switched on in [{}, {}] s",
+            d.pulse_width[0], d.pulse_width[1], d.amplitudes, d.t_start[0], d.t_start[1]
+        ),
+        None => String::new(),
+    };
     writeln!(
         w,
         "\nFalsification: initial offset inside {} ε0, velocity noise up to {:e}, rate {}–{} Hz \
-         drawn per draw; covered = the run certificate's verdict.\n\n\
+         (R10 grid){added} drawn per draw; covered = the run certificate's verdict.\n\n\
          | controller | held funnel and levels | covered | covered but failed | covered share of held |\n|---|---|---|---|---|",
         super::draw::OFFSET_SHARE,
         super::draw::MAX_V_STD,
-        super::draw::RATE_HZ[0],
-        super::draw::RATE_HZ[1]
+        super::draw::RATE_GRID_HZ[0],
+        super::draw::RATE_GRID_HZ[super::draw::RATE_GRID_HZ.len() - 1]
     )
     .unwrap();
     for c in summaries(result) {
@@ -396,6 +437,18 @@ fn falsify_section(w: &mut String, result: &SweepResult) {
                 percent(f.covered_share_of_held())
             )
             .unwrap();
+        }
+    }
+    writeln!(
+        w,
+        "\nThe claim that refused each run not covered (the first that fails, in the order of the \
+         certificate), runs that held the funnel and every level / all runs:\n\n\
+         | controller | claim | held runs refused | all runs refused |\n|---|---|---|---|"
+    )
+    .unwrap();
+    for &c in &result.controllers {
+        for (by, held, all) in refusals(result, c) {
+            writeln!(w, "| {c} | {by} | {held} | {all} |").unwrap();
         }
     }
     let failed: Vec<&Row> = result

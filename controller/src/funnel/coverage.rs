@@ -80,6 +80,7 @@ struct Chart<'a, Mo, const N: usize> {
 }
 
 impl<Mo, const N: usize> Chart<'_, Mo, N> {
+    /// The state (q, v) at x, as `InternalCoordinates::recover` from the reference row's guess.
     fn state<const L: usize, const M: usize>(
         &self,
         x: &DVector<f64>,
@@ -87,13 +88,43 @@ impl<Mo, const N: usize> Chart<'_, Mo, N> {
     where
         Mo: Model<N, L, M>,
     {
+        let configuration = self.configuration::<L, M>(x)?;
+        self.velocity::<L, M>(x, configuration)
+    }
+
+    /// The configuration at x (q and the chart Jacobian of the Newton solve) from the
+    /// reference row's guess.
+    fn configuration<const L: usize, const M: usize>(
+        &self,
+        x: &DVector<f64>,
+    ) -> Option<(Vector<N>, Matrix<N, N>)>
+    where
+        Mo: Model<N, L, M>,
+    {
         let y = Vector::<M>::from_iterator(x.rows(0, M).iter().copied());
-        let dy = Vector::<M>::from_iterator(x.rows(M + 1, M).iter().copied());
         let eta1 = Vector::<1>::new(x[M]);
-        let eta2 = Vector::<1>::new(x[2 * M + 1]);
         self.coords
-            .recover(self.model, &y, &dy, (&eta1, &eta2), &self.q_guess)
+            .recover_configuration(self.model, &y, &eta1, &self.q_guess)
             .ok()
+    }
+
+    /// The state at x whose (y, η1) part has the configuration `(q, jac)`
+    /// ([`Self::configuration`]): the velocity solved at it.
+    fn velocity<const L: usize, const M: usize>(
+        &self,
+        x: &DVector<f64>,
+        (q, jac): (Vector<N>, Matrix<N, N>),
+    ) -> Option<(Vector<N>, Vector<N>)>
+    where
+        Mo: Model<N, L, M>,
+    {
+        let dy = Vector::<M>::from_iterator(x.rows(M + 1, M).iter().copied());
+        let eta2 = Vector::<1>::new(x[2 * M + 1]);
+        let v = self
+            .coords
+            .recover_velocity(self.model, &q, jac, &dy, &eta2)
+            .ok()?;
+        Some((q, v))
     }
 
     fn point<const L: usize, const M: usize>(&self, q: &Vector<N>, v: &Vector<N>) -> DVector<f64>
@@ -305,17 +336,34 @@ where
     };
     let x0 = reference_point(row);
     let x_rate = (reference_point(rows[2]) - reference_point(rows[0])) / (2.0 * spacing);
-    let (q0, v0) = chart.state::<L, M>(&x0)?;
+    // The configuration at x0; a difference step in (y′, η2) keeps (y, η1) and so this
+    // configuration (the same Newton solve from the same guess), and only the velocity is
+    // solved again.
+    let configuration = chart.configuration::<L, M>(&x0)?;
+    let state = |x: &DVector<f64>| {
+        if x.rows(0, M + 1) == x0.rows(0, M + 1) {
+            chart.velocity::<L, M>(x, configuration)
+        } else {
+            chart.state::<L, M>(x)
+        }
+    };
+    let (q0, v0) = state(&x0)?;
     let scales = chart.scales::<L, M>(&q0);
     // The internal rates on the true plant include the disturbances' generalized forces on
-    // every coordinate: η2′ = N (Ṁ v + f + f_ext) (the unactuated ones enter only here).
+    // every coordinate: η2′ = N (Ṁ v + f + f_ext) (the unactuated ones enter only here). The
+    // law's χ at the same state is the third row, so that each difference point is solved once.
     let external = (coords.momentum * f_ext)[0];
-    let eta_rate = |x: &DVector<f64>| {
-        let (q, v) = chart.state::<L, M>(x)?;
+    let rates_and_chi = |x: &DVector<f64>| {
+        let (q, v) = state(x)?;
         let (r1, r2) = coords.eta_rates(plant, &q, &v);
-        Some(DVector::from_column_slice(&[r1[0], r2[0] + external]))
+        let y = Vector::<M>::from_iterator(x.rows(0, M).iter().copied());
+        Some(DVector::from_column_slice(&[
+            r1[0],
+            r2[0] + external,
+            chi(sample, &q, &v, &y),
+        ]))
     };
-    let jac = jacobian(&x0, &scales, 2, eta_rate)?;
+    let jac = jacobian(&x0, &scales, 3, rates_and_chi)?;
     let cols = |idx: &[usize]| DMatrix::from_fn(2, idx.len(), |i, j| jac[(i, idx[j])]);
     let y_cols: Vec<usize> = (0..M).collect();
     let dy_cols: Vec<usize> = (M + 1..2 * M + 1).collect();
@@ -324,20 +372,15 @@ where
         q: cols(&y_cols),
         r: cols(&dy_cols),
     };
-    let chi_of = |x: &DVector<f64>| {
-        let (q, v) = chart.state::<L, M>(x)?;
-        let y = Vector::<M>::from_iterator(x.rows(0, M).iter().copied());
-        Some(DVector::from_element(1, chi(sample, &q, &v, &y)))
-    };
-    let grad = jacobian(&x0, &scales, 1, chi_of)?;
     let form = LinearForm {
-        a: DVector::from_fn(M, |i, _| grad[(0, i)]),
-        b: DVector::from_fn(M, |i, _| grad[(0, M + 1 + i)]),
-        gamma: DVector::from_column_slice(&[grad[(0, M)], grad[(0, 2 * M + 1)]]),
+        a: DVector::from_fn(M, |i, _| jac[(2, i)]),
+        b: DVector::from_fn(M, |i, _| jac[(2, M + 1 + i)]),
+        gamma: DVector::from_column_slice(&[jac[(2, M)], jac[(2, 2 * M + 1)]]),
     };
     let dynamics = AffineDynamics::<N, L, M>::evaluate(plant, &q0, &v0, f_ext).ok()?;
     let y_acc = dynamics.output_drift + dynamics.gain * row.u_ff - row.ddy;
-    let r_eta = eta_rate(&x0)? - DVector::from_column_slice(&[x_rate[M], x_rate[2 * M + 1]]);
+    let r_eta = rates_and_chi(&x0)?.rows(0, 2)
+        - DVector::from_column_slice(&[x_rate[M], x_rate[2 * M + 1]]);
     let chi_residual = form.gamma.dot(&r_eta);
     Some(RowLinearization {
         t: row.t,
@@ -695,8 +738,24 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
         &self.schedule
     }
 
-    /// The verdict for the true `plant`, checking every `stride`-th reference row.
+    /// The verdict for the true `plant` under the scenario's disturbances, checking every
+    /// `stride`-th reference row.
     pub fn coverage<const L: usize>(&self, plant: &Mo, stride: usize) -> PlantCoverage
+    where
+        Mo: Model<N, L, M> + InternalModel<N>,
+    {
+        self.coverage_under::<L>(plant, &self.disturbances, stride)
+    }
+
+    /// [`Self::coverage`] under the disturbances `disturbances` instead of the scenario's: the
+    /// schedule and design are the nominal side, built once, so that a sweep checks each drawn
+    /// (plant, disturbances) against one set-up law.
+    pub fn coverage_under<const L: usize>(
+        &self,
+        plant: &Mo,
+        disturbances: &[Disturbance],
+        stride: usize,
+    ) -> PlantCoverage
     where
         Mo: Model<N, L, M> + InternalModel<N>,
     {
@@ -709,7 +768,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             stride,
             |t| {
                 let mut f = Vector::<N>::zeros();
-                for d in self.disturbances.iter().filter(|d| t >= d.t_start) {
+                for d in disturbances.iter().filter(|d| t >= d.t_start) {
                     f[d.coordinate] += d.value;
                 }
                 f
@@ -774,11 +833,17 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
     /// ϕχ |n| |Δd| (λ/ω² + 1/ω) (the second term through A(e1) with A′ ≥ 1). The largest over
     /// the disturbances; 0 without any.
     pub fn disturbance_jump_level(&self) -> f64 {
+        self.disturbance_jump_level_under(&self.disturbances)
+    }
+
+    /// [`Self::disturbance_jump_level`] for the disturbance steps `disturbances` instead of the
+    /// scenario's (a pulse is two steps, each judged on its own).
+    pub fn disturbance_jump_level_under(&self, disturbances: &[Disturbance]) -> f64 {
         let d = &self.design;
         let samples = self.schedule.samples();
         let period = self.schedule.period();
         let t0 = self.rows.first().map_or(0.0, |r| r.t);
-        self.disturbances
+        disturbances
             .iter()
             .map(|dist| {
                 let jump = (self.coords.momentum[(0, dist.coordinate)] * dist.value).abs();
