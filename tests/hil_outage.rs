@@ -10,7 +10,8 @@
 //! `--no-rt` the loop also sees short gaps of its own during the reference's motion (1–2 s),
 //! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §5).
 //! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §5).
-//! A controller killed 2 s in still leaves the run's recording and the kill's time.
+//! A controller or a plant killed 2 s in still leaves the run's recording and the kill's time,
+//! and the launcher says which log it rebuilt run.csv from.
 
 mod common;
 
@@ -211,13 +212,17 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
     holds("outage_controller_200", Paused::Controller, 200);
 }
 
-/// SIGKILL of the controller 2 s into the run: the launcher names the kill with the run's time
-/// (not t = 0), still writes run.csv, summary.json, timing.json and plot.svg from the plant's
-/// log, says which log it used, and exits 1 (the run did not complete).
-#[test]
-fn a_killed_controller_still_leaves_the_recording_and_the_kill_time() {
+/// What a run whose process was SIGKILLed left: the launcher's stderr, the output directory.
+struct Killed {
+    said: String,
+    out: PathBuf,
+}
+
+/// A 4 s B-mismatch ff+fb run whose `role` process is SIGKILLed once the controller answered
+/// plant time 2 s, checked as every kill is ([`recorded_without`] the killed process's
+/// `absent` files).
+fn killed_2_s_in(test: &str, role: Paused, absent: [&str; 2]) -> Killed {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let test = "outage_controller_kill";
     let dir = common::out_dir(test);
     let scenario = common::with_horizon("b-mismatch.toml", 4.0, &dir);
     let out = dir.join("out");
@@ -235,44 +240,32 @@ fn a_killed_controller_still_leaves_the_recording_and_the_kill_time() {
         .stdout(std::fs::File::create(&stdout).unwrap())
         .spawn()
         .unwrap();
-    let pid = child_running(&run, Paused::Controller.subcommand());
+    let pid = child_running(&run, role.subcommand());
     wait_for_plant_time(&prefix, 2.0);
     // SAFETY: plain syscall on a child of the launcher this test started.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let code = common::wait_bounded_code(&mut run, Duration::from_secs(120));
     let said = std::fs::read_to_string(&stderr).unwrap();
     println!("exit {code:?}; launcher said:\n{said}");
-    assert_eq!(
-        code,
-        Some(1),
-        "a run whose controller was killed did not complete"
+    recorded_without(code, &out, &stdout, absent);
+    Killed { said, out }
+}
+
+/// SIGKILL of the controller 2 s into the run: the launcher names the kill with the run's time
+/// (not t = 0), still writes run.csv, summary.json, timing.json and plot.svg from the plant's
+/// log, says which log it used, and exits 1 (the run did not complete).
+#[test]
+fn a_killed_controller_still_leaves_the_recording_and_the_kill_time() {
+    let Killed { said, out } = killed_2_s_in(
+        "outage_controller_kill",
+        Paused::Controller,
+        ["controller.csv", "controller.json"],
     );
-    for file in ["run.csv", "summary.json", "timing.json", "plot.svg"] {
-        assert!(out.join(file).exists(), "{file} missing after the kill");
-    }
     assert!(
         said.contains("run.csv from plant.csv"),
         "the source is named"
     );
-    let printed = std::fs::read_to_string(&stdout).unwrap();
-    let wrote = printed
-        .lines()
-        .find(|l| l.starts_with("wrote "))
-        .expect("the files written are listed");
-    assert!(
-        !wrote.contains("controller.csv") && !wrote.contains("controller.json"),
-        "only the files written are listed: {wrote}"
-    );
-    let line = said
-        .lines()
-        .find(|l| l.contains("controller killed by SIGKILL at t = "))
-        .expect("the kill is named");
-    let t: f64 = line
-        .split("at t = ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|v| v.parse().ok())
-        .unwrap();
+    let t = kill_time(&said, "controller");
     assert!(
         t >= 1.9,
         "the kill dated at t = {t} s, after 2 s of the run"
@@ -283,5 +276,101 @@ fn a_killed_controller_still_leaves_the_recording_and_the_kill_time() {
         summary["samples"].as_u64().unwrap() > 1900,
         "{}",
         summary["samples"]
+    );
+}
+
+/// The checks every kill shares: exit 1 (not completed), run.csv, summary.json, timing.json and
+/// plot.svg written, none of the killed process's `absent` files, and the "wrote" line
+/// listing only the files that exist.
+fn recorded_without(code: Option<i32>, out: &Path, stdout: &Path, absent: [&str; 2]) {
+    assert_eq!(
+        code,
+        Some(1),
+        "a run with a killed process did not complete"
+    );
+    for file in ["run.csv", "summary.json", "timing.json", "plot.svg"] {
+        assert!(out.join(file).exists(), "{file} missing after the kill");
+    }
+    let printed = std::fs::read_to_string(stdout).unwrap();
+    let wrote = printed
+        .lines()
+        .find(|l| l.starts_with("wrote "))
+        .expect("the files written are listed");
+    for file in absent {
+        assert!(!out.join(file).exists(), "the killed process wrote {file}");
+        assert!(
+            !wrote.contains(file),
+            "only the files written are listed: {wrote}"
+        );
+    }
+}
+
+/// The kill's plant time from the launcher's line "`role` killed by SIGKILL at t = 2.00 s".
+fn kill_time(said: &str, role: &str) -> f64 {
+    let line = said
+        .lines()
+        .find(|l| l.contains(&format!("{role} killed by SIGKILL at t = ")))
+        .unwrap_or_else(|| panic!("the {role}'s kill is not named:\n{said}"));
+    line.split("at t = ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no time in {line}"))
+}
+
+/// SIGKILL of the plant 2 s into the run: the plant leaves no plant.csv, so the launcher
+/// rebuilds run.csv from the states the controller measured and says so; it names the kill
+/// with the run's time, lists only the files that exist, words the failure without Rust debug
+/// forms, and exits 1 (the run did not complete).
+#[test]
+fn a_killed_plant_leaves_a_recording_rebuilt_from_the_controller_and_says_so() {
+    let Killed { said, out } = killed_2_s_in(
+        "outage_plant_kill",
+        Paused::Plant,
+        ["plant.csv", "plant.json"],
+    );
+    assert!(
+        said.contains("no plant.csv; run.csv from controller.csv"),
+        "the source of run.csv is named"
+    );
+    let t = kill_time(&said, "plant");
+    assert!(
+        (1.9..3.0).contains(&t),
+        "the kill dated at t = {t} s, 2 s into the run"
+    );
+    let summary = common::json(&out.join("summary.json"));
+    assert_eq!(summary["completed"], false);
+    let error = summary["error"].as_str().expect("the failure is said");
+    assert!(
+        error.contains("plant killed by SIGKILL") && !error.contains("plant.json"),
+        "the failure names the kill and only the reports that exist: {error}"
+    );
+    for debug in ["Some(", "None", "{ "] {
+        assert!(!error.contains(debug), "Rust debug form in: {error}");
+        assert!(!said.contains(debug), "Rust debug form in:\n{said}");
+    }
+    // One row per state the controller answered (under load it skips some: it takes the
+    // newest), up to the kill.
+    let controller = common::json(&out.join("controller.json"));
+    let samples = summary["samples"].as_u64().unwrap();
+    assert_eq!(
+        Some(samples),
+        controller["law_cycles"].as_u64(),
+        "one run.csv row per state the controller answered"
+    );
+    assert!(samples > 1000, "{samples} samples rebuilt from 2 s");
+    let (header, rows) = common::csv(&out.join("run.csv"));
+    let times: Vec<f64> = common::column(&header, &rows, "t")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        times.windows(2).all(|w| w[1] > w[0]),
+        "run.csv rebuilt in time order"
+    );
+    assert!(
+        (times[times.len() - 1] - t).abs() < 0.1,
+        "run.csv ends at the kill: {} against t = {t} s",
+        times[times.len() - 1]
     );
 }

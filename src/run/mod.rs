@@ -336,7 +336,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         );
     }
     summary.write_file(out)?;
-    if let Some(error) = ended.failure() {
+    if let Some(error) = ended.failure(out) {
         summary.completed = false;
         summary.error = Some(error);
         summary.write_file(out)?;
@@ -364,21 +364,31 @@ struct Ended {
 
 impl Ended {
     /// Why the run did not complete, or None when both children exited successfully by
-    /// themselves.
-    fn failure(&self) -> Option<String> {
+    /// themselves; the processes' reports in `out` it points to are the ones that exist (a
+    /// killed process writes none).
+    fn failure(&self, out: &Path) -> Option<String> {
         let ctrl_ok = self.controller.is_some_and(|s| s.success());
         let plant_ok = self.plant.is_none_or(|s| s.success());
         if ctrl_ok && plant_ok && !self.signalled {
             return None;
         }
+        let reports: Vec<&str> = ["controller.json", "plant.json"]
+            .into_iter()
+            .filter(|f| out.join(f).exists())
+            .collect();
+        let see = if reports.is_empty() {
+            " (neither process wrote its report)".to_owned()
+        } else {
+            format!(" (see {})", reports.join(", "))
+        };
         Some(if let Some((cause, _)) = &self.death {
-            format!("{cause} (see controller.json, plant.json)")
+            format!("{cause}{see}")
         } else if self.signalled {
             "stopped by a signal or the launcher's time bound".into()
         } else {
             let cause = |s: Option<ExitStatus>| s.map_or("did not end".into(), watch::exit_cause);
             format!(
-                "the controller {}, the plant {} (see controller.json, plant.json)",
+                "the controller {}, the plant {}{see}",
                 cause(self.controller),
                 cause(self.plant)
             )
