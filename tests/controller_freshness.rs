@@ -3,7 +3,8 @@
 //! delivered after an outage is refused as aged until a current state arrives; a cycle that
 //! wakes periods late takes the current state and the next cycle accepts the next one (the
 //! regression of a run whose controller refused every state after one late wake-up); a sender
-//! that lost periods for good is refused once, then followed.
+//! that lost periods for good is refused once, then followed; the last state of a burst that
+//! nothing newer follows is taken a cycle later (a lagging plant that caught up and ended).
 
 mod common;
 
@@ -75,22 +76,26 @@ fn with_loop(
     lp.counters().aged_states
 }
 
+/// States 0..=10 on time, an outage of 20 periods, then a backlog at once whose newest, state
+/// 25 six periods behind, is refused as aged at cycle 31.
+fn on_time_then_a_backlog(publish: &dyn Fn(u64), cycle: &mut dyn FnMut(i64, f64) -> bool) {
+    for k in 0..=10 {
+        publish(k);
+        assert!(cycle(k as i64, 0.01), "state {k} on time");
+    }
+    for j in 11..=30 {
+        assert!(!cycle(j, 0.01), "the outage");
+    }
+    for k in 11..=25 {
+        publish(k);
+    }
+    assert!(!cycle(31, 0.01), "state 25 is aged: refused");
+}
+
 #[test]
 fn a_backlog_after_an_outage_is_refused_as_aged_until_a_current_state_arrives() {
     let aged = with_loop("fresh_backlog", |publish, cycle| {
-        for k in 0..=10 {
-            publish(k);
-            assert!(cycle(k as i64, 0.01), "state {k} on time");
-        }
-        // The outage: nothing for 20 periods.
-        for j in 11..=30 {
-            assert!(!cycle(j, 0.01));
-        }
-        // The backlog arrives at once; the newest of it is state 25, 6 periods behind.
-        for k in 11..=25 {
-            publish(k);
-        }
-        assert!(!cycle(31, 0.01), "state 25 is aged: refused");
+        on_time_then_a_backlog(publish, cycle);
         // Then the current state.
         publish(31);
         assert!(cycle(32, 0.01), "state 31 is current");
@@ -142,6 +147,18 @@ fn a_sender_that_lost_periods_for_good_is_refused_once_then_followed() {
                 j - 6
             );
         }
+    });
+    assert_eq!(aged, 1);
+}
+
+/// The regression of runs whose lagging plant published its last states in a burst and ended:
+/// the controller refused the last one as aged and ran stale until its cycle limit (exit 1).
+#[test]
+fn the_last_state_of_a_burst_that_nothing_newer_follows_is_taken_a_cycle_later() {
+    let aged = with_loop("fresh_burst_end", |publish, cycle| {
+        on_time_then_a_backlog(publish, cycle);
+        assert!(cycle(32, 0.01), "nothing newer came: state 25 is taken");
+        assert!(!cycle(33, 0.01), "and only once");
     });
     assert_eq!(aged, 1);
 }

@@ -5,7 +5,10 @@
 //! - the controller is SIGKILLed: the plant applies the safe input within its timeout; a
 //!   restarted controller takes over again;
 //! - garbage on the state channel (NaN, wrong schema version, wrong dimension, out of range,
-//!   sequence going backwards) is rejected, counted and never used.
+//!   sequence going backwards) is rejected, counted and never used;
+//! - a second publisher floods the state and the input channel with NaN from before the plant
+//!   starts to the end of the run: the controller and the plant still take each other's
+//!   samples every cycle, the floods are counted as rejects by reason.
 
 mod common;
 
@@ -13,11 +16,11 @@ use std::time::Duration;
 
 use funnelrt_plant::process::{PlantLog, read_plant_csv};
 use funnelrt_shared::model::Vector;
-use funnelrt_shared::msg::{NO_SEQ, PlantStatus, StateMsg};
+use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, StateMsg};
 use funnelrt_shared::realtime;
 use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::services::{self, Sender};
-use funnelrt_shared::signals::Measurement;
+use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
 
 const PERIOD_NS: i64 = 1_000_000;
@@ -563,4 +566,148 @@ fn sigint_ends_both_processes_cleanly_with_the_recording_written() {
         "run.csv holds every recorded sample"
     );
     assert!(out.join("plot.svg").exists() && out.join("timing.json").exists());
+}
+
+/// What one `funnelrt run` of B-mismatch (3 s, ff+fb, `--no-rt`) on `prefix` left: exit code,
+/// summary, controller.json, plant.json.
+struct RunReports {
+    code: Option<i32>,
+    summary: serde_json::Value,
+    controller: serde_json::Value,
+    plant: serde_json::Value,
+}
+
+fn launcher_run(test: &str, prefix: &str) -> RunReports {
+    let out = common::out_dir(test).join("out");
+    let mut run = common::start_launcher(
+        common::funnelrt_bin(),
+        &common::scenario("b-mismatch.toml"),
+        &out,
+        prefix,
+        &["--controller", "ff+fb", "--no-rt", "--wait", "sleep"],
+    );
+    let code = common::wait_bounded_code(&mut run, Duration::from_secs(180));
+    RunReports {
+        code,
+        summary: common::json(&out.join("summary.json")),
+        controller: common::json(&out.join("controller.json")),
+        plant: common::json(&out.join("plant.json")),
+    }
+}
+
+/// A process that opens `P/plant_state` and `P/control_input` before the plant starts and
+/// publishes a NaN state and a NaN input every half period until the run ends (bounded, 180 s):
+/// the controller's one receive per cycle used to return the flooder's sample (issue 27, law
+/// in 2891 of 11316 cycles, loop lost). Now each side drains its channel, so the law runs in
+/// every cycle the plant's state is fresh: the stale share of the cycles is that of a run
+/// without the flooder measured side by side in this test (within 1 % of the cycles on a
+/// quiet machine, 5 % under load); both
+/// floods are counted as `non_finite` rejects; the funnel holds on a loop undisturbed by the
+/// machine's load.
+#[test]
+fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_neither_side() {
+    let _one = exclusive();
+    let baseline = launcher_run("hil_flood_baseline", &common::unique_prefix("flood_base"));
+    let prefix = common::unique_prefix("flood");
+    let node = services::create_node("flooder").unwrap();
+    let states = Sender::<StateMsg>::open(&node, &prefix).unwrap();
+    let inputs = Sender::<ControlInput>::open(&node, &prefix).unwrap();
+    // The run in a thread, the flood here (the ports are not `Send`), until the run ended.
+    let run_prefix = prefix.clone();
+    let run = std::thread::spawn(move || launcher_run("hil_flood", &run_prefix));
+    let mut state =
+        StateMsg::from_measurement(&Measurement::<5, 2>::default(), &Vector::<2>::zeros());
+    state.q[0] = f64::NAN;
+    state.session = 7;
+    let mut input = ControlInput::from_command(&Command::<2> {
+        u: Vector::repeat(f64::NAN),
+        ..Command::default()
+    });
+    input.session = 7;
+    let until = realtime::now() + Nanos::from_secs_f64(200.0);
+    let mut sent = 0u64;
+    while !run.is_finished() && realtime::now() < until {
+        state.seq = sent;
+        input.seq = sent;
+        state.stamp = realtime::now();
+        states.send(&state).unwrap();
+        inputs.send(&input).unwrap();
+        sent += 1;
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let flooded = run.join().unwrap();
+    let share = |r: &RunReports| {
+        let stale = r.controller["stale_cycles"].as_f64().unwrap();
+        stale / r.controller["cycles"].as_f64().unwrap()
+    };
+    let rejected = |r: &serde_json::Value| r["rejected"]["non_finite"].as_u64().unwrap();
+    println!(
+        "flooder: {sent} NaN states and inputs sent; stale share {:.4} (without the flooder \
+         {:.4}); law cycles {} of {} (without {} of {}); rejected non-finite: controller {}, \
+         plant {}; min margin {} (without {}); exit {:?} (without {:?})",
+        share(&flooded),
+        share(&baseline),
+        flooded.controller["law_cycles"],
+        flooded.controller["cycles"],
+        baseline.controller["law_cycles"],
+        baseline.controller["cycles"],
+        rejected(&flooded.controller),
+        rejected(&flooded.plant),
+        flooded.summary["min_margin"],
+        baseline.summary["min_margin"],
+        flooded.code,
+        baseline.code,
+    );
+    assert_eq!(
+        flooded.summary["completed"], true,
+        "the flooded run completed"
+    );
+    // The floods were read (so the drain, not luck, kept them out) and counted by reason.
+    assert!(
+        rejected(&flooded.controller) > 1000,
+        "the state flood was not read"
+    );
+    assert!(
+        rejected(&flooded.plant) > 1000,
+        "the input flood was not read"
+    );
+    assert_eq!(rejected(&baseline.controller), 0);
+    // Starved, the controller was stale in 3 of 4 cycles; the machine's load alone makes
+    // 4-6 % of the cycles stale under `--no-rt` on the shared machine, differing by up to 2 %
+    // between two runs. So: at most 5 % more always, and the goal's 1 % on a quiet machine.
+    let more = share(&flooded) - share(&baseline);
+    assert!(
+        more <= 0.05,
+        "the flooder made the controller stale: {:.4} of the cycles against {:.4} without",
+        share(&flooded),
+        share(&baseline)
+    );
+    let baseline_stale = baseline.controller["stale_cycles"].as_u64().unwrap();
+    let cycles = baseline.controller["cycles"].as_u64().unwrap();
+    if common::load_guard(
+        "hil_faults: stale share with the flooder within 1 % of the cycles of that without",
+        "stale cycles without the flooder",
+        baseline_stale,
+        cycles / 100,
+    ) {
+        assert!(more <= 0.01, "stale share {more:+.4} with the flooder");
+    }
+    let safe = |r: &RunReports| r.plant["safe_steps"].as_f64().unwrap();
+    let steps = flooded.plant["steps"].as_f64().unwrap();
+    assert!(
+        safe(&flooded) <= safe(&baseline) + 0.05 * steps,
+        "the flooder made the plant apply the safe input: {} steps against {} without",
+        safe(&flooded),
+        safe(&baseline)
+    );
+    // The funnel needs a loop undisturbed by the load (as in tests/hil_outage.rs).
+    let stale = flooded.controller["stale_cycles"].as_u64().unwrap();
+    if common::load_guard(
+        "hil_faults: the funnel held under the flood",
+        "stale cycles",
+        stale,
+        20,
+    ) {
+        assert_eq!(flooded.code, Some(0), "the flooded run held the funnel");
+    }
 }

@@ -415,17 +415,23 @@ impl SeqGuard {
     /// Classifies `(session, seq)` and remembers it unless it is [`SeqVerdict::Backwards`] or
     /// [`SeqVerdict::Same`].
     pub fn accept(&mut self, session: u64, seq: u64) -> SeqVerdict {
-        let verdict = match self.last {
+        let verdict = self.classify(session, seq);
+        if matches!(verdict, SeqVerdict::Newer | SeqVerdict::NewSession) {
+            self.last = Some((session, seq));
+        }
+        verdict
+    }
+
+    /// What [`Self::accept`] would decide for `(session, seq)`, remembering nothing: to choose
+    /// among several candidates before accepting one.
+    pub fn classify(&self, session: u64, seq: u64) -> SeqVerdict {
+        match self.last {
             None => SeqVerdict::NewSession,
             Some((s, _)) if s != session => SeqVerdict::NewSession,
             Some((_, last)) if seq > last => SeqVerdict::Newer,
             Some((_, last)) if seq == last => SeqVerdict::Same,
             Some(_) => SeqVerdict::Backwards,
-        };
-        if matches!(verdict, SeqVerdict::Newer | SeqVerdict::NewSession) {
-            self.last = Some((session, seq));
         }
-        verdict
     }
 }
 

@@ -110,6 +110,10 @@ pub enum Received<T> {
     NewSession(T),
 }
 
+/// Receives per [`Inbox::receive`]: two per publisher the channel admits, so that every
+/// publisher's newest sample is read even when one of them sends again during the drain.
+pub const DRAIN_LIMIT: usize = 2 * services::settings::MAX_PUBLISHERS;
+
 /// The checked inbox of one channel: the port, the sequence guard and the counts of what was
 /// refused.
 pub struct Inbox<T: Sequenced> {
@@ -130,33 +134,60 @@ impl<T: Sequenced> Inbox<T> {
         }
     }
 
-    /// Receives the newest message, validates it with `check` (schema, dimensions, finite,
-    /// bounds) and orders it by session and sequence number; a refused message is counted by
-    /// its reason and never returned.
+    /// Drains the channel (every publisher's newest sample, at most [`DRAIN_LIMIT`] receives),
+    /// validates each sample with `check` (schema, dimensions, finite, bounds) and orders it by
+    /// session and sequence number; returns the newest valid sample of the current session,
+    /// else the newest valid one of another session (first contact, a restarted peer), else
+    /// what was wrong. A refused sample is counted by its reason and never returned.
+    ///
+    /// Draining is what keeps a second publisher from starving the receiver: iceoryx2 keeps
+    /// one sample per publisher (buffer 1, safe overflow) and a receive returns the first
+    /// publisher's, so one receive per cycle would return a flooder's sample every cycle and
+    /// never the peer's (issue 27). A valid sample of another session is taken only when the
+    /// current session sent nothing new (`docs/protocol.md`).
     ///
     /// # Allocation
     /// None.
-    pub fn receive(&mut self, check: impl FnOnce(&T) -> Result<(), Reject>) -> Received<T> {
-        let msg = match self.rx.newest() {
-            Ok(Some(msg)) => msg,
-            Ok(None) => return Received::Nothing,
-            Err(_) => {
-                self.io_faults += 1;
-                return Received::Nothing;
+    pub fn receive(&mut self, check: impl Fn(&T) -> Result<(), Reject>) -> Received<T> {
+        let mut current: Option<T> = None;
+        let mut other: Option<T> = None;
+        let mut refused = None;
+        for _ in 0..DRAIN_LIMIT {
+            let msg = match self.rx.newest() {
+                Ok(Some(msg)) => msg,
+                Ok(None) => break,
+                Err(_) => {
+                    self.io_faults += 1;
+                    break;
+                }
+            };
+            if let Err(reject) = check(&msg) {
+                self.rejected[reject as usize] += 1;
+                refused = Some(reject);
+                continue;
             }
-        };
-        if let Err(reject) = check(&msg) {
-            self.rejected[reject as usize] += 1;
-            return Received::Rejected(reject);
+            match self.guard.classify(msg.session(), msg.seq()) {
+                SeqVerdict::Newer => {
+                    if current.is_none_or(|c| msg.seq() > c.seq()) {
+                        current = Some(msg);
+                    }
+                }
+                SeqVerdict::NewSession => other = Some(msg),
+                SeqVerdict::Same => {}
+                SeqVerdict::Backwards => {
+                    self.rejected[Reject::SeqBackwards as usize] += 1;
+                    refused = Some(Reject::SeqBackwards);
+                }
+            }
         }
-        match self.guard.accept(msg.session(), msg.seq()) {
-            SeqVerdict::Newer => Received::Newer(msg),
-            SeqVerdict::NewSession => Received::NewSession(msg),
-            SeqVerdict::Same => Received::Nothing,
-            SeqVerdict::Backwards => {
-                self.rejected[Reject::SeqBackwards as usize] += 1;
-                Received::Rejected(Reject::SeqBackwards)
-            }
+        if let Some(msg) = current {
+            self.guard.accept(msg.session(), msg.seq());
+            Received::Newer(msg)
+        } else if let Some(msg) = other {
+            self.guard.accept(msg.session(), msg.seq());
+            Received::NewSession(msg)
+        } else {
+            refused.map_or(Received::Nothing, Received::Rejected)
         }
     }
 

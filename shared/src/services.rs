@@ -364,10 +364,10 @@ impl<T: ChannelPayload, S: Service> Latest<T, S> {
     /// The newest sample that arrived since the last call, `None` when nothing new arrived.
     ///
     /// One receive: the buffer holds at most one sample per publisher, the newest of that
-    /// publisher. With two publishers (a restarted peer and the not yet cleaned-up port of its
-    /// dead predecessor) the other one's sample comes at the next call, and the receiver's
-    /// [`crate::msg::SeqGuard`] sorts the sessions out. A second receive to drain would cost as
-    /// much as the first (about 60 ns on the test machine) on every call, on the round trip.
+    /// publisher, and a receive returns the first publisher's that has one. With two
+    /// publishers the other one's sample comes at the next call: a reader that must see the
+    /// peer's sample whatever another publisher sends drains with repeated calls
+    /// ([`crate::process::Inbox::receive`]).
     ///
     /// # Allocation
     /// None (iceoryx2 0.9.3 `receive`).

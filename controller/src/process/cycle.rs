@@ -89,8 +89,9 @@ pub struct ControllerLoop<'a, const N: usize, const M: usize, L: ControlLaw<N, M
     last_state: Option<StateMsg>,
     /// When `last_state` was taken, on this host's deadline grid: its local receive time.
     received_at: Nanos,
-    /// The newest state refused as aged and when: to tell a backlog from a shifted sender.
-    last_aged: Option<(u64, Nanos)>,
+    /// The newest state refused as aged and when: to tell a backlog from a shifted sender,
+    /// and to take it a cycle later if nothing newer came.
+    last_aged: Option<(StateMsg, Nanos)>,
     stale: bool,
     done: bool,
     previous_wake: Option<Nanos>,
@@ -174,7 +175,7 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
         let msg = match self.inbox.receive(|msg| msg.check::<N, M>(bound)) {
             Received::Newer(msg) if self.aged(&msg, taken) => {
                 self.counters.aged_states += 1;
-                self.last_aged = Some((msg.seq, taken));
+                self.last_aged = Some((msg, taken));
                 return None;
             }
             Received::Newer(msg) => msg,
@@ -182,7 +183,15 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
                 self.counters.sessions += 1;
                 msg
             }
-            Received::Nothing | Received::Rejected(_) => return None,
+            // A state refused as aged that is still the newest a cycle later is the last of a
+            // burst (a lagging plant that caught up, or one that published its last state and
+            // ended): not current by this clock, but the newest there is, so it is taken now
+            // (the law resumes on it) instead of running stale for good.
+            Received::Nothing => match self.last_aged {
+                Some((msg, at)) if taken > at => msg,
+                _ => return None,
+            },
+            Received::Rejected(_) => return None,
         };
         self.last_aged = None;
         self.received_at = taken;
@@ -194,7 +203,8 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
     /// `stale_periods` less than the periods since the last accepted one was held up on the
     /// way (a backlog after an outage). Unless the states since the last refused one advanced
     /// with the clock (within a period): then the sender is live and only shifted against this
-    /// grid (it lost periods), and its states are current again.
+    /// grid (it lost periods), and its states are current again. A refused state that nothing
+    /// newer follows within a cycle is taken then ([`Self::fresh_state`]).
     fn aged(&self, msg: &StateMsg, taken: Nanos) -> bool {
         let Some(last) = self.last_state else {
             return false;
@@ -204,9 +214,9 @@ impl<'a, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Controlle
             let elapsed = (taken - at).0.div_euclid(period);
             elapsed.saturating_sub(i64::try_from(msg.seq.saturating_sub(seq)).unwrap_or(i64::MAX))
         };
-        if let Some((seq, at)) = self.last_aged
+        if let Some((aged, at)) = self.last_aged
             && taken > at
-            && lag(seq, at).abs() <= 1
+            && lag(aged.seq, at).abs() <= 1
         {
             return false;
         }
