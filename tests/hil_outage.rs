@@ -100,21 +100,28 @@ struct Outage {
     out: PathBuf,
 }
 
-/// A 10 s B-mismatch run with ff+fb whose `paused` process is stopped for `pause_ms` at
-/// plant time [`PAUSE_AT`].
-fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+/// Starts a `horizon` s B-mismatch `funnelrt run` with ff+fb (`--no-rt`) for `test`: the
+/// launcher, its output directory and its service prefix.
+fn start_run(test: &str, horizon: f64) -> (Child, PathBuf, String) {
     let dir = common::out_dir(test);
-    let scenario = common::with_horizon("b-mismatch.toml", 10.0, &dir);
+    let scenario = common::with_horizon("b-mismatch.toml", horizon, &dir);
     let out = dir.join("out");
     let prefix = common::unique_prefix(test);
-    let mut run = common::start_launcher(
+    let run = common::start_launcher(
         common::funnelrt_bin(),
         &scenario,
         &out,
         &prefix,
         &["--controller", "ff+fb", "--no-rt", "--wait", "sleep"],
     );
+    (run, out, prefix)
+}
+
+/// A 10 s B-mismatch run with ff+fb whose `paused` process is stopped for `pause_ms` at
+/// plant time [`PAUSE_AT`].
+fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut run, out, prefix) = start_run(test, 10.0);
     let pid = child_running(&run, paused.subcommand());
     wait_for_plant_time(&prefix, PAUSE_AT);
     // SAFETY: plain syscalls on a child of the launcher this test started.
@@ -373,4 +380,55 @@ fn a_killed_plant_leaves_a_recording_rebuilt_from_the_controller_and_says_so() {
         "run.csv ends at the kill: {} against t = {t} s",
         times[times.len() - 1]
     );
+}
+
+/// Whether process `pid` still runs (a zombie waiting for its reaper has ended).
+fn running(pid: &str) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|stat| {
+            let state = stat
+                .rsplit(')')
+                .next()?
+                .split_whitespace()
+                .next()?
+                .to_owned();
+            Some(state != "Z" && state != "X")
+        })
+        .unwrap_or(false)
+}
+
+/// SIGKILL of the launcher itself 1 s into a run: its controller and plant get SIGTERM from
+/// the kernel (parent-death signal) and end, each still writing its own report. Measured time
+/// to the last one's end is printed; the bound asserted, 5 s, is the loaded machine's (the goal
+/// is 1 s, `docs/faults.md` §4). The horizon, 20 s, is long enough that children left running
+/// (as before the parent-death signal) would outlive that bound by far.
+#[test]
+fn a_killed_launcher_leaves_no_process_behind() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut run, out, prefix) = start_run("outage_launcher_kill", 20.0);
+    let pids = [
+        child_running(&run, Paused::Controller.subcommand()),
+        child_running(&run, Paused::Plant.subcommand()),
+    ]
+    .map(|p| p.to_string());
+    wait_for_plant_time(&prefix, 1.0);
+    let killed = Instant::now();
+    common::signal(&run, libc::SIGKILL);
+    let _ = run.wait();
+    while pids.iter().any(|p| running(p)) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(5),
+            "the launcher's children outlived it by 5 s"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    println!(
+        "launcher SIGKILLed: its controller and plant ended {:.0} ms later",
+        killed.elapsed().as_secs_f64() * 1e3
+    );
+    for report in ["controller.json", "plant.json"] {
+        let r = common::json(&out.join(report));
+        assert_eq!(r["end_reason"], "termination signal", "{report}");
+    }
 }

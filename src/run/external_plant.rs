@@ -218,6 +218,7 @@ fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vec
 
 /// Starts `cmd` as the plant.
 pub fn start(mut cmd: Command) -> anyhow::Result<Child> {
+    super::parent_death::die_with_launcher(&mut cmd);
     cmd.stdin(std::process::Stdio::null())
         .spawn()
         .map_err(|e| anyhow::anyhow!("cannot start the plant process: {e}"))

@@ -73,7 +73,16 @@ fn remove_stale() {
             continue;
         };
         if !std::path::Path::new(&format!("/proc/{pid}")).exists() {
-            let _ = ip(&["netns", "del", &name]);
+            let removed = ip(&["netns", "del", &name]).is_ok();
+            eprintln!(
+                "funnelrt run --two-hosts: {} the stale network namespace {name} of a launcher \
+                 (pid {pid}) that is gone",
+                if removed {
+                    "removed"
+                } else {
+                    "could not remove"
+                }
+            );
         }
     }
 }
@@ -192,6 +201,7 @@ impl Hosts {
                 })
             });
         }
+        super::parent_death::die_with_launcher(&mut cmd);
         let child = cmd
             .stdin(std::process::Stdio::null())
             .spawn()

@@ -11,6 +11,7 @@
 
 pub mod external_plant;
 pub mod hosts;
+pub mod parent_death;
 pub mod suspended;
 pub mod timing;
 pub mod two_hosts;
@@ -152,6 +153,7 @@ fn process_command(role: &str) -> anyhow::Result<Command> {
 }
 
 fn spawn(mut cmd: Command, what: &str) -> anyhow::Result<Child> {
+    parent_death::die_with_launcher(&mut cmd);
     cmd.stdin(Stdio::null())
         .spawn()
         .map_err(|e| anyhow::anyhow!("cannot start the {what} process: {e}"))
