@@ -534,7 +534,26 @@ fn sigint_ends_both_processes_cleanly_with_the_recording_written() {
             out.to_str().unwrap(),
         ],
     );
-    sleep_ms(1500);
+    // SIGINT once the loop runs (its telemetry answers plant time 0.5 s), not after a fixed
+    // sleep: under load the setup alone took longer than 1.5 s and the run had 0 samples.
+    let node = services::create_node("sigint_watch").unwrap();
+    let until = realtime::now() + Nanos::from_secs_f64(120.0);
+    let telemetry = loop {
+        if let Ok(rx) = services::Latest::<funnelrt_shared::msg::ControllerTelemetry>::open_existing(
+            &node, &prefix,
+        ) {
+            break rx;
+        }
+        assert!(
+            realtime::now() < until,
+            "the run's telemetry never appeared"
+        );
+        sleep_ms(20);
+    };
+    while !matches!(telemetry.newest(), Ok(Some(m)) if m.t.as_secs_f64() >= 0.5) {
+        assert!(realtime::now() < until, "the run never reached t = 0.5 s");
+        sleep_ms(1);
+    }
     common::signal(&run, libc::SIGINT);
     let ok = common::wait_bounded(&mut run, Duration::from_secs(30));
     assert!(!ok, "an interrupted run reports that it did not complete");
