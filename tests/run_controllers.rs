@@ -77,7 +77,8 @@ fn run_completes_b_mismatch_with_every_controller_and_the_feedback_ones_stay_in_
         );
         assert_eq!(r.summary["controller"], choice.name());
         // The funnel laws' setup certificate reaches the real-time run's summary, with the
-        // plant coverage of B-mismatch (covered: docs/funnel-feedback.md §5b).
+        // plant coverage of B-mismatch (not covered with the adaptive bias on: (H4) at b_max,
+        // docs/funnel-feedback.md §3b, §5b).
         let certificate = &r.summary["certificate"];
         if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
             assert!(
@@ -85,7 +86,11 @@ fn run_completes_b_mismatch_with_every_controller_and_the_feedback_ones_stay_in_
                 "{certificate}"
             );
             assert!(certificate["levels"]["level1"].is_f64(), "{certificate}");
-            assert_eq!(certificate["plant"]["covered"], true, "{certificate}");
+            assert_eq!(certificate["plant"]["covered"], false, "{certificate}");
+            assert!(
+                certificate["sizing"]["certified_radius_factor_biased"].as_f64() > Some(1.0),
+                "{certificate}"
+            );
         } else {
             assert!(certificate.is_null(), "{choice}: {certificate}");
         }
