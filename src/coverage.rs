@@ -2,8 +2,8 @@
 //! hypotheses of the non-minimum-phase theorem hold for the scenario's TRUE plant, and how far
 //! each model parameter may move alone before they fail. Setup only.
 
-use funnelrt_controller::funnel::certificate::SampledCriterion;
 use funnelrt_controller::funnel::bias_range::BiasRange;
+use funnelrt_controller::funnel::certificate::SampledCriterion;
 use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
@@ -346,7 +346,9 @@ impl RunVerdict {
     }
 
     /// The verdict with the first sample's check of (I) from a run's certificate (its
-    /// `initial.holds`): a start the widening could not fit is not covered.
+    /// `initial`): covered only where the start fits the unwidened level funnels (factor 1);
+    /// a widened start keeps every level but bounds the output error by the widened radius
+    /// only, and a start the widening could not fit is not covered either.
     pub fn with_initial(mut self, certificate: Option<&serde_json::Value>) -> Self {
         let initial = certificate.and_then(|c| c.get("initial"));
         if let Some(claim) = self
@@ -356,12 +358,22 @@ impl RunVerdict {
         {
             match initial {
                 Some(i) => {
-                    claim.holds = i["holds"].as_bool() == Some(true);
-                    claim.detail = format!(
-                        "first sample: widening {:.3}, largest level share {:.3}",
-                        i["factor"].as_f64().unwrap_or(f64::NAN),
-                        i["worst_share"].as_f64().unwrap_or(f64::NAN)
-                    );
+                    let factor = i["factor"].as_f64().unwrap_or(f64::NAN);
+                    let share = i["worst_share"].as_f64().unwrap_or(f64::NAN);
+                    let fits = i["holds"].as_bool() == Some(true);
+                    // Widened level funnels bound the output error by the widened radius
+                    // ρ̃ = factor ρ_y at t0, not by ρ_y: the prescribed funnel is covered only by
+                    // a start that fits the unwidened funnels (docs/funnel-feedback.md §5c).
+                    claim.holds = fits && factor <= 1.0;
+                    claim.detail = if fits && factor > 1.0 {
+                        format!(
+                            "first sample: the levels fit only with the widening {factor:.3},                              which bounds the output error by {factor:.3} rho_y at t0, not by                              the prescribed funnel (largest level share {share:.3})"
+                        )
+                    } else {
+                        format!(
+                            "first sample: widening {factor:.3}, largest level share {share:.3}"
+                        )
+                    };
                 }
                 None => claim.detail = "checked by the law at its first sample".into(),
             }

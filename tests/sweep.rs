@@ -516,10 +516,10 @@ fn a_falsify_row_carries_the_verdict_the_certificate_gives_the_draws_own_scenari
     assert!(judged > 0, "no row reached the certificate");
 }
 
+/// The regression of a covered-but-failed draw (issue 23): B-mismatch wide falsify seed 1 draw
+/// 619, a 15.4 mm start with a distal-link step, was certified covered and the tip left the
+/// funnel (min margin -0.30, no level breached): the widened start now makes (I) refuse it.
 #[test]
-#[ignore = "covered but failed (issue 23): B-mismatch wide falsify seed 1 draw 619, a 15.4 mm \
-            start with a distal-link step, is certified covered and the tip leaves the funnel \
-            (min margin -0.30, no level breached); fails until the certificate refuses it"]
 fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
     let s = load("b-mismatch.toml");
     let ranges = s.sweep.as_ref().unwrap().ranges(RangeSet::Wide).unwrap();
@@ -534,6 +534,8 @@ fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
     drawn.plant.initial = InitialState::TipOffset {
         tip_offset: d.offset,
     };
+    // Without the adaptive bias, whose claim (B) would refuse the run on its own.
+    drawn.control.adaptive_bias = None;
     let dir = out_dir("sweep-falsify-619");
     let summary =
         funnelrt::simulate::simulate_scenario(&drawn, ControllerChoice::Fb, &dir).unwrap();
@@ -548,5 +550,16 @@ fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
         "covered, but first exit {:?}, {} level breaches",
         summary.first_exit,
         summary.funnel_breaches
+    );
+    let claims = &summary.certificate.as_ref().unwrap()["run"]["claims"];
+    let initial = claims
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["hypothesis"].as_str().unwrap().starts_with("(I)"))
+        .expect("claim (I)");
+    assert_eq!(
+        initial["holds"], false,
+        "the 15 mm start needs widened level funnels: {initial}"
     );
 }
