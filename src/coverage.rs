@@ -165,25 +165,36 @@ pub struct RunVerdict {
     pub claims: Vec<Claim>,
 }
 
+/// The run's own estimates that [`RunVerdict::of`] judges besides the plant's coverage.
+pub struct RunEstimates<'a> {
+    /// The sampled criterion for the controller that runs.
+    pub sampled: &'a SampledCriterion,
+    /// The estimated three-sigma share of the top level the velocity noise takes, `None` where
+    /// not estimated.
+    pub noise_level: Option<f64>,
+    /// (H5)'s jump of the top level.
+    pub jump_level: f64,
+    /// The lemma's worst case of the lower levels' drift on the top levels relative to the
+    /// gain, [χ, c].
+    pub lower_level_drift: [f64; 2],
+    /// ff+fb, else fb, whose top levels carry the whole input.
+    pub with_feedforward: bool,
+    /// With the adaptive bias: the bounds over its range and the radius of y certified for
+    /// every bias of it ([`NominalLaw::bias_certificate`]).
+    pub bias: Option<(BiasRange, f64)>,
+}
+
 impl RunVerdict {
-    /// The verdict from the plant's coverage and the run's own hypotheses (`sampled`: the
-    /// sampled criterion for the controller that runs; `noise_level`: the estimated three-sigma
-    /// share of the top level the velocity noise takes, `None` where not estimated;
-    /// `jump_level`: (H5)'s jump; `lower_level_drift`: the lemma's worst case of the lower
-    /// levels' drift on the top levels relative to the gain, [χ, c]; `with_feedforward`: ff+fb,
-    /// else fb, whose top levels carry the whole input; `bias`: with the adaptive bias, the
-    /// bounds over its range and the radius of y certified for every bias of it,
-    /// [`NominalLaw::bias_certificate`]).
-    pub fn of(
-        scenario: &Scenario,
-        plant: &PlantCoverage,
-        sampled: &SampledCriterion,
-        noise_level: Option<f64>,
-        jump_level: f64,
-        lower_level_drift: [f64; 2],
-        with_feedforward: bool,
-        bias: Option<(BiasRange, f64)>,
-    ) -> Self {
+    /// The verdict from the plant's coverage and the run's own hypotheses (`estimates`).
+    pub fn of(scenario: &Scenario, plant: &PlantCoverage, estimates: RunEstimates<'_>) -> Self {
+        let RunEstimates {
+            sampled,
+            noise_level,
+            jump_level,
+            lower_level_drift,
+            with_feedforward,
+            bias,
+        } = estimates;
         let c = &scenario.control;
         let p = &scenario.plant;
         let mut claims = vec![
@@ -508,13 +519,16 @@ where
     RunVerdict::of(
         scenario,
         plant,
-        &sampled,
-        law.velocity_noise_level::<L>(scenario.plant.noise.v_std, rate)
-            .map(|l| 3.0 * l),
-        law.disturbance_jump_level_under(&scenario.plant.disturbances),
-        lower,
-        with_feedforward,
-        law.bias_certificate(),
+        RunEstimates {
+            sampled: &sampled,
+            noise_level: law
+                .velocity_noise_level::<L>(scenario.plant.noise.v_std, rate)
+                .map(|l| 3.0 * l),
+            jump_level: law.disturbance_jump_level_under(&scenario.plant.disturbances),
+            lower_level_drift: lower,
+            with_feedforward,
+            bias: law.bias_certificate(),
+        },
     )
 }
 
