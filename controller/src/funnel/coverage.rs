@@ -719,7 +719,7 @@ pub enum CoverageError {
     #[error(transparent)]
     Schedule(#[from] super::schedule::ScheduleError),
     /// The sampled criterion refuses the rate.
-    #[error("{0:?}")]
+    #[error(transparent)]
     Rate(super::non_minimum_phase::SampledCriterionError),
     /// The level lemma's conditions fail for the scenario's funnel and time scale.
     #[error("the a-priori level bounds fail: {0:?}")]
