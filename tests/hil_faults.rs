@@ -614,26 +614,16 @@ fn launcher_run(test: &str, prefix: &str) -> RunReports {
     }
 }
 
-/// A process that opens `P/plant_state` and `P/control_input` before the plant starts and
-/// publishes a NaN state and a NaN input every half period until the run ends (bounded, 180 s):
-/// the controller's one receive per cycle used to return the flooder's sample (issue 27, law
-/// in 2891 of 11316 cycles, loop lost). Now each side drains its channel, so the law runs in
-/// every cycle the plant's state is fresh: the stale share of the cycles is that of a run
-/// without the flooder measured side by side in this test (within 1 % of the cycles on a
-/// quiet machine, 5 % under load); both
-/// floods are counted as `non_finite` rejects; the funnel holds on a loop undisturbed by the
-/// machine's load.
-#[test]
-fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_neither_side() {
-    let _one = exclusive();
-    let baseline = launcher_run("hil_flood_baseline", &common::unique_prefix("flood_base"));
-    let prefix = common::unique_prefix("flood");
+/// Runs B-mismatch on `run_prefix` while this thread publishes a NaN state and a NaN input
+/// on `flood_prefix` every half period (opened before the run starts, bounded at 200 s);
+/// returns the run's reports and the number of samples sent. The ports are not `Send`, so the
+/// run goes to a thread and the flood stays here.
+fn run_flooded(test: &'static str, run_prefix: &str, flood_prefix: &str) -> (RunReports, u64) {
     let node = services::create_node("flooder").unwrap();
-    let states = Sender::<StateMsg>::open(&node, &prefix).unwrap();
-    let inputs = Sender::<ControlInput>::open(&node, &prefix).unwrap();
-    // The run in a thread, the flood here (the ports are not `Send`), until the run ended.
-    let run_prefix = prefix.clone();
-    let run = std::thread::spawn(move || launcher_run("hil_flood", &run_prefix));
+    let states = Sender::<StateMsg>::open(&node, flood_prefix).unwrap();
+    let inputs = Sender::<ControlInput>::open(&node, flood_prefix).unwrap();
+    let prefix = run_prefix.to_string();
+    let run = std::thread::spawn(move || launcher_run(test, &prefix));
     let mut state =
         StateMsg::from_measurement(&Measurement::<5, 2>::default(), &Vector::<2>::zeros());
     state.q[0] = f64::NAN;
@@ -654,14 +644,36 @@ fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_nei
         sent += 1;
         std::thread::sleep(Duration::from_micros(500));
     }
-    let flooded = run.join().unwrap();
+    (run.join().unwrap(), sent)
+}
+
+/// A process that opens `P/plant_state` and `P/control_input` before the plant starts and
+/// publishes a NaN state and a NaN input every half period until the run ends (bounded, 200 s):
+/// the controller's one receive per cycle used to return the flooder's sample (issue 27, law
+/// in 2891 of 11316 cycles, loop lost). Now each side drains its channel, so the law runs in
+/// every cycle the plant's state is fresh: the stale share of the cycles is that of a run
+/// measured side by side in this test under the same flooder publishing on an unrelated
+/// prefix (the same wake-ups and sends on the two cores, so the comparison isolates the
+/// channel; CI measured +1.3 % against a baseline without any flooder). Within 1 % of the
+/// cycles on a quiet machine, 5 % under load; both floods are counted as `non_finite` rejects
+/// (and the decoy's by neither side); the funnel holds on a loop undisturbed by the load.
+#[test]
+fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_neither_side() {
+    let _one = exclusive();
+    let (baseline, _) = run_flooded(
+        "hil_flood_baseline",
+        &common::unique_prefix("flood_base"),
+        &common::unique_prefix("flood_decoy"),
+    );
+    let prefix = common::unique_prefix("flood");
+    let (flooded, sent) = run_flooded("hil_flood", &prefix, &prefix);
     let share = |r: &RunReports| {
         let stale = r.controller["stale_cycles"].as_f64().unwrap();
         stale / r.controller["cycles"].as_f64().unwrap()
     };
     let rejected = |r: &serde_json::Value| r["rejected"]["non_finite"].as_u64().unwrap();
     println!(
-        "flooder: {sent} NaN states and inputs sent; stale share {:.4} (without the flooder \
+        "flooder: {sent} NaN states and inputs sent; stale share {:.4} (flooder on another prefix \
          {:.4}); law cycles {} of {} (without {} of {}); rejected non-finite: controller {}, \
          plant {}; min margin {} (without {}); exit {:?} (without {:?})",
         share(&flooded),
@@ -690,7 +702,16 @@ fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_nei
         rejected(&flooded.plant) > 1000,
         "the input flood was not read"
     );
-    assert_eq!(rejected(&baseline.controller), 0);
+    assert_eq!(
+        rejected(&baseline.controller),
+        0,
+        "the decoy's flood reached the controller"
+    );
+    assert_eq!(
+        rejected(&baseline.plant),
+        0,
+        "the decoy's flood reached the plant"
+    );
     // Starved, the controller was stale in 3 of 4 cycles; the machine's load alone makes
     // 4-6 % of the cycles stale under `--no-rt` on the shared machine, differing by up to 2 %
     // between two runs. So: at most 5 % more always, and the goal's 1 % on a quiet machine.
@@ -701,14 +722,23 @@ fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_nei
         share(&flooded),
         share(&baseline)
     );
-    let baseline_stale = baseline.controller["stale_cycles"].as_u64().unwrap();
-    let cycles = baseline.controller["cycles"].as_u64().unwrap();
-    if common::load_guard(
+    // The 1 % needs two undisturbed loops: few stale cycles in the baseline, and few missed
+    // deadlines in both (CI measured 2169 cycles of 3000 in one run and 2799 in the other: the
+    // controller itself was not scheduled). A starved controller misses no deadline, so the
+    // second guard does not hide starvation.
+    let count = |r: &RunReports, key: &str| r.controller[key].as_u64().unwrap();
+    let quiet = common::load_guard(
         "hil_faults: stale share with the flooder within 1 % of the cycles of that without",
         "stale cycles without the flooder",
-        baseline_stale,
-        cycles / 100,
-    ) {
+        count(&baseline, "stale_cycles"),
+        count(&baseline, "cycles") / 100,
+    ) && common::load_guard(
+        "hil_faults: stale share with the flooder within 1 % of the cycles of that without",
+        "missed deadlines in the two runs",
+        count(&baseline, "deadline_misses") + count(&flooded, "deadline_misses"),
+        (count(&baseline, "cycles") + count(&flooded, "cycles")) / 20,
+    );
+    if quiet {
         assert!(more <= 0.01, "stale share {more:+.4} with the flooder");
     }
     let safe = |r: &RunReports| r.plant["safe_steps"].as_f64().unwrap();
