@@ -1,4 +1,4 @@
-"""Benchmark B (five-bar with elastic tool, shared/src/model/fivebar.rs) as a MuJoCo model.
+"""Benchmark B (five-bar with elastic tool, shared/model/src/model/fivebar.rs) as a MuJoCo model.
 
 The MJCF is generated from the scenario's parameters; MuJoCo's own formulation does the rest:
 

@@ -5,17 +5,15 @@
 //! launcher), so it lives in one crate and is defined once.
 #![deny(missing_docs)]
 
+pub use funnelrt_model::{funnel, model, param, reference, with_system};
+
 pub mod alloc_count;
 pub mod bounded_log;
-pub mod funnel;
-pub mod model;
 pub mod msg;
-pub mod param;
 pub mod process;
 pub mod process_args;
 pub mod realtime;
 pub mod recording;
-pub mod reference;
 pub mod scenario;
 pub mod scenario_error;
 pub mod scenario_table;

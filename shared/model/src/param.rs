@@ -25,7 +25,7 @@ impl ParamError {
 
     /// The same error with `section.` put before its field (the scenario adds the section
     /// the field was read from).
-    pub(crate) fn in_section(mut self, section: &str) -> Self {
+    pub fn in_section(mut self, section: &str) -> Self {
         self.field = format!("{section}.{}", self.field);
         self
     }

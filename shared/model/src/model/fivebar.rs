@@ -10,7 +10,6 @@
 //! rods. Gravity g acts along −y (zero in the horizontal plane of the benchmark).
 
 use glam::DVec2;
-use serde::Deserialize;
 
 use super::dynamics::{MomentumRatePartials, StateTerms};
 use super::planar::{AngleChain, AngleInertia, put2, unit_vectors};
@@ -39,8 +38,9 @@ pub mod idx {
 }
 
 /// Physical parameters of the five-bar with elastic tool (SI units).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct FiveBarParams {
     /// Half the distance between the base joints (m), > 0.
     pub a: f64,
@@ -49,7 +49,7 @@ pub struct FiveBarParams {
     /// Distal link length (m), > 0.
     pub l2: f64,
     /// Tool length from P to the tip (m), > 0.
-    #[serde(rename = "L")]
+    #[cfg_attr(feature = "serde", serde(rename = "L"))]
     pub tool_length: f64,
     /// Crank mass (kg), > 0.
     pub mc: f64,

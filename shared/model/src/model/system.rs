@@ -38,9 +38,9 @@ pub enum System {
 /// generic over the model. Each arm is monomorphized for its model.
 ///
 /// ```
-/// # use funnelrt_shared::{scenario::{Scenario, rest_output}, with_system};
-/// # fn rest_tip(scenario: &Scenario) -> f64 {
-/// with_system!(&scenario.system, |model, _, rest| rest_output(model, rest)[0])
+/// # use funnelrt_model::{model::{system::System, Model}, with_system};
+/// # fn rest_energy(system: &System) -> f64 {
+/// with_system!(system, |model, _, rest| model.energy(rest, &rest.map(|_| 0.0)))
 /// # }
 /// ```
 ///
@@ -49,9 +49,9 @@ pub enum System {
 /// arguments:
 ///
 /// ```
-/// # use funnelrt_shared::{model::Dimensions, scenario::Scenario, with_system};
-/// # fn outputs(scenario: &Scenario) -> usize {
-/// with_system!(&scenario.system, Mdl, |_, _, _| [0.0; Mdl::M].len())
+/// # use funnelrt_model::{model::{system::System, Dimensions}, with_system};
+/// # fn outputs(system: &System) -> usize {
+/// with_system!(system, Mdl, |_, _, _| [0.0; Mdl::M].len())
 /// # }
 /// ```
 #[macro_export]

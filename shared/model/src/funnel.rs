@@ -6,14 +6,13 @@
 //! by Leibniz' rule,
 //! `ϕ⁽ᵏ⁾ = −ϕ Σ_{j<k} C(k, j) ϕ⁽ʲ⁾ ρ⁽ᵏ⁻ʲ⁾` with ρ = 1/ϕ the funnel radius.
 
-use serde::Deserialize;
-
 use crate::param::{ParamError, check_positive};
 
 /// The exponentially shrinking funnel 1/ϕ(t) = (ε0 − ε∞) e^{−t/τ} + ε∞ (radius in the output's
 /// unit, τ in s).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct ExponentialFunnel {
     /// Radius at t = 0, ε0 ≥ ε∞.
     pub eps0: f64,

@@ -7,8 +7,6 @@
 //! `y = x + κ s`. With `κ = cos α` the output is the slider's horizontal position (minimum phase);
 //! with `κ = 2` the zero dynamics are unstable.
 
-use serde::Deserialize;
-
 use super::{Dimensions, Matrix, Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
 
@@ -20,8 +18,9 @@ pub const L: usize = 0;
 pub const M: usize = 1;
 
 /// Physical parameters of the mass-on-car model.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct CarParams {
     /// Car mass m1 (kg), > 0.
     pub m1: f64,
