@@ -5,10 +5,11 @@
 //! launcher), so it lives in one crate and is defined once.
 #![deny(missing_docs)]
 
-pub use funnelrt_model::{funnel, model, param, reference, with_system};
+pub use funnelrt_model::{funnel, mechanism, model, param, reference, with_system};
 
 pub mod alloc_count;
 pub mod bounded_log;
+pub mod mjcf;
 pub mod msg;
 pub mod process;
 pub mod process_args;

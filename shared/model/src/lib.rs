@@ -8,6 +8,7 @@
 #![deny(missing_docs)]
 
 pub mod funnel;
+pub mod mechanism;
 pub mod model;
 pub mod param;
 pub mod reference;
