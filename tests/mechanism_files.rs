@@ -8,12 +8,16 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
+use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
 use funnelrt_shared::mechanism::Mechanism;
 use funnelrt_shared::mjcf::{self, MjcfError};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::model::fivebar::{self, FiveBar, idx};
 use funnelrt_shared::scenario::{Scenario, System};
 use glam::DVec2;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn mechanism(name: &str) -> Mechanism {
     let path = mechanism_path(name);
@@ -243,4 +247,140 @@ fn bad_files_are_refused_with_the_line_column_and_what_is_allowed() {
     );
     // Every message names the file.
     assert!(e.to_string().starts_with("bad.xml:"), "{e}");
+}
+
+/// ‖a − b‖ / max(‖b‖, 1): the relative difference of two quantities, absolute near zero.
+fn relative(a: f64, b: f64) -> f64 {
+    a / b.max(1.0)
+}
+
+#[test]
+fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates() {
+    use funnelrt_shared::model::tree::TreeModel;
+    use funnelrt_shared::model::{Matrix, Model};
+    const N: usize = fivebar::N;
+    let file =
+        TreeModel::<N, { fivebar::L }, { fivebar::M }>::new(&mechanism("fivebar.xml")).unwrap();
+    let (model, rest) = builtin_fivebar();
+    // q = rest + T s: the file's coordinates s (θ1, φ1 − θ1, θ2, φ2 − θ2, ψ − φ2 from the drawn
+    // pose) against the built-in absolute angles q = (θ1, θ2, φ1, φ2, ψ).
+    #[rustfmt::skip]
+    let t = Matrix::<N, N>::from_row_slice(&[
+        1.0, 0.0, 0.0, 0.0, 0.0, // θ1 = s0
+        0.0, 0.0, 1.0, 0.0, 0.0, // θ2 = s2
+        1.0, 1.0, 0.0, 0.0, 0.0, // φ1 = s0 + s1
+        0.0, 0.0, 1.0, 1.0, 0.0, // φ2 = s2 + s3
+        0.0, 0.0, 1.0, 1.0, 1.0, // ψ = s2 + s3 + s4
+    ]);
+    let mut draws = Draws(0x0dd_ba11_cafe_f00d);
+    let mut worst = [0.0f64; 10];
+    let names = [
+        "M",
+        "f",
+        "g",
+        "G",
+        "G curvature",
+        "B",
+        "h",
+        "H",
+        "h curvature",
+        "energy",
+    ];
+    for _ in 0..1000 {
+        let s = Vector::<N>::from_fn(|_, _| draws.uniform(-0.4, 0.4));
+        let ds = Vector::<N>::from_fn(|_, _| draws.uniform(-3.0, 3.0));
+        let (q, v) = (rest + t * s, t * ds);
+        let mut ours = funnelrt_shared::model::dynamics::StateTerms::<N, 2, 2>::zeros();
+        let mut theirs = ours;
+        file.state_terms(&s, &ds, &mut ours);
+        model.state_terms(&q, &v, &mut theirs);
+        let (mut g1, mut g2) = (Vector::<2>::zeros(), Vector::<2>::zeros());
+        file.constraints(&s, &mut g1);
+        model.constraints(&q, &mut g2);
+        let (mut h1, mut h2) = (Vector::<2>::zeros(), Vector::<2>::zeros());
+        file.output(&s, &mut h1);
+        model.output(&q, &mut h2);
+        let pairs = [
+            (
+                (ours.mass - t.transpose() * theirs.mass * t).norm(),
+                (t.transpose() * theirs.mass * t).norm(),
+            ),
+            (
+                (ours.forces - t.transpose() * theirs.forces).norm(),
+                theirs.forces.norm(),
+            ),
+            ((g1 - g2).norm(), g2.norm()),
+            (
+                (ours.constraint_jacobian - theirs.constraint_jacobian * t).norm(),
+                theirs.constraint_jacobian.norm(),
+            ),
+            (
+                (ours.constraint_curvature - theirs.constraint_curvature).norm(),
+                theirs.constraint_curvature.norm(),
+            ),
+            (
+                (ours.input - t.transpose() * theirs.input).norm(),
+                theirs.input.norm(),
+            ),
+            ((h1 - h2).norm(), h2.norm()),
+            (
+                (ours.output_jacobian - theirs.output_jacobian * t).norm(),
+                theirs.output_jacobian.norm(),
+            ),
+            (
+                (ours.output_curvature - theirs.output_curvature).norm(),
+                theirs.output_curvature.norm(),
+            ),
+        ];
+        for (w, (d, scale)) in worst.iter_mut().zip(pairs) {
+            *w = w.max(relative(d, scale));
+        }
+        let energy = model.energy(&q, &v);
+        worst[9] = worst[9].max(relative(
+            (file.energy(&s, &ds) - energy).abs(),
+            energy.abs(),
+        ));
+    }
+    for (name, w) in names.iter().zip(worst) {
+        println!("fivebar.xml model against the built-in, 1000 states: {name} {w:.2e}");
+    }
+    for (name, w) in names.iter().zip(worst) {
+        assert!(w < 1e-12, "{name} differs by {w:e} (relative)");
+    }
+}
+
+#[test]
+fn the_file_built_model_evaluates_without_allocating() {
+    use funnelrt_shared::model::tree::TreeModel;
+    use funnelrt_shared::model::{Matrix, Model};
+    let file = TreeModel::<5, 2, 2>::new(&mechanism("fivebar.xml")).unwrap();
+    let mut terms = funnelrt_shared::model::dynamics::StateTerms::<5, 2, 2>::zeros();
+    let (mut g, mut y) = (Vector::<2>::zeros(), Vector::<2>::zeros());
+    let mut b = Matrix::<5, 2>::zeros();
+    let q = Vector::<5>::new(0.1, -0.2, 0.05, 0.3, -0.1);
+    let v = Vector::<5>::new(0.5, -1.0, 0.7, 0.2, 1.5);
+    let before = allocations();
+    let mut energy = 0.0;
+    for _ in 0..100 {
+        file.dynamics_terms(
+            &q,
+            &v,
+            &mut terms.mass,
+            &mut terms.forces,
+            &mut terms.constraint_jacobian,
+            &mut terms.constraint_curvature,
+        );
+        file.input_matrix(&q, &mut b);
+        file.constraints(&q, &mut g);
+        file.output(&q, &mut y);
+        file.output_jacobian(&q, &mut terms.output_jacobian);
+        file.output_curvature(&q, &v, &mut terms.output_curvature);
+        energy += file.energy(&q, &v);
+    }
+    let counted = allocations() - before;
+    assert!(energy.is_finite());
+    assert_eq!(
+        counted, 0,
+        "heap allocations in 100 evaluations of every exact term"
+    );
 }

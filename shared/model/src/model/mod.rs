@@ -20,6 +20,7 @@ pub mod fivebar;
 pub mod linalg;
 pub mod planar;
 pub mod system;
+pub mod tree;
 
 use nalgebra::{SMatrix, SVector};
 
