@@ -25,9 +25,11 @@ use funnelrt_shared::table::TableSample;
 /// One recorded closed-loop state: t, q, v.
 type State = (f64, Vector<5>, Vector<5>);
 
-/// The B-mismatch ff+fb trajectory, every `stride`-th row of its run.csv from t = 0.5 s.
-fn closed_loop_states(scenario: &Scenario, stride: usize) -> Vec<State> {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("momentum-chart-b-mismatch");
+/// The B-mismatch ff+fb trajectory, every `stride`-th row of its run.csv from t = 0.5 s,
+/// simulated into a directory of the calling test's own (`test`): the tests of this file run in
+/// parallel, and one clearing the directory while the other writes its run.csv would break it.
+fn closed_loop_states(scenario: &Scenario, stride: usize, test: &str) -> Vec<State> {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("momentum-chart-{test}"));
     let _ = std::fs::remove_dir_all(&dir);
     let summary = simulate_scenario(scenario, ControllerChoice::FfFb, &dir).unwrap();
     assert!(summary.completed, "{:?}", summary.error);
@@ -73,7 +75,7 @@ fn the_rate_of_the_new_output_is_free_of_the_input_at_closed_loop_states_off_the
         table.sample_period(),
     )
     .unwrap();
-    let states = closed_loop_states(&scenario, 100);
+    let states = closed_loop_states(&scenario, 100, "rate");
     assert!(states.len() >= 20, "{} states", states.len());
 
     // χ as a function of (t, q, v), with the tip output of the nominal kinematics.
@@ -204,7 +206,7 @@ fn the_residual_acceleration_carries_the_momentum_residual_and_leaves_constraint
     };
     let model: FiveBar = *model;
     let coords = InternalCoordinates::fivebar(&model);
-    let states = closed_loop_states(&scenario, 100);
+    let states = closed_loop_states(&scenario, 100, "residual");
     let r = 3.0; // the size of n r̂ / n on B-mismatch in the deceleration
     let mut worst = 0.0f64;
     for (_, q, _) in &states {

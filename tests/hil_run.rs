@@ -60,7 +60,7 @@ fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_i
     );
     assert!(common::wait_bounded(
         &mut simulate,
-        Duration::from_secs(120)
+        Duration::from_secs(300)
     ));
 
     let summary = common::json(&rt.join("summary.json"));

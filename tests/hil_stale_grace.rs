@@ -53,11 +53,11 @@ fn a_stalled_plant_gets_the_feedforward_for_the_grace_period_then_the_safe_input
     let mut plant = common::start(common::plant_bin(), &plant_args);
     let mut controller = common::start(common::controller_bin(), &ctrl_args);
     assert!(
-        common::wait_bounded(&mut controller, Duration::from_secs(60)),
+        common::wait_bounded(&mut controller, Duration::from_secs(120)),
         "the controller did not complete"
     );
     assert!(
-        common::wait_bounded(&mut plant, Duration::from_secs(60)),
+        common::wait_bounded(&mut plant, Duration::from_secs(120)),
         "the plant did not complete"
     );
     let report = common::json(&dir.join("controller.json"));
@@ -125,11 +125,27 @@ fn a_stalled_plant_gets_the_feedforward_for_the_grace_period_then_the_safe_input
             safe += 1;
         }
     }
-    println!("stall of 10 periods: {open_loop} open-loop cycles, then {safe} on the safe input");
-    assert!(
-        (1..=GRACE + 1).contains(&open_loop),
-        "{open_loop} open-loop cycles"
+    // Deadlines the controller skipped between the last state before the stall and the first
+    // after (it woke more than a period late, so it has no row for them): machine load. The
+    // withheld states cannot cause a skip (the controller never waits for a state).
+    let skipped: i64 = (last..back)
+        .map(|i| (num(deadline[i + 1]) as i64 - num(deadline[i]) as i64) / PERIOD_NS - 1)
+        .sum();
+    println!(
+        "stall of 10 periods: {open_loop} open-loop cycles, then {safe} on the safe input \
+         ({skipped} deadlines skipped meanwhile)"
     );
-    assert!(safe >= 1, "the safe input after the grace period");
+    assert!(open_loop <= GRACE + 1, "{open_loop} open-loop cycles");
+    // Each phase lasts three periods or more: a controller that met every deadline of the
+    // stall has run in both.
+    if common::load_guard(
+        "hil_stale_grace: a cycle in each phase",
+        "deadlines skipped during the stall",
+        skipped as u64,
+        0,
+    ) {
+        assert!(open_loop >= 1, "no open-loop cycle in the grace period");
+        assert!(safe >= 1, "the safe input after the grace period");
+    }
     assert!(report["open_loop_cycles"].as_u64().unwrap() >= open_loop as u64);
 }

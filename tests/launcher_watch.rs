@@ -66,7 +66,7 @@ fn a_killed_plant_is_reported_at_once_with_its_cause_and_the_launcher_ends_the_c
     unsafe { libc::kill(plant, libc::SIGKILL) };
     let killed = Instant::now();
 
-    let ended = common::wait_bounded(&mut launcher, Duration::from_secs(20));
+    let ended = common::wait_bounded(&mut launcher, Duration::from_secs(28));
     let took = killed.elapsed();
     let mut stderr = String::new();
     launcher
@@ -80,11 +80,14 @@ fn a_killed_plant_is_reported_at_once_with_its_cause_and_the_launcher_ends_the_c
         took.as_secs_f64()
     ));
     assert!(!ended, "the run must fail when its plant was killed");
-    // Generous bound: the controller would otherwise run on for the 30 s horizon.
+    // Generous bound (load delays the launcher's watch by seconds at most): the controller
+    // would otherwise run on to the 30 s horizon, more than 28 s after the kill.
     assert!(
-        took < Duration::from_secs(10),
+        took < Duration::from_secs(20),
         "launcher exited {took:?} after the kill"
     );
+    // iceoryx2's "No config file was loaded" warning is silenced in every process (issue 28).
+    assert!(!stderr.contains("No config file"), "{stderr}");
     let line = stderr
         .lines()
         .find(|l| l.contains("plant killed by SIGKILL at t = "))

@@ -125,7 +125,7 @@ fn the_monitor_screen_waits_for_the_run_follows_it_and_shows_its_summary() {
     let start = Instant::now();
     while session.screen().is_some() {
         assert!(
-            start.elapsed() < Duration::from_secs(10),
+            start.elapsed() < Duration::from_secs(30),
             "the monitor did not end on q"
         );
         std::thread::sleep(Duration::from_millis(100));

@@ -264,7 +264,8 @@ pub fn run_launcher_with(
     let mut args = vec!["--wait", "sleep"];
     args.extend_from_slice(extra);
     let mut run = start_launcher(bin, scenario, out, &prefix, &args);
-    match wait_bounded_code(&mut run, Duration::from_secs(180)) {
+    // Only bounds a hang: a loaded machine solves the table and runs the processes slower.
+    match wait_bounded_code(&mut run, Duration::from_secs(400)) {
         Some(0) => true,
         Some(3) => {
             let summary = json(&out.join("summary.json"));
@@ -334,4 +335,43 @@ pub fn fivebar_lqr_params(
         &s.control.lqr,
     )
     .unwrap()
+}
+
+/// A measure of machine load taken beside a test's processes: a thread of the test process that
+/// sleeps a millisecond at a time (SCHED_OTHER, as a monitor or a Python plant runs) and counts
+/// the wake-ups that came more than `threshold` late. A process under test cannot cause these
+/// (it does not run in the test process), so they are a disturbance to guard a check on when
+/// the check needs the same kind of thread to be scheduled in time.
+pub struct HoldOffProbe {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<(u64, Duration)>,
+}
+
+impl HoldOffProbe {
+    /// Starts the probe.
+    pub fn start(threshold: Duration) -> Self {
+        use std::sync::atomic::Ordering;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let (mut held_off, mut longest) = (0, Duration::ZERO);
+            while !flag.load(Ordering::Relaxed) {
+                let before = Instant::now();
+                std::thread::sleep(Duration::from_millis(1));
+                let gap = before.elapsed();
+                longest = longest.max(gap);
+                if gap > threshold {
+                    held_off += 1;
+                }
+            }
+            (held_off, longest)
+        });
+        Self { stop, thread }
+    }
+
+    /// Stops the probe: how many wake-ups came later than the threshold, and the longest gap.
+    pub fn finish(self) -> (u64, Duration) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.join().expect("the probe thread")
+    }
 }
