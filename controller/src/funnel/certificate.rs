@@ -203,6 +203,35 @@ impl LevelBounds {
     }
 }
 
+/// The bounds and the slacks of their conditions in words, with what to change in the scenario
+/// (the text of setup's and the coverage check's refusal when [`LevelBounds::feasible`] fails).
+impl std::fmt::Display for LevelBounds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "e0 <= {:.4} (C0: A(e0) - mu e0 - 1 = {:.4}, needs >= {LEMMA_MARGIN}{}), e1 <= {:.4} \
+             (C1 slack {:.4}; both bounds below {LEVEL_BOUND_LIMIT} to leave the top level room) \
+             for mu = sup(phi'/phi)/time_scale = {:.3} from [funnel] and control.time_scale; \
+             raise control.time_scale or [funnel] tau{}",
+            self.level0,
+            self.level0_slack,
+            match self.level0_requested {
+                Some(b) => format!(" at control.level0_bound = {b}"),
+                None => String::new(),
+            },
+            self.level1,
+            self.level1_slack,
+            self.mu,
+            if self.level0_requested.is_some() {
+                ", or raise control.level0_bound (or remove it: setup then takes the smallest \
+                 bound C0 allows)"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
 /// Largest a-priori bound setup accepts: beyond it the level is at the boundary numerically
 /// (α > 500) and the bound says nothing.
 pub const LEVEL_BOUND_LIMIT: f64 = 0.999;
@@ -393,6 +422,35 @@ mod tests {
     fn the_inverse_gain_function_inverts_a() {
         for e in [0.0, 0.1, 0.5, 0.78, 0.99] {
             assert!((chain_gain_inverse(chain_gain(e)) - e).abs() < 1e-12, "{e}");
+        }
+    }
+
+    #[test]
+    fn failed_level_bounds_are_said_in_words_by_setup_and_by_the_coverage_check() {
+        // A funnel shrinking far faster than the chain's time scale: C0 cannot hold.
+        let funnel = ExponentialFunnel {
+            eps0: 0.05,
+            eps_inf: 0.001,
+            tau: 0.0005,
+        };
+        let mode = ModeRate {
+            range: [3.0, 4.0],
+            max_rate: 1.0,
+        };
+        let levels = LevelBounds::evaluate(Some(0.1), &funnel, 12.0, mode);
+        assert!(!levels.feasible(), "{levels:?}");
+        let coverage = super::super::coverage::CoverageError::Levels(Box::new(levels.clone()));
+        for text in [levels.to_string(), coverage.to_string()] {
+            assert!(
+                !text.contains("LevelBounds") && !text.contains('{'),
+                "{text}"
+            );
+            assert!(
+                text.contains("e0 <= 0.1000")
+                    && text.contains("at control.level0_bound = 0.1")
+                    && text.contains("raise control.time_scale or [funnel] tau"),
+                "{text}"
+            );
         }
     }
 }

@@ -722,7 +722,7 @@ pub enum CoverageError {
     #[error(transparent)]
     Rate(super::non_minimum_phase::SampledCriterionError),
     /// The level lemma's conditions fail for the scenario's funnel and time scale.
-    #[error("the a-priori level bounds fail: {0:?}")]
+    #[error("the a-priori level bounds fail: {0}")]
     Levels(Box<LevelBounds>),
     /// The adaptive bias's largest value cancels p somewhere.
     #[error(transparent)]

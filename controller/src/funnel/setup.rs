@@ -10,9 +10,7 @@ use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
-use super::certificate::{
-    Certificate, FunnelSizing, LEMMA_MARGIN, LEVEL_BOUND_LIMIT, LevelBounds, SampledCriterion,
-};
+use super::certificate::{Certificate, FunnelSizing, LevelBounds, SampledCriterion};
 use super::gain::{FunnelCounters, FunnelGain};
 use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
 use super::non_minimum_phase::{
@@ -95,27 +93,7 @@ pub enum FeedbackSetupError {
         source: SampledCriterionError,
     },
     /// A condition of the level lemma (`docs/funnel-feedback.md` §5a) fails for the scenario.
-    #[error(
-        "{file}: the a-priori level bounds fail: e0 <= {:.4} (C0: A(e0) - mu e0 - 1 = {:.4}, needs \
-         >= {LEMMA_MARGIN}{}), e1 <= {:.4} (C1 slack {:.4}; both bounds below {LEVEL_BOUND_LIMIT} \
-         to leave the top level room) for mu = sup(phi'/phi)/time_scale = {:.3} from [funnel] and \
-         control.time_scale; raise control.time_scale or [funnel] tau{}",
-        levels.level0,
-        levels.level0_slack,
-        match levels.level0_requested {
-            Some(b) => format!(" at control.level0_bound = {b}"),
-            None => String::new(),
-        },
-        levels.level1,
-        levels.level1_slack,
-        levels.mu,
-        if levels.level0_requested.is_some() {
-            ", or raise control.level0_bound (or remove it: setup then takes the smallest bound \
-             C0 allows)"
-        } else {
-            ""
-        }
-    )]
+    #[error("{file}: the a-priori level bounds fail: {levels}")]
     LevelBound {
         /// The scenario file.
         file: String,
