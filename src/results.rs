@@ -187,24 +187,54 @@ pub fn rate_sweep(
         s.control.rate_hz = rate;
         for choice in [ControllerChoice::Fb, ControllerChoice::FfFb] {
             let o = run_outcome(&s, choice, &work.join(format!("{rate}-{choice}")));
-            eprintln!("{}", row(&o, None).trim_end());
+            eprintln!("{}", sweep_row(&o).trim_end());
             out.push(o);
         }
     }
     Ok(out)
 }
 
-/// The sweep as a Markdown table.
+/// The sweep as a Markdown table: the comparison's columns and, per row, whether its rate is
+/// one the setup certificate covers.
 pub fn sweep_table(outcomes: &[Outcome]) -> String {
-    let mut t = format!("{HEADER}\n|{}\n", "---|".repeat(16));
+    let mut t = format!("{HEADER} {ADMISSIBLE_HEADER} |\n|{}\n", "---|".repeat(17));
     for o in outcomes {
-        t.push_str(&row(o, None));
+        t.push_str(&sweep_row(o));
     }
     t
 }
 
+/// The sweep's last column.
+const ADMISSIBLE_HEADER: &str = "rate vs the certificate's lowest admissible rate";
+
+/// One row of the sweep: [`row`] and whether the row's rate is at or above the lowest
+/// admissible rate of the run's certificate. A run below it still passed setup (the sampled
+/// criterion refuses only rates at which the top level cannot contract at all, T ω k ≥ 1.5),
+/// but ran without the certificate's guarantee; a row saying so keeps the refusals' "lowest
+/// admissible rate" from reading as if every row above them were certified.
+fn sweep_row(o: &Outcome) -> String {
+    let lowest = |s: &Summary| {
+        let sampled = &s.certificate.as_ref()?["sampled"];
+        Some((
+            sampled["lowest_admissible_rate_hz"].as_f64()?,
+            sampled["rate_slack_hz"].as_f64()? >= 0.0,
+        ))
+    };
+    let verdict = match &o.result {
+        Ok(s) => match lowest(s) {
+            Some((hz, true)) => format!("covered (lowest admissible {hz:.1} Hz)"),
+            Some((hz, false)) => {
+                format!("BELOW the lowest admissible {hz:.1} Hz: ran uncertified")
+            }
+            None => "no certificate (the law has none)".to_owned(),
+        },
+        Err(_) => "refused at setup".to_owned(),
+    };
+    format!("{} {verdict} |\n", row(o, None).trim_end())
+}
+
 /// One sentence per controller: the lowest rate of the sweep at or above which every run held
-/// the funnel.
+/// the funnel, and the lowest rate its certificate covers.
 pub fn sweep_summary(outcomes: &[Outcome]) -> String {
     let mut s = String::new();
     for choice in [ControllerChoice::Fb, ControllerChoice::FfFb] {
@@ -216,11 +246,18 @@ pub fn sweep_summary(outcomes: &[Outcome]) -> String {
             .last()
             .map(|o| o.rate_hz);
         let first_fail = runs.iter().find(|o| !o.holds_funnel()).map(|o| o.rate_hz);
+        let admissible = runs.iter().find_map(|o| {
+            let s = o.result.as_ref().ok()?;
+            s.certificate.as_ref()?["sampled"]["lowest_admissible_rate_hz"].as_f64()
+        });
         let _ = writeln!(
             s,
-            "- `{choice}`: holds the funnel down to {} Hz{}.",
+            "- `{choice}`: holds the funnel down to {} Hz{}{}.",
             lowest.map_or("no rate of the sweep".into(), |r| format!("{r:.0}")),
-            first_fail.map_or(String::new(), |r| format!(" (first failure at {r:.0} Hz)"))
+            first_fail.map_or(String::new(), |r| format!(" (first failure at {r:.0} Hz)")),
+            admissible.map_or(String::new(), |hz| format!(
+                "; its certificate covers {hz:.1} Hz and above, rows below ran uncertified"
+            ))
         );
     }
     s
