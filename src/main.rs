@@ -594,6 +594,13 @@ struct RunArgs {
     /// `pip install mujoco iceoryx2==0.9.3` (FUNNELRT_PYTHON names another interpreter).
     #[arg(long, default_value = "scenario")]
     plant: PlantSelection,
+    /// Our plant process waits for the answer to each state before it publishes the next
+    /// (`funnelrt plant --lock-step`) instead of keeping the real-time grid: every state is
+    /// answered by the input computed from it, whatever the load, so the run equals `funnelrt
+    /// simulate` bit for bit (pair it with a large --stale-periods, as a replay; timing figures
+    /// mean nothing then). Not with --external-plant, --plant python or mujoco.
+    #[arg(long)]
+    lock_step: bool,
     /// How both processes wait for their deadlines: sleep, spin, hybrid (sleep to
     /// min(80 us, T/10) before each deadline, then spin; docs/benchmarks.md measures why it is
     /// the default).
@@ -700,8 +707,10 @@ fn with_bridge(
 fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
     // SAFETY: `funnelrt bridge` has started no thread yet (zenoh starts its own in `run`).
     unsafe { funnelrt_bridge::session::use_one_io_runtime() };
-    let report = funnelrt_bridge::run(&args.config())?;
-    eprintln!(
+    // Its error names the bridge too: the two bridges of a run share the launcher's stderr.
+    let report = funnelrt_bridge::run(&args.config())
+        .with_context(|| format!("funnelrt bridge ({})", args.role.name()))?;
+    say_line(&format!(
         "funnelrt bridge ({}): {}; clock round trip p50 {:.1} us, p99 {:.1} us over {} pings, \
          peer offset {}",
         report.role,
@@ -713,8 +722,20 @@ fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
             .clock
             .offset_ns
             .map_or("not estimated".into(), |o| format!("{o} ns")),
-    );
+    ));
     Ok(())
+}
+
+/// Writes `line` and a newline to stderr in one write(2). `eprintln!` writes each formatted
+/// piece on its own, so the last lines of two processes that end together on the one pipe a
+/// launcher gives its children (the two bridges of `run --two-hosts`) came out interleaved; a
+/// line written whole (below the pipe's atomic 4 KiB) never is.
+fn say_line(line: &str) {
+    use std::io::Write as _;
+    let mut text = String::with_capacity(line.len() + 1);
+    text.push_str(line);
+    text.push('\n');
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -733,6 +754,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         stale_periods: args.stale_periods,
         external_plant: args.external_plant,
         plant: args.plant.clone(),
+        lock_step: args.lock_step,
         wait: args.wait,
         no_rt: args.no_rt,
         services: args.services.clone(),
@@ -783,6 +805,7 @@ fn default_run() -> anyhow::Result<()> {
         stale_periods: None,
         external_plant: false,
         plant: PlantSelection::Ours(PlantChoice::Scenario),
+        lock_step: false,
         wait: WaitMode::Hybrid,
         no_rt: false,
         services: None,
@@ -932,11 +955,11 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is::<LeftFunnel>() => {
-            eprintln!("funnelrt: {e}");
+            say_line(&format!("funnelrt: {e}"));
             ExitCode::from(EXIT_LEFT_FUNNEL)
         }
         Err(e) => {
-            eprintln!("error: {e:#}");
+            say_line(&format!("error: {e:#}"));
             ExitCode::FAILURE
         }
     }

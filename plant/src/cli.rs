@@ -82,6 +82,13 @@ pub struct PlantArgs {
     /// controller's commands bit for bit). --plant does not apply.
     #[arg(long)]
     pub replay: Option<PathBuf>,
+    /// Run in lock-step instead of on the real-time grid: state k + 1 is published once the
+    /// answer to state k arrived (at most 5 s later), so every state is answered by the input
+    /// computed from it, whatever the machine's load, and the run equals `funnelrt simulate`
+    /// bit for bit (a regression check of the two-process path; no timing is measured).
+    /// Always on with --replay.
+    #[arg(long)]
+    pub lock_step: bool,
     /// Fault injection: stop publishing states at this simulated time (s, within the horizon)
     /// for --stall-periods periods, integrating on with the newest input held, as a lost
     /// sensor link would; tests and measures the controller's stale handling.
@@ -181,11 +188,12 @@ fn process_config(args: &PlantArgs, timing: &Timing) -> anyhow::Result<PlantProc
         input_delay,
         stall,
         // A replay runs in lock-step: every recorded state is answered, in order.
-        lock_step: args.replay.as_ref().map(|_| REPLAY_ANSWER_TIMEOUT),
+        lock_step: (args.lock_step || args.replay.is_some()).then_some(REPLAY_ANSWER_TIMEOUT),
     })
 }
 
-/// How long a replay waits for the answer to a state before it gives up (lock-step).
+/// How long a replay (or a `--lock-step` run) waits for the answer to a state before it gives
+/// up.
 pub const REPLAY_ANSWER_TIMEOUT: Nanos = Nanos(5_000_000_000);
 
 /// The plant process publishing the recorded states of `path` (`--replay`).

@@ -58,6 +58,9 @@ pub struct RunSettings {
     pub external_plant: bool,
     /// Which plant runs behind the controller.
     pub plant: PlantSelection,
+    /// Our plant process runs in lock-step (`funnelrt plant --lock-step`): each state is
+    /// published once the previous one was answered, so the run equals `funnelrt simulate`.
+    pub lock_step: bool,
     /// Wait mode of both processes.
     pub wait: WaitMode,
     /// Keep both processes SCHED_OTHER.
@@ -264,6 +267,9 @@ fn start_processes(
             // The input's way across the link: half a period instead of a quarter.
             ours.args(["--input-phase", "0.5"]);
         }
+        if settings.lock_step {
+            ours.arg("--lock-step");
+        }
         let cmd = external_plant::plant_command(&settings.plant, &launch, ours)
             .inspect_err(|_| terminate(&controller))?;
         Some(match two {
@@ -281,6 +287,18 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     let scenario = Scenario::load(&settings.scenario)?;
     if !settings.external_plant {
         external_plant::check_selection(&settings.plant, &scenario, &settings.scenario)?;
+    }
+    if settings.lock_step
+        && (settings.external_plant
+            || matches!(
+                settings.plant,
+                PlantSelection::Python | PlantSelection::Mujoco
+            ))
+    {
+        anyhow::bail!(
+            "--lock-step runs our plant process in lock-step; it does not apply to \
+             --external-plant, --plant python or --plant mujoco"
+        );
     }
     let out = &settings.out;
     clear_outputs(out)?;

@@ -34,7 +34,7 @@ mod step;
 
 use std::path::Path;
 
-use funnelrt_shared::msg::{ControlInput, PlantStatus, StateMsg};
+use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, StateMsg};
 use funnelrt_shared::process::{ProcessError, RuntimeConfig, open_node};
 use funnelrt_shared::realtime::{self, WaitMode};
 use funnelrt_shared::recording::write_recording;
@@ -262,9 +262,21 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
 /// How often the lock-step loop looks for the answer to its state.
 const LOCK_STEP_POLL: Nanos = Nanos(50_000);
 
+/// Whether `input` ends the lock-step wait for the answer to state `k`, published at
+/// `published`: it answers k, or it answers no state (the controller's stale output) and was
+/// computed at a deadline after the publication, when the controller could read state k. The
+/// input is latest value: a controller that answered k and then called its state stale (this
+/// process held off by machine load for longer than the controller's stale limit) has already
+/// replaced the answer by its stale output, and waiting on for the answer would end the run.
+/// That output is what the controller commands now, and the plant applies it (the period is
+/// recorded with the controller's status bits, so the run says so).
+fn answers(input: &ControlInput, k: u64, published: Nanos) -> bool {
+    input.state_seq == k || (input.state_seq == NO_SEQ && input.deadline > published)
+}
+
 /// Runs the periods 0..=steps in lock-step from the first publication time `first`: state k + 1
-/// is published as soon as the answer to state k arrived (its input's `state_seq` is k); no
-/// answer within `timeout` ends the run, saying so. The end reason.
+/// is published as soon as the answer to state k arrived ([`answers`]); no answer within
+/// `timeout` ends the run, saying so. The end reason.
 fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     lp: &mut PlantLoop<'_, N, M, P>,
     config: &PlantProcessConfig,
@@ -284,7 +296,7 @@ fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         loop {
             let now = realtime::now();
             lp.poll_input(now);
-            if lp.input().is_some_and(|i| i.state_seq == k) {
+            if lp.input().is_some_and(|i| answers(i, k, published)) {
                 break;
             }
             if now >= give_up || realtime::termination_requested() {
@@ -313,4 +325,33 @@ pub fn write_outputs<const N: usize, const M: usize>(
 ) -> Result<(), ProcessError> {
     write_recording(dir, "plant", |mut w| log.write_csv(&mut w), report)
         .map_err(ProcessError::Output)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use funnelrt_shared::signals::Command;
+
+    fn input(state_seq: u64, deadline: i64) -> ControlInput {
+        let mut msg = ControlInput::from_command(&Command::<2>::default());
+        msg.state_seq = state_seq;
+        msg.deadline = Nanos(deadline);
+        msg
+    }
+
+    #[test]
+    fn the_lock_step_wait_ends_on_the_answer_or_on_a_stale_output_computed_after_the_state() {
+        let published = Nanos(1_000_000);
+        // The answer to state 7, whenever computed.
+        assert!(answers(&input(7, 0), 7, published));
+        // The answer to the previous state: wait on.
+        assert!(!answers(&input(6, 2_000_000), 7, published));
+        // No state answered, computed before state 7 was there (the controller waiting for
+        // its first state, or stale on state 6): wait on.
+        assert!(!answers(&input(NO_SEQ, 1_000_000), 7, published));
+        assert!(!answers(&input(NO_SEQ, 999_999), 7, published));
+        // No state answered, computed after: the controller saw state 7, answered it and has
+        // gone stale since; its answer is gone from the latest-value inbox.
+        assert!(answers(&input(NO_SEQ, 1_000_001), 7, published));
+    }
 }
