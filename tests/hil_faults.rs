@@ -89,7 +89,9 @@ fn killing_the_plant_makes_the_controller_go_safe_within_a_few_periods_and_a_res
         common::plant_bin(),
         &args1.iter().map(String::as_str).collect::<Vec<_>>(),
     );
-    sleep_ms(1500);
+    // The kill once the controller answers the first plant (the table is solved at the
+    // controller's start: a fixed sleep came before the first session on a loaded machine).
+    common::wait_for_plant_time(&prefix, 1.0);
     common::signal(&plant1, libc::SIGKILL);
     let _ = plant1.wait();
     sleep_ms(300);
@@ -255,7 +257,9 @@ fn killing_the_controller_makes_the_plant_apply_the_safe_input_within_its_timeou
         common::controller_bin(),
         &a1.iter().map(String::as_str).collect::<Vec<_>>(),
     );
-    sleep_ms(1000);
+    // The kill once the first controller answers the plant (not after a fixed sleep: its
+    // table solve can outlast one on a loaded machine, and the plant would never meet it).
+    common::wait_for_plant_time(&prefix, 0.7);
     common::signal(&controller1, libc::SIGKILL);
     let _ = controller1.wait();
     sleep_ms(300);
@@ -693,14 +697,22 @@ fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_nei
         flooded.summary["completed"], true,
         "the flooded run completed"
     );
-    // The floods were read (so the drain, not luck, kept them out) and counted by reason.
+    // The floods were read (so the drain, not luck, kept them out) and counted by reason: a
+    // new flood sample waits at nearly every read (two per period are sent), so at least a
+    // quarter of the reads the run made (a loaded machine runs fewer: 1220 cycles of 3000
+    // once, with 979 rejects), where a receiver that never reads them counts none.
+    let count = |r: &serde_json::Value, key: &str| r[key].as_u64().unwrap();
     assert!(
-        rejected(&flooded.controller) > 1000,
-        "the state flood was not read"
+        rejected(&flooded.controller) > count(&flooded.controller, "cycles") / 4,
+        "the state flood was not read: {} rejects in {} cycles",
+        rejected(&flooded.controller),
+        count(&flooded.controller, "cycles")
     );
     assert!(
-        rejected(&flooded.plant) > 1000,
-        "the input flood was not read"
+        rejected(&flooded.plant) > count(&flooded.plant, "steps") / 4,
+        "the input flood was not read: {} rejects in {} steps",
+        rejected(&flooded.plant),
+        count(&flooded.plant, "steps")
     );
     assert_eq!(
         rejected(&baseline.controller),
@@ -726,7 +738,7 @@ fn a_second_publisher_flooding_nan_before_and_after_the_plant_starts_starves_nei
     // deadlines in both (CI measured 2169 cycles of 3000 in one run and 2799 in the other: the
     // controller itself was not scheduled). A starved controller misses no deadline, so the
     // second guard does not hide starvation.
-    let count = |r: &RunReports, key: &str| r.controller[key].as_u64().unwrap();
+    let count = |r: &RunReports, key: &str| count(&r.controller, key);
     let quiet = common::load_guard(
         "hil_faults: stale share with the flooder within 1 % of the cycles of that without",
         "stale cycles without the flooder",

@@ -375,3 +375,30 @@ impl HoldOffProbe {
         self.thread.join().expect("the probe thread")
     }
 }
+
+/// Waits (bounded, 120 s) until the controller's telemetry on `prefix` answers a plant state
+/// with plant time ≥ `t` s: the run's own progress, for a fault that must come after the
+/// controller and the plant have met (a fixed sleep comes too early when setup is slow on a
+/// loaded machine: the feedforward solve alone takes seconds).
+pub fn wait_for_plant_time(prefix: &str, t: f64) {
+    use funnelrt_shared::msg::ControllerTelemetry;
+    use funnelrt_shared::services;
+    let node = services::create_node("test_progress").unwrap();
+    let until = Instant::now() + Duration::from_secs(120);
+    let telemetry = loop {
+        if let Ok(rx) = services::Latest::<ControllerTelemetry>::open_existing(&node, prefix) {
+            break rx;
+        }
+        assert!(Instant::now() < until, "the run's telemetry never appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    loop {
+        if let Ok(Some(m)) = telemetry.newest()
+            && m.t.as_secs_f64() >= t
+        {
+            return;
+        }
+        assert!(Instant::now() < until, "the run never reached t = {t} s");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
