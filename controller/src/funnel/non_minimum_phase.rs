@@ -669,7 +669,7 @@ where
                     START_MARGIN / REOPENED_LEVEL * d.largest_level(&signals, &dev.y[0], r)
                 })
             } else {
-                StartWidening::choose(&self.funnel, t, error, |r| d.start_share(&signals, r))
+                StartWidening::choose_first(&self.funnel, t, error, |r| d.start_share(&signals, r))
             };
             start.after_gap = resumed;
             start

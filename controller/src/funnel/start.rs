@@ -10,12 +10,14 @@
 //! ρ̃(t) = ρ_y(t) + w0 e^{−c (t − t0)},   c = sup_t (−ρ_y′/ρ_y) = (ε0 − ε∞)/(τ ε0),
 //! ```
 //!
-//! with w0 ≥ 0 chosen at the first sample t0 as the smallest value (on a geometric grid) that
-//! puts every level inside its lemma bound with the margin [`START_MARGIN`]. Because the extra
+//! with w0 = 0 when every level of the first sample t0 is already inside its lemma bound
+//! ([`LEMMA_SHARE`]: hypothesis (I) holds on the prescribed funnels, and the chains certify ρ_y
+//! itself), else w0 > 0 the smallest value (on a geometric grid) that puts every level inside
+//! its lemma bound with the margin [`START_MARGIN`]. Because the extra
 //! term decays at the rate c, −ρ̃′/ρ̃ is a mediant of −ρ_y′/ρ_y ≤ c and c, so it never exceeds c:
 //! μ̄ and with it the lemma's bounds ē0, ē1, Q̄ and the sizing are those of ρ_y, unchanged.
 //! The chains then certify ‖δy‖ < F ρ̃(t) + residual, wider than ρ_y by F w0 e^{−c(t−t0)}
-//! while the extra term lasts; w0 = 0 when the start already fits (the filed runs).
+//! while the extra term lasts, which is why only w0 = 0 counts as (I) in the run certificate.
 //!
 //! The same choice is made again at the first sample after a gap in the measurements (a paused
 //! plant or controller, a lost link: [`crate::ControlLaw::resume`]) or after a restart, with t0
@@ -34,6 +36,12 @@ use funnelrt_shared::funnel::ExponentialFunnel;
 /// lower levels' α of up to 1.6 made the non-minimum-phase undershoot of a 10 mm start on
 /// B-mismatch 13.6 mm instead of 13.0 mm, `docs/funnel-feedback.md` §5c).
 pub const START_MARGIN: f64 = 0.3;
+
+/// At the first sample the unwidened funnels are kept whenever every level is within this share
+/// of its lemma bound (ē0, ē1, Q̄, ē_top): that is hypothesis (I) of the theorem itself, so the
+/// chains then certify the prescribed funnel, ‖δy‖ < F ρ_y (`docs/funnel-feedback.md` §5c).
+/// Only a start outside it is widened, to [`START_MARGIN`].
+pub const LEMMA_SHARE: f64 = 1.0;
 
 /// Ratio between successive widening factors tried at the first sample (the grid of w0).
 pub const WIDENING_STEP: f64 = 1.05;
@@ -63,7 +71,8 @@ pub struct StartWidening {
     /// Decay rate c of the extra term (1/s).
     pub decay: f64,
     /// Whether the criterion the law chose by holds with this widening: at the first sample
-    /// every level inside START_MARGIN of its lemma bound (hypothesis (I)); after a gap the
+    /// every level inside its lemma bound unwidened ([`LEMMA_SHARE`], hypothesis (I) on the
+    /// prescribed funnels) or inside START_MARGIN of it with the widening; after a gap the
     /// error and every level at most at REOPENED_LEVEL of their funnels (the law scales that
     /// share onto START_MARGIN).
     pub holds: bool,
@@ -109,15 +118,48 @@ impl StartWidening {
             factor *= WIDENING_STEP;
             worst = share(factor * rho);
         }
+        Self::decided(funnel, t0, factor, fits(worst), worst, reopened)
+    }
+
+    /// The widening `factor` chosen at `t0` with its verdict (not after a gap).
+    fn decided(
+        funnel: &ExponentialFunnel,
+        t0: f64,
+        factor: f64,
+        holds: bool,
+        worst_share: f64,
+        reopened: bool,
+    ) -> Self {
         Self {
             t0,
             factor,
-            extra: (factor - 1.0) * rho,
+            extra: (factor - 1.0) * funnel.radius(t0),
             decay: funnel_growth_rate(funnel),
-            holds: fits(worst),
-            worst_share: worst,
+            holds,
+            worst_share,
             reopened,
             after_gap: false,
+        }
+    }
+
+    /// The choice at the first sample after a start: no widening (G = 1) when the output error is
+    /// inside ρ_y(t0) and `share(ρ_y(t0)) ≤ LEMMA_SHARE` (hypothesis (I) holds on the prescribed
+    /// funnels), else [`Self::choose`].
+    ///
+    /// # Allocation
+    /// None (as [`Self::choose`]).
+    pub fn choose_first(
+        funnel: &ExponentialFunnel,
+        t0: f64,
+        error: f64,
+        mut share: impl FnMut(f64) -> f64,
+    ) -> Self {
+        let rho = funnel.radius(t0);
+        let unwidened = share(rho);
+        if error < rho && unwidened <= LEMMA_SHARE {
+            Self::decided(funnel, t0, 1.0, true, unwidened, false)
+        } else {
+            Self::choose(funnel, t0, error, share)
         }
     }
 
@@ -204,6 +246,31 @@ mod tests {
         let inside = StartWidening::choose(&f, t0, 0.5 * rho, |r| 0.6 * rho / r);
         assert!(!inside.reopened && inside.factor > 1.0, "{inside:?}");
         assert_eq!(inside.output_radius(rho, inside.radius(&f, t0)), rho);
+    }
+
+    /// A first sample whose levels are inside their lemma bounds but above START_MARGIN keeps
+    /// the prescribed funnels ((I) holds there); one just outside them is widened to
+    /// START_MARGIN, and an error outside ρ_y is widened whatever the levels say.
+    #[test]
+    fn a_first_sample_inside_the_lemma_bounds_is_not_widened() {
+        let f = funnel();
+        let rho = f.radius(0.0);
+        let inside = StartWidening::choose_first(&f, 0.0, 0.5 * rho, |r| 0.99 * rho / r);
+        assert_eq!(
+            (inside.factor, inside.extra, inside.holds),
+            (1.0, 0.0, true)
+        );
+        assert!((inside.worst_share - 0.99).abs() < 1e-12, "{inside:?}");
+        let outside = StartWidening::choose_first(&f, 0.0, 0.5 * rho, |r| 1.01 * rho / r);
+        assert!(
+            outside.holds && outside.factor > 1.01 / START_MARGIN,
+            "{outside:?}"
+        );
+        assert!(outside.worst_share <= START_MARGIN, "{outside:?}");
+        let beyond = StartWidening::choose_first(&f, 0.0, 1.2 * rho, |_| 0.0);
+        assert!(beyond.reopened && beyond.factor > 1.0, "{beyond:?}");
+        let never = StartWidening::choose_first(&f, 0.0, 0.0, |_| f64::NAN);
+        assert!(!never.holds, "{never:?}");
     }
 
     #[test]
