@@ -287,7 +287,9 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
             if residual < 1e-13 {
                 return Ok((q, jac));
             }
-            let step = solve_vector(&jac, &res).ok_or(InternalError::ChartSingular {
+            // `ok_or_else`: the condition number (an inverse) only for the error, not for
+            // every successful Newton step.
+            let step = solve_vector(&jac, &res).ok_or_else(|| InternalError::ChartSingular {
                 condition: condition_number(&jac),
             })?;
             q -= step;
@@ -335,7 +337,7 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         let mut rhs = Vector::<N>::zeros();
         rhs.rows_mut(L, M).copy_from(dy);
         rhs.rows_mut(L + M, K).copy_from(eta2);
-        solve_vector(&jac, &rhs).ok_or(InternalError::ChartSingular {
+        solve_vector(&jac, &rhs).ok_or_else(|| InternalError::ChartSingular {
             condition: condition_number(&jac),
         })
     }

@@ -148,29 +148,58 @@ pub fn sampled_box(
     drift: f64,
     top: &TopLevelGain,
 ) -> Option<SampledBox> {
-    let [m_lo, m_hi] = coupling.diagonal;
-    let r = coupling.off_diagonal;
-    if !(m_lo > 0.0 && m_hi.is_finite() && r.is_finite() && drift.is_finite() && product > 0.0) {
+    if !box_inputs_valid(product, coupling, drift) {
         return None;
     }
-    let corners: Vec<(f64, f64)> = [product * least_share, product]
-        .iter()
-        .flat_map(|&c| [m_lo, m_hi].map(move |m| (c, c * m)))
-        .collect();
-    let peaks: Vec<f64> = corners
-        .iter()
-        .map(|&(_, cm)| step_image_peak(cm, top))
-        .collect();
+    first_sampled_box(product, least_share, coupling, drift, top, 1.0)
+        .map(|level| SampledBox { level })
+}
+
+/// Whether [`sampled_box`] can search at all: a positive diagonal, finite coupling and drift
+/// and a positive product.
+fn box_inputs_valid(product: f64, coupling: &Coupling, drift: f64) -> bool {
+    let [m_lo, m_hi] = coupling.diagonal;
+    let r = coupling.off_diagonal;
+    m_lo > 0.0 && m_hi.is_finite() && r.is_finite() && drift.is_finite() && product > 0.0
+}
+
+/// The E of [`sampled_box`] if it is at most `limit`, searched only up to `limit` (the same
+/// grid and condition: with valid inputs, `sampled_box(..).is_some_and(|b| b.level <= limit)`
+/// without scanning the grid beyond `limit`, which a rate that fails would scan in full). The
+/// inputs are checked by the caller ([`box_inputs_valid`]).
+fn first_sampled_box(
+    product: f64,
+    least_share: f64,
+    coupling: &Coupling,
+    drift: f64,
+    top: &TopLevelGain,
+    limit: f64,
+) -> Option<f64> {
+    let [m_lo, m_hi] = coupling.diagonal;
+    let r = coupling.off_diagonal;
+    let mut corners = [(0.0, 0.0); 4];
+    for (slot, (c, m)) in corners.iter_mut().zip([
+        (product * least_share, m_lo),
+        (product * least_share, m_hi),
+        (product, m_lo),
+        (product, m_hi),
+    ]) {
+        *slot = (c, c * m);
+    }
+    let peaks = corners.map(|(_, cm)| step_image_peak(cm, top));
     (1..BOX_GRID)
         .map(|j| j as f64 / BOX_GRID as f64)
+        .take_while(|&e| e <= limit)
         .find(|&e| {
             let a = gain_value(top, e);
             corners.iter().zip(&peaks).all(|(&(c, cm), &peak)| {
                 largest_step_image(cm, e, top, peak) + c * (r * a + drift) <= e
             })
         })
-        .map(|level| SampledBox { level })
 }
+
+/// Relative width of the bracket at which [`lowest_rate_for_box`] stops (0.001 Hz at 1 kHz).
+const RATE_TOLERANCE: f64 = 1e-6;
 
 /// The lowest rate (Hz) at which [`sampled_box`] keeps the top levels within `target` (`None`:
 /// within the linear point e* the law takes at that rate, where the implemented gain is still
@@ -193,14 +222,17 @@ pub fn lowest_rate_for_box(
         }
         let top = TopLevelGain::new(chain_gain_slope_inverse(contraction_limit / product));
         let limit = target.unwrap_or(top.linear_point());
-        sampled_box(product, least_share, coupling, drift, &top).is_some_and(|b| b.level <= limit)
+        box_inputs_valid(product, coupling, drift)
+            && first_sampled_box(product, least_share, coupling, drift, &top, limit).is_some()
     };
     let (mut lo, mut hi) = (omega_gain / contraction_limit, 1e6);
     if !fits(hi) {
         return None;
     }
-    for _ in 0..50 {
-        let mid = 0.5 * (lo + hi);
+    // Geometric bisection to the relative width RATE_TOLERANCE (24 halvings of the bracket's
+    // logarithm instead of 50 arithmetic ones: the falsification sweep calls this per draw).
+    while hi > lo * (1.0 + RATE_TOLERANCE) {
+        let mid = (lo * hi).sqrt();
         if fits(mid) {
             hi = mid;
         } else {
