@@ -82,7 +82,7 @@ struct Chart<'a, Mo, const N: usize> {
 }
 
 impl<Mo, const N: usize> Chart<'_, Mo, N> {
-    /// The state (q, v) at x, as `InternalCoordinates::recover` from the reference row's guess.
+    /// The state (q, v) at x, as `InternalCoordinates::recover` from the chart's guess.
     fn state<const L: usize, const M: usize>(
         &self,
         x: &DVector<f64>,
@@ -94,8 +94,8 @@ impl<Mo, const N: usize> Chart<'_, Mo, N> {
         self.velocity::<L, M>(x, configuration)
     }
 
-    /// The configuration at x (q and the chart Jacobian of the Newton solve) from the
-    /// reference row's guess.
+    /// The configuration at x (q and the chart Jacobian of the Newton solve) from the chart's
+    /// guess.
     fn configuration<const L: usize, const M: usize>(
         &self,
         x: &DVector<f64>,
@@ -351,11 +351,18 @@ where
     // configuration (the same Newton solve from the same guess), and only the velocity is
     // solved again.
     let configuration = chart.configuration::<L, M>(&x0)?;
+    // The other difference points are a difference step away from x0: their Newton solves
+    // start at x0's configuration (one or two iterations) rather than at the reference row's.
+    let near = Chart {
+        model: plant,
+        coords,
+        q_guess: configuration.0,
+    };
     let state = |x: &DVector<f64>| {
         if x.rows(0, M + 1) == x0.rows(0, M + 1) {
             chart.velocity::<L, M>(x, configuration)
         } else {
-            chart.state::<L, M>(x)
+            near.state::<L, M>(x)
         }
     };
     let (q0, v0) = state(&x0)?;
