@@ -1,6 +1,7 @@
 //! Starts inside the funnel (`docs/funnel-feedback.md` §5c, hypothesis (I)): B-mismatch from rest
 //! with the tip displaced in 12 directions, and A2-mismatch with the car displaced by ±½ ε0 and
-//! ±¼ ε0, under fb and ff+fb. Every run must never measure one of the law's levels on or outside
+//! ±¼ ε0, under fb and ff+fb, and B-mismatch without the bias at 0.075 ε0 (1.5 mm, inside
+//! the starts the prescribed level funnels cover: G = 1 and the run covered). Every run must never measure one of the law's levels on or outside
 //! its funnel (`funnel_breaches` = 0), report hypothesis (I) as holding at the first sample
 //! (`certificate.initial.holds`) and keep the loop; at 0.45 ε0 (9 mm) on B and at every A2
 //! offset the TRUE error must also stay inside the prescribed funnel (min margin > 0). At 0.5 ε0
@@ -100,8 +101,12 @@ fn check(runs: &[(String, &'static str, Summary)], eps0: f64, funnel: bool) {
     assert!(failures.is_empty(), "not held: {failures:?}");
 }
 
-/// B-mismatch from rest with the tip `share` ε0 off in 12 directions.
-fn b_mismatch_in_twelve_directions(share: f64) -> (f64, Vec<(String, &'static str, Summary)>) {
+/// B-mismatch from rest with the tip `share` ε0 off in 12 directions (`biased`: with the filed
+/// `[control.adaptive_bias]`, else without it, as the run certificate covers it).
+fn b_mismatch_in_twelve_directions_with(
+    share: f64,
+    biased: bool,
+) -> (f64, Vec<(String, &'static str, Summary)>) {
     let eps0 = variant("b-mismatch.toml", B_INITIAL, B_INITIAL).funnel.eps0;
     let cases = (0..12)
         .map(|i| {
@@ -110,19 +115,58 @@ fn b_mismatch_in_twelve_directions(share: f64) -> (f64, Vec<(String, &'static st
             let line = format!(
                 "initial = {{ kind = \"tip-offset\", tip_offset = [{dx:.17e}, {dy:.17e}] }}"
             );
-            (
-                format!("B {share} eps0 {:>3} deg", 30 * i),
-                variant("b-mismatch.toml", B_INITIAL, &line),
-            )
+            let mut scenario = variant("b-mismatch.toml", B_INITIAL, &line);
+            if !biased {
+                scenario.control.adaptive_bias = None;
+            }
+            (format!("B {share} eps0 {:>3} deg", 30 * i), scenario)
         })
         .collect();
     (eps0, run_all(cases))
+}
+
+/// B-mismatch (filed, with the adaptive bias) from rest with the tip `share` ε0 off in 12
+/// directions.
+fn b_mismatch_in_twelve_directions(share: f64) -> (f64, Vec<(String, &'static str, Summary)>) {
+    b_mismatch_in_twelve_directions_with(share, true)
+}
+
+/// Inside the range of starts that satisfy (I) on the prescribed level funnels
+/// (`docs/funnel-feedback.md` §5c, "which starts the prescribed funnels cover": along c the
+/// at-rest top level A(e0) ≤ ē_top bounds |cᵀδy| by βc A⁻¹(0.6) ρ_y(0) ≈ 1.8 mm on B): 1.5 mm
+/// (0.075 ε0) in 12 directions, without the bias (which claim (B) refuses), keeps G = 1, and the
+/// run certificate covers every run, which then holds the funnel and every level. At 0.5 ε0
+/// every direction needs the widening, so no run there is covered (the limit the section
+/// derives: no sizing moves it).
+#[test]
+fn b_mismatch_started_inside_the_unwidened_range_is_covered_in_every_direction_and_holds() {
+    let (eps0, runs) = b_mismatch_in_twelve_directions_with(0.075, false);
+    check(&runs, eps0, true);
+    let mut not_covered = Vec::new();
+    for (tag, name, s) in &runs {
+        let c = s
+            .certificate
+            .as_ref()
+            .expect("a funnel law has a certificate");
+        let factor = c["initial"]["factor"].as_f64();
+        if factor != Some(1.0) || c["covered"].as_bool() != Some(true) {
+            not_covered.push(format!("{tag} {name}: widening {factor:?}, {}", c["run"]));
+        }
+    }
+    assert!(not_covered.is_empty(), "{not_covered:#?}");
 }
 
 #[test]
 fn b_mismatch_started_half_a_funnel_off_in_twelve_directions_holds_every_level_and_the_loop() {
     let (eps0, runs) = b_mismatch_in_twelve_directions(0.5);
     check(&runs, eps0, false);
+    for (tag, name, s) in &runs {
+        let factor = s.certificate.as_ref().unwrap()["initial"]["factor"].as_f64();
+        assert!(
+            factor > Some(1.0),
+            "{tag} {name}: a 10 mm start fits unwidened"
+        );
+    }
 }
 
 #[test]
