@@ -33,7 +33,7 @@
 //! differentiating a measurement, and level 2 is the exact rate of level 1.
 
 use funnelrt_shared::funnel::ExponentialFunnel;
-use funnelrt_shared::model::dynamics::{AffineDynamics, StateTerms};
+use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsFactors, StateTerms};
 use funnelrt_shared::model::linalg::solve_vector;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::scenario::{ControlSpec, Scenario};
@@ -619,10 +619,8 @@ where
         // with it (and, with `residual_acceleration`, the residual r̂ in the unactuated
         // momentum's direction, which δy'' does not see) give δz'' and δη2''.
         dev.y[2] = state.output_rate.rate(t, &dev.y[1]);
-        let mut accel = self.acceleration(&terms, &(s.y[2] + dev.y[2]), status);
-        if d.residual_acceleration {
-            accel += self.residual_acceleration(&terms, r_hat, status);
-        }
+        let residual = d.residual_acceleration.then_some(r_hat);
+        let accel = self.acceleration(&terms, &(s.y[2] + dev.y[2]), residual, status);
         dev.z[2] = (self.coords.position * accel)[0] - s.z[2];
         dev.eta2[2] =
             self.coords
@@ -731,9 +729,11 @@ where
     }
 
     /// The accelerations of the nominal model at the state of `terms` (the model's terms at the
-    /// measured (q, v)) whose output acceleration is `ddy`: v' = a0 + W S⁻¹ (ddy − b). Where
-    /// the nominal dynamics cannot be evaluated (a measurement far off the model's manifold)
-    /// the zero-input accelerations or zero, with [`ControlStatus::BAD_MEASUREMENT`].
+    /// measured (q, v)) whose output acceleration is `ddy`: v' = a0 + W S⁻¹ (ddy − b), plus,
+    /// with `residual` = Some(r), the acceleration change that carries the momentum residual r
+    /// ([`residual_acceleration`], from the same factorizations of M and G M⁻¹ Gᵀ). Where the
+    /// nominal dynamics cannot be evaluated (a measurement far off the model's manifold) the
+    /// zero-input accelerations or zero, with [`ControlStatus::BAD_MEASUREMENT`].
     ///
     /// # Allocation
     /// None.
@@ -741,53 +741,40 @@ where
         &self,
         terms: &StateTerms<N, L, M>,
         ddy: &Vector<M>,
+        residual: Option<f64>,
         status: &mut ControlStatus,
     ) -> Vector<N> {
-        match AffineDynamics::from_terms(terms, &Vector::<N>::zeros()) {
-            Ok(dynamics) => match dynamics.servo_input(ddy) {
-                Some(u) => dynamics.acceleration(&u),
-                None => {
-                    status.insert(ControlStatus::BAD_MEASUREMENT);
-                    dynamics.a0
-                }
-            },
-            Err(_) => {
+        let Ok((dynamics, factors)) = AffineDynamics::from_terms_factored(terms, &Vector::zeros())
+        else {
+            status.insert(ControlStatus::BAD_MEASUREMENT);
+            return Vector::<N>::zeros();
+        };
+        let mut accel = match dynamics.servo_input(ddy) {
+            Some(u) => dynamics.acceleration(&u),
+            None => {
                 status.insert(ControlStatus::BAD_MEASUREMENT);
-                Vector::<N>::zeros()
+                dynamics.a0
+            }
+        };
+        if let Some(r) = residual {
+            let output = &terms.output_jacobian;
+            match residual_from_factors(&dynamics, &factors, output, &self.coords, r) {
+                Some(da) => accel += da,
+                None => status.insert(ControlStatus::BAD_MEASUREMENT),
             }
         }
-    }
-
-    /// [`residual_acceleration`] with this law's chart, from the nominal model's `terms` at the
-    /// measured state; zero, with [`ControlStatus::BAD_MEASUREMENT`], where the chart matrix is
-    /// singular.
-    ///
-    /// # Allocation
-    /// None.
-    pub fn residual_acceleration(
-        &self,
-        terms: &StateTerms<N, L, M>,
-        r: f64,
-        status: &mut ControlStatus,
-    ) -> Vector<N> {
-        let (constraint, output) = (&terms.constraint_jacobian, &terms.output_jacobian);
-        residual_chart_solve(constraint, output, &terms.mass, &self.coords, r).unwrap_or_else(
-            || {
-                status.insert(ControlStatus::BAD_MEASUREMENT);
-                Vector::<N>::zeros()
-            },
-        )
+        accel
     }
 }
 
 /// The acceleration change that carries the momentum residual `r` (the part of the unactuated
 /// momentum's rate the nominal model misses) and nothing else: Δa with G Δa = 0 (the
 /// constraints), h′ Δa = 0 (the output acceleration, which the law's rate observer already
-/// sees) and N M Δa = r, i.e. [G; h′; N M] Δa = (0, 0, r) with the chart matrix of
-/// `InternalCoordinates::recover`, at the configuration q of the nominal `model`. Added to the
+/// sees) and N M Δa = r, i.e. the solution of [G; h′; N M] Δa = (0, 0, r) (the chart matrix of
+/// `InternalCoordinates::recover`), at the configuration q of the nominal `model`. Added to the
 /// accelerations level 2 differentiates along, it makes level 2 the rate of level 1 on the
-/// true plant up to the observer's lag (`docs/funnel-feedback.md` §4). `None` where the chart
-/// matrix is singular.
+/// true plant up to the observer's lag (`docs/funnel-feedback.md` §4). `None` where M or
+/// G M⁻¹ Gᵀ is not positive definite or S is singular.
 ///
 /// # Allocation
 /// None.
@@ -800,32 +787,28 @@ pub fn residual_acceleration<Mo, const N: usize, const L: usize, const M: usize>
 where
     Mo: Model<N, L, M>,
 {
-    let mut constraint = Matrix::<L, N>::zeros();
-    let mut output = Matrix::<M, N>::zeros();
-    let mut mass = Matrix::<N, N>::zeros();
-    model.constraint_jacobian(q, &mut constraint);
-    model.output_jacobian(q, &mut output);
-    model.mass_matrix(q, &mut mass);
-    residual_chart_solve(&constraint, &output, &mass, coords, r)
+    let terms = StateTerms::of(model, q, &Vector::zeros());
+    let (dynamics, factors) = AffineDynamics::from_terms_factored(&terms, &Vector::zeros()).ok()?;
+    residual_from_factors(&dynamics, &factors, &terms.output_jacobian, coords, r)
 }
 
-/// [G; h′; N M] Δa = (0, 0, r) from G, h′ and M at one configuration.
-fn residual_chart_solve<const N: usize, const L: usize, const M: usize>(
-    constraint: &Matrix<L, N>,
+/// [`residual_acceleration`] through the factorizations the dynamics made, instead of an
+/// elimination of the N×N chart matrix (`docs/benchmarks.md`, issue 24). With P the
+/// constrained response ([`DynamicsFactors::constrained_response`]: G P = 0) and
+/// W = P B, S = h′ W of `dynamics`: Δa = s (I − W S⁻¹ h′) P Nᵀ. Then G Δa = 0 (G P = 0,
+/// G W = 0), h′ Δa = s (h′ P Nᵀ − S S⁻¹ h′ P Nᵀ) = 0, and, because N Gᵀ = 0 and N B = 0 (the
+/// momentum selector's defining property), N M P = N and N M W = 0, so N M Δa = s N Nᵀ = r
+/// with s = r / (N Nᵀ). `None` where S is singular.
+fn residual_from_factors<const N: usize, const L: usize, const M: usize>(
+    dynamics: &AffineDynamics<N, L, M>,
+    factors: &DynamicsFactors<N, L>,
     output: &Matrix<M, N>,
-    mass: &Matrix<N, N>,
     coords: &InternalCoordinates<N, 1>,
     r: f64,
 ) -> Option<Vector<N>> {
-    let mut chart = Matrix::<N, N>::zeros();
-    chart.view_mut((0, 0), (L, N)).copy_from(constraint);
-    chart.view_mut((L, 0), (M, N)).copy_from(output);
-    chart
-        .view_mut((L + M, 0), (1, N))
-        .copy_from(&(coords.momentum * mass));
-    let mut rhs = Vector::<N>::zeros();
-    rhs[L + M] = r;
-    solve_vector(&chart, &rhs)
+    let response = factors.constrained_response(&coords.momentum.transpose());
+    let correction = solve_vector(&dynamics.gain, &(output * response))?;
+    Some((response - dynamics.w * correction) * (r / coords.momentum.norm_squared()))
 }
 
 /// The residual of the momentum rate, d = η2'_true − η2'(q, v) (the part of the unactuated

@@ -20,6 +20,7 @@
 
 use nalgebra::Cholesky;
 
+use super::cholesky::FixedCholesky;
 use super::linalg::solve_vector;
 use super::{Matrix, Model, Vector};
 
@@ -113,6 +114,30 @@ pub struct AffineDynamics<const N: usize, const L: usize, const M: usize> {
     pub gain: Matrix<M, M>,
 }
 
+/// The factorizations behind [`AffineDynamics`] at one configuration q: the Cholesky factors
+/// of M(q) and of A = G M⁻¹ Gᵀ, with G and M⁻¹ Gᵀ. Plain data, `Copy`, on the stack.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynamicsFactors<const N: usize, const L: usize> {
+    mass: FixedCholesky<N>,
+    constraint: FixedCholesky<L>,
+    constraint_jacobian: Matrix<L, N>,
+    minv_gt: Matrix<N, L>,
+}
+
+impl<const N: usize, const L: usize> DynamicsFactors<N, L> {
+    /// The accelerations a generalized force F causes when the constraints' reactions keep
+    /// G v' = 0: from M a = F + Gᵀ λ and G a = 0, λ = −A⁻¹ G M⁻¹ F and
+    /// a = P F = M⁻¹ F − M⁻¹ Gᵀ A⁻¹ G M⁻¹ F. One solve with each factor, no factorization.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn constrained_response(&self, force: &Vector<N>) -> Vector<N> {
+        let minv_f = self.mass.solve(force);
+        let lambda = self.constraint.solve(&(self.constraint_jacobian * minv_f));
+        minv_f - self.minv_gt * lambda
+    }
+}
+
 /// Why the dynamics could not be evaluated at a state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum DynamicsError {
@@ -148,25 +173,48 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
         terms: &StateTerms<N, L, M>,
         f_ext: &Vector<N>,
     ) -> Result<Self, DynamicsError> {
+        Self::from_terms_factored(terms, f_ext).map(|(dynamics, _)| dynamics)
+    }
+
+    /// [`Self::from_terms`] and the factorizations it made ([`DynamicsFactors`]), for a
+    /// caller that solves with M and G M⁻¹ Gᵀ again at the same configuration.
+    ///
+    /// # Allocation
+    /// None: two Cholesky factorizations of N×N and L×L stack matrices.
+    pub fn from_terms_factored(
+        terms: &StateTerms<N, L, M>,
+        f_ext: &Vector<N>,
+    ) -> Result<(Self, DynamicsFactors<N, L>), DynamicsError> {
         let g_jac = &terms.constraint_jacobian;
         let f = terms.forces + f_ext;
-        let mass_chol = Cholesky::new(terms.mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
+        // The factorizations written out for fixed size: nalgebra's arithmetic in its order
+        // (bit for bit), without its dynamically sized views.
+        let mass_chol =
+            FixedCholesky::new(&terms.mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
         let minv_f = mass_chol.solve(&f);
         let minv_gt = mass_chol.solve(&g_jac.transpose());
         let minv_b = mass_chol.solve(&terms.input);
-        let a_chol = Cholesky::new(g_jac * minv_gt).ok_or(DynamicsError::ConstraintsSingular)?;
+        let a_chol =
+            FixedCholesky::new(&(g_jac * minv_gt)).ok_or(DynamicsError::ConstraintsSingular)?;
         let lambda0 = a_chol.solve(&(-terms.constraint_curvature - g_jac * minv_f));
         let lambda_gain = a_chol.solve(&(g_jac * minv_b));
         let a0 = minv_f + minv_gt * lambda0;
         let w = minv_b - minv_gt * lambda_gain;
-        Ok(Self {
+        let dynamics = Self {
             a0,
             w,
             lambda0,
             lambda_gain,
             output_drift: terms.output_jacobian * a0 + terms.output_curvature,
             gain: terms.output_jacobian * w,
-        })
+        };
+        let factors = DynamicsFactors {
+            mass: mass_chol,
+            constraint: a_chol,
+            constraint_jacobian: *g_jac,
+            minv_gt,
+        };
+        Ok((dynamics, factors))
     }
 
     /// Accelerations v' for input u (the plant's own evaluation is

@@ -5,33 +5,42 @@ use super::{Matrix, Vector};
 
 /// Solves `a x = b` by Gaussian elimination with partial pivoting. Returns `None` when a pivot
 /// falls below `1e-14 · max|a|` (numerically singular) or `a` holds a non-finite entry.
+/// For finite `a` the arithmetic is that of the textbook elimination on nalgebra matrices it
+/// replaced, in the same order (bit for bit).
 ///
 /// # Allocation
-/// None: works on copies of the stack matrices.
+/// None: works on array copies of the stack matrices.
+// Indices, not iterators: the loops read as the elimination is written (a_rc, x_rc).
+#[allow(clippy::needless_range_loop)]
 pub fn solve<const K: usize, const C: usize>(
     a: &Matrix<K, K>,
     b: &Matrix<K, C>,
 ) -> Option<Matrix<K, C>> {
-    let mut a = *a;
-    let mut x = *b;
-    // max |a_ij| over the entries in storage order, NaN skipped (nalgebra's `amax`), written
-    // out over the slice: the generic matrix iterator costs more than the elimination.
+    // max |a_ij| by comparisons: the same value as a fold of `f64::max`, whose NaN handling
+    // costs ten instructions an entry; a NaN entry (which `>` never takes) is refused by the
+    // sum, an infinite one by the scale.
     let entries = a.as_slice();
-    let scale = entries
-        .iter()
-        .skip(1)
-        .fold(entries.first().map_or(0.0, |e| e.abs()), |m, e| {
-            m.max(e.abs())
-        });
-    if !scale.is_finite() {
+    let (mut scale, mut sum) = (0.0f64, 0.0f64);
+    for e in entries {
+        let magnitude = e.abs();
+        if magnitude > scale {
+            scale = magnitude;
+        }
+        sum += e;
+    }
+    if !scale.is_finite() || sum.is_nan() {
         return None;
     }
     let tiny = 1e-14 * scale;
+    // Plain column-major arrays (`a[c][r]` is a_rc) indexed over fixed ranges, so that the
+    // compiler drops the index checks.
+    let mut a = a.data.0;
+    let mut x = b.data.0;
     for col in 0..K {
         // The first row with the largest |a_rc| (partial pivoting).
         let (mut pivot_row, mut pivot) = (col, -1.0);
         for r in col..K {
-            let candidate = a[(r, col)].abs();
+            let candidate = a[col][r].abs();
             if candidate > pivot {
                 (pivot_row, pivot) = (r, candidate);
             }
@@ -39,30 +48,39 @@ pub fn solve<const K: usize, const C: usize>(
         if pivot <= tiny {
             return None;
         }
-        a.swap_rows(col, pivot_row);
-        x.swap_rows(col, pivot_row);
+        // The rows' entries left of `col` are never read again: swap from `col` on.
+        if pivot_row != col {
+            for c in col..K {
+                a[c].swap(col, pivot_row);
+            }
+            for c in 0..C {
+                x[c].swap(col, pivot_row);
+            }
+        }
+        let diagonal = a[col][col];
         for r in col + 1..K {
-            let factor = a[(r, col)] / a[(col, col)];
+            let factor = a[col][r] / diagonal;
             if factor != 0.0 {
-                for c in col..K {
-                    a[(r, c)] -= factor * a[(col, c)];
+                // a_r,col itself is never read again either.
+                for c in col + 1..K {
+                    a[c][r] -= factor * a[c][col];
                 }
                 for c in 0..C {
-                    x[(r, c)] -= factor * x[(col, c)];
+                    x[c][r] -= factor * x[c][col];
                 }
             }
         }
     }
     for col in (0..K).rev() {
         for c in 0..C {
-            let mut s = x[(col, c)];
+            let mut s = x[c][col];
             for k in col + 1..K {
-                s -= a[(col, k)] * x[(k, c)];
+                s -= a[k][col] * x[c][k];
             }
-            x[(col, c)] = s / a[(col, col)];
+            x[c][col] = s / a[col][col];
         }
     }
-    Some(x)
+    Some(Matrix::from_data(nalgebra::ArrayStorage(x)))
 }
 
 /// Solves `a x = b` for one right-hand side; see [`solve`].
@@ -84,5 +102,25 @@ mod tests {
         assert!(solve_vector(&singular, &Vector::<2>::new(1.0, 1.0)).is_none());
         let nan = Matrix::<2, 2>::new(f64::NAN, 0.0, 0.0, 1.0);
         assert!(solve_vector(&nan, &Vector::<2>::new(1.0, 1.0)).is_none());
+    }
+
+    #[test]
+    fn solve_pivots_like_nalgebras_lu_on_a_five_by_five_with_several_right_hand_sides() {
+        // A zero leading entry and rows out of order: every column needs its pivot search.
+        let a = Matrix::<5, 5>::from_row_slice(&[
+            0.0, 1.0, 2.0, -1.0, 0.5, //
+            3.0, -2.0, 0.0, 1.0, 1.0, //
+            1.0, 4.0, -1.0, 0.0, 2.0, //
+            -2.0, 0.5, 3.0, 2.0, 0.0, //
+            0.5, 0.0, 1.0, -3.0, 4.0,
+        ]);
+        let b = Matrix::<5, 2>::from_fn(|i, j| i as f64 - 2.0 * j as f64 + 0.25);
+        let ours = solve(&a, &b).expect("regular");
+        let lu = a.lu().solve(&b).expect("regular");
+        assert!(
+            (ours - lu).norm() < 1e-13 * lu.norm(),
+            "{ours} against {lu}"
+        );
+        assert!((a * ours - b).norm() < 1e-13 * b.norm());
     }
 }

@@ -15,6 +15,7 @@
 //! that the one place that picks a model ([`system`]) can name them.
 
 pub mod car;
+pub mod cholesky;
 pub mod dynamics;
 pub mod fivebar;
 pub mod linalg;
