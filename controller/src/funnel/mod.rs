@@ -15,6 +15,7 @@ pub mod decay;
 pub mod gain;
 pub mod minimum_phase;
 pub mod non_minimum_phase;
+pub mod replan;
 pub mod schedule;
 pub mod setup;
 pub mod start;

@@ -46,6 +46,7 @@ use super::decay::DecayFactor;
 use super::gain::{
     FunnelCounters, FunnelGain, TopLevelGain, chain_gain_slope, chain_gain_slope_inverse,
 };
+use super::replan::{PlanStart, Replan};
 use super::schedule::NewOutputSchedule;
 use super::start::{REOPENED_LEVEL, START_MARGIN, StartWidening};
 use super::{FirstBreach, feedback_command};
@@ -498,16 +499,22 @@ pub struct NonMinimumPhaseState<const M: usize> {
     /// sample after a resume (hypothesis (I); [`super::start`]).
     pub start: Option<StartWidening>,
     /// Whether the next step is the first after a resume: it keeps the widening in force while
-    /// every level is inside its funnel, and chooses it again from the error otherwise.
+    /// every level is inside its funnel, and re-plans the reference from the measurement
+    /// otherwise ([`Replan`]; the widening chosen again from the error where no plan exists).
     pub resumed: bool,
+    /// The reference re-planned at the last resume whose error was outside the funnels, while
+    /// it lasts (`docs/faults.md` §2).
+    pub replan: Option<Replan<M>>,
 }
 
 impl<const M: usize> NonMinimumPhaseState<M> {
     /// After a gap in the measurements ([`ControlLaw::resume`]): every filter starts over from
     /// the next sample instead of integrating across the gap; the learned residual and bias
     /// are kept (bumpless); the next step keeps the level funnels' widening while every level
-    /// is inside its funnel, else chooses it again from the error it measures, as at the first
-    /// sample, and re-opens the funnel of y if the error is outside it ([`StartWidening`]).
+    /// is inside its funnel, else re-plans the reference from the measurement it takes
+    /// ([`Replan`]), so that the chains start inside at their own scale; where no plan can be
+    /// made it chooses the widening again from the error, as at the first sample, and re-opens
+    /// the funnel of y if the error is outside it ([`StartWidening`]).
     ///
     /// # Allocation
     /// None.
@@ -555,6 +562,7 @@ where
                 bias: d.adaptive_bias.map(AdaptiveBias::new),
                 start: None,
                 resumed: false,
+                replan: None,
             },
         }
     }
@@ -591,8 +599,13 @@ where
     }
 
     /// u_fb and the tracking error for the measurement (the error the funnel acts on: the
-    /// filtered tip sensor against the reference output, with y's funnel radius), status bits
-    /// into `status`.
+    /// filtered tip sensor against the reference output, with y's funnel radius; while a
+    /// re-planned reference lasts, that radius plus ‖d(t)‖), status bits into `status`.
+    ///
+    /// At the first sample after a resume whose error or levels are outside their funnels the
+    /// step is made twice: once to measure the state against the reference in force, then,
+    /// from the state before it, on the reference re-planned from that measurement
+    /// ([`Replan`]).
     ///
     /// # Allocation
     /// None.
@@ -602,8 +615,50 @@ where
         meas: &Measurement<N, M>,
         status: &mut ControlStatus,
     ) -> (Vector<M>, Option<Tracking<M>>) {
+        if !state.resumed {
+            return self.chain_feedback(state, meas, status, &mut None);
+        }
+        let before = *state;
+        let mut probe_status = *status;
+        let mut probe = None;
+        let first = self.chain_feedback(state, meas, &mut probe_status, &mut probe);
+        match probe.as_ref().and_then(Replan::choose) {
+            Some(plan) => {
+                *state = before;
+                state.replan = Some(plan);
+                self.chain_feedback(state, meas, status, &mut None)
+            }
+            None => {
+                *status = probe_status;
+                first
+            }
+        }
+    }
+
+    /// [`Self::feedback`] on the reference in force (re-planned or not); at a resume whose
+    /// error or levels are outside, what a re-plan starts from into `probe`.
+    ///
+    /// # Allocation
+    /// None.
+    fn chain_feedback(
+        &self,
+        state: &mut NonMinimumPhaseState<M>,
+        meas: &Measurement<N, M>,
+        status: &mut ControlStatus,
+        probe: &mut Option<PlanStart<M>>,
+    ) -> (Vector<M>, Option<Tracking<M>>) {
         let t = meas.t.as_secs_f64();
         let mut s = self.schedule.at(t, status);
+        // A re-planned reference offsets y_ref by d(t) while it lasts (`super::replan`).
+        if state.replan.is_some_and(|p| !p.active(t)) {
+            state.replan = None;
+        }
+        let plan = state.replan.map(|p| p.at(t));
+        if let Some(at) = &plan {
+            for (y, d) in s.y.iter_mut().zip(&at.offset) {
+                *y += d;
+            }
+        }
         let d = &self.design;
         let (q, v) = (&meas.q, &meas.v);
         // The nominal model at the measured state, evaluated once for every level.
@@ -636,9 +691,21 @@ where
             let b = bias.update(t, &regressor, s.n[0] * r_hat, at_rest);
             s.apply_bias(b, &self.schedule.directions);
         }
-        let [chi, model1, model2] = s.new_output(&dev);
-        let chi1 = model1 + s.n[0] * r_hat;
-        let chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
+        let [mut chi, model1, model2] = s.new_output(&dev);
+        let mut chi1 = model1 + s.n[0] * r_hat;
+        let mut chi2 = model2 + s.n[1] * r_hat + s.n[0] * dr_hat;
+        // Against a re-planned reference, χ − χ_p: the new output above took δy − d, so what is
+        // left to subtract is χ_p − kᵀd and its rates.
+        let planned_chi = if let Some(at) = &plan {
+            let (k, d) = (&s.k, &at.offset);
+            let offset = k[0].dot(&d[0]);
+            chi -= at.chi[0] - offset;
+            chi1 -= at.chi[1] - k[1].dot(&d[0]) - k[0].dot(&d[1]);
+            chi2 -= at.chi[2] - k[2].dot(&d[0]) - 2.0 * k[1].dot(&d[1]) - k[0].dot(&d[2]);
+            at.chi[0] - offset
+        } else {
+            0.0
+        };
         let (w2, w3) = (d.omega * d.omega, d.omega * d.omega * d.omega);
         let mut signals = ChainSignals {
             chi: [chi, chi1, chi2],
@@ -658,6 +725,18 @@ where
             let restarted = t < start.t0;
             if restarted || (resumed && !self.inside(&start, &signals, &dev.y[0], t)) {
                 state.start = None;
+                // Outside at a resume: what a re-plan starts from, against y_ref itself.
+                let offset = plan.map_or([Vector::<M>::zeros(); 3], |at| at.offset);
+                let mut outputs = self.schedule.directions;
+                outputs.set_row(M - 1, &s.p.transpose());
+                *probe = (resumed && !restarted).then(|| PlanStart {
+                    t0: t,
+                    error: [dev.y[0] + offset[0], dev.y[1] + offset[1]],
+                    chi: chi + planned_chi,
+                    lambda: s.lambda,
+                    outputs,
+                    inverse_gain: s.gain_inv * outputs,
+                });
             }
         }
         let start = *state.start.get_or_insert_with(|| {
@@ -700,11 +779,18 @@ where
             chi_levels: [e0, e1, e2],
             other_levels: other,
         };
-        let tracking = Tracking {
-            e: dev.y[0],
-            funnel: start.output_radius(prescribed, rho),
+        // Against y_ref itself, in the funnel of y widened by the plan's offset while it lasts:
+        // ‖δy‖ ≤ ‖d‖ + ‖δy − d‖.
+        let (error, opened) = match &plan {
+            Some(at) => (dev.y[0] + at.offset[0], at.offset[0].norm()),
+            None => (dev.y[0], 0.0),
         };
-        (-(s.gain_inv * cmd), Some(tracking))
+        let tracking = Tracking {
+            e: error,
+            funnel: start.output_radius(prescribed, rho) + opened,
+        };
+        let u = -(s.gain_inv * cmd);
+        (u, Some(tracking))
     }
 }
 

@@ -1,0 +1,286 @@
+//! The reference re-planned from the measurement at a resume after a gap whose error is
+//! outside the funnels (`docs/faults.md` §2): the non-minimum-phase law then tracks
+//! y_ref(t) + d(t) instead of y_ref, with d(t0) and d′(t0) the measured output error and rate,
+//! d decaying to zero over a time T, and its unstable mode's reference χ_p(t) the bounded
+//! solution of χ_p′ = λ χ_p + pᵀ d with χ_p(t0) the measured χ. The chains then start at zero
+//! (every level inside at its own scale) instead of acting at their bandwidth on the drift the
+//! gap left.
+//!
+//! With the frozen coefficients of the schedule at t0 (λ, p and the directions c_j; B at rest
+//! after its move), in the coordinates w = A d of the new output (A = [c_jᵀ; pᵀ]) every
+//! component is a quintic in τ = (t − t0)/T that ends at rest with its curvature, w_i(τ) =
+//! (1 − τ)³ (w_i(0) + (T w_i′(0) + 3 w_i(0)) τ + β_i τ²): β_i = 0 for the c directions, and for
+//! pᵀd the one β that makes the bounded solution χ_p(t0) = −∫ e^{−λ s} pᵀd(t0 + s) ds equal to
+//! the measured χ (the undershoot a non-minimum-phase output needs to bring its unstable mode
+//! back). χ_p is exact for a polynomial by parts: −Σ_k [w^{(k)}(s) − e^{−λ(T−s)} w^{(k)}(T)]/λ^{k+1}.
+//! T is the shortest of a grid whose demanded output acceleration keeps ‖S⁻¹ d″‖ within
+//! [`PLAN_INPUT`].
+
+use funnelrt_shared::model::{Matrix, Vector};
+
+/// The input (N·m or N, in the norm of u) the re-planned reference's own acceleration may ask,
+/// ‖S⁻¹ d″‖ over the plan: the share of the input bound of `docs/faults.md` §2 left to the
+/// plan (the chains' corrections, the feedforward and the disturbance's compensation take the
+/// rest).
+pub const PLAN_INPUT: f64 = 0.2;
+
+/// The re-plan's durations tried, shortest first (s): from `PLAN_SHORTEST` by `PLAN_STEP`
+/// up to `PLAN_LONGEST`.
+pub const PLAN_SHORTEST: f64 = 0.25;
+/// Ratio between successive durations tried.
+pub const PLAN_STEP: f64 = 1.15;
+/// The longest duration tried (s); a plan that needs more runs with it.
+pub const PLAN_LONGEST: f64 = 4.0;
+
+/// Points per plan at which the demanded input is checked when T is chosen.
+const CHECK_POINTS: usize = 64;
+
+/// A polynomial of degree 5 in s = t − t0 (s), monomial coefficients, lowest first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Quintic([f64; 6]);
+
+impl Quintic {
+    /// (1 − τ)³ (a + b τ + c τ²) with τ = s/T, in powers of s.
+    fn ending_at_rest([a, b, c]: [f64; 3], duration: f64) -> Self {
+        // (1 − τ)³ = 1 − 3τ + 3τ² − τ³.
+        let cube = [1.0, -3.0, 3.0, -1.0];
+        let quad = [a, b, c];
+        let mut tau = [0.0; 6];
+        for (i, x) in cube.iter().enumerate() {
+            for (j, y) in quad.iter().enumerate() {
+                tau[i + j] += x * y;
+            }
+        }
+        let mut scale = 1.0;
+        for coefficient in tau.iter_mut() {
+            *coefficient *= scale;
+            scale /= duration;
+        }
+        Self(tau)
+    }
+
+    /// The k-th derivative at s.
+    fn derivative(&self, k: usize, s: f64) -> f64 {
+        let mut sum = 0.0;
+        for i in (k..6).rev() {
+            let mut falling = 1.0;
+            for j in 0..k {
+                falling *= (i - j) as f64;
+            }
+            sum = sum * s + falling * self.0[i];
+        }
+        sum
+    }
+
+    fn plus(&self, other: &Self, weight: f64) -> Self {
+        let mut c = self.0;
+        for (a, b) in c.iter_mut().zip(other.0) {
+            *a += weight * b;
+        }
+        Self(c)
+    }
+
+    /// The bounded solution at s of x′ = λ x + w(s) with w ≡ 0 after `end`:
+    /// −∫_s^end e^{−λ(u−s)} w(u) du (s ≤ end), by parts.
+    fn bounded_mode(&self, lambda: f64, s: f64, end: f64) -> f64 {
+        let decay = (-lambda * (end - s)).exp();
+        let mut power = 1.0 / lambda;
+        let mut sum = 0.0;
+        for k in 0..6 {
+            sum += (self.derivative(k, s) - decay * self.derivative(k, end)) * power;
+            power /= lambda;
+        }
+        -sum
+    }
+}
+
+/// What the law measured at the resume that the plan starts from, with the schedule's frozen
+/// coefficients there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanStart<const M: usize> {
+    /// Resume time t0 (s).
+    pub t0: f64,
+    /// δy(t0), δy′(t0) against the reference (m, m/s).
+    pub error: [Vector<M>; 2],
+    /// The measured χ(t0) against the reference.
+    pub chi: f64,
+    /// λ(t0) (1/s, > 0).
+    pub lambda: f64,
+    /// A = [c_jᵀ; pᵀ] at t0.
+    pub outputs: Matrix<M, M>,
+    /// S⁻¹ at t0: the input per output acceleration.
+    pub inverse_gain: Matrix<M, M>,
+}
+
+/// The re-planned reference offset d(t) and the unstable mode's reference χ_p(t) that goes
+/// with it; zero after t0 + T. Plain data, `Copy`: it lives in the law's state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Replan<const M: usize> {
+    /// Resume time t0 (s).
+    pub t0: f64,
+    /// Duration T (s).
+    pub duration: f64,
+    /// The largest ‖S⁻¹ d″‖ over the plan (at t0's S).
+    pub demanded_input: f64,
+    lambda: f64,
+    /// w = A d, per component.
+    outputs: [Quintic; M],
+    inverse_outputs: Matrix<M, M>,
+}
+
+/// d, d′, d″ and χ_p, χ_p′, χ_p″ of a plan at one time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanAt<const M: usize> {
+    /// d, d′, d″ (m, m/s, m/s²).
+    pub offset: [Vector<M>; 3],
+    /// χ_p, χ_p′, χ_p″.
+    pub chi: [f64; 3],
+}
+
+impl<const M: usize> Replan<M> {
+    /// The plan from `start`: the shortest duration on the grid whose demanded input stays
+    /// within [`PLAN_INPUT`]. `None` where A is singular or λ ≤ 0 (no unstable mode to plan).
+    ///
+    /// # Allocation
+    /// None (a bounded search: at most ~20 durations of [`CHECK_POINTS`] points, at a resume
+    /// only).
+    pub fn choose(start: &PlanStart<M>) -> Option<Self> {
+        if start.lambda <= 0.0 || !start.lambda.is_finite() {
+            return None;
+        }
+        let inverse_outputs = start.outputs.try_inverse()?;
+        let mut duration = PLAN_SHORTEST;
+        loop {
+            let plan = Self::with_duration(start, inverse_outputs, duration);
+            if plan.demanded_input <= PLAN_INPUT || duration * PLAN_STEP > PLAN_LONGEST {
+                return plan.demanded_input.is_finite().then_some(plan);
+            }
+            duration *= PLAN_STEP;
+        }
+    }
+
+    fn with_duration(start: &PlanStart<M>, inverse_outputs: Matrix<M, M>, duration: f64) -> Self {
+        let [w0, w1] = start.error.map(|e| start.outputs * e);
+        let outputs: [Quintic; M] = std::array::from_fn(|i| {
+            let base =
+                Quintic::ending_at_rest([w0[i], duration * w1[i] + 3.0 * w0[i], 0.0], duration);
+            if i + 1 < M {
+                return base;
+            }
+            // The one free coefficient of pᵀd puts χ_p(t0) on the measured χ.
+            let bump = Quintic::ending_at_rest([0.0, 0.0, 1.0], duration);
+            let per_unit = bump.bounded_mode(start.lambda, 0.0, duration);
+            let missing = start.chi - base.bounded_mode(start.lambda, 0.0, duration);
+            base.plus(&bump, missing / per_unit)
+        });
+        let mut plan = Self {
+            t0: start.t0,
+            duration,
+            demanded_input: 0.0,
+            lambda: start.lambda,
+            outputs,
+            inverse_outputs,
+        };
+        for i in 0..=CHECK_POINTS {
+            let s = duration * i as f64 / CHECK_POINTS as f64;
+            let d2 = plan.inverse_outputs * plan.w(2, s);
+            plan.demanded_input = plan.demanded_input.max((start.inverse_gain * d2).norm());
+        }
+        plan
+    }
+
+    fn w(&self, k: usize, s: f64) -> Vector<M> {
+        Vector::<M>::from_fn(|i, _| self.outputs[i].derivative(k, s))
+    }
+
+    /// Whether the plan still offsets the reference at `t` (t0 ≤ t < t0 + T).
+    #[inline]
+    pub fn active(&self, t: f64) -> bool {
+        t >= self.t0 && t < self.t0 + self.duration
+    }
+
+    /// d and χ_p with two rates at `t` (zero outside the plan).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn at(&self, t: f64) -> PlanAt<M> {
+        if !self.active(t) {
+            return PlanAt {
+                offset: [Vector::<M>::zeros(); 3],
+                chi: [0.0; 3],
+            };
+        }
+        let s = t - self.t0;
+        let offset = [0, 1, 2].map(|k| self.inverse_outputs * self.w(k, s));
+        let mode = &self.outputs[M - 1];
+        let x0 = mode.bounded_mode(self.lambda, s, self.duration);
+        let x1 = self.lambda * x0 + mode.derivative(0, s);
+        let x2 = self.lambda * x1 + mode.derivative(1, s);
+        PlanAt {
+            offset,
+            chi: [x0, x1, x2],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn start() -> PlanStart<2> {
+        PlanStart {
+            t0: 4.0,
+            error: [Vector::<2>::new(6e-3, -2e-3), Vector::<2>::new(0.02, 0.01)],
+            chi: 3e-4,
+            lambda: 11.7,
+            outputs: Matrix::<2, 2>::new(0.8, 0.6, -0.3, 0.9),
+            inverse_gain: Matrix::<2, 2>::new(0.5, 0.1, 0.1, 0.4),
+        }
+    }
+
+    /// The plan starts on the measurement (d, d′ and χ_p at t0), χ_p solves its mode's
+    /// equation (finite differences), and everything ends at rest at t0 + T.
+    #[test]
+    fn the_plan_starts_on_the_measurement_and_ends_at_rest() {
+        let s = start();
+        let plan = Replan::choose(&s).expect("a plan");
+        assert!(plan.demanded_input <= PLAN_INPUT, "{plan:?}");
+        let at0 = plan.at(s.t0);
+        assert!((at0.offset[0] - s.error[0]).norm() < 1e-12);
+        assert!((at0.offset[1] - s.error[1]).norm() < 1e-12);
+        assert!(
+            (at0.chi[0] - s.chi).abs() < 1e-9 * s.chi.abs().max(1e-6),
+            "{at0:?}"
+        );
+        let h = 1e-6;
+        for i in 1..20 {
+            let t = s.t0 + plan.duration * i as f64 / 20.0;
+            let (a, b) = (plan.at(t - h), plan.at(t + h));
+            let rate = (b.chi[0] - a.chi[0]) / (2.0 * h);
+            let here = plan.at(t);
+            let p_d = (s.outputs * here.offset[0])[1];
+            assert!(
+                (rate - (s.lambda * here.chi[0] + p_d)).abs() < 1e-6,
+                "t = {t}"
+            );
+            assert!((here.chi[1] - rate).abs() < 1e-6);
+            let accel = (b.offset[1] - a.offset[1]) / (2.0 * h);
+            assert!((accel - here.offset[2]).norm() < 1e-5);
+        }
+        let end = plan.at(s.t0 + plan.duration * (1.0 - 1e-9));
+        assert!(end.offset.iter().all(|x| x.norm() < 1e-6), "{end:?}");
+        assert!(end.chi[0].abs() < 1e-9, "{end:?}");
+        assert_eq!(plan.at(s.t0 + plan.duration + 0.1).chi, [0.0; 3]);
+    }
+
+    /// A larger error needs a longer plan for the same input.
+    #[test]
+    fn a_larger_error_is_planned_over_a_longer_time() {
+        let small = Replan::choose(&start()).unwrap();
+        let mut s = start();
+        s.error = s.error.map(|e| e * 5.0);
+        s.chi *= 5.0;
+        let large = Replan::choose(&s).unwrap();
+        assert!(large.duration > small.duration, "{small:?} {large:?}");
+    }
+}

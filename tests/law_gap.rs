@@ -1,0 +1,163 @@
+//! A gap in the measurements, in process and without a clock: B-mismatch (10 s horizon) in
+//! closed loop with the ff+fb law until 4 s, then the plant runs `gap` periods on the safe
+//! (zero) input — what a paused plant catches up on, or a plant whose controller is paused —
+//! and the law resumes on the state the gap left (`docs/faults.md` §1–§2). Deterministic, so
+//! the input bound and the loop's recovery are asserted here for every gap length; the
+//! two-process runs of `tests/hil_outage.rs` check the same through the real transport.
+
+mod common;
+
+use funnelrt_plant::initial::fivebar_initial;
+use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_shared::model::Vector;
+use funnelrt_shared::scenario::{Scenario, System};
+use funnelrt_shared::signals::{Command, Measurement};
+use funnelrt_shared::time::Nanos;
+
+/// Plant time of the gap's start (s): the reference is at rest, the 0.02 N·m disturbance on.
+const GAP_AT: f64 = 4.0;
+
+/// The bound on ‖u‖ (N·m) the goal of issue 27 sets for every step from the gap on: met for a
+/// 200 ms gap.
+const MAX_INPUT: f64 = 0.5;
+
+/// The bound on ‖u‖ (N·m) asserted for the 500 ms and 1 s gaps, where the re-planned reference
+/// (`docs/faults.md` §2) keeps the loop with 0.93 and 1.03 N·m at the first samples after the
+/// resume: above the goal's [`MAX_INPUT`] (not met yet), far below the 5.2 N·m and the lost
+/// loop (11.9 N·m, 0.93 m) of the re-opened funnel alone.
+const REPLANNED_INPUT: f64 = 1.2;
+
+/// What a run with a gap did after it.
+#[derive(Debug)]
+struct AfterGap {
+    /// max ‖u‖ from the resume to the end (N·m).
+    max_input: f64,
+    /// True ‖y − y_ref‖ at the resume (m).
+    error_at_resume: f64,
+    /// max true ‖y − y_ref‖ from the resume on (m).
+    max_error: f64,
+    /// Time from which the true error stays inside the prescribed funnel (s).
+    back_inside_at: f64,
+    /// max over the last second of the true error against the prescribed radius.
+    final_share: f64,
+    /// When ‖u‖ was largest (s).
+    max_input_at: f64,
+    /// max radius the law reported against the prescribed one (the re-opened funnel).
+    opened_by: f64,
+}
+
+fn run_with_gap(gap_periods: usize) -> AfterGap {
+    let dir = common::out_dir(&format!("law_gap_{gap_periods}"));
+    let path = common::with_horizon("b-mismatch.toml", 10.0, &dir);
+    let scenario = Scenario::load(&path).expect("scenario");
+    let System::FiveBar { model, plant, rest } = &scenario.system else {
+        panic!("B-mismatch is a five-bar scenario");
+    };
+    let best = common::BestFiveBarLaw::of(&scenario);
+    let mut law = best.build(&scenario);
+    let ff = best.table.as_ref().map(|t| t.initial_state::<5>());
+    let (q, v) = fivebar_initial(model, plant, rest, &scenario.plant.initial, ff).unwrap();
+    let start = PlantState {
+        t: Nanos::from_secs_f64(scenario.horizon[0]),
+        q,
+        v,
+    };
+    let mut sim =
+        SimulatedPlant::new(*plant, &PlantConfig::from_spec(&scenario.plant), start).unwrap();
+    let period = Nanos::from_secs_f64(scenario.control_period());
+    let dt = scenario.control_period();
+    let steps = |secs: f64| (secs / dt).round() as usize;
+    let funnel = scenario.funnel;
+    let error = |sim: &SimulatedPlant<_, 5, 2, 2>| {
+        let t = sim.state().t.as_secs_f64();
+        (sim.truth().y - best.reference.evaluate(t)[0]).norm()
+    };
+    let mut meas = Measurement::default();
+    let mut cmd = Command::default();
+    for _ in 0..steps(GAP_AT) {
+        sim.measure(&mut meas);
+        law.step(&meas, &mut cmd);
+        sim.step(&cmd.u, period).expect("plant step");
+    }
+    for _ in 0..gap_periods {
+        sim.step(&Vector::<2>::zeros(), period).expect("plant step");
+    }
+    law.resume();
+    let mut after = AfterGap {
+        max_input: 0.0,
+        max_input_at: f64::NAN,
+        error_at_resume: error(&sim),
+        max_error: 0.0,
+        back_inside_at: f64::NAN,
+        final_share: 0.0,
+        opened_by: 1.0,
+    };
+    let end = scenario.horizon[1];
+    while sim.state().t.as_secs_f64() < end - 0.5 * dt {
+        let t = sim.state().t.as_secs_f64();
+        let e = error(&sim);
+        let rho = funnel.radius(t);
+        if e >= rho || after.back_inside_at.is_nan() {
+            after.back_inside_at = if e >= rho { f64::NAN } else { t };
+        }
+        if t >= end - 1.0 {
+            after.final_share = after.final_share.max(e / rho);
+        }
+        after.max_error = after.max_error.max(e);
+        sim.measure(&mut meas);
+        law.step(&meas, &mut cmd);
+        if let Some(tracking) = cmd.tracking {
+            after.opened_by = after.opened_by.max(tracking.funnel / rho);
+        }
+        if cmd.u.norm() > after.max_input {
+            after.max_input = cmd.u.norm();
+            after.max_input_at = t;
+        }
+        sim.step(&cmd.u, period).expect("plant step");
+    }
+    println!("gap of {gap_periods} periods at t = {GAP_AT} s: {after:?}");
+    after
+}
+
+/// The checks every gap shares: ‖u‖ within `max_input` from the resume on, the true error
+/// back inside the prescribed funnel well before the end and deep inside it over the last
+/// second (the loop kept, not merely bounded).
+fn recovers(gap_periods: usize, max_input: f64) -> AfterGap {
+    let a = run_with_gap(gap_periods);
+    assert!(a.max_input <= max_input, "‖u‖ above {max_input} N·m: {a:?}");
+    assert!(
+        a.back_inside_at < 8.0,
+        "the error did not re-enter the funnel for good by 8 s: {a:?}"
+    );
+    assert!(a.final_share < 0.5, "the loop did not settle: {a:?}");
+    a
+}
+
+#[test]
+fn a_200_ms_gap_resumes_with_a_small_input() {
+    recovers(200, MAX_INPUT);
+}
+
+/// A gap that leaves the error outside the prescribed funnel (ε∞ = 2 mm at 4 s): re-planned,
+/// with the plan's widened funnel reported, and recovered within [`REPLANNED_INPUT`].
+fn replanned(gap_periods: usize) {
+    let a = recovers(gap_periods, REPLANNED_INPUT);
+    assert!(
+        a.error_at_resume > 0.002,
+        "the gap left the funnel (the case under test): {a:?}"
+    );
+    assert!(
+        a.opened_by > 2.0,
+        "the re-planned funnel is reported: {a:?}"
+    );
+}
+
+#[test]
+fn a_500_ms_gap_is_replanned_and_reenters_the_funnel() {
+    replanned(500);
+}
+
+#[test]
+fn a_1_s_gap_is_replanned_and_keeps_the_loop() {
+    replanned(1000);
+}
