@@ -9,7 +9,9 @@
 //! The input bound is checked from the pause on, not before: on a loaded machine with
 //! `--no-rt` the loop also sees short gaps of its own during the reference's motion (1–2 s),
 //! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §5).
-//! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §5).
+//! Longer pauses (500 ms, 1 s) leave the prescribed funnel during the pause itself; the law
+//! re-plans its reference at the resume and keeps the loop, with a suspended interval reported
+//! and exit code 3, but its first samples exceed the goal's 0.5 N·m (`docs/faults.md` §5).
 //! A controller or a plant killed 2 s in still leaves the run's recording and the kill's time,
 //! and the launcher says which log it rebuilt run.csv from.
 
@@ -26,6 +28,11 @@ use funnelrt_shared::services;
 /// loop's ordinary inputs on B-mismatch at rest stay below 0.1 N·m; before the resume existed
 /// a 200 ms pause gave 1078 N·m).
 const MAX_INPUT: f64 = 0.5;
+
+/// The largest ‖u‖ (N·m) asserted from a 500 ms or 1 s pause on: the re-planned reference's
+/// first samples measured in process at 0.93–1.03 N·m (`tests/law_gap.rs`), above the goal's
+/// [`MAX_INPUT`]; before the plan, 5.3 N·m and a lost loop.
+const REPLANNED_INPUT: f64 = 1.5;
 
 /// When the pause starts: this plant time (s) answered by the controller.
 const PAUSE_AT: f64 = 4.0;
@@ -45,6 +52,15 @@ impl Paused {
         match self {
             Self::Plant => "plant",
             Self::Controller => "controller",
+        }
+    }
+
+    /// The controller's stale cycles a pause of `pause_ms` causes by itself: one per period of
+    /// a paused plant, none of a paused controller (it counts no cycles while stopped).
+    fn own_stale_cycles(self, pause_ms: u64) -> u64 {
+        match self {
+            Self::Plant => pause_ms,
+            Self::Controller => 0,
         }
     }
 }
@@ -154,6 +170,17 @@ fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     }
 }
 
+/// Asserts the exit code agrees with the summary (0 held, 3 left); whether the run left.
+fn exit_code_says_the_verdict(o: &Outage) -> bool {
+    let left = o.summary["first_exit"].is_number();
+    assert_eq!(
+        o.code,
+        Some(if left { 3 } else { 0 }),
+        "the exit code says the verdict"
+    );
+    left
+}
+
 fn figure(summary: &serde_json::Value, name: &str) -> f64 {
     summary[name]
         .as_f64()
@@ -189,12 +216,7 @@ fn holds(test: &str, paused: Paused, pause_ms: u64) {
         max_input_from(&o.out, PAUSE_AT) <= MAX_INPUT,
         "‖u‖ above {MAX_INPUT} N·m"
     );
-    let left = o.summary["first_exit"].is_number();
-    assert_eq!(
-        o.code,
-        Some(if left { 3 } else { 0 }),
-        "the exit code says the verdict"
-    );
+    exit_code_says_the_verdict(&o);
     // The funnel itself needs a loop undisturbed but for the pause: its own periods plus a few.
     if common::load_guard(
         &format!("hil_outage: the funnel held after a {pause_ms} ms pause"),
@@ -217,6 +239,66 @@ fn a_plant_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 #[test]
 fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
     holds("outage_controller_200", Paused::Controller, 200);
+}
+
+/// A long pause, whose safe input lets the error leave the prescribed funnel before the
+/// resume: the exit code says the verdict (3: it left the funnel), and on a loop undisturbed but
+/// for the pause (stale cycles at most the pause's own, [`Paused::own_stale_cycles`], plus 20)
+/// the loop is kept (max ‖e‖ a few
+/// centimetres, not the metre of a lost loop), the re-planned interval is reported in
+/// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
+/// those are left out and said so: under a load average of 9–10, 1 s pauses lost the loop in 3
+/// of 5 runs (`docs/faults.md` §5).
+fn reenters(test: &str, paused: Paused, pause_ms: u64) {
+    let o = run_with_pause(test, paused, pause_ms);
+    let left = exit_code_says_the_verdict(&o);
+    let max_u = max_input_from(&o.out, PAUSE_AT);
+    if !common::load_guard(
+        &format!(
+            "hil_outage: the loop kept with ‖u‖ ≤ {REPLANNED_INPUT} N·m after a {pause_ms} ms pause"
+        ),
+        "stale cycles",
+        o.stale_cycles,
+        paused.own_stale_cycles(pause_ms) + 20,
+    ) {
+        return;
+    }
+    let max_e = figure(&o.summary, "max_e");
+    assert!(max_e < 0.1, "the loop was lost: max ‖e‖ {max_e} m");
+    let suspended = o.summary["funnel_suspended"]
+        .as_array()
+        .expect("summary.json funnel_suspended");
+    assert!(
+        suspended
+            .iter()
+            .any(|i| i["from_s"].as_f64().unwrap() >= PAUSE_AT),
+        "no suspended interval after the pause: {suspended:?}"
+    );
+    assert!(left, "the error left the funnel during the pause");
+    assert!(
+        max_u <= REPLANNED_INPUT,
+        "‖u‖ {max_u} above {REPLANNED_INPUT} N·m"
+    );
+}
+
+#[test]
+fn a_plant_paused_500_ms_is_replanned_and_keeps_the_loop() {
+    reenters("outage_plant_500", Paused::Plant, 500);
+}
+
+#[test]
+fn a_controller_paused_500_ms_is_replanned_and_keeps_the_loop() {
+    reenters("outage_controller_500", Paused::Controller, 500);
+}
+
+#[test]
+fn a_plant_paused_1_s_is_replanned_and_keeps_the_loop() {
+    reenters("outage_plant_1000", Paused::Plant, 1000);
+}
+
+#[test]
+fn a_controller_paused_1_s_is_replanned_and_keeps_the_loop() {
+    reenters("outage_controller_1000", Paused::Controller, 1000);
 }
 
 /// What a run whose process was SIGKILLed left: the launcher's stderr, the output directory.

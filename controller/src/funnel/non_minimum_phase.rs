@@ -499,8 +499,9 @@ pub struct NonMinimumPhaseState<const M: usize> {
     /// sample after a resume (hypothesis (I); [`super::start`]).
     pub start: Option<StartWidening>,
     /// Whether the next step is the first after a resume: it keeps the widening in force while
-    /// every level is inside its funnel, and re-plans the reference from the measurement
-    /// otherwise ([`Replan`]; the widening chosen again from the error where no plan exists).
+    /// every level is inside its funnel, re-plans the reference from the measurement where the
+    /// output error is outside the prescribed funnel ([`Replan`]), and chooses the widening
+    /// again from the error otherwise.
     pub resumed: bool,
     /// The reference re-planned at the last resume whose error was outside the funnels, while
     /// it lasts (`docs/faults.md` §2).
@@ -511,10 +512,11 @@ impl<const M: usize> NonMinimumPhaseState<M> {
     /// After a gap in the measurements ([`ControlLaw::resume`]): every filter starts over from
     /// the next sample instead of integrating across the gap; the learned residual and bias
     /// are kept (bumpless); the next step keeps the level funnels' widening while every level
-    /// is inside its funnel, else re-plans the reference from the measurement it takes
-    /// ([`Replan`]), so that the chains start inside at their own scale; where no plan can be
-    /// made it chooses the widening again from the error, as at the first sample, and re-opens
-    /// the funnel of y if the error is outside it ([`StartWidening`]).
+    /// is inside its funnel; where the output error is outside the prescribed funnel it
+    /// re-plans the reference from the measurement it takes ([`Replan`]), so that the chains
+    /// start inside at their own scale; otherwise (or where no plan can be made) it chooses the
+    /// widening again from the error, as at the first sample, and re-opens the funnel of y if
+    /// the error is outside it ([`StartWidening`]).
     ///
     /// # Allocation
     /// None.
@@ -602,8 +604,8 @@ where
     /// filtered tip sensor against the reference output, with y's funnel radius; while a
     /// re-planned reference lasts, that radius plus ‖d(t)‖), status bits into `status`.
     ///
-    /// At the first sample after a resume whose error or levels are outside their funnels the
-    /// step is made twice: once to measure the state against the reference in force, then,
+    /// At the first sample after a resume whose output error is outside the prescribed funnel
+    /// the step is made twice: once to measure the state against the reference in force, then,
     /// from the state before it, on the reference re-planned from that measurement
     /// ([`Replan`]).
     ///
@@ -636,7 +638,7 @@ where
     }
 
     /// [`Self::feedback`] on the reference in force (re-planned or not); at a resume whose
-    /// error or levels are outside, what a re-plan starts from into `probe`.
+    /// output error is outside the prescribed funnel, what a re-plan starts from into `probe`.
     ///
     /// # Allocation
     /// None.
@@ -725,11 +727,16 @@ where
             let restarted = t < start.t0;
             if restarted || (resumed && !self.inside(&start, &signals, &dev.y[0], t)) {
                 state.start = None;
-                // Outside at a resume: what a re-plan starts from, against y_ref itself.
+                // The output error outside the prescribed funnel at a resume (against the
+                // reference in force): what a re-plan starts from, against y_ref itself. Levels
+                // outside with the error inside (a short gap, the machine's own) are met by the
+                // widening below: re-planning those during the motion, with the frozen
+                // coefficients of t0, lost the loop under load.
+                let error_outside = dev.y[0].norm() >= prescribed;
                 let offset = plan.map_or([Vector::<M>::zeros(); 3], |at| at.offset);
                 let mut outputs = self.schedule.directions;
                 outputs.set_row(M - 1, &s.p.transpose());
-                *probe = (resumed && !restarted).then(|| PlanStart {
+                *probe = (resumed && !restarted && error_outside).then(|| PlanStart {
                     t0: t,
                     error: [dev.y[0] + offset[0], dev.y[1] + offset[1]],
                     chi: chi + planned_chi,
