@@ -247,8 +247,8 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
-/// those are left out and said so: under a load average of 9–10, 1 s pauses lost the loop in 3
-/// of 5 runs (`docs/faults.md` §5).
+/// those are left out and said so: under a load average of 7–11, 1 s pauses lost the loop in 4
+/// of 7 runs (`docs/faults.md` §5).
 fn reenters(test: &str, paused: Paused, pause_ms: u64) {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);

@@ -3,16 +3,22 @@
 //! (zero) input — what a paused plant catches up on, or a plant whose controller is paused —
 //! and the law resumes on the state the gap left (`docs/faults.md` §1–§2). Deterministic, so
 //! the input bound and the loop's recovery are asserted here for every gap length; the
-//! two-process runs of `tests/hil_outage.rs` check the same through the real transport.
+//! two-process runs of `tests/hil_outage.rs` check the same through the real transport. The
+//! resume, the re-plan and every step after it run under the counting allocator: none
+//! allocates.
 
 mod common;
 
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_shared::alloc_count::{CountingAllocator, allocations};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
 
 /// Plant time of the gap's start (s): the reference is at rest, the 0.02 N·m disturbance on.
 const GAP_AT: f64 = 4.0;
@@ -44,6 +50,8 @@ struct AfterGap {
     max_input_at: f64,
     /// max radius the law reported against the prescribed one (the re-opened funnel).
     opened_by: f64,
+    /// Heap allocations from the resume to the end (the law and the simulated plant).
+    allocations: usize,
 }
 
 fn run_with_gap(gap_periods: usize) -> AfterGap {
@@ -82,6 +90,8 @@ fn run_with_gap(gap_periods: usize) -> AfterGap {
     for _ in 0..gap_periods {
         sim.step(&Vector::<2>::zeros(), period).expect("plant step");
     }
+    let before = allocations();
+    assert!(before > 0, "the counter counts (the setup allocated)");
     law.resume();
     let mut after = AfterGap {
         max_input: 0.0,
@@ -91,6 +101,7 @@ fn run_with_gap(gap_periods: usize) -> AfterGap {
         back_inside_at: f64::NAN,
         final_share: 0.0,
         opened_by: 1.0,
+        allocations: 0,
     };
     let end = scenario.horizon[1];
     while sim.state().t.as_secs_f64() < end - 0.5 * dt {
@@ -115,15 +126,17 @@ fn run_with_gap(gap_periods: usize) -> AfterGap {
         }
         sim.step(&cmd.u, period).expect("plant step");
     }
+    after.allocations = allocations() - before;
     println!("gap of {gap_periods} periods at t = {GAP_AT} s: {after:?}");
     after
 }
 
-/// The checks every gap shares: ‖u‖ within `max_input` from the resume on, the true error
+/// The checks every gap shares: no allocation from the resume on, ‖u‖ within `max_input`, the true error
 /// back inside the prescribed funnel well before the end and deep inside it over the last
 /// second (the loop kept, not merely bounded).
 fn recovers(gap_periods: usize, max_input: f64) -> AfterGap {
     let a = run_with_gap(gap_periods);
+    assert_eq!(a.allocations, 0, "the resumed steps allocated: {a:?}");
     assert!(a.max_input <= max_input, "‖u‖ above {max_input} N·m: {a:?}");
     assert!(
         a.back_inside_at < 8.0,
