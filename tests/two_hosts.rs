@@ -286,3 +286,113 @@ fn a_killed_bridge_makes_both_sides_go_safe_and_a_restarted_one_resumes_the_run(
     let timing = common::json(&dir.join("timing.json"));
     assert_eq!(timing["two_hosts"]["bridge_starts"], 3);
 }
+
+/// The pid of the launcher's bridge child of `role` (`--role controller` or `--role plant`),
+/// from /proc, waiting for it at most 60 s.
+fn bridge_pid(launcher: &std::process::Child, role: &str) -> i32 {
+    launcher_child(launcher, |args| {
+        args.get(1) == Some(&b"bridge".as_slice())
+            && args
+                .windows(2)
+                .any(|w| w == [b"--role".as_slice(), role.as_bytes()])
+    })
+}
+
+/// The pid of the launcher's child running `funnelrt <subcommand>`, waiting at most 60 s.
+fn child_pid(launcher: &std::process::Child, subcommand: &str) -> i32 {
+    launcher_child(launcher, |args| args.get(1) == Some(&subcommand.as_bytes()))
+}
+
+/// The pid of the launcher's first child whose arguments satisfy `is`, from /proc, waiting for
+/// it at most 60 s.
+fn launcher_child(launcher: &std::process::Child, is: impl Fn(&[&[u8]]) -> bool) -> i32 {
+    let children = format!("/proc/{0}/task/{0}/children", launcher.id());
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        for pid in std::fs::read_to_string(&children)
+            .unwrap_or_default()
+            .split_whitespace()
+        {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+            if is(&args) {
+                return pid.parse().unwrap();
+            }
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "the launcher's child never appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// SIGKILL of the controller host's bridge outside any fault schedule, once the run has
+/// answered 1 s of plant time: the launcher names it on stderr (the bridge and its end) within
+/// 1 s — measured from the kill to the line, polled every 5 ms — ends both processes, still
+/// records the run, and exits 1 (the run did not complete). Before (issue 27) a dead bridge
+/// went unnoticed: the controller ran stale to its cycle limit and the launcher exited 37.6 s
+/// later.
+#[test]
+fn a_dead_bridge_is_named_within_1_s_and_ends_the_run() {
+    let test = "two_hosts_dead_bridge";
+    if !common::require(test, root()) {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = common::out_dir(test);
+    let scenario = common::with_horizon("b-mismatch.toml", 10.0, &dir);
+    let out = dir.join("out");
+    let stderr = dir.join("stderr.txt");
+    let mut run = std::process::Command::new(common::funnelrt_bin())
+        .arg("run")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .args(["--services", &common::unique_prefix(test)])
+        .args(["--two-hosts", "--controller", "ff+fb", "--wait", "sleep"])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .unwrap();
+    // The run's progress, not a sleep: both bridges, the controller and the plant running.
+    let pid = bridge_pid(&run, "controller");
+    bridge_pid(&run, "plant");
+    child_pid(&run, "controller");
+    child_pid(&run, "plant");
+    // SAFETY: plain syscall on a child of the launcher this test started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let killed = std::time::Instant::now();
+    let line = "the controller host's bridge killed by SIGKILL";
+    while !std::fs::read_to_string(&stderr)
+        .unwrap_or_default()
+        .contains(line)
+    {
+        assert!(
+            killed.elapsed() < std::time::Duration::from_secs(1),
+            "the dead bridge not named within 1 s:\n{}",
+            std::fs::read_to_string(&stderr).unwrap_or_default()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    println!(
+        "dead bridge named {:.0} ms after the kill",
+        killed.elapsed().as_secs_f64() * 1e3
+    );
+    let code = common::wait_bounded_code(&mut run, std::time::Duration::from_secs(60));
+    let said = std::fs::read_to_string(&stderr).unwrap();
+    println!("exit {code:?}; launcher said:\n{said}");
+    assert_eq!(code, Some(1), "a run whose bridge died did not complete");
+    assert!(
+        killed.elapsed() < std::time::Duration::from_secs(15),
+        "the run went on after its bridge died"
+    );
+    let summary = common::json(&out.join("summary.json"));
+    assert_eq!(summary["completed"], false);
+    assert!(
+        summary["error"].as_str().is_some_and(|e| e.contains(line)),
+        "the failure names the bridge: {}",
+        summary["error"]
+    );
+}

@@ -306,7 +306,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     let (mut controller, mut plant) =
         start_processes(settings, &scenario, &prefix, table.as_deref(), two.as_mut())?;
 
-    let mut tick = || two.as_mut().map_or(Ok(()), two_hosts::Running::tick);
+    let mut tick = || two.as_mut().map_or(Ok(None), two_hosts::Running::tick);
     let ended = supervise(
         &mut controller,
         &mut plant,
@@ -427,15 +427,16 @@ impl Ended {
 }
 
 /// Waits for the children while watching the telemetry: a child that dies while the other
-/// runs is named at once and the survivor ended after the grace (unless waiting for a
-/// restart); a signal or the time bound ends both.
+/// runs, or with `--two-hosts` a bridge that ends outside the fault schedule, is named at once
+/// and the survivors ended after the grace (unless waiting for a restart); a signal or the
+/// time bound ends both.
 fn supervise(
     controller: &mut Child,
     plant: &mut Option<Child>,
     scenario: &Scenario,
     prefix: &str,
     settings: &RunSettings,
-    tick: &mut dyn FnMut() -> anyhow::Result<()>,
+    tick: &mut dyn FnMut() -> anyhow::Result<Option<(&'static str, ExitStatus)>>,
 ) -> anyhow::Result<Ended> {
     // Bounded wait: the controller ends itself after the horizon (or its own limits); this
     // bound only catches a hung child.
@@ -451,7 +452,8 @@ fn supervise(
     let grace = Nanos::from_secs_f64(scenario.control_period()).times(watch::GRACE_PERIODS);
     while ended.controller.is_none() || (plant.is_some() && ended.plant.is_none()) {
         watch.poll();
-        if let Err(e) = tick() {
+        let bridge_died = tick();
+        if let Err(e) = bridge_died {
             terminate(controller);
             if let Some(p) = plant.as_ref() {
                 terminate(p);
@@ -462,12 +464,14 @@ fn supervise(
             }
             return Err(e);
         }
-        // One child died while the other runs: say so now, end the survivor after the grace.
+        // One child (or, with --two-hosts, a bridge) died while the other runs: say so now,
+        // end the survivor after the grace.
         let died = match (ended.controller, ended.plant) {
             (Some(s), None) if !s.success() && plant.is_some() => Some(("controller", s)),
             (None, Some(s)) if !s.success() => Some(("plant", s)),
             _ => None,
-        };
+        }
+        .or(bridge_died.ok().flatten());
         if let (None, Some((role, status)), false) = (&ended.death, died, ended.signalled) {
             let cause = watch.death(role, status);
             eprintln!("funnelrt run: {cause}");

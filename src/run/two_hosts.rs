@@ -4,7 +4,7 @@
 //! the bridges measured, for `timing.json`.
 
 use std::path::Path;
-use std::process::{Child, Command};
+use std::process::{Child, Command, ExitStatus};
 
 use funnelrt_bridge::Role;
 use funnelrt_bridge::report_file;
@@ -12,6 +12,9 @@ use funnelrt_shared::realtime;
 use funnelrt_shared::time::Nanos;
 
 use super::hosts::{Hosts, Side};
+
+/// The bridges as the launcher names them, in the order of [`Running`]'s slots.
+const BRIDGE_NAMES: [&str; 2] = ["the controller host's bridge", "the plant host's bridge"];
 
 /// A fault window: from `at` seconds after the processes started, for `for_s` seconds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,8 +137,10 @@ impl Running {
         self.hosts.spawn(side, cmd, what)
     }
 
-    /// Advances the fault schedule (called by the launcher's supervision loop).
-    pub fn tick(&mut self) -> anyhow::Result<()> {
+    /// Advances the fault schedule (called by the launcher's supervision loop), and returns a
+    /// bridge that ended outside the schedule (its name and how), once: a dead bridge ends the
+    /// run as a dead child does, named at once instead of leaving both sides stale.
+    pub fn tick(&mut self) -> anyhow::Result<Option<(&'static str, ExitStatus)>> {
         let elapsed = (realtime::now() - self.started).as_secs_f64();
         let next = |phase: Phase, w: Option<FaultWindow>| match (phase, w) {
             (Phase::Pending, Some(w)) if elapsed >= w.at => Phase::Active,
@@ -169,7 +174,14 @@ impl Running {
                 self.bridge_starts += 1;
             }
         }
-        Ok(())
+        // A bridge the schedule did not end (the scheduled kill takes the plant's out first).
+        for (slot, name) in self.bridges.iter_mut().zip(BRIDGE_NAMES) {
+            if let Some(status) = slot.as_mut().map(Child::try_wait).transpose()?.flatten() {
+                *slot = None;
+                return Ok(Some((name, status)));
+            }
+        }
+        Ok(None)
     }
 
     /// Ends both bridges (SIGTERM, then SIGKILL after 5 s) so that they write their reports,
