@@ -1,5 +1,5 @@
-//! The reference re-planned from the measurement at a resume after a gap whose error is
-//! outside the funnels (`docs/faults.md` §2): the non-minimum-phase law then tracks
+//! The reference re-planned from the measurement at a resume after a gap whose output error is
+//! outside the prescribed funnel (`docs/faults.md` §2): the non-minimum-phase law then tracks
 //! y_ref(t) + d(t) instead of y_ref, with d(t0) and d′(t0) the measured output error and rate,
 //! d decaying to zero over a time T, and its unstable mode's reference χ_p(t) the bounded
 //! solution of χ_p′ = λ χ_p + pᵀ d with χ_p(t0) the measured χ. The chains then start at zero
