@@ -9,7 +9,9 @@
 //! The input bound is checked from the pause on, not before: on a loaded machine with
 //! `--no-rt` the loop also sees short gaps of its own during the reference's motion (1–2 s),
 //! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §5).
-//! Longer pauses (500 ms, 1 s) are not yet survived with a small input (`docs/faults.md` §5).
+//! Longer pauses (500 ms, 1 s) leave the prescribed funnel during the pause itself; the law
+//! re-plans its reference at the resume and keeps the loop, with a suspended interval reported
+//! and exit code 3, but its first samples exceed the goal's 0.5 N·m (`docs/faults.md` §5).
 //! A controller or a plant killed 2 s in still leaves the run's recording and the kill's time,
 //! and the launcher says which log it rebuilt run.csv from.
 
@@ -19,13 +21,15 @@ use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};
 
-use funnelrt_shared::msg::ControllerTelemetry;
-use funnelrt_shared::services;
-
 /// The largest ‖u‖ (N·m) the resumed loop may command at any step from the pause on (the
 /// loop's ordinary inputs on B-mismatch at rest stay below 0.1 N·m; before the resume existed
 /// a 200 ms pause gave 1078 N·m).
 const MAX_INPUT: f64 = 0.5;
+
+/// The largest ‖u‖ (N·m) asserted from a 500 ms or 1 s pause on: the re-planned reference's
+/// first samples measured in process at 0.93–1.03 N·m (`tests/law_gap.rs`), above the goal's
+/// [`MAX_INPUT`]; before the plan, 5.3 N·m and a lost loop.
+const REPLANNED_INPUT: f64 = 1.5;
 
 /// When the pause starts: this plant time (s) answered by the controller.
 const PAUSE_AT: f64 = 4.0;
@@ -47,6 +51,15 @@ impl Paused {
             Self::Controller => "controller",
         }
     }
+
+    /// The controller's stale cycles a pause of `pause_ms` causes by itself: one per period of
+    /// a paused plant, none of a paused controller (it counts no cycles while stopped).
+    fn own_stale_cycles(self, pause_ms: u64) -> u64 {
+        match self {
+            Self::Plant => pause_ms,
+            Self::Controller => 0,
+        }
+    }
 }
 
 /// The pid of the launcher's child running `subcommand` (`funnelrt plant` or `funnelrt
@@ -65,29 +78,6 @@ fn child_running(launcher: &Child, subcommand: &str) -> i32 {
         }
         assert!(Instant::now() < until, "no `{subcommand}` child appeared");
         std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-/// Waits (bounded, 120 s) until the controller's telemetry on `prefix` answers a state with
-/// plant time ≥ `t` s.
-fn wait_for_plant_time(prefix: &str, t: f64) {
-    let node = services::create_node("outage_test").unwrap();
-    let until = Instant::now() + Duration::from_secs(120);
-    let telemetry = loop {
-        if let Ok(rx) = services::Latest::<ControllerTelemetry>::open_existing(&node, prefix) {
-            break rx;
-        }
-        assert!(Instant::now() < until, "the run's telemetry never appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    loop {
-        if let Ok(Some(m)) = telemetry.newest()
-            && m.t.as_secs_f64() >= t
-        {
-            return;
-        }
-        assert!(Instant::now() < until, "the run never reached t = {t} s");
-        std::thread::sleep(Duration::from_millis(1));
     }
 }
 
@@ -123,7 +113,7 @@ fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (mut run, out, prefix) = start_run(test, 10.0);
     let pid = child_running(&run, paused.subcommand());
-    wait_for_plant_time(&prefix, PAUSE_AT);
+    common::wait_for_plant_time(&prefix, PAUSE_AT);
     // SAFETY: plain syscalls on a child of the launcher this test started.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
     std::thread::sleep(Duration::from_millis(pause_ms));
@@ -152,6 +142,17 @@ fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
         summary,
         out,
     }
+}
+
+/// Asserts the exit code agrees with the summary (0 held, 3 left); whether the run left.
+fn exit_code_says_the_verdict(o: &Outage) -> bool {
+    let left = o.summary["first_exit"].is_number();
+    assert_eq!(
+        o.code,
+        Some(if left { 3 } else { 0 }),
+        "the exit code says the verdict"
+    );
+    left
 }
 
 fn figure(summary: &serde_json::Value, name: &str) -> f64 {
@@ -189,12 +190,7 @@ fn holds(test: &str, paused: Paused, pause_ms: u64) {
         max_input_from(&o.out, PAUSE_AT) <= MAX_INPUT,
         "‖u‖ above {MAX_INPUT} N·m"
     );
-    let left = o.summary["first_exit"].is_number();
-    assert_eq!(
-        o.code,
-        Some(if left { 3 } else { 0 }),
-        "the exit code says the verdict"
-    );
+    exit_code_says_the_verdict(&o);
     // The funnel itself needs a loop undisturbed but for the pause: its own periods plus a few.
     if common::load_guard(
         &format!("hil_outage: the funnel held after a {pause_ms} ms pause"),
@@ -217,6 +213,89 @@ fn a_plant_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 #[test]
 fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
     holds("outage_controller_200", Paused::Controller, 200);
+}
+
+/// A long pause, whose safe input lets the error leave the prescribed funnel before the
+/// resume: the exit code says the verdict (3: it left the funnel), and on a loop undisturbed but
+/// for the pause (stale cycles at most the pause's own, [`Paused::own_stale_cycles`], plus 20)
+/// the loop is kept (max ‖e‖ a few
+/// centimetres, not the metre of a lost loop), the re-planned interval is reported in
+/// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
+/// those are left out and said so: under a load average of 7–11, 1 s pauses lost the loop in 4
+/// of 7 runs (`docs/faults.md` §5).
+fn reenters(test: &str, paused: Paused, pause_ms: u64) {
+    let o = run_with_pause(test, paused, pause_ms);
+    let left = exit_code_says_the_verdict(&o);
+    let max_u = max_input_from(&o.out, PAUSE_AT);
+    if !common::load_guard(
+        &format!(
+            "hil_outage: the loop kept with ‖u‖ ≤ {REPLANNED_INPUT} N·m after a {pause_ms} ms pause"
+        ),
+        "stale cycles",
+        o.stale_cycles,
+        paused.own_stale_cycles(pause_ms) + 20,
+    ) {
+        return;
+    }
+    let max_e = figure(&o.summary, "max_e");
+    assert!(max_e < 0.1, "the loop was lost: max ‖e‖ {max_e} m");
+    let suspended = o.summary["funnel_suspended"]
+        .as_array()
+        .expect("summary.json funnel_suspended");
+    assert!(
+        suspended
+            .iter()
+            .any(|i| i["from_s"].as_f64().unwrap() >= PAUSE_AT),
+        "no suspended interval after the pause: {suspended:?}"
+    );
+    assert!(left, "the error left the funnel during the pause");
+    assert!(
+        max_u <= REPLANNED_INPUT,
+        "‖u‖ {max_u} above {REPLANNED_INPUT} N·m"
+    );
+}
+
+#[test]
+fn a_plant_paused_500_ms_is_replanned_and_keeps_the_loop() {
+    reenters("outage_plant_500", Paused::Plant, 500);
+}
+
+#[test]
+fn a_controller_paused_500_ms_is_replanned_and_keeps_the_loop() {
+    reenters("outage_controller_500", Paused::Controller, 500);
+}
+
+/// A 1 s pause through both processes: the exit code says the verdict and the recording is
+/// complete, always; whether the loop was kept is printed, not asserted. That goal of issue 27
+/// is not met in two processes: under a load average of 7–11 the loop was lost in 4 of 7 runs,
+/// and on a loop undisturbed but for the pause in 1 of the 2 recorded (`docs/faults.md` §5).
+/// The law's part of it (a 1 s gap in process: loop kept, ‖u‖ ≤ 1.2 N·m) is asserted
+/// deterministically by `tests/law_gap.rs`.
+fn reported(test: &str, paused: Paused) {
+    let o = run_with_pause(test, paused, 1000);
+    let left = exit_code_says_the_verdict(&o);
+    let max_e = figure(&o.summary, "max_e");
+    println!(
+        "{test}: {} (max ‖e‖ {max_e} m, max ‖u‖ from the pause on {} N·m, left the funnel: \
+         {left}, stale cycles {})",
+        if max_e < 0.1 {
+            "loop kept"
+        } else {
+            "loop LOST"
+        },
+        max_input_from(&o.out, PAUSE_AT),
+        o.stale_cycles
+    );
+}
+
+#[test]
+fn a_plant_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
+    reported("outage_plant_1000", Paused::Plant);
+}
+
+#[test]
+fn a_controller_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
+    reported("outage_controller_1000", Paused::Controller);
 }
 
 /// What a run whose process was SIGKILLed left: the launcher's stderr, the output directory.
@@ -248,7 +327,7 @@ fn killed_2_s_in(test: &str, role: Paused, absent: [&str; 2]) -> Killed {
         .spawn()
         .unwrap();
     let pid = child_running(&run, role.subcommand());
-    wait_for_plant_time(&prefix, 2.0);
+    common::wait_for_plant_time(&prefix, 2.0);
     // SAFETY: plain syscall on a child of the launcher this test started.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let code = common::wait_bounded_code(&mut run, Duration::from_secs(120));
@@ -412,7 +491,7 @@ fn a_killed_launcher_leaves_no_process_behind() {
         child_running(&run, Paused::Plant.subcommand()),
     ]
     .map(|p| p.to_string());
-    wait_for_plant_time(&prefix, 1.0);
+    common::wait_for_plant_time(&prefix, 1.0);
     let killed = Instant::now();
     common::signal(&run, libc::SIGKILL);
     let _ = run.wait();
