@@ -273,7 +273,7 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
         0.0, 0.0, 1.0, 1.0, 1.0, // ψ = s2 + s3 + s4
     ]);
     let mut draws = Draws(0x0dd_ba11_cafe_f00d);
-    let mut worst = [0.0f64; 10];
+    let mut worst = [0.0f64; 11];
     let names = [
         "M",
         "f",
@@ -285,6 +285,7 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
         "H",
         "h curvature",
         "energy",
+        "Ṁ[v] v",
     ];
     for _ in 0..1000 {
         let s = Vector::<N>::from_fn(|_, _| draws.uniform(-0.4, 0.4));
@@ -335,6 +336,11 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
         for (w, (d, scale)) in worst.iter_mut().zip(pairs) {
             *w = w.max(relative(d, scale));
         }
+        let rate = t.transpose() * theirs.mass_rate_times_v;
+        worst[10] = worst[10].max(relative(
+            (ours.mass_rate_times_v - rate).norm(),
+            rate.norm(),
+        ));
         let energy = model.energy(&q, &v);
         worst[9] = worst[9].max(relative(
             (file.energy(&s, &ds) - energy).abs(),

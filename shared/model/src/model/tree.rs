@@ -9,7 +9,8 @@
 //! ṗ = ȯ + ω r⊥ and has the bias acceleration ä − ω² r; a slide adds 2 ω (R a)⊥ ṡ (Coriolis).
 //! The mass matrix is Σ m Jcᵀ Jc + I Jθᵀ Jθ, and since each body's angle is linear in q the
 //! forces are f = Σ m Jcᵀ (g − a_c) − K (q − q_ref) − D v (docs/mechanisms.md, "The model").
-//! `Ṁ[v] v` and the momentum rate derivative keep the trait's difference defaults for now.
+//! `Ṁ[v] v` is exact too (the walk carries J̇); the momentum-rate derivative keeps the trait's
+//! difference default for now.
 
 use glam::DVec2;
 
@@ -47,6 +48,8 @@ struct Kin<const N: usize> {
     velocity: DVec2,
     bias: DVec2,
     jacobian: Matrix<2, N>,
+    /// The Jacobian's rate along v, J̇ (J̇ v is the bias acceleration).
+    jacobian_rate: Matrix<2, N>,
     angle: f64,
     rate: f64,
     angle_jacobian: Vector<N>,
@@ -64,6 +67,7 @@ impl<const N: usize> Kin<N> {
             velocity: DVec2::ZERO,
             bias: DVec2::ZERO,
             jacobian: Matrix::<2, N>::zeros(),
+            jacobian_rate: Matrix::<2, N>::zeros(),
             angle: 0.0,
             rate: 0.0,
             angle_jacobian: Vector::<N>::zeros(),
@@ -76,10 +80,14 @@ impl<const N: usize> Kin<N> {
         out.origin += r;
         out.velocity += self.rate * perp(r);
         out.bias -= self.rate * self.rate * r;
+        // r turns with the frame: ṙ = ω r⊥, so (r⊥)˙ = −ω r (the angle Jacobian is constant).
         let rp = perp(r);
+        let rp_rate = -self.rate * r;
         for k in 0..N {
             out.jacobian[(0, k)] += rp.x * self.angle_jacobian[k];
             out.jacobian[(1, k)] += rp.y * self.angle_jacobian[k];
+            out.jacobian_rate[(0, k)] += rp_rate.x * self.angle_jacobian[k];
+            out.jacobian_rate[(1, k)] += rp_rate.y * self.angle_jacobian[k];
         }
         out
     }
@@ -151,6 +159,16 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
                         out.bias += 2.0 * kin.rate * perp(a) * v[j];
                         out.jacobian[(0, j)] += a.x;
                         out.jacobian[(1, j)] += a.y;
+                        // The offset a q_j also grows along the slide (moved_by took it as
+                        // fixed in the frame), and the slide's column turns with the frame.
+                        let grow = perp(a) * v[j];
+                        let turn = kin.rate * perp(a);
+                        for k in 0..N {
+                            out.jacobian_rate[(0, k)] += grow.x * kin.angle_jacobian[k];
+                            out.jacobian_rate[(1, k)] += grow.y * kin.angle_jacobian[k];
+                        }
+                        out.jacobian_rate[(0, j)] += turn.x;
+                        out.jacobian_rate[(1, j)] += turn.y;
                         out
                     }
                 };
@@ -256,6 +274,18 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         let a = self.point(site.body, site.pos, q, v).bias;
         out[0] = a.x;
         out[1] = a.y;
+    }
+
+    /// Exact: Ṁ[v] v = Σ m (J̇ᵀ J v + Jᵀ J̇ v) over the centres of mass (the angle Jacobians
+    /// are constant, so the rotational part has no rate).
+    fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
+        *out = Vector::<N>::zeros();
+        for (b, body) in self.mechanism.bodies.iter().enumerate() {
+            let c = self.point(b, body.com, q, v);
+            *out += (c.jacobian_rate.transpose() * (c.jacobian * v)
+                + c.jacobian.transpose() * (c.jacobian_rate * v))
+                * body.mass;
+        }
     }
 
     fn energy(&self, q: &Vector<N>, v: &Vector<N>) -> f64 {
@@ -446,6 +476,22 @@ mod tests {
             (f - expected).norm() < 1e-6 * expected.norm(),
             "{f} against {expected}"
         );
+        // Ṁ[v] v against the central difference of M along v, and J̇ v against the bias.
+        let mut m_rate = Vector::<3>::zeros();
+        model.mass_rate_times_v(&q, &v, &mut m_rate);
+        let expected_rate = m_dot * v;
+        assert!(
+            (m_rate - expected_rate).norm() < 1e-7 * expected_rate.norm(),
+            "{m_rate} against {expected_rate}"
+        );
+        for (b, body) in model.mechanism().bodies.iter().enumerate() {
+            let c = model.point(b, body.com, &q, &v);
+            let jv = c.jacobian_rate * v;
+            assert!(
+                (DVec2::new(jv[0], jv[1]) - c.bias).length() < 1e-12,
+                "J̇ v of body {b}"
+            );
+        }
         let mut b = Matrix::<3, 2>::zeros();
         model.input_matrix(&q, &mut b);
         assert_eq!((b[(0, 0)], b[(1, 1)], b.sum()), (2.0, 1.0, 3.0));
