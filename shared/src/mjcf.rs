@@ -99,7 +99,12 @@ struct Reader<'a, 'input> {
 
 impl<'a, 'input> Reader<'a, 'input> {
     fn error(&self, node: Node, message: String) -> MjcfError {
-        let pos = self.doc.text_pos_at(node.range().start);
+        self.error_at(node.range().start, message)
+    }
+
+    /// An error at byte `start` of the text (an element's or an attribute's).
+    fn error_at(&self, start: usize, message: String) -> MjcfError {
+        let pos = self.doc.text_pos_at(start);
         MjcfError {
             file: self.file.to_string(),
             line: pos.row,
@@ -123,12 +128,9 @@ impl<'a, 'input> Reader<'a, 'input> {
         };
         for attribute in node.attributes() {
             if !attributes.contains(&attribute.name()) {
-                let pos = self.doc.text_pos_at(attribute.range().start);
-                return Err(MjcfError {
-                    file: self.file.to_string(),
-                    line: pos.row,
-                    column: pos.col,
-                    message: format!(
+                return Err(self.error_at(
+                    attribute.range().start,
+                    format!(
                         "attribute `{}` of <{name}> is not in the subset (supported: {})",
                         attribute.name(),
                         if attributes.is_empty() {
@@ -137,7 +139,7 @@ impl<'a, 'input> Reader<'a, 'input> {
                             attributes.join(", ")
                         }
                     ),
-                });
+                ));
             }
         }
         Ok(())

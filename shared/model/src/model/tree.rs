@@ -180,38 +180,26 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
     fn point(&self, body: usize, local: DVec2, q: &Vector<N>, v: &Vector<N>) -> Kin<N> {
         self.frame(body, q, v).point(local)
     }
-
-    /// Adds each body's mass matrix part and, when `forces` is given, its inertial and gravity
-    /// forces.
-    fn inertia(
-        &self,
-        q: &Vector<N>,
-        v: &Vector<N>,
-        mass: &mut Matrix<N, N>,
-        mut forces: Option<&mut Vector<N>>,
-    ) {
-        *mass = Matrix::<N, N>::zeros();
-        for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point(b, body.com, q, v);
-            *mass += c.jacobian.transpose() * c.jacobian * body.mass
-                + c.angle_jacobian * c.angle_jacobian.transpose() * body.inertia;
-            if let Some(f) = forces.as_deref_mut() {
-                let push = (self.mechanism.gravity - c.bias) * body.mass;
-                *f += c.jacobian.transpose() * nalgebra::Vector2::new(push.x, push.y);
-            }
-        }
-    }
 }
 
 impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeModel<N, L, M> {
     fn mass_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, N>) {
-        self.inertia(q, &Vector::<N>::zeros(), out, None);
+        let zero = Vector::<N>::zeros();
+        *out = Matrix::<N, N>::zeros();
+        for (b, body) in self.mechanism.bodies.iter().enumerate() {
+            let c = self.point(b, body.com, q, &zero);
+            *out += c.jacobian.transpose() * c.jacobian * body.mass
+                + c.angle_jacobian * c.angle_jacobian.transpose() * body.inertia;
+        }
     }
 
     fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
         *out = Vector::<N>::zeros();
-        let mut mass = Matrix::<N, N>::zeros();
-        self.inertia(q, v, &mut mass, Some(out));
+        for (b, body) in self.mechanism.bodies.iter().enumerate() {
+            let c = self.point(b, body.com, q, v);
+            let push = (self.mechanism.gravity - c.bias) * body.mass;
+            *out += c.jacobian.transpose() * nalgebra::Vector2::new(push.x, push.y);
+        }
         for (j, joint) in self.mechanism.joints.iter().enumerate() {
             out[j] -= joint.stiffness * (q[j] - joint.springref) + joint.damping * v[j];
         }
