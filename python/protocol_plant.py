@@ -2,7 +2,7 @@
 
 What each plant supplies is a model object (dimensions, measure, truth, step); this module does
 the rest exactly as the Rust plant process (plant/src/process): the iceoryx2 0.9.3 ports with the
-settings of funnelrt_shared::services, the wait for the controller's first input and the
+settings of funnelrt_wire::services, the wait for the controller's first input and the
 alignment to its deadline grid (publish state k at D_k − T/4, read the newest input at
 D_k + T/4, hold it over [t_k, t_k + T)), the input checks (schema, dimension, finite, bound,
 sequence), the safe input when no fresh valid input arrived within the timeout, and
@@ -59,7 +59,7 @@ def import_iceoryx2(program: str):
 
 
 class PlantState(ctypes.Structure):
-    """Rust `funnelrt_shared::msg::StateMsg` (248 bytes)."""
+    """Rust `funnelrt_wire::msg::StateMsg` (248 bytes)."""
 
     _fields_ = [
         ("schema_version", ctypes.c_uint32),
@@ -83,7 +83,7 @@ class PlantState(ctypes.Structure):
 
 
 class ControlInput(ctypes.Structure):
-    """Rust `funnelrt_shared::msg::ControlInput` (160 bytes)."""
+    """Rust `funnelrt_wire::msg::ControlInput` (160 bytes)."""
 
     _fields_ = [
         ("schema_version", ctypes.c_uint32),
@@ -172,7 +172,7 @@ def fmt(x: float) -> str:
 
 
 def service(iox, node, name, payload):
-    # The settings of funnelrt_shared::services::settings: both sides must ask for the same.
+    # The settings of funnelrt_wire::services::settings: both sides must ask for the same.
     return (
         node.service_builder(iox.ServiceName.new(name))
         .publish_subscribe(payload)

@@ -4,8 +4,9 @@
     tools/layers.py            # every figure, as text
     tools/layers.py --json     # the same as JSON (for comparing two checkouts)
 
-It reads the production source of each crate (`src/` of model, shared, plant, controller, bridge and
-the launcher; `#[cfg(test)]` modules, comments and string literals are left out) and prints:
+It reads the production source of each crate (`src/` of model, wire, shared, plant, controller,
+bridge and the launcher; `#[cfg(test)]` modules, comments and string literals are left out)
+and prints:
 
 (a) file-level import circles per crate: a file depends on another when it names a path into
     it (`crate::a::b`, `super::x`, in a `use` or inline). Edges between a module and one of its
@@ -35,6 +36,7 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CRATES = {
     "funnelrt-model": "shared/model/src",
+    "funnelrt-wire": "shared/wire/src",
     "funnelrt-shared": "shared/src",
     "funnelrt-plant": "plant/src",
     "funnelrt-controller": "controller/src",

@@ -111,7 +111,7 @@ pub fn type_hash<T: ChannelPayload>() -> u64 {
 pub unsafe trait Plain: ChannelPayload {}
 
 // SAFETY: the three payloads are `#[repr(C)]` structs of u32/u64/i64/f64 fields and arrays of
-// them; `shared/src/msg.rs` asserts their layouts (no padding) at compile time.
+// them; `shared/wire/src/msg.rs` asserts their layouts (no padding) at compile time.
 unsafe impl Plain for funnelrt_shared::msg::StateMsg {}
 // SAFETY: as above.
 unsafe impl Plain for funnelrt_shared::msg::ControlInput {}

@@ -5,10 +5,15 @@ use std::ops::{Add, Sub};
 
 /// A time stamp or a duration in integer nanoseconds.
 ///
-/// `repr(transparent)`: it travels in IPC messages as a plain `i64` (`msg.rs`).
+/// `repr(transparent)`: it travels in IPC messages as a plain `i64` (the wire floor's `msg.rs`).
 #[repr(transparent)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Nanos(pub i64);
+
+// SAFETY: `Nanos` is `#[repr(transparent)]` over an `i64`: plain data, no pointers, so a copy in
+// shared memory read by another process is the same value.
+#[cfg(feature = "zero-copy")]
+unsafe impl iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend for Nanos {}
 
 impl Nanos {
     /// Zero.

@@ -23,7 +23,7 @@ use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::msg::{ControlInput, ControllerTelemetry, StateMsg};
-use crate::time::Nanos;
+use funnelrt_model::time::Nanos;
 
 /// The iceoryx2 service type of every channel: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -401,7 +401,7 @@ impl<T: ChannelPayload, S: Service> Latest<T, S> {
     /// publisher, and a receive returns the first publisher's that has one. With two
     /// publishers the other one's sample comes at the next call: a reader that must see the
     /// peer's sample whatever another publisher sends drains with repeated calls
-    /// ([`crate::process::Inbox::receive`]).
+    /// (the checked inbox of `funnelrt_shared::process`).
     ///
     /// # Allocation
     /// None (iceoryx2 0.9.3 `receive`).

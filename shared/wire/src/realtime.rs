@@ -8,7 +8,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::time::Nanos;
+use funnelrt_model::time::Nanos;
 
 /// Why a real-time preparation could not be made, with the offending value; the messages are
 /// the lines the processes print as warnings or errors.

@@ -17,9 +17,9 @@ use core::mem::{offset_of, size_of};
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::model::Vector;
-use crate::signals::{Command, ControlStatus, Measurement};
-use crate::time::Nanos;
+use funnelrt_model::model::Vector;
+use funnelrt_model::signals::{Command, ControlStatus, Measurement};
+use funnelrt_model::time::Nanos;
 
 /// Version of the byte layout of [`StateMsg`] and [`ControlInput`]: the `.v1` of their type
 /// names and the `schema_version` of their headers, checked by every receiver.
@@ -34,9 +34,6 @@ pub const MAX_COORDS: usize = 8;
 pub const MAX_IO: usize = 4;
 /// `input_seq` / `state_seq` value meaning "none yet".
 pub const NO_SEQ: u64 = u64::MAX;
-
-// SAFETY: `Nanos` is `#[repr(transparent)]` over an `i64`: plain data, no pointers.
-unsafe impl ZeroCopySend for Nanos {}
 
 /// Status bits of the plant process, published in [`StateMsg::status`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
