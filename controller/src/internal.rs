@@ -164,6 +164,13 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         self.momentum * mass * v
     }
 
+    /// The coordinates where the momentum selector N has a non-zero entry: the only rows of
+    /// Ṁ[v] v and of the momentum-rate partials that η2' and η2'' read
+    /// ([`StateTerms::momentum_rows`]; on the five-bar, N = e_ψ selects one row of five).
+    pub fn momentum_rows(&self) -> [bool; N] {
+        std::array::from_fn(|i| (0..K).any(|k| self.momentum[(k, i)] != 0.0))
+    }
+
     /// η2' = N (Ṁ[v] v + f) from `Ṁ(q)[v] v` and the forces f(q, v) (`docs/method.md` §3).
     pub fn momentum_rate(&self, mass_rate_times_v: &Vector<N>, forces: &Vector<N>) -> Vector<K> {
         self.momentum * (mass_rate_times_v + forces)

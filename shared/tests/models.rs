@@ -224,6 +224,53 @@ fn fivebar_state_terms_equal_the_separate_evaluations() {
     assert_eq!(partials.rate(&a), rate);
 }
 
+/// With a selection of rows the five-bar's `state_terms` gives the full evaluation's numbers in
+/// those rows, bit for bit, zero in the others, and every other term unchanged: a law that
+/// reads Ṁ[v] v and the momentum-rate partials through a momentum selector gets what it got
+/// from the full evaluation.
+#[test]
+fn fivebar_state_terms_for_selected_rows_equal_the_full_ones_in_those_rows() {
+    let (model, q0) = fivebar();
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    let v = Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3);
+    let full = StateTerms::of(&model, &q, &v);
+    let full_partials = full.momentum_rate_partials.expect("the five-bar has them");
+    for rows in [
+        [false, false, false, false, true],
+        [false, false, false, true, false],
+        [true, false, true, false, true],
+        [false; 5],
+    ] {
+        let selected = StateTerms::of_rows(&model, &q, &v, rows);
+        let partials = selected
+            .momentum_rate_partials
+            .expect("the five-bar has them");
+        for i in 0..5 {
+            let (want_rate, want_drift, want_row) = if rows[i] {
+                (
+                    full.mass_rate_times_v[i],
+                    full_partials.drift[i],
+                    full_partials.velocity_jacobian.row(i).into_owned(),
+                )
+            } else {
+                (0.0, 0.0, Matrix::<1, 5>::zeros())
+            };
+            assert_eq!(selected.mass_rate_times_v[i].to_bits(), want_rate.to_bits());
+            assert_eq!(partials.drift[i].to_bits(), want_drift.to_bits());
+            assert_eq!(
+                partials.velocity_jacobian.row(i),
+                want_row,
+                "row {i} of {rows:?}"
+            );
+        }
+        let mut rest = selected;
+        rest.mass_rate_times_v = full.mass_rate_times_v;
+        rest.momentum_rate_partials = full.momentum_rate_partials;
+        rest.momentum_rows = full.momentum_rows;
+        assert_eq!(rest, full, "the other terms do not depend on the rows");
+    }
+}
+
 /// p(q, v) = Ṁ[v] v + f(q, v) from the model's closed forms, against finite differences:
 /// Ṁ[v] v against a central difference of M(q) along v, and the rate of p along (v, a)
 /// against a central difference of p in time along the trajectory q' = v, v' = a.

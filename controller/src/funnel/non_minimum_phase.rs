@@ -663,8 +663,9 @@ where
         }
         let d = &self.design;
         let (q, v) = (&meas.q, &meas.v);
-        // The nominal model at the measured state, evaluated once for every level.
-        let terms = StateTerms::of(&self.model, q, v);
+        // The nominal model at the measured state, evaluated once for every level; of Ṁ[v] v
+        // and the momentum-rate partials only the rows the momentum selector reads.
+        let terms = StateTerms::of_rows(&self.model, q, v, self.coords.momentum_rows());
         let mut dev = s.deviation_from(&terms, &self.coords, q, v, &meas.y);
         // The tip sensor through the complementary filter with the kinematic rate δy'.
         dev.y[0] = state.sensor.update(t, &meas.y, &(dev.y[1] + s.y[1])) - s.y[0];

@@ -50,6 +50,12 @@ pub struct StateTerms<const N: usize, const L: usize, const M: usize> {
     /// that has it in closed form (the five-bar); `None`: the caller differentiates with
     /// [`Model::free_momentum_rate_derivative`].
     pub momentum_rate_partials: Option<MomentumRatePartials<N>>,
+    /// Which rows of Ṁ[v] v and of the momentum-rate partials the caller reads: an input of
+    /// [`Model::state_terms`], every row unless set ([`Self::of_rows`]). A law that reads
+    /// them only through a momentum selector N (η2' = N (Ṁ[v] v + f), η2'' = N ṗ) selects
+    /// N's non-zero columns; a model may then leave the other rows zero (the five-bar does),
+    /// so they must not be read. The selected rows are the same numbers either way.
+    pub momentum_rows: [bool; N],
 }
 
 /// The rate of p(q, v) = Ṁ(q)[v] v + f(q, v) along q' = v, v' = a at one state:
@@ -83,6 +89,7 @@ impl<const N: usize, const L: usize, const M: usize> StateTerms<N, L, M> {
             output_curvature: Vector::zeros(),
             mass_rate_times_v: Vector::zeros(),
             momentum_rate_partials: None,
+            momentum_rows: [true; N],
         }
     }
 
@@ -91,7 +98,22 @@ impl<const N: usize, const L: usize, const M: usize> StateTerms<N, L, M> {
     /// # Allocation
     /// None.
     pub fn of(model: &impl Model<N, L, M>, q: &Vector<N>, v: &Vector<N>) -> Self {
+        Self::of_rows(model, q, v, [true; N])
+    }
+
+    /// [`Self::of`] for a caller that reads only the rows `rows` of Ṁ[v] v and of the
+    /// momentum-rate partials ([`Self::momentum_rows`]).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn of_rows(
+        model: &impl Model<N, L, M>,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        rows: [bool; N],
+    ) -> Self {
         let mut terms = Self::zeros();
+        terms.momentum_rows = rows;
         model.state_terms(q, v, &mut terms);
         terms
     }

@@ -277,17 +277,29 @@ impl FiveBar {
     /// The rate of p = Ṁ[v] v + f along (v, a) from the unit vectors `e` of the angles: the
     /// inertia's part from the closed-form M(q) and f(q, v) plus the rate of the spring-damper
     /// torque, τ' = −k(ψ' − φ2') − d(ψ'' − φ2''), with the signs of [`Self::add_spring_torque`].
-    fn momentum_rate_partials(&self, e: &[DVec2; N], v: &Vector<N>) -> MomentumRatePartials<N> {
+    /// Only the rows with `rows[i]` are computed; the others are zero.
+    fn momentum_rate_partials(
+        &self,
+        e: &[DVec2; N],
+        v: &Vector<N>,
+        rows: &[bool; N],
+    ) -> MomentumRatePartials<N> {
         use idx::{PHI2, PSI};
-        let mut p = self.inertia.momentum_rate_partials(e, v, self.params.g);
+        let mut p = self
+            .inertia
+            .momentum_rate_partials(e, v, self.params.g, rows);
         let stiffness = -self.params.k * (v[PSI] - v[PHI2]);
-        p.drift[PSI] += stiffness;
-        p.drift[PHI2] -= stiffness;
         let d = self.params.d;
-        p.velocity_jacobian[(PSI, PSI)] -= d;
-        p.velocity_jacobian[(PSI, PHI2)] += d;
-        p.velocity_jacobian[(PHI2, PSI)] += d;
-        p.velocity_jacobian[(PHI2, PHI2)] -= d;
+        if rows[PSI] {
+            p.drift[PSI] += stiffness;
+            p.velocity_jacobian[(PSI, PSI)] -= d;
+            p.velocity_jacobian[(PSI, PHI2)] += d;
+        }
+        if rows[PHI2] {
+            p.drift[PHI2] -= stiffness;
+            p.velocity_jacobian[(PHI2, PSI)] += d;
+            p.velocity_jacobian[(PHI2, PHI2)] -= d;
+        }
         p
     }
 }
@@ -330,7 +342,8 @@ impl Model<N, L, M> for FiveBar {
 
     /// Exact, from the closed-form M(q) (one sin/cos per angle).
     fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        self.inertia.mass_rate_times_v(&unit_vectors(q), v, out);
+        self.inertia
+            .mass_rate_times_v(&unit_vectors(q), v, &[true; N], out);
     }
 
     /// Exact: the closed-form rate of the state's momentum partials, applied to `a`.
@@ -341,10 +354,13 @@ impl Model<N, L, M> for FiveBar {
         a: &Vector<N>,
         out: &mut Vector<N>,
     ) {
-        *out = self.momentum_rate_partials(&unit_vectors(q), v).rate(a);
+        *out = self
+            .momentum_rate_partials(&unit_vectors(q), v, &[true; N])
+            .rate(a);
     }
 
-    /// One sin/cos per angle for every term.
+    /// One sin/cos per angle for every term; Ṁ[v] v and the momentum-rate partials only in
+    /// the rows `out.momentum_rows` selects (zero in the others).
     fn state_terms(&self, q: &Vector<N>, v: &Vector<N>, out: &mut StateTerms<N, L, M>) {
         let e = unit_vectors(q);
         self.inertia.mass_matrix(&e, &mut out.mass);
@@ -359,9 +375,10 @@ impl Model<N, L, M> for FiveBar {
         self.input_matrix(q, &mut out.input);
         self.tip.jacobian_from(&e, &mut out.output_jacobian);
         put2(&mut out.output_curvature, 0, self.tip.curvature_from(&e, v));
+        let rows = out.momentum_rows;
         self.inertia
-            .mass_rate_times_v(&e, v, &mut out.mass_rate_times_v);
-        out.momentum_rate_partials = Some(self.momentum_rate_partials(&e, v));
+            .mass_rate_times_v(&e, v, &rows, &mut out.mass_rate_times_v);
+        out.momentum_rate_partials = Some(self.momentum_rate_partials(&e, v, &rows));
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {

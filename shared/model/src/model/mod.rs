@@ -160,7 +160,9 @@ pub trait Model<const N: usize, const L: usize, const M: usize, const P: usize =
     /// Every term of the dynamics and the output at one state in one call
     /// ([`dynamics::StateTerms`]): what a control law needs of the model at the measured
     /// state. The default calls [`Self::dynamics_terms`] and the single methods; a model whose
-    /// terms share work (the five-bar's sin and cos of each angle) overrides it.
+    /// terms share work (the five-bar's sin and cos of each angle) overrides it. `out` brings
+    /// [`dynamics::StateTerms::momentum_rows`], the rows of Ṁ[v] v and of the momentum-rate
+    /// partials the caller reads; a model may skip the others (the default computes them).
     ///
     /// # Allocation
     /// None.

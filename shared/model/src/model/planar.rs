@@ -179,8 +179,22 @@ impl<const N: usize> AngleInertia<N> {
     /// ```text
     /// (Ṁ v)ᵢ = Σⱼ Kᵢⱼ (e⊥(qᵢ)·e(qⱼ)) (vᵢ − vⱼ) vⱼ
     /// ```
-    pub fn mass_rate_times_v(&self, e: &[DVec2; N], v: &Vector<N>, out: &mut Vector<N>) {
+    ///
+    /// Only the rows with `rows[i]` are computed (the others are set to zero): a caller that
+    /// reads a few rows, such as a momentum selector, does not pay for the rest. Each row is
+    /// the same sum whether or not the others are computed.
+    pub fn mass_rate_times_v(
+        &self,
+        e: &[DVec2; N],
+        v: &Vector<N>,
+        rows: &[bool; N],
+        out: &mut Vector<N>,
+    ) {
         for i in 0..N {
+            if !rows[i] {
+                out[i] = 0.0;
+                continue;
+            }
             let perp = e[i].perp();
             let mut r = 0.0;
             for j in 0..N {
@@ -203,16 +217,21 @@ impl<const N: usize> AngleInertia<N> {
     ///
     /// returned as its drift (the a-free part) and ∂p/∂v (the coefficients of a). Pairs with
     /// Kᵢⱼ = 0 (angles of no common body: 6 of the five-bar's 10) are skipped: their terms
-    /// are zero, so the sums are the same, at about two thirds of the cost.
+    /// are zero, so the sums are the same, at about two thirds of the cost. Only the rows with
+    /// `rows[i]` are computed (the others stay zero), as in [`Self::mass_rate_times_v`].
     pub fn momentum_rate_partials(
         &self,
         e: &[DVec2; N],
         v: &Vector<N>,
         g: f64,
+        rows: &[bool; N],
     ) -> MomentumRatePartials<N> {
         let mut drift = Vector::<N>::zeros();
         let mut jac = Matrix::<N, N>::zeros();
         for i in 0..N {
+            if !rows[i] {
+                continue;
+            }
             let perp = e[i].perp();
             let (mut sigma_v, mut rest) = (0.0, 0.0);
             for j in 0..N {
