@@ -221,9 +221,10 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
-/// those are left out and said so: under a load average of 7–11, 1 s pauses lost the loop in 4
-/// of 7 runs (`docs/faults.md` §5).
-fn reenters(test: &str, paused: Paused, pause_ms: u64) {
+/// those are left out and said so: under a load average of 11–12 (hundreds of stale cycles of
+/// the load's own), 1 s pauses lost the loop in 2 of 4 runs, each at one of the load's own gaps
+/// during the re-planned re-entry (`docs/faults.md` §5).
+fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);
     let max_u = max_input_from(&o.out, PAUSE_AT);
@@ -235,7 +236,7 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) {
         o.stale_cycles,
         paused.own_stale_cycles(pause_ms) + 20,
     ) {
-        return;
+        return o;
     }
     let max_e = figure(&o.summary, "max_e");
     assert!(max_e < 0.1, "the loop was lost: max ‖e‖ {max_e} m");
@@ -253,6 +254,7 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) {
         max_u <= REPLANNED_INPUT,
         "‖u‖ {max_u} above {REPLANNED_INPUT} N·m"
     );
+    o
 }
 
 #[test]
@@ -265,37 +267,49 @@ fn a_controller_paused_500_ms_is_replanned_and_keeps_the_loop() {
     reenters("outage_controller_500", Paused::Controller, 500);
 }
 
-/// A 1 s pause through both processes: the exit code says the verdict and the recording is
-/// complete, always; whether the loop was kept is printed, not asserted. That goal of issue 27
-/// is not met in two processes: under a load average of 7–11 the loop was lost in 4 of 7 runs,
-/// and on a loop undisturbed but for the pause in 1 of the 2 recorded (`docs/faults.md` §5).
-/// The law's part of it (a 1 s gap in process: loop kept, ‖u‖ ≤ 1.2 N·m) is asserted
-/// deterministically by `tests/law_gap.rs`.
-fn reported(test: &str, paused: Paused) {
-    let o = run_with_pause(test, paused, 1000);
-    let left = exit_code_says_the_verdict(&o);
-    let max_e = figure(&o.summary, "max_e");
-    println!(
-        "{test}: {} (max ‖e‖ {max_e} m, max ‖u‖ from the pause on {} N·m, left the funnel: \
-         {left}, stale cycles {})",
-        if max_e < 0.1 {
-            "loop kept"
-        } else {
-            "loop LOST"
-        },
-        max_input_from(&o.out, PAUSE_AT),
-        o.stale_cycles
-    );
+/// A 1 s pause through both processes, checked as [`reenters`] checks the 500 ms ones (the loop
+/// kept where nothing but the pause disturbed it), and, whatever the load: the law re-plans
+/// only on a state measured after the pause (the first suspended interval starts at or after
+/// the plant time the pause ended at, [`PAUSE_AT`] + 1 s at the earliest), and a paused plant
+/// publishes none of the states it computes while catching up (`superseded_states` in
+/// plant.json at least the pause's periods). Before the plant withheld them, its catch-up of
+/// 1000 periods streamed in over many controller cycles, the plan was made from a state of the
+/// catch-up (4.459 s) and the loop was lost in 4 of 7 runs (`docs/faults.md` §5).
+fn reenters_after_the_pause(test: &str, paused: Paused) {
+    let o = reenters(test, paused, 1000);
+    let suspended = o.summary["funnel_suspended"]
+        .as_array()
+        .expect("summary.json funnel_suspended");
+    let after = PAUSE_AT + 1.0 - 0.002;
+    if let Some(first) = suspended
+        .iter()
+        .map(|i| i["from_s"].as_f64().unwrap())
+        .find(|from| *from >= PAUSE_AT)
+    {
+        assert!(
+            first >= after,
+            "the law re-planned at {first} s, before the pause ended (≥ {after} s)"
+        );
+    }
+    if let Paused::Plant = paused {
+        let plant = common::json(&o.out.join("plant.json"));
+        let superseded = plant["superseded_states"].as_u64().unwrap();
+        assert!(
+            superseded >= 998,
+            "the plant published {} of its 1000 catch-up states",
+            1000u64.saturating_sub(superseded)
+        );
+    }
 }
 
 #[test]
-fn a_plant_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
-    reported("outage_plant_1000", Paused::Plant);
+fn a_plant_paused_1_s_replans_after_its_catch_up_and_keeps_the_loop() {
+    reenters_after_the_pause("outage_plant_1000", Paused::Plant);
 }
 
 #[test]
-fn a_controller_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
-    reported("outage_controller_1000", Paused::Controller);
+fn a_controller_paused_1_s_replans_after_the_pause_and_keeps_the_loop() {
+    reenters_after_the_pause("outage_controller_1000", Paused::Controller);
 }
 
 /// What a run whose process was SIGKILLed left: the launcher's stderr, the output directory.

@@ -191,6 +191,9 @@ pub struct PlantReport {
     /// Steps on the safe input because the newest input answered a state older than the input
     /// timeout (held up on the way; `PlantCounters::aged_inputs`).
     pub aged_inputs: u64,
+    /// States not published because the plant was a period or more behind its grid (a
+    /// catch-up after a pause; `PlantCounters::superseded_states`).
+    pub superseded_states: u64,
     /// Rejected inputs by reason.
     pub rejected: std::collections::BTreeMap<&'static str, u64>,
     /// Controller sessions seen.
@@ -228,6 +231,7 @@ impl PlantReport {
             safe_steps: counters.safe_steps,
             late_inputs: counters.late_inputs,
             aged_inputs: counters.aged_inputs,
+            superseded_states: counters.superseded_states,
             rejected: Reject::ALL
                 .iter()
                 .map(|r| (r.name(), counters.rejected[*r as usize]))

@@ -122,6 +122,19 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         msg.stamp
     }
 
+    /// Measures the state of step `seq` but does not publish it: the plant is a period or more
+    /// behind its grid, so the state is history by the time it would arrive (a controller
+    /// that took it would answer a past the plant has already left); the next period's state
+    /// supersedes it. The step that follows is recorded and checked against `seq` as if it
+    /// had been published. Counted in [`PlantCounters::superseded_states`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn supersede_state(&mut self, seq: u64) {
+        self.published_seq = seq;
+        self.counters.superseded_states += 1;
+    }
+
     /// Applies the newest input to the state just published (`seq`), read at `now`, and, when
     /// `integrate`, advances the plant by one hold interval. Records one row with `published`,
     /// the stamp of the state.
