@@ -54,7 +54,21 @@ struct AfterGap {
     allocations: usize,
 }
 
+/// Short gaps during the re-entry, as a loaded machine makes them: from `first` s after the
+/// resume, every `every` s, the plant holds the last input for `periods` periods while the law
+/// does not run, and the law then resumes again.
+#[derive(Clone, Copy, Debug)]
+struct ShortGaps {
+    first: f64,
+    every: f64,
+    periods: usize,
+}
+
 fn run_with_gap(gap_periods: usize) -> AfterGap {
+    run_with_gaps(gap_periods, None)
+}
+
+fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
     let dir = common::out_dir(&format!("law_gap_{gap_periods}"));
     let path = common::with_horizon("b-mismatch.toml", 10.0, &dir);
     let scenario = Scenario::load(&path).expect("scenario");
@@ -104,8 +118,20 @@ fn run_with_gap(gap_periods: usize) -> AfterGap {
         allocations: 0,
     };
     let end = scenario.horizon[1];
+    let resumed_at = sim.state().t.as_secs_f64();
+    let mut next_short = short.map(|g| resumed_at + g.first);
     while sim.state().t.as_secs_f64() < end - 0.5 * dt {
         let t = sim.state().t.as_secs_f64();
+        if let (Some(g), Some(at)) = (short, next_short)
+            && t >= at
+        {
+            next_short = Some(at + g.every);
+            for _ in 0..g.periods {
+                sim.step(&cmd.u, period).expect("plant step");
+            }
+            law.resume();
+            continue;
+        }
         let e = error(&sim);
         let rho = funnel.radius(t);
         if e >= rho || after.back_inside_at.is_nan() {
@@ -173,4 +199,26 @@ fn a_500_ms_gap_is_replanned_and_reenters_the_funnel() {
 #[test]
 fn a_1_s_gap_is_replanned_and_keeps_the_loop() {
     replanned(1000);
+}
+
+/// A 1 s gap, and during the re-entry the loaded machine's own gaps: 4 periods on the held
+/// input, each followed by a resume, every 50 ms from 0.1 s after the first resume on (in two
+/// processes under a load average of 11 the controller counted ~400 resumes per run). The loop
+/// is kept within the same input bound as without them: the resumes at short gaps are not what
+/// lost the 1 s pauses in two processes under load (`docs/faults.md` §5).
+#[test]
+fn short_gaps_during_the_reentry_after_a_1_s_gap_keep_the_loop() {
+    let gaps = ShortGaps {
+        first: 0.1,
+        every: 0.05,
+        periods: 4,
+    };
+    let a = run_with_gaps(1000, Some(gaps));
+    assert_eq!(a.allocations, 0, "the resumed steps allocated: {a:?}");
+    assert!(a.max_error < 0.1, "the loop was lost: {a:?}");
+    assert!(
+        a.max_input <= REPLANNED_INPUT,
+        "‖u‖ above {REPLANNED_INPUT} N·m: {a:?}"
+    );
+    assert!(a.final_share < 0.5, "the loop did not settle: {a:?}");
 }
