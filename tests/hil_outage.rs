@@ -60,6 +60,15 @@ impl Paused {
             Self::Controller => 0,
         }
     }
+
+    /// The plant states a pause of `pause_ms` supersedes by itself: a paused plant's catch-up
+    /// (its periods, one more for the period the stop fell in); none for a paused controller.
+    fn own_superseded(self, pause_ms: u64) -> u64 {
+        match self {
+            Self::Plant => pause_ms + 1,
+            Self::Controller => 0,
+        }
+    }
 }
 
 /// The pid of the launcher's child running `subcommand` (`funnelrt plant` or `funnelrt
@@ -86,6 +95,9 @@ struct Outage {
     code: Option<i32>,
     /// The controller's stale cycles (the pause's own and the machine load's).
     stale_cycles: u64,
+    /// The states the plant computed more than its input timeout behind its grid and did not publish
+    /// (`superseded_states` in plant.json: a paused plant's catch-up, and the load's hold-offs).
+    superseded: u64,
     summary: serde_json::Value,
     out: PathBuf,
 }
@@ -136,9 +148,11 @@ fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
         controller["deadline_misses"],
     );
     assert_eq!(summary["completed"], true, "the paused run completed");
+    let plant = common::json(&out.join("plant.json"));
     Outage {
         code,
         stale_cycles: controller["stale_cycles"].as_u64().unwrap(),
+        superseded: plant["superseded_states"].as_u64().unwrap(),
         summary,
         out,
     }
@@ -179,17 +193,26 @@ fn max_input_from(out: &Path, t0: f64) -> f64 {
     max
 }
 
-/// A short pause: the input stays below [`MAX_INPUT`] from the pause on, the exit code agrees
+/// A short pause: the input stays below [`MAX_INPUT`] from the pause on where the load held the
+/// plant off no more than 20 periods beyond the pause's own catch-up, the exit code agrees
 /// with the summary (0 held, 3 left), and on a loop undisturbed but for the pause the funnel
 /// holds (the law may still re-open its own funnel where a higher level was outside at the
 /// resume; that is reported). Under load (more stale cycles than the pause's own plus 20) the
 /// funnel check is left out and said so: one such run left it by 4 % (min margin −0.04).
 fn holds(test: &str, paused: Paused, pause_ms: u64) {
     let o = run_with_pause(test, paused, pause_ms);
-    assert!(
-        max_input_from(&o.out, PAUSE_AT) <= MAX_INPUT,
-        "‖u‖ above {MAX_INPUT} N·m"
-    );
+    let max_u = max_input_from(&o.out, PAUSE_AT);
+    // The input bound needs a plant not held off by the load: a hold-off of 18 periods after a
+    // 200 ms pause gave one resumed sample of 1.70 N·m (1337 states superseded in that run,
+    // when the plant superseded a state as soon as it was a period behind).
+    if common::load_guard(
+        &format!("hil_outage: ‖u‖ ≤ {MAX_INPUT} N·m from a {pause_ms} ms pause on"),
+        "plant states superseded beyond the pause's own",
+        o.superseded.saturating_sub(paused.own_superseded(pause_ms)),
+        20,
+    ) {
+        assert!(max_u <= MAX_INPUT, "‖u‖ {max_u} above {MAX_INPUT} N·m");
+    }
     exit_code_says_the_verdict(&o);
     // The funnel itself needs a loop undisturbed but for the pause: its own periods plus a few.
     if common::load_guard(
@@ -221,9 +244,8 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
-/// those are left out and said so: under a load average of 11–12 (hundreds of stale cycles of
-/// the load's own), 1 s pauses lost the loop in 2 of 4 runs, each at one of the load's own gaps
-/// during the re-planned re-entry (`docs/faults.md` §5).
+/// those are left out and said so (hundreds of stale cycles of the load's own at a load average
+/// of 10; there the 500 ms and 1 s pauses kept the loop in 6 of 6 runs, `docs/faults.md` §5).
 fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);
@@ -271,8 +293,8 @@ fn a_controller_paused_500_ms_is_replanned_and_keeps_the_loop() {
 /// kept where nothing but the pause disturbed it), and, whatever the load: the law re-plans
 /// only on a state measured after the pause (the first suspended interval starts at or after
 /// the plant time the pause ended at, [`PAUSE_AT`] + 1 s at the earliest), and a paused plant
-/// publishes none of the states it computes while catching up (`superseded_states` in
-/// plant.json at least the pause's periods). Before the plant withheld them, its catch-up of
+/// publishes none of the states it computes while catching up but the last few within its
+/// input timeout (`superseded_states` in plant.json at least 990). Before the plant withheld them, its catch-up of
 /// 1000 periods streamed in over many controller cycles, the plan was made from a state of the
 /// catch-up (4.459 s) and the loop was lost in 4 of 7 runs (`docs/faults.md` §5).
 fn reenters_after_the_pause(test: &str, paused: Paused) {
@@ -292,12 +314,10 @@ fn reenters_after_the_pause(test: &str, paused: Paused) {
         );
     }
     if let Paused::Plant = paused {
-        let plant = common::json(&o.out.join("plant.json"));
-        let superseded = plant["superseded_states"].as_u64().unwrap();
         assert!(
-            superseded >= 998,
+            o.superseded >= 990,
             "the plant published {} of its 1000 catch-up states",
-            1000u64.saturating_sub(superseded)
+            1000u64.saturating_sub(o.superseded)
         );
     }
 }

@@ -15,9 +15,9 @@ pub struct PlantCounters {
     /// Steps on the safe input because the newest input, though it arrived within the
     /// timeout, answered a state older than the timeout (see [`PlantLoopModel::input_timeout`](super::PlantLoopModel::input_timeout)).
     pub aged_inputs: u64,
-    /// States measured but not published because the plant was a period or more behind its
-    /// grid (catching up after a pause): history by the time they would arrive, superseded by
-    /// the state of the next period, which is published instead.
+    /// States not published because the plant was more than its input timeout behind its grid
+    /// (catching up after a pause): history by the time they would arrive, superseded by the
+    /// states of the periods it is back on time for.
     pub superseded_states: u64,
     /// Rejected inputs per [`Reject`](funnelrt_shared::msg::Reject) kind.
     pub rejected: [u64; REJECT_KINDS],

@@ -24,9 +24,9 @@
 //! publishes state k + 1 only after the answer to state k arrived (bounded by a timeout), so a
 //! controller that wakes late skips no state and every recorded state is answered, in order.
 //!
-//! A period or more behind its grid (catching up after a pause), the plant integrates on
-//! without publishing: a state whose successor is already due is history, and is counted as
-//! superseded instead ([`PlantLoop::supersede_state`]).
+//! More than its input timeout behind its grid (catching up after a pause), the plant
+//! integrates on without publishing: such a state is history, and is counted as superseded
+//! instead ([`PlantLoop::supersede_state`]).
 //!
 //! Faults: no new valid input within `input_timeout` (controller dead or late) → the safe input
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
@@ -226,13 +226,15 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
                 Err(e) => return format!("plant step {k} failed: {e}"),
             }
         }
-        // A period or more behind the grid (a catch-up after a pause, or the machine's load):
-        // the state is history, superseded by the next period's, which is due already. It is
-        // integrated on but not published, so that the controller never answers a past the
+        // More than the input timeout behind the grid (a catch-up after a pause, not a late
+        // wake-up): the state is history, superseded by later ones already due. It is
+        // integrated on but not published, so that the controller never plans on a past the
         // plant has left (catching up 1000 periods after a 1 s pause, the states streamed in
         // over many controller cycles, each taken as a resume and answered late: the loop was
-        // lost, `docs/faults.md` §5). The last state is always published.
-        if k < steps && superseded(intended, realtime::now(), period) {
+        // lost, `docs/faults.md` §5). Within the timeout the states are published as before,
+        // so that feedback goes on through the load's short hold-offs. The last state is always
+        // published.
+        if k < steps && superseded(intended, realtime::now(), lp.input_timeout()) {
             lp.supersede_state(k);
             match lp.apply_and_step(intended, realtime::now(), true) {
                 Ok(_) => continue,
@@ -276,10 +278,11 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     "horizon integrated".into()
 }
 
-/// Whether the state due for publication at `intended` is superseded at `now`: the next
-/// period's state is due already, so this one is history (the plant is catching up).
-fn superseded(intended: Nanos, now: Nanos, period: Nanos) -> bool {
-    now >= intended + period
+/// Whether the state due for publication at `intended` is superseded at `now`: the plant is
+/// more than `timeout` (its input timeout) behind, so it is catching up, and this state is
+/// history.
+fn superseded(intended: Nanos, now: Nanos, timeout: Nanos) -> bool {
+    now > intended + timeout
 }
 
 /// How often the lock-step loop looks for the answer to its state.
@@ -363,15 +366,15 @@ mod tests {
     }
 
     #[test]
-    fn a_state_is_superseded_once_the_next_one_is_due() {
-        let period = Nanos(1_000_000);
+    fn a_state_is_superseded_once_the_plant_is_more_than_its_input_timeout_behind() {
+        let timeout = Nanos(5_000_000);
         let intended = Nanos(5_000_000);
-        // On time, or late by less than a period: published.
-        assert!(!superseded(intended, intended, period));
-        assert!(!superseded(intended, Nanos(5_999_999), period));
-        // The next state is due: this one is history.
-        assert!(superseded(intended, Nanos(6_000_000), period));
-        assert!(superseded(intended, Nanos(1_005_000_000), period));
+        // On time, or late by up to the timeout (the load's short hold-offs): published.
+        assert!(!superseded(intended, intended, timeout));
+        assert!(!superseded(intended, Nanos(10_000_000), timeout));
+        // Further behind: catching up, this state is history.
+        assert!(superseded(intended, Nanos(10_000_001), timeout));
+        assert!(superseded(intended, Nanos(1_005_000_000), timeout));
     }
 
     #[test]

@@ -191,8 +191,8 @@ pub struct PlantReport {
     /// Steps on the safe input because the newest input answered a state older than the input
     /// timeout (held up on the way; `PlantCounters::aged_inputs`).
     pub aged_inputs: u64,
-    /// States not published because the plant was a period or more behind its grid (a
-    /// catch-up after a pause; `PlantCounters::superseded_states`).
+    /// States not published because the plant was more than its input timeout behind its grid
+    /// (a catch-up after a pause; `PlantCounters::superseded_states`).
     pub superseded_states: u64,
     /// Rejected inputs by reason.
     pub rejected: std::collections::BTreeMap<&'static str, u64>,

@@ -97,6 +97,11 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         self.model.period
     }
 
+    /// The input timeout (also how far behind its grid the plant may be and still publish).
+    pub fn input_timeout(&self) -> Nanos {
+        self.model.input_timeout
+    }
+
     /// The newest accepted input, if any.
     pub fn input(&self) -> Option<&ControlInput> {
         self.input.as_ref()
@@ -122,10 +127,10 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         msg.stamp
     }
 
-    /// Measures the state of step `seq` but does not publish it: the plant is a period or more
-    /// behind its grid, so the state is history by the time it would arrive (a controller
-    /// that took it would answer a past the plant has already left); the next period's state
-    /// supersedes it. The step that follows is recorded and checked against `seq` as if it
+    /// Records the state of step `seq` as not published: the plant is more than its input
+    /// timeout behind its grid (catching up), so the state is history by the time it would
+    /// arrive (a controller that took it would plan on a past the plant has already left);
+    /// later states supersede it. The step that follows is recorded and checked against `seq` as if it
     /// had been published. Counted in [`PlantCounters::superseded_states`].
     ///
     /// # Allocation
