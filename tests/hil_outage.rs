@@ -245,7 +245,7 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
 /// those are left out and said so (hundreds of stale cycles of the load's own at a load average
-/// of 10; there the 500 ms and 1 s pauses kept the loop in 6 of 6 runs, `docs/faults.md` §5).
+/// of 10; the runs measured there are in `docs/faults.md` §5).
 fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);

@@ -730,7 +730,11 @@ where
                 // outside with the error inside (a short gap, the machine's own) are met by the
                 // widening below: re-planning those during the motion, with the frozen
                 // coefficients of t0, lost the loop under load.
-                let error_outside = dev.y[0].norm() >= prescribed;
+                // While a plan is in force a resume does not re-plan: a plan made mid-way
+                // through another's correction (the load's short gaps in two processes) jumped
+                // the input to 2.4 N·m and lost the loop; the widening below re-opens the funnel
+                // of y − d from the error instead.
+                let error_outside = dev.y[0].norm() >= prescribed && plan.is_none();
                 let offset = plan.map_or([Vector::<M>::zeros(); 3], |at| at.offset);
                 let mut outputs = self.schedule.directions;
                 outputs.set_row(M - 1, &s.p.transpose());
