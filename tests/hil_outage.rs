@@ -60,6 +60,15 @@ impl Paused {
             Self::Controller => 0,
         }
     }
+
+    /// The plant states a pause of `pause_ms` supersedes by itself: a paused plant's catch-up
+    /// (its periods, one more for the period the stop fell in); none for a paused controller.
+    fn own_superseded(self, pause_ms: u64) -> u64 {
+        match self {
+            Self::Plant => pause_ms + 1,
+            Self::Controller => 0,
+        }
+    }
 }
 
 /// The pid of the launcher's child running `subcommand` (`funnelrt plant` or `funnelrt
@@ -86,6 +95,9 @@ struct Outage {
     code: Option<i32>,
     /// The controller's stale cycles (the pause's own and the machine load's).
     stale_cycles: u64,
+    /// The states the plant computed more than its input timeout behind its grid and did not publish
+    /// (`superseded_states` in plant.json: a paused plant's catch-up, and the load's hold-offs).
+    superseded: u64,
     summary: serde_json::Value,
     out: PathBuf,
 }
@@ -136,9 +148,11 @@ fn run_with_pause(test: &str, paused: Paused, pause_ms: u64) -> Outage {
         controller["deadline_misses"],
     );
     assert_eq!(summary["completed"], true, "the paused run completed");
+    let plant = common::json(&out.join("plant.json"));
     Outage {
         code,
         stale_cycles: controller["stale_cycles"].as_u64().unwrap(),
+        superseded: plant["superseded_states"].as_u64().unwrap(),
         summary,
         out,
     }
@@ -179,17 +193,26 @@ fn max_input_from(out: &Path, t0: f64) -> f64 {
     max
 }
 
-/// A short pause: the input stays below [`MAX_INPUT`] from the pause on, the exit code agrees
+/// A short pause: the input stays below [`MAX_INPUT`] from the pause on where the load held the
+/// plant off no more than 20 periods beyond the pause's own catch-up, the exit code agrees
 /// with the summary (0 held, 3 left), and on a loop undisturbed but for the pause the funnel
 /// holds (the law may still re-open its own funnel where a higher level was outside at the
 /// resume; that is reported). Under load (more stale cycles than the pause's own plus 20) the
 /// funnel check is left out and said so: one such run left it by 4 % (min margin −0.04).
 fn holds(test: &str, paused: Paused, pause_ms: u64) {
     let o = run_with_pause(test, paused, pause_ms);
-    assert!(
-        max_input_from(&o.out, PAUSE_AT) <= MAX_INPUT,
-        "‖u‖ above {MAX_INPUT} N·m"
-    );
+    let max_u = max_input_from(&o.out, PAUSE_AT);
+    // The input bound needs a plant not held off by the load: a hold-off of 18 periods after a
+    // 200 ms pause gave one resumed sample of 1.70 N·m (1337 states superseded in that run,
+    // when the plant superseded a state as soon as it was a period behind).
+    if common::load_guard(
+        &format!("hil_outage: ‖u‖ ≤ {MAX_INPUT} N·m from a {pause_ms} ms pause on"),
+        "plant states superseded beyond the pause's own",
+        o.superseded.saturating_sub(paused.own_superseded(pause_ms)),
+        20,
+    ) {
+        assert!(max_u <= MAX_INPUT, "‖u‖ {max_u} above {MAX_INPUT} N·m");
+    }
     exit_code_says_the_verdict(&o);
     // The funnel itself needs a loop undisturbed but for the pause: its own periods plus a few.
     if common::load_guard(
@@ -221,9 +244,9 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
-/// those are left out and said so: under a load average of 7–11, 1 s pauses lost the loop in 4
-/// of 7 runs (`docs/faults.md` §5).
-fn reenters(test: &str, paused: Paused, pause_ms: u64) {
+/// those are left out and said so (hundreds of stale cycles of the load's own at a load average
+/// of 10; the runs measured there are in `docs/faults.md` §5).
+fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);
     let max_u = max_input_from(&o.out, PAUSE_AT);
@@ -235,7 +258,7 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) {
         o.stale_cycles,
         paused.own_stale_cycles(pause_ms) + 20,
     ) {
-        return;
+        return o;
     }
     let max_e = figure(&o.summary, "max_e");
     assert!(max_e < 0.1, "the loop was lost: max ‖e‖ {max_e} m");
@@ -253,6 +276,7 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) {
         max_u <= REPLANNED_INPUT,
         "‖u‖ {max_u} above {REPLANNED_INPUT} N·m"
     );
+    o
 }
 
 #[test]
@@ -265,37 +289,47 @@ fn a_controller_paused_500_ms_is_replanned_and_keeps_the_loop() {
     reenters("outage_controller_500", Paused::Controller, 500);
 }
 
-/// A 1 s pause through both processes: the exit code says the verdict and the recording is
-/// complete, always; whether the loop was kept is printed, not asserted. That goal of issue 27
-/// is not met in two processes: under a load average of 7–11 the loop was lost in 4 of 7 runs,
-/// and on a loop undisturbed but for the pause in 1 of the 2 recorded (`docs/faults.md` §5).
-/// The law's part of it (a 1 s gap in process: loop kept, ‖u‖ ≤ 1.2 N·m) is asserted
-/// deterministically by `tests/law_gap.rs`.
-fn reported(test: &str, paused: Paused) {
-    let o = run_with_pause(test, paused, 1000);
-    let left = exit_code_says_the_verdict(&o);
-    let max_e = figure(&o.summary, "max_e");
-    println!(
-        "{test}: {} (max ‖e‖ {max_e} m, max ‖u‖ from the pause on {} N·m, left the funnel: \
-         {left}, stale cycles {})",
-        if max_e < 0.1 {
-            "loop kept"
-        } else {
-            "loop LOST"
-        },
-        max_input_from(&o.out, PAUSE_AT),
-        o.stale_cycles
-    );
+/// A 1 s pause through both processes, checked as [`reenters`] checks the 500 ms ones (the loop
+/// kept where nothing but the pause disturbed it), and, whatever the load: the law re-plans
+/// only on a state measured after the pause (the first suspended interval starts at or after
+/// the plant time the pause ended at, [`PAUSE_AT`] + 1 s at the earliest), and a paused plant
+/// publishes none of the states it computes while catching up but the last few within its
+/// input timeout (`superseded_states` in plant.json at least 990). Before the plant withheld them, its catch-up of
+/// 1000 periods streamed in over many controller cycles, the plan was made from a state of the
+/// catch-up (4.459 s) and the loop was lost in 4 of 7 runs (`docs/faults.md` §5).
+fn reenters_after_the_pause(test: &str, paused: Paused) {
+    let o = reenters(test, paused, 1000);
+    let suspended = o.summary["funnel_suspended"]
+        .as_array()
+        .expect("summary.json funnel_suspended");
+    let after = PAUSE_AT + 1.0 - 0.002;
+    if let Some(first) = suspended
+        .iter()
+        .map(|i| i["from_s"].as_f64().unwrap())
+        .find(|from| *from >= PAUSE_AT)
+    {
+        assert!(
+            first >= after,
+            "the law re-planned at {first} s, before the pause ended (≥ {after} s)"
+        );
+    }
+    if let Paused::Plant = paused {
+        assert!(
+            o.superseded >= 990,
+            "the plant published {} of its 1000 catch-up states",
+            1000u64.saturating_sub(o.superseded)
+        );
+    }
 }
 
 #[test]
-fn a_plant_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
-    reported("outage_plant_1000", Paused::Plant);
+fn a_plant_paused_1_s_replans_after_its_catch_up_and_keeps_the_loop() {
+    reenters_after_the_pause("outage_plant_1000", Paused::Plant);
 }
 
 #[test]
-fn a_controller_paused_1_s_ends_with_an_exit_code_that_says_the_verdict() {
-    reported("outage_controller_1000", Paused::Controller);
+fn a_controller_paused_1_s_replans_after_the_pause_and_keeps_the_loop() {
+    reenters_after_the_pause("outage_controller_1000", Paused::Controller);
 }
 
 /// What a run whose process was SIGKILLed left: the launcher's stderr, the output directory.

@@ -24,6 +24,10 @@
 //! publishes state k + 1 only after the answer to state k arrived (bounded by a timeout), so a
 //! controller that wakes late skips no state and every recorded state is answered, in order.
 //!
+//! More than its input timeout behind its grid (catching up after a pause), the plant
+//! integrates on without publishing: such a state is history, and is counted as superseded
+//! instead ([`PlantLoop::supersede_state`]).
+//!
 //! Faults: no new valid input within `input_timeout` (controller dead or late) → the safe input
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
 //! is rejected and counted, never applied.
@@ -222,6 +226,21 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
                 Err(e) => return format!("plant step {k} failed: {e}"),
             }
         }
+        // More than the input timeout behind the grid (a catch-up after a pause, not a late
+        // wake-up): the state is history, superseded by later ones already due. It is
+        // integrated on but not published, so that the controller never plans on a past the
+        // plant has left (catching up 1000 periods after a 1 s pause, the states streamed in
+        // over many controller cycles, each taken as a resume and answered late: the loop was
+        // lost, `docs/faults.md` §5). Within the timeout the states are published as before,
+        // so that feedback goes on through the load's short hold-offs. The last state is always
+        // published.
+        if k < steps && superseded(intended, realtime::now(), lp.input_timeout()) {
+            lp.supersede_state(k);
+            match lp.apply_and_step(intended, realtime::now(), true) {
+                Ok(_) => continue,
+                Err(e) => return format!("plant step {k} failed: {e}"),
+            }
+        }
         let published = lp.publish_state(k, realtime::now);
         if published - intended > Nanos(period.0 / 4) {
             periods.overruns += 1;
@@ -257,6 +276,13 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         }
     }
     "horizon integrated".into()
+}
+
+/// Whether the state due for publication at `intended` is superseded at `now`: the plant is
+/// more than `timeout` (its input timeout) behind, so it is catching up, and this state is
+/// history.
+fn superseded(intended: Nanos, now: Nanos, timeout: Nanos) -> bool {
+    now > intended + timeout
 }
 
 /// How often the lock-step loop looks for the answer to its state.
@@ -337,6 +363,18 @@ mod tests {
         msg.state_seq = state_seq;
         msg.deadline = Nanos(deadline);
         msg
+    }
+
+    #[test]
+    fn a_state_is_superseded_once_the_plant_is_more_than_its_input_timeout_behind() {
+        let timeout = Nanos(5_000_000);
+        let intended = Nanos(5_000_000);
+        // On time, or late by up to the timeout (the load's short hold-offs): published.
+        assert!(!superseded(intended, intended, timeout));
+        assert!(!superseded(intended, Nanos(10_000_000), timeout));
+        // Further behind: catching up, this state is history.
+        assert!(superseded(intended, Nanos(10_000_001), timeout));
+        assert!(superseded(intended, Nanos(1_005_000_000), timeout));
     }
 
     #[test]

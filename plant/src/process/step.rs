@@ -97,6 +97,11 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         self.model.period
     }
 
+    /// The input timeout (also how far behind its grid the plant may be and still publish).
+    pub fn input_timeout(&self) -> Nanos {
+        self.model.input_timeout
+    }
+
     /// The newest accepted input, if any.
     pub fn input(&self) -> Option<&ControlInput> {
         self.input.as_ref()
@@ -120,6 +125,19 @@ impl<'a, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> PlantLoop<'a, 
         }
         self.published_seq = seq;
         msg.stamp
+    }
+
+    /// Records the state of step `seq` as not published: the plant is more than its input
+    /// timeout behind its grid (catching up), so the state is history by the time it would
+    /// arrive (a controller that took it would plan on a past the plant has already left);
+    /// later states supersede it. The step that follows is recorded and checked against `seq` as if it
+    /// had been published. Counted in [`PlantCounters::superseded_states`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn supersede_state(&mut self, seq: u64) {
+        self.published_seq = seq;
+        self.counters.superseded_states += 1;
     }
 
     /// Applies the newest input to the state just published (`seq`), read at `now`, and, when
