@@ -138,11 +138,48 @@ fn two_process_run_of_b_mismatch_stays_in_the_funnel_and_equals_simulate_up_to_i
 
     // Inside the funnel (the true error), as the controller guarantees.
     // The guarantee needs the loop to run: periods with the controller's safe output (the
-    // plant late past the stale limit under machine load) are outside what it covers.
+    // plant late past the stale limit under machine load) are outside what it covers. On the
+    // free-running run it is asserted when the controller had no stale cycle (a disturbance
+    // the law cannot cause); on the same two processes in lock-step (every state answered
+    // before the next, a stale limit no stall reaches) it is asserted on any load.
     let controller = common::json(&rt.join("controller.json"));
     let stale = controller["stale_cycles"].as_u64().unwrap();
     let margin = summary["min_margin"].as_f64().unwrap();
-    if common::load_guard("hil_run: funnel", "stale cycles", stale, 0) {
+    if common::load_guard("hil_run: funnel (free-running)", "stale cycles", stale, 0) {
         assert!(margin > 0.0, "error left the funnel: min margin {margin}");
     }
+    let lock_step = dir.join("lock-step");
+    assert!(
+        common::run_launcher(
+            &scenario_path,
+            &lock_step,
+            "hil_run_lock",
+            &[
+                "--controller",
+                choice.name(),
+                "--lock-step",
+                "--stale-periods",
+                "100000"
+            ]
+        ),
+        "funnelrt run --lock-step failed (see {})",
+        lock_step.display()
+    );
+    let locked = common::json(&lock_step.join("summary.json"));
+    let locked_stale = common::json(&lock_step.join("controller.json"))["stale_cycles"].as_u64();
+    assert_eq!(locked["completed"], true, "{locked}");
+    assert_eq!(
+        locked_stale,
+        Some(0),
+        "lock-step: every state answered by the law"
+    );
+    let locked_margin = locked["min_margin"].as_f64().unwrap();
+    println!(
+        "lock-step: max_e {} min margin {locked_margin}",
+        locked["max_e"]
+    );
+    assert!(
+        locked_margin > 0.0,
+        "lock-step: error left the funnel: min margin {locked_margin}"
+    );
 }

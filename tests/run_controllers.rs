@@ -2,6 +2,14 @@
 //! behind the scenario's plant (the ff+lqr baseline included), and with ff+fb behind every plant
 //! `--plant` offers (our plant and its variants, MuJoCo, a replayed recording; the Python A1
 //! plant on A1): each completes, and the funnel controllers keep the error inside the funnel.
+//!
+//! The funnel claim is the law's when its loop runs: a free-running run under machine load can
+//! leave it on the safe input (the plant held off past the controller's stale limit), which
+//! the guarantee does not cover. So each funnel row also runs in lock-step (`--lock-step`, a
+//! stale limit no stall reaches: the same two processes and wire, every state answered before
+//! the next, samples equal to `funnelrt simulate`), where the margin is asserted on any load;
+//! the free-running run's margin is asserted where its controller had at most
+//! [`STALE_TOLERATED`] stale cycles (a disturbance the law cannot cause), else said on stderr.
 
 mod common;
 
@@ -36,6 +44,36 @@ fn run(scenario: &Path, name: &str, extra: &[&str]) -> Run {
         controller: common::json(&dir.join("controller.json")),
         dir,
     }
+}
+
+/// The stale threshold of the lock-step twins (periods): beyond any stall of the machine, so
+/// that the controller never switches to its stale behaviour, which depends on the wall clock.
+const NEVER_STALE: &str = "100000";
+
+/// The lock-step twin of a funnel row (`extra` as the free-running run's): it completes with
+/// every state answered by the law (no stale cycle) and keeps the error inside the funnel.
+/// No timing enters it, so it is asserted whatever the load. Returns the run.
+fn check_lock_step(scenario: &Path, name: &str, what: &str, extra: &[&str]) -> Run {
+    let mut args = extra.to_vec();
+    args.extend(["--lock-step", "--stale-periods", NEVER_STALE]);
+    let r = run(scenario, &format!("{name}-lock-step"), &args);
+    assert_eq!(
+        r.summary["completed"], true,
+        "{what} lock-step: {}",
+        r.summary
+    );
+    let margin = r.summary["min_margin"].as_f64().unwrap();
+    let stale = r.controller["stale_cycles"].as_u64().unwrap();
+    println!(
+        "{what} lock-step: max_e {} min_margin {margin}",
+        r.summary["max_e"]
+    );
+    assert_eq!(stale, 0, "{what} lock-step: stale cycles");
+    assert!(
+        margin > 0.0,
+        "{what} lock-step left the funnel: min margin {margin}"
+    );
+    r
 }
 
 /// The run completed; with `funnel`, its min margin is > 0 unless load left too many stale cycles.
@@ -94,11 +132,13 @@ fn run_completes_b_mismatch_with_every_controller_and_the_feedback_ones_stay_in_
         } else {
             assert!(certificate.is_null(), "{choice}: {certificate}");
         }
-        check(
-            &r,
-            &format!("b-mismatch {choice}"),
-            matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb),
-        );
+        let funnel = matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb);
+        let what = format!("b-mismatch {choice}");
+        check(&r, &what, funnel);
+        if funnel {
+            let name = choice.name().replace('+', "");
+            check_lock_step(&scenario, &name, &what, &["--controller", choice.name()]);
+        }
     }
 }
 
@@ -107,21 +147,21 @@ fn run_completes_b_mismatch_ff_fb_behind_every_plant_and_stays_in_the_funnel() {
     let dir = common::out_dir("run_plants");
     let scenario = common::with_horizon("b-mismatch.toml", HORIZON, &dir);
     for plant in ["scenario", "nominal", "perturbed", "disturbed", "noisy"] {
-        let r = run(
-            &scenario,
-            plant,
-            &["--controller", "ff+fb", "--plant", plant],
-        );
-        check(&r, &format!("b-mismatch ff+fb --plant {plant}"), true);
+        let args = ["--controller", "ff+fb", "--plant", plant];
+        let r = run(&scenario, plant, &args);
+        let what = format!("b-mismatch ff+fb --plant {plant}");
+        check(&r, &what, true);
+        let twin = check_lock_step(&scenario, plant, &what, &args);
         if plant == "perturbed" {
-            // A noise-free recording: replayed, the controller sees what it saw.
-            let replay = format!("replay:{}", r.dir.join("plant.csv").display());
-            let rr = run(
-                &scenario,
-                "replay",
-                &["--controller", "ff+fb", "--plant", &replay],
-            );
-            check(&rr, "b-mismatch ff+fb --plant replay", true);
+            // A noise-free recording: replayed, the controller sees what it saw. The replay's
+            // states are the recording's, so their margin is the recorded run's: the lock-step
+            // twin's recording, which held the funnel on any load.
+            let replay = format!("replay:{}", twin.dir.join("plant.csv").display());
+            let args = ["--controller", "ff+fb", "--plant", &replay];
+            let rr = run(&scenario, "replay", &args);
+            let what = "b-mismatch ff+fb --plant replay";
+            check(&rr, what, true);
+            check_lock_step(&scenario, "replay", what, &args);
         }
     }
     if common::require(

@@ -29,6 +29,30 @@ fn help_explains_the_outputs_and_the_controller_choices() {
     }
 }
 
+/// `simulate` and `run` default to the same controller (issue 28: `simulate` defaulted to
+/// `none`, `run` to ff+fb); that `simulate` runs it without `--controller` is checked by
+/// [`with_json_stdout_is_the_summary_json_and_nothing_else`].
+#[test]
+fn simulate_and_run_default_to_the_same_controller() {
+    let default_of = |command: &str| {
+        let help = text(&funnelrt(&[command, "--help"]).stdout);
+        let entry = help
+            .split("--controller")
+            .nth(1)
+            .and_then(|rest| rest.split("\n      --").next())
+            .unwrap_or_else(|| panic!("{command} --help has no --controller:\n{help}"))
+            .to_owned();
+        entry
+            .split("[default: ")
+            .nth(1)
+            .and_then(|d| d.split(']').next())
+            .unwrap_or_else(|| panic!("{command} --controller names no default:\n{entry}"))
+            .to_owned()
+    };
+    assert_eq!(default_of("simulate"), "ff+fb");
+    assert_eq!(default_of("run"), "ff+fb");
+}
+
 #[test]
 fn a_successful_run_prints_its_summary_in_words_and_exits_with_zero() {
     let dir = out_dir("ok");

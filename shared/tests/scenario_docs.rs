@@ -77,21 +77,44 @@ fn accepted(file: &str, section: &[&str], array: bool) -> BTreeSet<String> {
     let err = Scenario::parse(&poked, Path::new("docs-check.toml"))
         .expect_err("an unknown field is refused")
         .to_string();
-    let expected = err
-        .split_once("expected")
-        .unwrap_or_else(|| panic!("{file} {section:?}: no field list in `{err}`"))
-        .1;
-    let fields: BTreeSet<String> = expected
-        .split('`')
-        .skip(1)
-        .step_by(2)
-        .map(str::to_string)
-        .collect();
+    let fields = listed_after(&err, "expected");
     assert!(
         !fields.is_empty() && err.contains(UNKNOWN),
         "{file} {section:?}: {err}"
     );
     fields
+}
+
+/// The backticked names of a refusal after `marker` ("expected one of `a`, `b`").
+fn listed_after(err: &str, marker: &str) -> BTreeSet<String> {
+    err.split_once(marker)
+        .unwrap_or_else(|| panic!("no list after `{marker}` in `{err}`"))
+        .1
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_string)
+        .collect()
+}
+
+/// The values of `model` the loader accepts, from its refusal of an unknown one ("expected a
+/// string, one of `car`, `fivebar`").
+fn models() -> BTreeSet<String> {
+    let text = std::fs::read_to_string(repo("scenarios/a1.toml")).unwrap();
+    let mut doc: toml::Table = toml::from_str(&text).unwrap();
+    doc.insert("model".into(), toml::Value::String(UNKNOWN.into()));
+    let err = Scenario::parse(
+        &toml::to_string(&doc).unwrap(),
+        Path::new("docs-check.toml"),
+    )
+    .expect_err("an unknown model is refused")
+    .to_string();
+    let models = listed_after(&err, "one of");
+    assert!(
+        models.contains("car") && models.contains("fivebar"),
+        "{err}"
+    );
+    models
 }
 
 #[test]
@@ -170,6 +193,16 @@ fn every_scenario_field_of_the_loader_is_documented_and_every_documented_field_e
         }
     }
     let checked: BTreeSet<&str> = sections.iter().map(|s| s.0).collect();
+    // Every model the loader accepts has its `[params]` table checked above: a model added to
+    // the code comes with its own row in `sections` and its table in scenarios/README.md.
+    for model in models() {
+        let label = format!("model = \"{model}\"");
+        if !checked.contains(label.as_str()) {
+            problems.push(format!(
+                "the loader accepts {label}, whose [params] fields are not checked here"
+            ));
+        }
+    }
     for (label, _) in &docs {
         if !checked.contains(label.as_str()) {
             problems.push(format!(
