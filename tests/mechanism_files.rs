@@ -273,7 +273,7 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
         0.0, 0.0, 1.0, 1.0, 1.0, // ψ = s2 + s3 + s4
     ]);
     let mut draws = Draws(0x0dd_ba11_cafe_f00d);
-    let mut worst = [0.0f64; 11];
+    let mut worst = [0.0f64; 12];
     let names = [
         "M",
         "f",
@@ -286,10 +286,12 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
         "h curvature",
         "energy",
         "Ṁ[v] v",
+        "ṗ (momentum rate derivative)",
     ];
     for _ in 0..1000 {
         let s = Vector::<N>::from_fn(|_, _| draws.uniform(-0.4, 0.4));
         let ds = Vector::<N>::from_fn(|_, _| draws.uniform(-3.0, 3.0));
+        let dds = Vector::<N>::from_fn(|_, _| draws.uniform(-30.0, 30.0));
         let (q, v) = (rest + t * s, t * ds);
         let mut ours = funnelrt_shared::model::dynamics::StateTerms::<N, 2, 2>::zeros();
         let mut theirs = ours;
@@ -341,6 +343,11 @@ fn the_model_built_from_fivebar_xml_is_the_builtin_model_in_relative_coordinates
             (ours.mass_rate_times_v - rate).norm(),
             rate.norm(),
         ));
+        let (mut ours_rate, mut builtin_rate) = (Vector::<N>::zeros(), Vector::<N>::zeros());
+        file.free_momentum_rate_derivative(&s, &ds, &dds, &mut ours_rate);
+        model.free_momentum_rate_derivative(&q, &v, &(t * dds), &mut builtin_rate);
+        let rate = t.transpose() * builtin_rate;
+        worst[11] = worst[11].max(relative((ours_rate - rate).norm(), rate.norm()));
         let energy = model.energy(&q, &v);
         worst[9] = worst[9].max(relative(
             (file.energy(&s, &ds) - energy).abs(),
@@ -381,6 +388,8 @@ fn the_file_built_model_evaluates_without_allocating() {
         file.output(&q, &mut y);
         file.output_jacobian(&q, &mut terms.output_jacobian);
         file.output_curvature(&q, &v, &mut terms.output_curvature);
+        file.mass_rate_times_v(&q, &v, &mut terms.mass_rate_times_v);
+        file.free_momentum_rate_derivative(&q, &v, &v, &mut terms.forces);
         energy += file.energy(&q, &v);
     }
     let counted = allocations() - before;

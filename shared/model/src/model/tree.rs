@@ -9,12 +9,13 @@
 //! ṗ = ȯ + ω r⊥ and has the bias acceleration ä − ω² r; a slide adds 2 ω (R a)⊥ ṡ (Coriolis).
 //! The mass matrix is Σ m Jcᵀ Jc + I Jθᵀ Jθ, and since each body's angle is linear in q the
 //! forces are f = Σ m Jcᵀ (g − a_c) − K (q − q_ref) − D v (docs/mechanisms.md, "The model").
-//! `Ṁ[v] v` is exact too (the walk carries J̇); the momentum-rate derivative keeps the trait's
-//! difference default for now.
+//! `Ṁ[v] v` is exact too (the walk carries J̇), and so is the momentum-rate derivative: a walk
+//! along a given acceleration also carries the frame's angular acceleration α and J̈, with
+//! (r⊥)¨ = −α r − ω² r⊥ for r fixed in the frame.
 
 use glam::DVec2;
 
-use super::{Matrix, Model, Vector};
+use super::{Dimensions, Matrix, Model, Vector};
 use crate::mechanism::{Body, JointKind, Mechanism};
 
 /// A mechanism whose dimensions do not fit the model's `N`, `L`, `M`.
@@ -50,8 +51,13 @@ struct Kin<const N: usize> {
     jacobian: Matrix<2, N>,
     /// The Jacobian's rate along v, J̇ (J̇ v is the bias acceleration).
     jacobian_rate: Matrix<2, N>,
+    /// The Jacobian's second rate J̈ along q' = v, v' = a (only in a walk with accelerations,
+    /// zero otherwise).
+    jacobian_accel: Matrix<2, N>,
     angle: f64,
     rate: f64,
+    /// The frame's angular acceleration Jθ a (only in a walk with accelerations).
+    accel: f64,
     angle_jacobian: Vector<N>,
 }
 
@@ -68,14 +74,17 @@ impl<const N: usize> Kin<N> {
             bias: DVec2::ZERO,
             jacobian: Matrix::<2, N>::zeros(),
             jacobian_rate: Matrix::<2, N>::zeros(),
+            jacobian_accel: Matrix::<2, N>::zeros(),
             angle: 0.0,
             rate: 0.0,
+            accel: 0.0,
             angle_jacobian: Vector::<N>::zeros(),
         }
     }
 
-    /// The point `r` (world components) away from this frame's origin, fixed in the frame.
-    fn moved_by(&self, r: DVec2) -> Self {
+    /// The point `r` (world components) away from this frame's origin, fixed in the frame;
+    /// with `SECOND`, J̈ too.
+    fn moved_by<const SECOND: bool>(&self, r: DVec2) -> Self {
         let mut out = *self;
         out.origin += r;
         out.velocity += self.rate * perp(r);
@@ -89,12 +98,24 @@ impl<const N: usize> Kin<N> {
             out.jacobian_rate[(0, k)] += rp_rate.x * self.angle_jacobian[k];
             out.jacobian_rate[(1, k)] += rp_rate.y * self.angle_jacobian[k];
         }
+        if SECOND {
+            let rp_accel = -self.accel * r - self.rate * self.rate * rp;
+            out.add_jacobian_accel(rp_accel, &self.angle_jacobian);
+        }
         out
     }
 
+    /// J̈ += `w` times the row `angle_jacobian` (each component).
+    fn add_jacobian_accel(&mut self, w: DVec2, angle_jacobian: &Vector<N>) {
+        for k in 0..N {
+            self.jacobian_accel[(0, k)] += w.x * angle_jacobian[k];
+            self.jacobian_accel[(1, k)] += w.y * angle_jacobian[k];
+        }
+    }
+
     /// The point with coordinates `local` in this frame.
-    fn point(&self, local: DVec2) -> Self {
-        self.moved_by(DVec2::from_angle(self.angle).rotate(local))
+    fn point<const SECOND: bool>(&self, local: DVec2) -> Self {
+        self.moved_by::<SECOND>(DVec2::from_angle(self.angle).rotate(local))
     }
 }
 
@@ -134,27 +155,37 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         &self.mechanism
     }
 
-    /// The frame of `body` at (q, v): one walk from the world through its ancestors.
-    fn frame(&self, body: usize, q: &Vector<N>, v: &Vector<N>) -> Kin<N> {
+    /// The frame of `body` at (q, v): one walk from the world through its ancestors; with
+    /// `SECOND`, along the accelerations `accel` too (J̈ and the angular accelerations).
+    fn frame<const SECOND: bool>(
+        &self,
+        body: usize,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        accel: &Vector<N>,
+    ) -> Kin<N> {
         let mut kin = Kin::<N>::world();
         for &b in &self.paths[body] {
             let Body {
                 placement, joints, ..
             } = &self.mechanism.bodies[b];
-            kin = kin.point(placement.origin);
+            kin = kin.point::<SECOND>(placement.origin);
             kin.angle += placement.angle;
             for &j in joints {
                 kin = match self.mechanism.joints[j].kind {
                     JointKind::Hinge { pivot, sign } => {
-                        let mut at = kin.point(pivot);
+                        let mut at = kin.point::<SECOND>(pivot);
                         at.angle += sign * q[j];
                         at.rate += sign * v[j];
+                        if SECOND {
+                            at.accel += sign * accel[j];
+                        }
                         at.angle_jacobian[j] += sign;
-                        at.point(-pivot)
+                        at.point::<SECOND>(-pivot)
                     }
                     JointKind::Slide { axis } => {
                         let a = DVec2::from_angle(kin.angle).rotate(axis);
-                        let mut out = kin.moved_by(a * q[j]);
+                        let mut out = kin.moved_by::<SECOND>(a * q[j]);
                         out.velocity += a * v[j];
                         out.bias += 2.0 * kin.rate * perp(a) * v[j];
                         out.jacobian[(0, j)] += a.x;
@@ -169,6 +200,18 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
                         }
                         out.jacobian_rate[(0, j)] += turn.x;
                         out.jacobian_rate[(1, j)] += turn.y;
+                        if SECOND {
+                            // (a⊥ q_j)¨ beyond moved_by's −α r − ω² r⊥: −2 ω a q̇_j + a⊥ q̈_j;
+                            // the slide's own column a has a¨ = α a⊥ − ω² a.
+                            let (w, a_perp) = (kin.rate, perp(a));
+                            out.add_jacobian_accel(
+                                -2.0 * w * a * v[j] + a_perp * accel[j],
+                                &kin.angle_jacobian,
+                            );
+                            let column = kin.accel * a_perp - w * w * a;
+                            out.jacobian_accel[(0, j)] += column.x;
+                            out.jacobian_accel[(1, j)] += column.y;
+                        }
                         out
                     }
                 };
@@ -177,9 +220,31 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         kin
     }
 
+    /// The point `local` of `body` at (q, v).
     fn point(&self, body: usize, local: DVec2, q: &Vector<N>, v: &Vector<N>) -> Kin<N> {
-        self.frame(body, q, v).point(local)
+        self.frame::<false>(body, q, v, v).point::<false>(local)
     }
+
+    /// The point `local` of `body` at (q, v) with J̈ along the accelerations `accel`.
+    fn point_along(
+        &self,
+        body: usize,
+        local: DVec2,
+        (q, v): (&Vector<N>, &Vector<N>),
+        accel: &Vector<N>,
+    ) -> Kin<N> {
+        self.frame::<true>(body, q, v, accel).point::<true>(local)
+    }
+}
+
+/// A file model's dimensions are its const parameters; its name is the same for every file
+/// (a feedforward table's identity tells files apart by the hash of every number).
+impl<const N: usize, const L: usize, const M: usize> Dimensions for TreeModel<N, L, M> {
+    const N: usize = N;
+    const L: usize = L;
+    const M: usize = M;
+    const P: usize = 0;
+    const NAME: &'static str = "mechanism";
 }
 
 impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeModel<N, L, M> {
@@ -273,6 +338,32 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             *out += (c.jacobian_rate.transpose() * (c.jacobian * v)
                 + c.jacobian.transpose() * (c.jacobian_rate * v))
                 * body.mass;
+        }
+    }
+
+    /// Exact. With the angle Jacobians constant, p = Ṁ[v] v + f = Σ m (J̇ᵀ J v + Jᵀ g)
+    /// − K (q − q_ref) − D v (the Jᵀ J̇ v of Ṁ v cancels the bias in f), so along q' = v,
+    /// v' = a: ṗ = Σ m (J̈ᵀ J v + J̇ᵀ (J̇ v + J a) + J̇ᵀ g) − K v − D a.
+    fn free_momentum_rate_derivative(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        a: &Vector<N>,
+        out: &mut Vector<N>,
+    ) {
+        *out = Vector::<N>::zeros();
+        let g = self.mechanism.gravity;
+        let g = nalgebra::Vector2::new(g.x, g.y);
+        for (b, body) in self.mechanism.bodies.iter().enumerate() {
+            let c = self.point_along(b, body.com, (q, v), a);
+            let velocity = c.jacobian * v;
+            let accel = c.jacobian_rate * v + c.jacobian * a;
+            *out += (c.jacobian_accel.transpose() * velocity
+                + c.jacobian_rate.transpose() * (accel + g))
+                * body.mass;
+        }
+        for (j, joint) in self.mechanism.joints.iter().enumerate() {
+            out[j] -= joint.stiffness * v[j] + joint.damping * a[j];
         }
     }
 
@@ -483,6 +574,39 @@ mod tests {
         let mut b = Matrix::<3, 2>::zeros();
         model.input_matrix(&q, &mut b);
         assert_eq!((b[(0, 0)], b[(1, 1)], b.sum()), (2.0, 1.0, 3.0));
+    }
+
+    /// ṗ for p = Ṁ[v] v + f along q' = v, v' = a against a central difference of p in time
+    /// (step 1e-5 s: truncation about 1e-10 relative), at states that exercise every joint.
+    #[test]
+    fn the_momentum_rate_derivative_matches_a_central_difference_in_time() {
+        let model = slider();
+        let p = |q: &Vector<3>, v: &Vector<3>| {
+            let (mut rate, mut f) = (Vector::<3>::zeros(), Vector::<3>::zeros());
+            model.mass_rate_times_v(q, v, &mut rate);
+            model.forces(q, v, &mut f);
+            rate + f
+        };
+        let h = 1e-5;
+        for (q, v, a) in [
+            ([0.2, -0.7, 1.1], [0.9, -1.3, 2.1], [-4.0, 7.5, 3.0]),
+            ([-0.5, 0.3, -2.0], [-2.2, 0.4, -0.6], [1.5, -9.0, 12.0]),
+            ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 2.0, -3.0]),
+        ] {
+            let (q, v, a) = (
+                Vector::<3>::from(q),
+                Vector::<3>::from(v),
+                Vector::<3>::from(a),
+            );
+            let expected =
+                (p(&(q + v * h), &(v + a * h)) - p(&(q - v * h), &(v - a * h))) / (2.0 * h);
+            let mut rate = Vector::<3>::zeros();
+            model.free_momentum_rate_derivative(&q, &v, &a, &mut rate);
+            assert!(
+                (rate - expected).norm() < 1e-8 * (1.0 + expected.norm()),
+                "ṗ = {rate} against {expected}"
+            );
+        }
     }
 
     #[test]
