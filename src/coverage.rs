@@ -40,6 +40,12 @@ pub fn scenario_coverage(
         System::FiveBar { model, plant, .. } => {
             NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
         }
+        System::Tree5 { model, plant, .. } => {
+            NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
+        }
+        System::Tree3 { model, plant, .. } => {
+            NominalLaw::new::<0>(scenario, model, table)?.coverage::<0>(plant, ROW_STRIDE)
+        }
     }))
 }
 
@@ -86,6 +92,9 @@ pub fn parameter_ranges(
                 *field *= f;
                 FiveBar::new(p, model.delta0).ok()
             }),
+        // The scan names its parameters with static names (the built-in models' fields); a
+        // file's attributes have none yet.
+        System::Tree5 { .. } | System::Tree3 { .. } => return Ok(None),
     }))
 }
 
@@ -493,6 +502,18 @@ pub fn run_verdict(
         ),
         System::FiveBar { model, .. } => run_verdict_of::<_, 5, 2, 2>(
             &NominalLaw::new::<2>(scenario, model, table)?,
+            scenario,
+            plant,
+            with_feedforward,
+        ),
+        System::Tree5 { model, .. } => run_verdict_of::<_, 5, 2, 2>(
+            &NominalLaw::new::<2>(scenario, model, table)?,
+            scenario,
+            plant,
+            with_feedforward,
+        ),
+        System::Tree3 { model, .. } => run_verdict_of::<_, 3, 0, 2>(
+            &NominalLaw::new::<0>(scenario, model, table)?,
             scenario,
             plant,
             with_feedforward,

@@ -252,8 +252,10 @@ pub fn simulate_scenario_with(
             &scenario.plant.initial,
             ff.map(|t| t.initial_state()),
         )?;
+        #[allow(clippy::clone_on_copy)] // the built-in models are Copy, the file models not
+        let plant = plant.clone();
         simulate(
-            scenario, model, *plant, rest, initial, choice, ff, ff_options, out_dir,
+            scenario, model, plant, rest, initial, choice, ff, ff_options, out_dir,
         )
     });
     let funnel = matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb);

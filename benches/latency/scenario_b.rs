@@ -52,7 +52,7 @@ impl B {
     pub fn fivebar(&self) -> Result<(&FiveBar, &Vector<N>, &FiveBar), String> {
         match &self.sc.system {
             System::FiveBar { model, plant, rest } => Ok((model, rest, plant)),
-            System::Car { .. } => Err(format!("{SCENARIO} is not a five-bar scenario")),
+            _ => Err(format!("{SCENARIO} is not a five-bar scenario")),
         }
     }
 

@@ -137,7 +137,12 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
         None
     };
     let report = with_system!(&scenario.system, |model, plant, rest| {
-        let plant_model = if nominal_params { *model } else { *plant };
+        #[allow(clippy::clone_on_copy)] // the built-in models are Copy, the file models not
+        let plant_model = if nominal_params {
+            model.clone()
+        } else {
+            plant.clone()
+        };
         let initial = InitialStateOf::initial_state(
             model,
             &plant_model,

@@ -4,9 +4,10 @@
 //! plant's constraint manifold; the controller's nominal model only supplies the reference
 //! points (the nominal rest configuration and its tip T0).
 
-use funnelrt_shared::model::Vector;
 use funnelrt_shared::model::car::{self, Car};
 use funnelrt_shared::model::fivebar::{self, FiveBar, idx};
+use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::model::{Matrix, Model, Vector, linalg};
 use funnelrt_shared::scenario::InitialState;
 use glam::DVec2;
 
@@ -77,6 +78,89 @@ impl InitialStateOf<{ fivebar::N }> for FiveBar {
     ) -> Result<(Vector<{ fivebar::N }>, Vector<{ fivebar::N }>), InitialStateError> {
         fivebar_initial(model, plant, rest, initial, feedforward)
     }
+}
+
+/// A mechanism file's plant: `rest` assembles it with the tip at the nominal rest tip and the
+/// free joint (the internal coordinate, [`funnelrt_shared::mechanism::Mechanism::free_joints`])
+/// at its nominal rest value; `tip-offset` with the tip at the nominal rest tip + offset and
+/// the free joint at the plant's spring rest (`springref`); both at rest and in the plant's
+/// own geometry; `feedforward`: the state supplied.
+impl<const N: usize, const L: usize, const M: usize> InitialStateOf<N> for TreeModel<N, L, M> {
+    fn initial_state(
+        model: &Self,
+        plant: &Self,
+        rest: &Vector<N>,
+        initial: &InitialState,
+        feedforward: Option<(Vector<N>, Vector<N>)>,
+    ) -> Result<(Vector<N>, Vector<N>), InitialStateError> {
+        let mut tip = Vector::<M>::zeros();
+        model.output(rest, &mut tip);
+        let unreachable = |tip: &Vector<M>| InitialStateError::TipUnreachable {
+            x: tip[0],
+            y: tip[1],
+        };
+        let free = plant.mechanism().free_joints();
+        let (j, at_rest) = match (initial, free.as_slice()) {
+            (InitialState::Feedforward, _) => {
+                return feedforward.ok_or(InitialStateError::FeedforwardMissing);
+            }
+            (InitialState::CarOffset { .. }, _) => {
+                return Err(InitialStateError::NotForModel {
+                    kind: "\"car-offset\"",
+                    model: "mechanism file",
+                });
+            }
+            (_, &[j]) => (j, rest[j]),
+            _ => return Err(unreachable(&tip)),
+        };
+        let internal = match initial {
+            InitialState::TipOffset { tip_offset } => {
+                tip[0] += tip_offset[0];
+                tip[1] += tip_offset[1];
+                plant.mechanism().joints[j].springref
+            }
+            _ => at_rest,
+        };
+        let q = assemble(plant, rest, &tip, (j, internal)).ok_or_else(|| unreachable(&tip))?;
+        Ok((q, Vector::zeros()))
+    }
+}
+
+/// The configuration near `guess` where the loops close, the output is `tip` and coordinate
+/// `j` has `value` (N = L + M + 1 equations), by Newton's method on [g; h − tip; q_j − value]
+/// with the Jacobian [G; h'; e_j]; `None` without convergence to 1e-13 in 50 steps.
+fn assemble<const N: usize, const L: usize, const M: usize>(
+    plant: &TreeModel<N, L, M>,
+    guess: &Vector<N>,
+    tip: &Vector<M>,
+    (j, value): (usize, f64),
+) -> Option<Vector<N>> {
+    if L + M + 1 != N {
+        return None;
+    }
+    let mut q = *guess;
+    q[j] = value;
+    let (mut g, mut y) = (Vector::<L>::zeros(), Vector::<M>::zeros());
+    let (mut g_jac, mut y_jac) = (Matrix::<L, N>::zeros(), Matrix::<M, N>::zeros());
+    for _ in 0..50 {
+        plant.constraints(&q, &mut g);
+        plant.output(&q, &mut y);
+        let mut residual = Vector::<N>::zeros();
+        residual.rows_mut(0, L).copy_from(&g);
+        residual.rows_mut(L, M).copy_from(&(y - tip));
+        residual[N - 1] = q[j] - value;
+        if residual.norm() < 1e-13 {
+            return Some(q);
+        }
+        plant.constraint_jacobian(&q, &mut g_jac);
+        plant.output_jacobian(&q, &mut y_jac);
+        let mut jac = Matrix::<N, N>::zeros();
+        jac.rows_mut(0, L).copy_from(&g_jac);
+        jac.rows_mut(L, M).copy_from(&y_jac);
+        jac[(N - 1, j)] = 1.0;
+        q -= linalg::solve_vector(&jac, &residual)?;
+    }
+    None
 }
 
 /// Initial (q, v) of the car: `rest` is [`Car::rest`] (q = 0), v = 0; `car-offset` the same with

@@ -17,6 +17,7 @@ pub mod realtime;
 pub mod recording;
 pub mod scenario;
 pub mod scenario_error;
+pub mod scenario_mechanism;
 pub mod scenario_table;
 pub mod services;
 pub mod signals;

@@ -11,9 +11,7 @@
 
 use std::path::Path;
 
-use funnelrt_model::mechanism::{
-    Body, Connect, Frame, Joint, JointKind, Mechanism, Motor, Site, frames,
-};
+use funnelrt_model::mechanism::{Body, Connect, Frame, Joint, JointKind, Mechanism, Motor, Site};
 use glam::DVec2;
 use roxmltree::{Document, Node};
 
@@ -350,7 +348,7 @@ impl<'a, 'input> Reader<'a, 'input> {
                 "the file has no <actuator><motor>: at least one joint must be driven".to_string(),
             ));
         }
-        Ok(Mechanism {
+        let mut mechanism = Mechanism {
             name: root.attribute("model").unwrap_or_default().to_string(),
             bodies: tree.bodies,
             joints: tree.joints,
@@ -358,7 +356,9 @@ impl<'a, 'input> Reader<'a, 'input> {
             site,
             motors,
             gravity,
-        })
+        };
+        mechanism.redraw_connects();
+        Ok(mechanism)
     }
 
     /// The element children of `parent` (none without one), each of which must be a
@@ -389,10 +389,9 @@ impl<'a, 'input> Reader<'a, 'input> {
             .collect()
     }
 
-    /// The loop connections of `<equality>`, each anchor's point on body 2 taken from the drawn
-    /// pose as MuJoCo does (the constraint holds there).
+    /// The loop connections of `<equality>` (each anchor's point on body 2 is taken from the
+    /// drawn pose by [`Mechanism::redraw_connects`], as MuJoCo does).
     fn connects(&self, equality: Option<Node>, tree: &Tree) -> Result<Vec<Connect>, MjcfError> {
-        let drawn = frames(&tree.bodies, &tree.joints, &vec![0.0; tree.joints.len()]);
         let mut connects = Vec::new();
         for node in self.only(equality, "connect")? {
             let body1 = self.body_ref(node, "body1", &tree.bodies)?;
@@ -411,7 +410,7 @@ impl<'a, 'input> Reader<'a, 'input> {
                 body1,
                 body2,
                 anchor1,
-                anchor2: drawn[body2].local(drawn[body1].point(anchor1)),
+                anchor2: DVec2::ZERO,
             });
         }
         Ok(connects)

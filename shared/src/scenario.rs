@@ -11,38 +11,44 @@ use glam::DVec2;
 use serde::Deserialize;
 
 use crate::funnel::ExponentialFunnel;
-use crate::model::car::{self, Car, CarParams};
+use crate::model::car::{Car, CarParams};
 use crate::model::fivebar::{self, FiveBar, FiveBarParams};
 pub use crate::model::system::System;
-use crate::model::{Model, Vector};
+use crate::model::{Dimensions, Model, Vector};
 use crate::param::{ParamError, check_nonnegative, check_positive};
 use crate::reference::Reference;
 pub use crate::scenario_error::ScenarioError;
 
 /// The models a scenario can name in its `model` field.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum ModelKind {
     /// Benchmark A, the mass on a car.
     Car,
     /// Benchmark B, the five-bar carrying an elastic tool.
     Fivebar,
+    /// A mechanism file (MJCF), the path as written (relative to the scenario file).
+    File(String),
 }
 
 /// From a string only, so that a table or a number in `model` is reported as "expected a
-/// string, one of `car`, `fivebar`" (serde's derived enum accepts a one-key table and then
-/// says "wanted exactly 1 element, more than 1 element").
+/// string, one of `car`, `fivebar` or a mechanism file `PATH.xml`" (serde's derived enum
+/// accepts a one-key table and then says "wanted exactly 1 element, more than 1 element").
 impl<'de> Deserialize<'de> for ModelKind {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct Name;
         impl serde::de::Visitor<'_> for Name {
             type Value = ModelKind;
             fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a string, one of `car`, `fivebar`")
+                f.write_str(
+                    "a string, one of `car`, `fivebar` or a mechanism file `PATH.xml` (relative \
+                     to the scenario file)",
+                )
             }
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ModelKind, E> {
                 match v {
                     "car" => Ok(ModelKind::Car),
                     "fivebar" => Ok(ModelKind::Fivebar),
+                    path if path.ends_with(".xml") => Ok(ModelKind::File(path.to_string())),
                     other => Err(E::invalid_value(serde::de::Unexpected::Str(other), &self)),
                 }
             }
@@ -59,6 +65,7 @@ struct RawScenario {
     description: String,
     model: ModelKind,
     horizon: [f64; 2],
+    #[serde(default)]
     params: toml::Table,
     rest: Option<RawRest>,
     reference: RawReference,
@@ -73,8 +80,12 @@ struct RawScenario {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRest {
-    end_point: [f64; 2],
-    tool_angle: f64,
+    /// The five-bar's rest end point P0 (m).
+    end_point: Option<[f64; 2]>,
+    /// The five-bar's rest tool angle (rad).
+    tool_angle: Option<f64>,
+    /// A mechanism file's rest configuration, one coordinate per joint (rad or m).
+    q: Option<Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -617,26 +628,61 @@ impl Scenario {
         check_horizon(&err, raw.horizon)?;
         check_control(&err, &raw.funnel, &raw.control)?;
         check_plant(&err, &raw.plant)?;
-        let plant_params = plant_params(&err, &raw.params, &raw.plant.params)?;
-        let (n, m) = match raw.model {
-            ModelKind::Car => (car::N, car::M),
-            ModelKind::Fivebar => (fivebar::N, fivebar::M),
+        let (system, plant_params) = match &raw.model {
+            ModelKind::File(model) => {
+                if !raw.params.is_empty() {
+                    return Err(err.parse(
+                        "[params]: a mechanism file holds its own parameters; change the true \
+                         plant's with [plant.params] \"ELEMENT.ATTRIBUTE\" = value"
+                            .into(),
+                    ));
+                }
+                let rest = match &raw.rest {
+                    None => None,
+                    Some(RawRest {
+                        end_point: None,
+                        tool_angle: None,
+                        q,
+                    }) => q.as_deref(),
+                    Some(_) => {
+                        return Err(err.parse(
+                            "[rest]: a mechanism file's rest is `q`, one coordinate per joint \
+                             (end_point and tool_angle are the fivebar model's)"
+                                .into(),
+                        ));
+                    }
+                };
+                let system = crate::scenario_mechanism::mechanism_system(
+                    path,
+                    model,
+                    &raw.plant.params,
+                    rest,
+                )?;
+                (system, raw.plant.params.clone())
+            }
+            builtin => {
+                let plant_params = plant_params(&err, &raw.params, &raw.plant.params)?;
+                let (params, plant_table) = (raw.params.clone(), plant_params.clone());
+                let system = match builtin {
+                    ModelKind::Car => car_system(&err, params, plant_table, raw.rest.is_some())?,
+                    _ => fivebar_system(&err, params, plant_table, raw.rest)?,
+                };
+                (system, plant_params)
+            }
         };
-        let (params, plant_table) = (raw.params.clone(), plant_params.clone());
-        let system = match raw.model {
-            ModelKind::Car => car_system(&err, params, plant_table, raw.rest.is_some())?,
-            ModelKind::Fivebar => fivebar_system(&err, params, plant_table, raw.rest)?,
-        };
+        let (n, m) = crate::with_system!(&system, Mdl, |_, _, _| (Mdl::N, Mdl::M));
         let reference = check_reference(&err, raw.reference, m)?;
         check_disturbances(&err, &raw.plant.disturbance, n)?;
         if let (InitialState::TipOffset { .. }, System::Car { .. }) = (&raw.plant.initial, &system)
         {
             return Err(err.parse(
-                "plant.initial: kind = \"tip-offset\" is for the fivebar model only".into(),
+                "plant.initial: kind = \"tip-offset\" is for the fivebar model and mechanism \
+                 files only"
+                    .into(),
             ));
         }
-        if let (InitialState::CarOffset { .. }, System::FiveBar { .. }) =
-            (&raw.plant.initial, &system)
+        if matches!(raw.plant.initial, InitialState::CarOffset { .. })
+            && !matches!(system, System::Car { .. })
         {
             return Err(
                 err.parse("plant.initial: kind = \"car-offset\" is for the car model only".into())
@@ -854,9 +900,22 @@ fn fivebar_system(
     };
     let nominal = decode(nominal, "params")?;
     let plant = decode(plant, "plant.params")?;
-    let rest =
-        rest.ok_or_else(|| err.parse("missing section [rest] (end_point, tool_angle)".into()))?;
-    let p0 = DVec2::from_array(rest.end_point);
+    let missing = || err.parse("missing section [rest] (end_point, tool_angle)".into());
+    let (end_point, tool_angle) = match rest.ok_or_else(missing)? {
+        RawRest {
+            end_point: Some(p),
+            tool_angle: Some(a),
+            q: None,
+        } => (p, a),
+        _ => {
+            return Err(err.parse(
+                "[rest]: the fivebar model's rest is end_point = [x, y] (m) and tool_angle (rad), \
+                 both required (q is a mechanism file's)"
+                    .into(),
+            ));
+        }
+    };
+    let p0 = DVec2::from_array(end_point);
     let geometry = FiveBar::new(nominal, 0.0).map_err(|e| err.range(e.in_section("params")))?;
     let linkage = geometry.linkage_ik(p0).ok_or_else(|| {
         err.range(ParamError::new(
@@ -865,11 +924,11 @@ fn fivebar_system(
             "a point both legs reach (|P - A_i| within [|l1 - l2|, l1 + l2])",
         ))
     })?;
-    let delta0 = rest.tool_angle - linkage[fivebar::idx::PHI2];
+    let delta0 = tool_angle - linkage[fivebar::idx::PHI2];
     let model = FiveBar::new(nominal, delta0).map_err(|e| err.range(e.in_section("params")))?;
     let plant = FiveBar::new(plant, delta0).map_err(|e| err.range(e.in_section("plant.params")))?;
     let q0 = model
-        .assemble(p0, rest.tool_angle)
+        .assemble(p0, tool_angle)
         .expect("reachable: checked above");
     Ok(System::FiveBar {
         model,

@@ -50,6 +50,38 @@ impl ParameterHash for FiveBar {
     }
 }
 
+/// A file model: the hash of every number of its mechanism (bodies, joints, connections,
+/// site, motors, gravity), so that a table made for another file or another plant is refused.
+impl<const N: usize, const L: usize, const M: usize> ParameterHash
+    for crate::model::tree::TreeModel<N, L, M>
+{
+    fn parameter_hash(&self) -> u64 {
+        use crate::mechanism::JointKind;
+        let m = self.mechanism();
+        let mut h = Fnv64::default().str(Self::NAME).str(&m.name);
+        let point = |h: Fnv64, p: glam::DVec2| h.f64(p.x).f64(p.y);
+        for b in &m.bodies {
+            h = point(h, b.placement.origin).f64(b.placement.angle);
+            h = point(h, b.com).f64(b.mass).f64(b.inertia);
+        }
+        for j in &m.joints {
+            h = match j.kind {
+                JointKind::Hinge { pivot, sign } => point(h, pivot).f64(sign),
+                JointKind::Slide { axis } => point(h, axis),
+            };
+            h = h.f64(j.stiffness).f64(j.springref).f64(j.damping);
+        }
+        for c in &m.connects {
+            h = point(point(h, c.anchor1), c.anchor2);
+        }
+        h = point(h, m.site.pos);
+        for motor in &m.motors {
+            h = h.f64(motor.joint as f64).f64(motor.gear);
+        }
+        point(h, m.gravity).finish()
+    }
+}
+
 impl TableIdentity {
     /// The identity of the table that the scenario's nominal model and reference call for.
     pub fn of_scenario(scenario: &Scenario) -> Self {

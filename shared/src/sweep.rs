@@ -358,7 +358,8 @@ impl SweepSpec {
             table.insert(key.to_owned(), toml::Value::Float(value));
         }
         with_system!(system, Mdl, |model, _, rest| {
-            Ok(Mdl::system(*model, model.with_params(table)?, *rest))
+            #[allow(clippy::clone_on_copy)] // the built-in models are Copy, the file models not
+            Ok(Mdl::system(model.clone(), model.with_params(table)?, *rest))
         })
     }
 }
@@ -387,5 +388,27 @@ impl WithParams for FiveBar {
     fn with_params(&self, table: toml::Table) -> Result<Self, ParamError> {
         let params: FiveBarParams = table.try_into().map_err(decode_error)?;
         FiveBar::new(params, self.delta0)
+    }
+}
+
+/// A file model's draw: each key `"ELEMENT.ATTRIBUTE"` of the table set on the nominal
+/// mechanism, as the scenario's `[plant.params]` are.
+impl<const N: usize, const L: usize, const M: usize> WithParams
+    for crate::model::tree::TreeModel<N, L, M>
+{
+    fn with_params(&self, table: toml::Table) -> Result<Self, ParamError> {
+        let mut mechanism = self.mechanism().clone();
+        for (key, value) in &table {
+            let field = format!("params.\"{key}\"");
+            let attribute = mechanism
+                .attribute(key)
+                .map_err(|_| ParamError::new(&field, f64::NAN, "an attribute of the file"))?;
+            let value = crate::scenario_mechanism::attribute_value(value).ok_or_else(|| {
+                ParamError::new(&field, f64::NAN, crate::scenario_mechanism::VALUE_KINDS)
+            })?;
+            mechanism.set(attribute, value, &field)?;
+        }
+        Self::new(&mechanism)
+            .map_err(|e| ParamError::new("params", e.found as f64, "the file's dimensions"))
     }
 }

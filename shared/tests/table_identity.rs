@@ -43,12 +43,19 @@ fn table_for(scenario: &Scenario, identity: TableIdentity) -> FeedforwardTable {
             info,
             &samples::<2, 1>(t0, period),
         ),
-        System::FiveBar { .. } => FeedforwardTable::from_samples(
+        System::FiveBar { .. } | System::Tree5 { .. } => FeedforwardTable::from_samples(
             "identity".into(),
             identity,
             period,
             info,
             &samples::<5, 2>(t0, period),
+        ),
+        System::Tree3 { .. } => FeedforwardTable::from_samples(
+            "identity".into(),
+            identity,
+            period,
+            info,
+            &samples::<3, 2>(t0, period),
         ),
     }
 }

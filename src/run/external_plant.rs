@@ -130,9 +130,10 @@ pub fn check_selection(
                 System::Car { .. } => {
                     ReplayPlant::<{ car::N }, { car::M }>::read_csv(input).map(|_| ())
                 }
-                System::FiveBar { .. } => {
+                System::FiveBar { .. } | System::Tree5 { .. } => {
                     ReplayPlant::<{ fivebar::N }, { fivebar::M }>::read_csv(input).map(|_| ())
                 }
+                System::Tree3 { .. } => ReplayPlant::<3, 2>::read_csv(input).map(|_| ()),
             };
             read.map_err(|e| {
                 anyhow::anyhow!(
@@ -159,7 +160,7 @@ pub fn external_plant_hint(
             "python3 python/plant_a1.py {} --services {prefix}",
             scenario_path.display()
         ),
-        System::FiveBar { .. } => format!(
+        System::FiveBar { .. } | System::Tree5 { .. } | System::Tree3 { .. } => format!(
             "python3 python/plant_mujoco.py {} --services {prefix} --q0=.. --v0=.. \
              (docs/protocol.md)",
             scenario_path.display()

@@ -265,6 +265,13 @@ impl<'a> PreparedSweep<'a> {
                     Ok((plant, state))
                 })
             })?,
+            System::Tree5 { .. } | System::Tree3 { .. } => {
+                return Err(SweepError::Setting(
+                    "funnelrt sweep runs the built-in models only (a mechanism file's scenario \
+                     has no [sweep] ranges yet)"
+                        .into(),
+                ));
+            }
         };
         bar.finish_and_clear();
         Ok(SweepResult {

@@ -34,6 +34,25 @@ impl InternalModel<2> for Car {
     }
 }
 
+/// A mechanism file's internal coordinate is its free joint j (driven by no motor, held by no
+/// loop, so that e_jᵀ [Gᵀ B] = 0): η1 = q_j − springref_j, η2 = e_jᵀ M v. A file without
+/// exactly one such joint is refused when the scenario is read, before any law is built.
+impl<const N: usize, const L: usize, const M: usize> InternalModel<N>
+    for funnelrt_shared::model::tree::TreeModel<N, L, M>
+{
+    fn internal_coordinates(&self) -> InternalCoordinates<N, 1> {
+        let mechanism = self.mechanism();
+        let j = mechanism.free_joints()[0];
+        let mut select = funnelrt_shared::model::Matrix::<1, N>::zeros();
+        select[j] = 1.0;
+        InternalCoordinates {
+            position: select,
+            offset: Vector::<1>::new(mechanism.joints[j].springref),
+            momentum: select,
+        }
+    }
+}
+
 impl InternalModel<5> for FiveBar {
     fn internal_coordinates(&self) -> InternalCoordinates<5, 1> {
         InternalCoordinates::fivebar(self)

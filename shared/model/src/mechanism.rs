@@ -11,6 +11,8 @@
 
 use glam::DVec2;
 
+use crate::param::ParamError;
+
 /// A rigid placement in the plane: the origin of a frame and the angle of its x axis (rad),
 /// both in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -182,6 +184,134 @@ impl Mechanism {
         self.frames(q)[self.site.body].point(self.site.pos)
     }
 
+    /// The joints that are neither driven by a motor nor on the way from the world to a body
+    /// of a loop connection, in coordinate order: their coordinates are the internal ones
+    /// that the outputs leave free (their columns of G and B are zero, so the momentum
+    /// `e_jᵀ M v` of each has no constraint reaction and no input in its rate).
+    pub fn free_joints(&self) -> Vec<usize> {
+        let mut tied = vec![false; self.joints.len()];
+        for m in &self.motors {
+            tied[m.joint] = true;
+        }
+        for c in &self.connects {
+            for start in [c.body1, c.body2] {
+                let mut body = Some(start);
+                while let Some(b) = body {
+                    for &j in &self.bodies[b].joints {
+                        tied[j] = true;
+                    }
+                    body = self.bodies[b].parent;
+                }
+            }
+        }
+        (0..self.joints.len()).filter(|&j| !tied[j]).collect()
+    }
+
+    /// Each connection's point on body 2 recomputed from the drawn pose (every coordinate 0),
+    /// as MuJoCo does when it compiles a file: after a change of the geometry.
+    pub fn redraw_connects(&mut self) {
+        let drawn = self.frames(&vec![0.0; self.joints.len()]);
+        for c in &mut self.connects {
+            c.anchor2 = drawn[c.body2].local(drawn[c.body1].point(c.anchor1));
+        }
+    }
+
+    /// The attribute that `key` = `"ELEMENT.ATTRIBUTE"` names: the element by its name in
+    /// the file, the attribute by its MJCF name ([`Attribute::NAMES`]).
+    pub fn attribute(&self, key: &str) -> Result<Attribute, AttributeError> {
+        let unknown = |why: String| AttributeError {
+            key: key.to_string(),
+            why,
+        };
+        let Some((name, attr)) = Attribute::NAMES
+            .iter()
+            .find_map(|a| Some((key.strip_suffix(a)?.strip_suffix('.')?, *a)))
+        else {
+            return Err(unknown(format!(
+                "not ELEMENT.ATTRIBUTE with an attribute funnelrt changes ({})",
+                Attribute::NAMES.join(", ")
+            )));
+        };
+        let body = self.bodies.iter().position(|b| b.name == name);
+        let joint = self.joints.iter().position(|j| j.name == name);
+        let motor = self.motors.iter().position(|m| m.name == name);
+        let site = self.site.name == name;
+        let missing = |kind: &str| unknown(format!("the file has no {kind} named `{name}`"));
+        Ok(match attr {
+            "pos" => match (body, site) {
+                (Some(b), false) => Attribute::BodyPos(b),
+                (None, true) => Attribute::SitePos,
+                (Some(_), true) => {
+                    return Err(unknown(format!(
+                        "`{name}` is both a body and the site: rename one in the file"
+                    )));
+                }
+                (None, false) => return Err(missing("<body> or <site>")),
+            },
+            "inertial.pos" => Attribute::Com(body.ok_or_else(|| missing("<body>"))?),
+            "mass" => Attribute::Mass(body.ok_or_else(|| missing("<body>"))?),
+            "diaginertia" => Attribute::Inertia(body.ok_or_else(|| missing("<body>"))?),
+            "stiffness" => Attribute::Stiffness(joint.ok_or_else(|| missing("<joint>"))?),
+            "damping" => Attribute::Damping(joint.ok_or_else(|| missing("<joint>"))?),
+            "springref" => Attribute::Springref(joint.ok_or_else(|| missing("<joint>"))?),
+            _ => Attribute::Gear(motor.ok_or_else(|| missing("<motor>"))?),
+        })
+    }
+
+    /// Sets `attribute` to `value` (a point for [`Attribute::takes_point`], else a number),
+    /// checked against its range; `field` names it in the error. A changed geometry redraws
+    /// the connections ([`Self::redraw_connects`]).
+    pub fn set(
+        &mut self,
+        attribute: Attribute,
+        value: AttributeValue,
+        field: &str,
+    ) -> Result<(), ParamError> {
+        let number = |allowed: &'static str, ok: fn(f64) -> bool| match value {
+            AttributeValue::Number(x) if ok(x) => Ok(x),
+            AttributeValue::Number(x) => Err(ParamError::new(field, x, allowed)),
+            AttributeValue::Point(_) => Err(ParamError::new(field, f64::NAN, allowed)),
+        };
+        let point = || match value {
+            AttributeValue::Point(p) if p.is_finite() => Ok(p),
+            AttributeValue::Point(p) => Err(ParamError::new(
+                field,
+                if p.x.is_finite() { p.y } else { p.x },
+                "a finite point [x, y] or [x, y, 0] (m)",
+            )),
+            AttributeValue::Number(x) => Err(ParamError::new(
+                field,
+                x,
+                "a point [x, y] or [x, y, 0] (m), not a number",
+            )),
+        };
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        let nonnegative = |x: f64| x.is_finite() && x >= 0.0;
+        match attribute {
+            Attribute::BodyPos(b) => self.bodies[b].placement.origin = point()?,
+            Attribute::Com(b) => self.bodies[b].com = point()?,
+            Attribute::SitePos => self.site.pos = point()?,
+            Attribute::Mass(b) => self.bodies[b].mass = number("> 0 and finite (kg)", positive)?,
+            Attribute::Inertia(b) => {
+                self.bodies[b].inertia = number("> 0 and finite (kg m^2, about z)", positive)?
+            }
+            Attribute::Stiffness(j) => {
+                self.joints[j].stiffness = number(">= 0 and finite", nonnegative)?
+            }
+            Attribute::Damping(j) => {
+                self.joints[j].damping = number(">= 0 and finite", nonnegative)?
+            }
+            Attribute::Springref(j) => self.joints[j].springref = number("finite", f64::is_finite)?,
+            Attribute::Gear(m) => {
+                self.motors[m].gear = number("finite and not 0", |x| x.is_finite() && x != 0.0)?
+            }
+        }
+        if matches!(attribute, Attribute::BodyPos(_)) {
+            self.redraw_connects();
+        }
+        Ok(())
+    }
+
     /// The loop-closure residuals at `q`: for each connection, anchor 1 minus anchor 2 in the
     /// world frame (m); zero where the loops close.
     pub fn closure(&self, q: &[f64]) -> Vec<DVec2> {
@@ -224,4 +354,67 @@ pub fn frames(bodies: &[Body], joints: &[Joint], q: &[f64]) -> Vec<Frame> {
         frames.push(frame);
     }
     frames
+}
+
+/// One number of a mechanism that a scenario may change (the true plant's parameters), by the
+/// element's name and the attribute's MJCF name: the one typed way to change a mechanism.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Attribute {
+    /// `BODY.pos`: the body's position in its parent's frame (a point, m).
+    BodyPos(usize),
+    /// `BODY.inertial.pos`: the centre of mass in the body's frame (a point, m).
+    Com(usize),
+    /// `BODY.mass` (kg).
+    Mass(usize),
+    /// `BODY.diaginertia`: the moment of inertia about z (kg·m², the third entry of MJCF's).
+    Inertia(usize),
+    /// `JOINT.stiffness`.
+    Stiffness(usize),
+    /// `JOINT.damping`.
+    Damping(usize),
+    /// `JOINT.springref`.
+    Springref(usize),
+    /// `SITE.pos`: the output point in its body's frame (a point, m).
+    SitePos,
+    /// `MOTOR.gear`.
+    Gear(usize),
+}
+
+impl Attribute {
+    /// The attribute names a key may end with (the longest first, so that `inertial.pos` is
+    /// not read as `pos`).
+    pub const NAMES: [&'static str; 8] = [
+        "inertial.pos",
+        "pos",
+        "mass",
+        "diaginertia",
+        "stiffness",
+        "damping",
+        "springref",
+        "gear",
+    ];
+
+    /// Whether the attribute holds a point (else a number).
+    pub fn takes_point(self) -> bool {
+        matches!(self, Self::BodyPos(_) | Self::Com(_) | Self::SitePos)
+    }
+}
+
+/// The value of an [`Attribute`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AttributeValue {
+    /// A number.
+    Number(f64),
+    /// A point in the plane (m).
+    Point(DVec2),
+}
+
+/// A key that names no attribute of the mechanism.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{key}`: {why}")]
+pub struct AttributeError {
+    /// The key as written.
+    pub key: String,
+    /// What is wrong with it and what is allowed.
+    pub why: String,
 }

@@ -7,6 +7,16 @@
 use super::Vector;
 use super::car::{self, Car};
 use super::fivebar::{self, FiveBar};
+use super::tree::TreeModel;
+
+/// A five-coordinate file model with one loop and two motors (benchmark B's shape).
+pub type Tree5 = TreeModel<5, 2, 2>;
+/// A three-coordinate file model without loops and with two motors (benchmark C's shape).
+pub type Tree3 = TreeModel<3, 0, 2>;
+
+/// The (N, L, M) of the file models the model layer is built for: a file's dimensions are
+/// mapped to one of these, others refused by name.
+pub const TREE_DIMENSIONS: [(usize, usize, usize); 2] = [(5, 2, 2), (3, 0, 2)];
 
 /// The model of a scenario: the controller's nominal one and the plant's true one.
 // Built once at setup and matched on to pick the generic code path; its size does not matter.
@@ -30,6 +40,24 @@ pub enum System {
         plant: FiveBar,
         /// Nominal rest configuration q0 (the `[rest]` section, assembled in the nominal model).
         rest: Vector<{ fivebar::N }>,
+    },
+    /// A mechanism file with (N, L, M) = (5, 2, 2).
+    Tree5 {
+        /// The controller's and feedforward's model (the file as written).
+        model: Tree5,
+        /// The plant's true model (the file with `[plant.params]` changed).
+        plant: Tree5,
+        /// Rest configuration q0 in the file's coordinates (`[rest] q`, default the drawn pose).
+        rest: Vector<5>,
+    },
+    /// A mechanism file with (N, L, M) = (3, 0, 2).
+    Tree3 {
+        /// The controller's and feedforward's model (the file as written).
+        model: Tree3,
+        /// The plant's true model (the file with `[plant.params]` changed).
+        plant: Tree3,
+        /// Rest configuration q0 in the file's coordinates (`[rest] q`, default the drawn pose).
+        rest: Vector<3>,
     },
 }
 
@@ -68,6 +96,16 @@ macro_rules! with_system {
                 plant: $plant,
                 rest: $rest,
             } => $body,
+            $crate::model::system::System::Tree5 {
+                model: $model,
+                plant: $plant,
+                rest: $rest,
+            } => $body,
+            $crate::model::system::System::Tree3 {
+                model: $model,
+                plant: $plant,
+                rest: $rest,
+            } => $body,
         }
     };
     ($system:expr, $ty:ident, |$model:pat_param, $plant:pat_param, $rest:pat_param| $body:expr) => {
@@ -88,6 +126,24 @@ macro_rules! with_system {
             } => {
                 #[allow(dead_code)]
                 type $ty = $crate::model::fivebar::FiveBar;
+                $body
+            }
+            $crate::model::system::System::Tree5 {
+                model: $model,
+                plant: $plant,
+                rest: $rest,
+            } => {
+                #[allow(dead_code)]
+                type $ty = $crate::model::system::Tree5;
+                $body
+            }
+            $crate::model::system::System::Tree3 {
+                model: $model,
+                plant: $plant,
+                rest: $rest,
+            } => {
+                #[allow(dead_code)]
+                type $ty = $crate::model::system::Tree3;
                 $body
             }
         }
@@ -115,5 +171,19 @@ impl SystemModel for FiveBar {
     type Rest = Vector<{ fivebar::N }>;
     fn system(model: Self, plant: Self, rest: Self::Rest) -> System {
         System::FiveBar { model, plant, rest }
+    }
+}
+
+impl SystemModel for Tree5 {
+    type Rest = Vector<5>;
+    fn system(model: Self, plant: Self, rest: Self::Rest) -> System {
+        System::Tree5 { model, plant, rest }
+    }
+}
+
+impl SystemModel for Tree3 {
+    type Rest = Vector<3>;
+    fn system(model: Self, plant: Self, rest: Self::Rest) -> System {
+        System::Tree3 { model, plant, rest }
     }
 }
