@@ -9,6 +9,8 @@ use funnelrt::simulate::simulate_scenario;
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_shared::scenario::{Scenario, System};
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -110,5 +112,54 @@ fn a_bad_plant_attribute_names_the_key_and_what_is_allowed() {
             e.contains("b-mismatch-file.toml") && e.contains(wanted),
             "{e}"
         );
+    }
+}
+
+#[test]
+fn simulate_exits_1_naming_the_scenario_the_key_and_the_mechanism_files_line() {
+    let dir = common::out_dir("mechanism_bad_files");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root().join("scenarios/b-mismatch-file.toml")).unwrap();
+    let fivebar = root().join("mechanisms/fivebar.xml");
+    let broken = dir.join("broken.xml");
+    std::fs::write(
+        &broken,
+        std::fs::read_to_string(&fivebar)
+            .unwrap()
+            .replace("axis=\"0 0 1\" stiffness", "axis=\"0 1 0\" stiffness"),
+    )
+    .unwrap();
+    for (name, model, from, to, wanted) in [
+        (
+            "key",
+            fivebar.display().to_string(),
+            "\"wrist.damping\"",
+            "\"wrist.dampng\"",
+            vec!["key.toml", "wrist.dampng", "ELEMENT.ATTRIBUTE"],
+        ),
+        (
+            "axis",
+            broken.display().to_string(),
+            "",
+            "",
+            vec!["axis.toml", "broken.xml:", "axis"],
+        ),
+    ] {
+        let scenario = dir.join(format!("{name}.toml"));
+        let changed = text
+            .replace("../mechanisms/fivebar.xml", &model)
+            .replace(from, to);
+        std::fs::write(&scenario, changed).unwrap();
+        let out = common::funnelrt(&[
+            "simulate",
+            scenario.to_str().unwrap(),
+            "--out",
+            dir.join(name).to_str().unwrap(),
+        ]);
+        let stderr = common::text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {stderr}");
+        for w in wanted {
+            assert!(stderr.contains(w), "{name}: `{w}` not in {stderr}");
+        }
     }
 }
