@@ -163,3 +163,38 @@ fn simulate_exits_1_naming_the_scenario_the_key_and_the_mechanism_files_line() {
         }
     }
 }
+
+#[test]
+fn c_mismatch_on_arm3_xml_leaves_the_funnel_with_ff_alone_and_holds_it_with_fb_and_ff_plus_fb() {
+    let s =
+        Scenario::load(root().join("scenarios/c-mismatch.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(s.system, System::Tree3 { .. }));
+    let run = |choice: ControllerChoice| {
+        let name = choice.name();
+        let out = out_dir(&format!("c-mismatch-{name}"));
+        let summary = match simulate_scenario(&s, choice, &out) {
+            Ok(summary) => summary,
+            Err(funnelrt::simulate::SimError::Run { summary, .. }) => *summary,
+            Err(e) => panic!("{name}: {e}"),
+        };
+        eprintln!(
+            "C-mismatch {name}: max |e| {:.7e} m, min margin {:.4}",
+            summary.max_e, summary.min_margin
+        );
+        summary
+    };
+    let ff = run(ControllerChoice::Ff);
+    assert!(ff.min_margin < 0.0, "ff alone leaves the funnel");
+    let fb = run(ControllerChoice::Fb);
+    let both = run(ControllerChoice::FfFb);
+    for (name, summary) in [("fb", &fb), ("ff+fb", &both)] {
+        assert!(summary.min_margin > 0.0, "{name} holds the funnel");
+        assert_eq!(summary.funnel_breaches, 0, "{name}");
+    }
+    assert!(
+        both.max_e <= fb.max_e,
+        "ff+fb {} against fb {}",
+        both.max_e,
+        fb.max_e
+    );
+}
