@@ -15,6 +15,7 @@ pub mod process_args;
 pub mod recording;
 pub mod scenario;
 pub mod scenario_error;
+pub mod scenario_mechanism;
 pub mod scenario_table;
 pub mod sweep;
 pub mod table;
