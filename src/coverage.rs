@@ -8,6 +8,7 @@ use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
 use funnelrt_controller::funnel::gain::TopLevelGain;
+use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
 use funnelrt_shared::model::car::{Car, CarParams};
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
@@ -376,7 +377,24 @@ impl RunVerdict {
                     // ρ̃ = factor ρ_y at t0, not by ρ_y: the prescribed funnel is covered only by
                     // a start that fits the unwidened funnels (docs/funnel-feedback.md §5c).
                     claim.holds = fits && factor <= 1.0;
-                    claim.detail = if fits && factor > 1.0 {
+                    let plan = &i["plan"];
+                    claim.detail = if plan.is_object() {
+                        // A planned start (§5d): the chains on F′ ρ_y, the plan's offset within
+                        // PLAN_FILL of the rest, its input within the re-plan's share.
+                        let envelope = plan["envelope_share"].as_f64().unwrap_or(f64::NAN);
+                        let input = plan["demanded_input"].as_f64().unwrap_or(f64::NAN);
+                        let growth = plan["growth_share"].as_f64().unwrap_or(f64::NAN);
+                        let feasible =
+                            envelope <= PLAN_FILL && input <= PLAN_START_INPUT && growth <= 1.0;
+                        claim.holds = claim.holds && feasible;
+                        format!(
+                            "first sample: planned start, law's share F' {factor:.2} of the \
+                             prescribed funnel, plan {:.3} s filling {envelope:.3} of the rest \
+                             (needs <= {PLAN_FILL}), input {input:.3} (needs <= {PLAN_START_INPUT}), \
+                             growth {growth:.3} of c (needs <= 1), largest level share {share:.3}",
+                            plan["duration"].as_f64().unwrap_or(f64::NAN)
+                        )
+                    } else if fits && factor > 1.0 {
                         format!(
                             "first sample: the levels fit only with the widening {factor:.3},                              which bounds the output error by {factor:.3} rho_y at t0, not by                              the prescribed funnel (largest level share {share:.3})"
                         )

@@ -156,17 +156,50 @@ fn b_mismatch_started_inside_the_unwidened_range_is_covered_in_every_direction_a
     assert!(not_covered.is_empty(), "{not_covered:#?}");
 }
 
-#[test]
-fn b_mismatch_started_half_a_funnel_off_in_twelve_directions_holds_every_level_and_the_loop() {
-    let (eps0, runs) = b_mismatch_in_twelve_directions(0.5);
-    check(&runs, eps0, false);
-    for (tag, name, s) in &runs {
-        let factor = s.certificate.as_ref().unwrap()["initial"]["factor"].as_f64();
-        assert!(
-            factor > Some(1.0),
-            "{tag} {name}: a 10 mm start fits unwidened"
-        );
+/// The planned starts (`docs/funnel-feedback.md` §5d) among `runs`: each one must hold the
+/// prescribed funnel and, where `covered`, be covered by the run certificate; each run that
+/// is not planned (a widened start) must not be covered. Returns how many runs were planned.
+fn planned_hold_and_the_rest_is_refused(
+    runs: &[(String, &'static str, Summary)],
+    covered: bool,
+) -> usize {
+    let mut wrong = Vec::new();
+    let mut planned = 0;
+    for (tag, name, s) in runs {
+        let c = s
+            .certificate
+            .as_ref()
+            .expect("a funnel law has a certificate");
+        let initial = &c["initial"];
+        let is_covered = c["covered"].as_bool() == Some(true);
+        if initial["plan"].is_object() {
+            planned += 1;
+            let factor = initial["factor"].as_f64();
+            if s.min_margin <= 0.0 || factor >= Some(1.0) || (covered && !is_covered) {
+                wrong.push(format!(
+                    "{tag} {name}: planned, margin {} {initial}",
+                    s.min_margin
+                ));
+            }
+        } else if is_covered {
+            wrong.push(format!("{tag} {name}: widened yet covered {initial}"));
+        }
     }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+    planned
+}
+
+/// 10 mm (0.5 ε0) in 12 directions without the bias (which claim (B) refuses): every run keeps
+/// every level and the loop; where the start can be planned inside the prescribed funnel
+/// (§5d) the run is covered and holds the prescribed funnel, elsewhere (the widened start of
+/// §5c) it is not covered. Measured: 60°, 90°, 240°, 270° planned (F′ = 0.3), the other eight
+/// directions refused (the plan's non-minimum-phase undershoot leaves the plan's share).
+#[test]
+fn b_mismatch_started_half_a_funnel_off_is_covered_where_planned_and_keeps_every_level() {
+    let (eps0, runs) = b_mismatch_in_twelve_directions_with(0.5, false);
+    check(&runs, eps0, false);
+    let planned = planned_hold_and_the_rest_is_refused(&runs, true);
+    assert!(planned >= 8, "only {planned} of 24 runs planned");
 }
 
 #[test]

@@ -48,7 +48,10 @@ use super::gain::{
 };
 use super::replan::{PlanStart, Replan};
 use super::schedule::NewOutputSchedule;
-use super::start::{REOPENED_LEVEL, START_MARGIN, StartWidening};
+use super::start::{
+    PLAN_FILL, PLAN_SPLITS, PLAN_START_INPUT, PlannedStart, REOPENED_LEVEL, START_MARGIN,
+    StartWidening,
+};
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
 use crate::internal::InternalCoordinates;
@@ -298,7 +301,8 @@ impl ChainDesign {
     /// # Allocation
     /// None.
     pub fn started_gain_factor(&self, funnel: &ExponentialFunnel, t: f64, widening: f64) -> f64 {
-        if self.funnel_gain_exponent == 0.0 || widening == 1.0 {
+        // A planned start (widening F′ < 1, `docs/funnel-feedback.md` §5d) keeps the filed gain.
+        if self.funnel_gain_exponent == 0.0 || widening <= 1.0 {
             self.gain_factor(funnel, t)
         } else {
             (funnel.eps_inf / funnel.radius(t)).powf(self.funnel_gain_exponent / widening)
@@ -607,7 +611,9 @@ where
     /// At the first sample after a resume whose output error is outside the prescribed funnel
     /// the step is made twice: once to measure the state against the reference in force, then,
     /// from the state before it, on the reference re-planned from that measurement
-    /// ([`Replan`]).
+    /// ([`Replan`]). At the first sample of a run whose levels do not fit the prescribed level
+    /// funnels, the step is made again on a start planned from the measurement inside a share
+    /// of the prescribed funnel ([`Self::planned_start`]).
     ///
     /// # Allocation
     /// None.
@@ -618,23 +624,85 @@ where
         status: &mut ControlStatus,
     ) -> (Vector<M>, Option<Tracking<M>>) {
         if !state.resumed {
-            return self.chain_feedback(state, meas, status, &mut None);
+            if state.start.is_some() {
+                return self.chain_feedback(state, meas, status, &mut None, None);
+            }
+            return self.planned_start(state, meas, status);
         }
         let before = *state;
         let mut probe_status = *status;
         let mut probe = None;
-        let first = self.chain_feedback(state, meas, &mut probe_status, &mut probe);
+        let first = self.chain_feedback(state, meas, &mut probe_status, &mut probe, None);
         match probe.as_ref().and_then(Replan::choose) {
             Some(plan) => {
                 *state = before;
                 state.replan = Some(plan);
-                self.chain_feedback(state, meas, status, &mut None)
+                self.chain_feedback(state, meas, status, &mut None, None)
             }
             None => {
                 *status = probe_status;
                 first
             }
         }
+    }
+
+    /// The first sample of a run (`docs/funnel-feedback.md` §5d): where its levels fit the
+    /// prescribed level funnels (G = 1) the step as measured; otherwise, for the largest law's
+    /// share F′ of [`PLAN_SPLITS`] whose plan from the measurement keeps ‖d‖ within
+    /// [`PLAN_FILL`] of the rest of the prescribed funnel ([`Replan::choose_within`]) and whose
+    /// levels then fit their funnels on F′ ρ_y, the step on that plan; where none does, the
+    /// widened start of [`StartWidening::choose_first`].
+    ///
+    /// # Allocation
+    /// None (at most 1 + [`PLAN_SPLITS`]`.len()` steps, at the first sample only).
+    fn planned_start(
+        &self,
+        state: &mut NonMinimumPhaseState<M>,
+        meas: &Measurement<N, M>,
+        status: &mut ControlStatus,
+    ) -> (Vector<M>, Option<Tracking<M>>) {
+        let before = *state;
+        let mut probe_status = *status;
+        let mut probe = None;
+        let first = self.chain_feedback(state, meas, &mut probe_status, &mut probe, None);
+        if let Some(start) = probe {
+            let error = start.error[0].norm();
+            let rho = self.funnel.radius(start.t0);
+            for split in PLAN_SPLITS {
+                if error >= PLAN_FILL * (1.0 - split) * rho {
+                    continue;
+                }
+                let growth_share = PlannedStart::growth_share(&self.funnel, start.t0, split);
+                if growth_share.is_nan() || growth_share > 1.0 {
+                    continue;
+                }
+                let envelope =
+                    |s: f64| PLAN_FILL * PlannedStart::envelope(&self.funnel, start.t0, split, s);
+                let Some(plan) = Replan::choose_within(&start, PLAN_START_INPUT, envelope) else {
+                    continue;
+                };
+                let planned = PlannedStart {
+                    split,
+                    duration: plan.duration,
+                    envelope_share: PLAN_FILL * plan.envelope_share(envelope),
+                    demanded_input: plan.demanded_input,
+                    growth_share,
+                };
+                let after_probe = *state;
+                *state = before;
+                state.replan = Some(plan);
+                let mut planned_status = *status;
+                let out =
+                    self.chain_feedback(state, meas, &mut planned_status, &mut None, Some(planned));
+                if state.start.is_some_and(|s| s.holds) {
+                    *status = planned_status;
+                    return out;
+                }
+                *state = after_probe;
+            }
+        }
+        *status = probe_status;
+        first
     }
 
     /// [`Self::feedback`] on the reference in force (re-planned or not); at a resume whose
@@ -648,6 +716,7 @@ where
         meas: &Measurement<N, M>,
         status: &mut ControlStatus,
         probe: &mut Option<PlanStart<M>>,
+        planned: Option<PlannedStart>,
     ) -> (Vector<M>, Option<Tracking<M>>) {
         let t = meas.t.as_secs_f64();
         let mut s = self.schedule.at(t, status);
@@ -744,20 +813,45 @@ where
                 });
             }
         }
-        let start = *state.start.get_or_insert_with(|| {
-            let error = dev.y[0].norm();
-            let mut start = if resumed {
-                // After a gap: the smallest widening that puts the error and every level at
-                // most at REOPENED_LEVEL of its funnel (`docs/faults.md` §2).
-                StartWidening::choose(&self.funnel, t, error, |r| {
-                    START_MARGIN / REOPENED_LEVEL * d.largest_level(&signals, &dev.y[0], r)
-                })
-            } else {
-                StartWidening::choose_first(&self.funnel, t, error, |r| d.start_share(&signals, r))
-            };
-            start.after_gap = resumed;
-            start
-        });
+        let start = match state.start {
+            Some(start) => start,
+            None => {
+                let error = dev.y[0].norm();
+                let mut start = if let Some(plan) = planned {
+                    // A start planned inside the prescribed funnel: the chains on F′ ρ_y(t0)
+                    // against y_ref + d (`docs/funnel-feedback.md` §5d).
+                    let share = d.start_share(&signals, plan.split * prescribed);
+                    StartWidening::planned(&self.funnel, t, plan, share)
+                } else if resumed {
+                    // After a gap: the smallest widening that puts the error and every level at
+                    // most at REOPENED_LEVEL of its funnel (`docs/faults.md` §2).
+                    StartWidening::choose(&self.funnel, t, error, |r| {
+                        START_MARGIN / REOPENED_LEVEL * d.largest_level(&signals, &dev.y[0], r)
+                    })
+                } else {
+                    let start = StartWidening::choose_first(&self.funnel, t, error, |r| {
+                        d.start_share(&signals, r)
+                    });
+                    if start.factor > 1.0 {
+                        // What a start planned from the measurement starts from.
+                        let mut outputs = self.schedule.directions;
+                        outputs.set_row(M - 1, &s.p.transpose());
+                        *probe = Some(PlanStart {
+                            t0: t,
+                            error: [dev.y[0], dev.y[1]],
+                            chi,
+                            lambda: s.lambda,
+                            outputs,
+                            inverse_gain: s.gain_inv * outputs,
+                        });
+                    }
+                    start
+                };
+                start.after_gap = resumed;
+                state.start = Some(start);
+                start
+            }
+        };
         let rho = start.radius(&self.funnel, t);
         // After a gap the gain follows the widened radius, k (ε∞/ρ̃)^β, so that a loop that
         // resumes far from its reference corrects gently (the input bound of `docs/faults.md`);
@@ -786,7 +880,10 @@ where
         };
         // Against y_ref itself, in the funnel of y widened by the plan's offset while it lasts:
         // ‖δy‖ ≤ ‖d‖ + ‖δy − d‖.
+        // A planned start's offset lies within the prescribed funnel's share left to it (§5d):
+        // that funnel is reported, not widened.
         let (error, opened) = match &plan {
+            Some(at) if start.plan.is_some() => (dev.y[0] + at.offset[0], 0.0),
             Some(at) => (dev.y[0] + at.offset[0], at.offset[0].norm()),
             None => (dev.y[0], 0.0),
         };

@@ -159,6 +159,52 @@ impl<const M: usize> Replan<M> {
         }
     }
 
+    /// The plan from `start` that stays inside `envelope`: the shortest duration on the grid
+    /// whose demanded input stays within `input` and whose offset keeps ‖d(t0 + s)‖ ≤
+    /// `envelope(s)` at every check point ([`Self::envelope_share`] ≤ 1), the planned start of
+    /// `docs/funnel-feedback.md` §5d (the plan's share of the prescribed funnel). `None` where
+    /// no duration on the grid does both, A is singular or λ ≤ 0.
+    ///
+    /// # Allocation
+    /// None (as [`Self::choose`]).
+    pub fn choose_within(
+        start: &PlanStart<M>,
+        input: f64,
+        envelope: impl Fn(f64) -> f64,
+    ) -> Option<Self> {
+        if start.lambda <= 0.0 || !start.lambda.is_finite() {
+            return None;
+        }
+        let inverse_outputs = start.outputs.try_inverse()?;
+        let mut duration = PLAN_SHORTEST;
+        while duration <= PLAN_LONGEST {
+            let plan = Self::with_duration(start, inverse_outputs, duration);
+            if plan.demanded_input <= input && plan.envelope_share(&envelope) <= 1.0 {
+                return Some(plan);
+            }
+            duration *= PLAN_STEP;
+        }
+        None
+    }
+
+    /// The largest ‖d(t0 + s)‖ / `envelope(s)` over the plan's check points and its end (NaN
+    /// for a non-finite offset).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn envelope_share(&self, envelope: impl Fn(f64) -> f64) -> f64 {
+        let mut worst = 0.0f64;
+        for i in 0..=CHECK_POINTS {
+            let s = self.duration * i as f64 / CHECK_POINTS as f64;
+            let share = (self.inverse_outputs * self.w(0, s)).norm() / envelope(s);
+            if !share.is_finite() {
+                return f64::NAN;
+            }
+            worst = worst.max(share);
+        }
+        worst
+    }
+
     fn with_duration(start: &PlanStart<M>, inverse_outputs: Matrix<M, M>, duration: f64) -> Self {
         let [w0, w1] = start.error.map(|e| start.outputs * e);
         let outputs: [Quintic; M] = std::array::from_fn(|i| {
@@ -271,6 +317,24 @@ mod tests {
         assert!(end.offset.iter().all(|x| x.norm() < 1e-6), "{end:?}");
         assert!(end.chi[0].abs() < 1e-9, "{end:?}");
         assert_eq!(plan.at(s.t0 + plan.duration + 0.1).chi, [0.0; 3]);
+    }
+
+    /// A plan inside an envelope keeps ‖d‖ within it at 1000 times (not only the check points),
+    /// starts on the measurement like the resume's, and an envelope below ‖d(t0)‖ has no plan.
+    #[test]
+    fn a_plan_within_an_envelope_stays_inside_it_or_is_refused() {
+        let s = start();
+        let d0 = s.error[0].norm();
+        let envelope = |t: f64| 2.0 * d0 * (-2.0 * t).exp();
+        let plan = Replan::choose_within(&s, PLAN_INPUT, envelope).expect("a plan inside");
+        assert!(plan.envelope_share(envelope) <= 1.0 && plan.demanded_input <= PLAN_INPUT);
+        assert!((plan.at(s.t0).offset[0] - s.error[0]).norm() < 1e-12);
+        for i in 0..1000 {
+            let t = plan.duration * i as f64 / 1000.0;
+            let d = plan.at(s.t0 + t).offset[0].norm();
+            assert!(d <= 1.01 * envelope(t), "t = {t}: {d} vs {}", envelope(t));
+        }
+        assert!(Replan::choose_within(&s, PLAN_INPUT, |_| 0.9 * d0).is_none());
     }
 
     /// A larger error needs a longer plan for the same input.

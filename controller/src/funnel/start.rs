@@ -59,6 +59,78 @@ pub const REOPENED_LEVEL: f64 = 0.5;
 /// this share of ρ_y: the law then reports ρ_y again (a jump of at most that share).
 pub const REOPENED_END: f64 = 1e-3;
 
+/// The law's shares F′ of the prescribed funnel tried, largest first, for a start planned from
+/// the measurement (`docs/funnel-feedback.md` §5d): the chains run on ρ̃ = ρ_y − (1 − F′) ρ_y(t0)
+/// e^{−c (t − t0)} and the plan keeps ‖d‖ within the rest, so that ‖δy‖ ≤ ‖d‖ + ‖δy − d‖ stays
+/// inside ρ_y itself. Not below 0.3: at F′ = 0.1 the chains' authority (proportional to ρ̃)
+/// was too small for the plan's own acceleration on B-mismatch (10 mm at 120° and 300°: the
+/// funnel held, but 17 and 5 level breaches; `docs/funnel-feedback.md` §5d).
+pub const PLAN_SPLITS: [f64; 6] = [0.8, 0.7, 0.6, 0.5, 0.4, 0.3];
+
+/// The share of the plan's part (1 − F′) ρ_y(t0) e^{−c (t − t0)} of the funnel that its offset
+/// ‖d‖ may fill at the plan's check points: the margin covers ‖d‖ between them (a quintic of
+/// bounded rate) and keeps the error strictly inside.
+pub const PLAN_FILL: f64 = 0.9;
+
+/// The input (N·m or N, in the norm of u) a planned start's own acceleration may ask, ‖S⁻¹ d″‖
+/// over the plan (`docs/funnel-feedback.md` §5d): more than a resume's share (0.2), because at
+/// the first sample the chains start at zero against the plan and need little of the input.
+pub const PLAN_START_INPUT: f64 = 0.5;
+
+/// What a planned start decided (`docs/funnel-feedback.md` §5d): the law's share F′ of the
+/// prescribed funnel and the plan's feasibility, the conditions the run certificate checks.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PlannedStart {
+    /// F′ ∈ (0, 1): ρ̃(t0) = F′ ρ_y(t0).
+    pub split: f64,
+    /// The plan's duration T (s).
+    pub duration: f64,
+    /// The largest ‖d(t)‖ / ((1 − F′) ρ_y(t0) e^{−c (t − t0)}) at the plan's check points
+    /// (≤ [`PLAN_FILL`] for a feasible plan).
+    pub envelope_share: f64,
+    /// The largest ‖S⁻¹ d″‖ over the plan (≤ [`PLAN_START_INPUT`]).
+    pub demanded_input: f64,
+    /// sup ρ̃′/ρ̃ / c ([`Self::growth_share`]): the lemma of §5a holds for |μ| ≤ μ̄, so the
+    /// law's radius may grow back towards ρ_y at most at the rate c (≤ 1 for a feasible split).
+    pub growth_share: f64,
+}
+
+impl PlannedStart {
+    /// The radius the plan's offset may fill `s` ≥ 0 after t0, (1 − F′) ρ_y(t0) e^{−c s}
+    /// = ρ_y(t0 + s) − ρ̃(t0 + s): the part of the prescribed funnel the law's chains leave to it.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn envelope(funnel: &ExponentialFunnel, t0: f64, split: f64, s: f64) -> f64 {
+        (1.0 - split) * funnel.radius(t0) * (-funnel_growth_rate(funnel) * s.max(0.0)).exp()
+    }
+
+    /// sup_t ρ̃′/ρ̃ / c for the law's radius ρ̃ = ρ_y − (1 − F′) ρ_y(t0) e^{−c (t − t0)} of the
+    /// share `split` = F′, on a grid of [`GROWTH_POINTS`] times over 20 time constants
+    /// (ρ̃′ = ρ_y′ + c w e^{−c s} in closed form; after that the excess is below e^{−20·c·τ_max}
+    /// of its start). Where ρ̃ grows (ρ̃′ > 0) the level funnels widen, μ < 0 in the lemma of
+    /// §5a, whose conditions C0–C2 bound |μ| by μ̄ = c/ω; a share ≤ 1 keeps them.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn growth_share(funnel: &ExponentialFunnel, t0: f64, split: f64) -> f64 {
+        let c = funnel_growth_rate(funnel);
+        let span = 20.0 * funnel.tau.max(1.0 / c);
+        let mut worst = f64::NEG_INFINITY;
+        for i in 0..=GROWTH_POINTS {
+            let s = span * i as f64 / GROWTH_POINTS as f64;
+            let decay = (funnel.eps0 - funnel.eps_inf) * (-(t0 + s) / funnel.tau).exp();
+            let extra = Self::envelope(funnel, t0, split, s);
+            let rate = (-decay / funnel.tau + c * extra) / (funnel.radius(t0 + s) - extra);
+            worst = worst.max(rate / c);
+        }
+        worst
+    }
+}
+
+/// Grid points of [`PlannedStart::growth_share`].
+pub const GROWTH_POINTS: usize = 4000;
+
 /// What the first sample decided: the widening of the level funnels and whether (I) holds.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct StartWidening {
@@ -84,6 +156,9 @@ pub struct StartWidening {
     /// Whether it was chosen at the first sample after a gap (the law's resume) rather than at
     /// the start: the law's gain then follows ρ̃ (`docs/faults.md` §2).
     pub after_gap: bool,
+    /// A start planned from the measurement (`docs/funnel-feedback.md` §5d): the chains run on
+    /// the share `factor` = F′ < 1 of the prescribed funnel and track y_ref + d(t).
+    pub plan: Option<PlannedStart>,
 }
 
 impl StartWidening {
@@ -139,7 +214,19 @@ impl StartWidening {
             worst_share,
             reopened,
             after_gap: false,
+            plan: None,
         }
+    }
+
+    /// The start planned from the measurement at `t0` (`docs/funnel-feedback.md` §5d): the
+    /// chains on ρ̃ = ρ_y − (1 − F′) ρ_y(t0) e^{−c (t − t0)} (factor F′ < 1, `extra` < 0), which
+    /// shrinks at a rate of at most c like ρ_y (so the lemma's bounds and the sizing are those
+    /// of ρ_y) and stays at least F′ ρ_y; `share` is the largest level share of the first sample
+    /// against the planned reference on ρ̃(t0), and (I) holds when it is within [`LEMMA_SHARE`].
+    pub fn planned(funnel: &ExponentialFunnel, t0: f64, plan: PlannedStart, share: f64) -> Self {
+        let mut start = Self::decided(funnel, t0, plan.split, share <= LEMMA_SHARE, share, false);
+        start.plan = Some(plan);
+        start
     }
 
     /// The choice at the first sample after a start: no widening (G = 1) when the output error is
@@ -271,6 +358,46 @@ mod tests {
         assert!(beyond.reopened && beyond.factor > 1.0, "{beyond:?}");
         let never = StartWidening::choose_first(&f, 0.0, 0.0, |_| f64::NAN);
         assert!(!never.holds, "{never:?}");
+    }
+
+    /// The planned start's radius ρ̃ = ρ_y − (1 − F′) ρ_y(t0) e^{−c (t − t0)} (§5d): at least
+    /// F′ ρ_y, shrinking at most at c and growing at most at the rate `growth_share` reports
+    /// (central differences), the plan's envelope ρ_y − ρ̃ exactly.
+    #[test]
+    fn the_planned_radius_stays_above_its_share_and_changes_no_faster_than_reported() {
+        let f = funnel();
+        let c = funnel_growth_rate(&f);
+        for split in PLAN_SPLITS {
+            let plan = PlannedStart {
+                split,
+                duration: 0.5,
+                envelope_share: 0.5,
+                demanded_input: 0.1,
+                growth_share: PlannedStart::growth_share(&f, 0.0, split),
+            };
+            let start = StartWidening::planned(&f, 0.0, plan, 0.2);
+            assert!(start.holds && start.factor == split, "{start:?}");
+            let h = 1e-6;
+            let mut grows = f64::NEG_INFINITY;
+            for i in 0..4000 {
+                let t = i as f64 * 1e-3 + h;
+                let r = start.radius(&f, t);
+                assert!(r >= split * f.radius(t) * (1.0 - 1e-12), "{split} t = {t}");
+                let envelope = PlannedStart::envelope(&f, 0.0, split, t);
+                assert!(
+                    (f.radius(t) - r - envelope).abs() < 1e-15,
+                    "{split} t = {t}"
+                );
+                let rate = (start.radius(&f, t + h) - start.radius(&f, t - h)) / (2.0 * h) / r;
+                assert!(-rate <= c * (1.0 + 1e-6), "{split} t = {t}: {rate}");
+                grows = grows.max(rate / c);
+            }
+            assert!(
+                grows <= plan.growth_share + 1e-6,
+                "{split}: {grows} vs {plan:?}"
+            );
+            assert!(plan.growth_share <= 1.0, "{plan:?}");
+        }
     }
 
     #[test]
