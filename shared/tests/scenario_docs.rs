@@ -117,6 +117,33 @@ fn models() -> BTreeSet<String> {
     models
 }
 
+/// The problems with `model = "PATH.xml"` and `[params]`: the shipped file scenario without
+/// `[params]` loads, the same with a `[params]` section is refused naming `[params]`, and
+/// scenarios/README.md says the section is absent for a mechanism file.
+fn file_model_params_refused() -> Vec<String> {
+    let path = repo("scenarios/b-mismatch-file.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut problems = Vec::new();
+    if let Err(e) = Scenario::parse(&text, &path) {
+        problems.push(format!("scenarios/b-mismatch-file.toml does not load: {e}"));
+    }
+    let with_params = format!("{text}\n[params]\nk = 1.0\n");
+    match Scenario::parse(&with_params, &path) {
+        Ok(_) => problems.push("a mechanism file scenario with [params] is accepted".into()),
+        Err(e) if !e.to_string().contains("[params]") => problems.push(format!(
+            "[params] with a mechanism file refused without naming it: {e}"
+        )),
+        Err(_) => {}
+    }
+    let readme = std::fs::read_to_string(repo("scenarios/README.md")).unwrap();
+    if !readme.contains("absent for a mechanism file") {
+        problems.push(
+            "scenarios/README.md does not say [params] is absent for a mechanism file".into(),
+        );
+    }
+    problems
+}
+
 #[test]
 fn every_scenario_field_of_the_loader_is_documented_and_every_documented_field_exists() {
     // (label in scenarios/README.md, shipped file, section, whether an array of tables)
@@ -197,6 +224,12 @@ fn every_scenario_field_of_the_loader_is_documented_and_every_documented_field_e
     // the code comes with its own row in `sections` and its table in scenarios/README.md.
     for model in models() {
         let label = format!("model = \"{model}\"");
+        if model == "PATH.xml" {
+            // A mechanism file holds its own parameters: the loader must refuse a `[params]`
+            // section with it, as the docs say, rather than read fields nobody checks.
+            problems.extend(file_model_params_refused());
+            continue;
+        }
         if !checked.contains(label.as_str()) {
             problems.push(format!(
                 "the loader accepts {label}, whose [params] fields are not checked here"
