@@ -24,6 +24,7 @@ use funnelrt_controller::feedforward_law::LookupPoint;
 use funnelrt_controller::run_table::FeedforwardOptions;
 use funnelrt_controller::{cli as controller_cli, cli::ControllerArgs};
 use funnelrt_plant::cli::{self as plant_cli, PlantArgs, PlantChoice};
+use funnelrt_shared::console::say_line;
 use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;
 use funnelrt_shared::sweep::RangeSet;
@@ -724,18 +725,6 @@ fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
             .map_or("not estimated".into(), |o| format!("{o} ns")),
     ));
     Ok(())
-}
-
-/// Writes `line` and a newline to stderr in one write(2). `eprintln!` writes each formatted
-/// piece on its own, so the last lines of two processes that end together on the one pipe a
-/// launcher gives its children (the two bridges of `run --two-hosts`) came out interleaved; a
-/// line written whole (below the pipe's atomic 4 KiB) never is.
-fn say_line(line: &str) {
-    use std::io::Write as _;
-    let mut text = String::with_capacity(line.len() + 1);
-    text.push_str(line);
-    text.push('\n');
-    let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {

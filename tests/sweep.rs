@@ -563,3 +563,101 @@ fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
         "the 15 mm start needs widened level funnels: {initial}"
     );
 }
+
+/// `(x, y, text)` of every `<text>` element of an SVG written by plotters.
+fn svg_texts(svg: &str) -> Vec<(f64, f64, String)> {
+    svg.split("<text ")
+        .skip(1)
+        .filter_map(|t| {
+            let tag = format!(" {t}");
+            let attr = |name: &str| -> Option<f64> {
+                let rest = tag.split(&format!(" {name}=\"")).nth(1)?;
+                rest.split('"').next()?.parse().ok()
+            };
+            let body = t.split_once('>')?.1.split("</text>").next()?.trim();
+            Some((attr("x")?, attr("y")?, body.to_string()))
+        })
+        .collect()
+}
+
+/// The points of every `<polyline>` of an SVG.
+fn svg_polylines(svg: &str) -> Vec<Vec<(f64, f64)>> {
+    svg.split("<polyline ")
+        .skip(1)
+        .filter_map(|p| {
+            let points = p.split("points=\"").nth(1)?.split('"').next()?;
+            Some(
+                points
+                    .split_whitespace()
+                    .filter_map(|xy| {
+                        let (x, y) = xy.split_once(',')?;
+                        Some((x.parse().ok()?, y.parse().ok()?))
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_sweep_plot_keeps_its_legend_beside_the_curves_not_over_them() {
+    let dir = out_dir("sweep-legend");
+    let out = funnelrt(&[
+        "sweep",
+        "scenarios/a2-mismatch.toml",
+        "--draws",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let svg = std::fs::read_to_string(dir.join("sweep.svg")).unwrap();
+    let names = ["fb", "ff+fb", "ff+lqr"];
+    let labels: Vec<_> = svg_texts(&svg)
+        .into_iter()
+        .filter(|(_, _, t)| names.contains(&t.as_str()))
+        .collect();
+    assert_eq!(
+        labels.len(),
+        2 * names.len(),
+        "one entry per controller and panel: {labels:?}"
+    );
+    // A legend sample is the short horizontal line just left of its label; everything else
+    // drawn as a polyline is the plots' content (curves, the margin-0 marker).
+    let is_sample = |line: &[(f64, f64)]| {
+        line.len() == 2
+            && line[0].1 == line[1].1
+            && labels
+                .iter()
+                .any(|&(x, y, _)| (line[1].0 - x).abs() <= 10.0 && (line[0].1 - y).abs() <= 12.0)
+    };
+    let lines = svg_polylines(&svg);
+    let samples = lines.iter().filter(|l| is_sample(l)).count();
+    assert_eq!(samples, labels.len(), "a sample line beside each label");
+    let content_right = lines
+        .iter()
+        .filter(|l| !is_sample(l))
+        .flat_map(|l| l.iter().map(|p| p.0))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let legend_left = lines
+        .iter()
+        .filter(|l| is_sample(l))
+        .flat_map(|l| l.iter().map(|p| p.0))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        content_right.is_finite() && content_right < legend_left,
+        "the legend (from x = {legend_left}) overlaps the curves (up to x = {content_right})"
+    );
+    let width: f64 = svg
+        .split("width=\"")
+        .nth(1)
+        .and_then(|w| w.split('"').next()?.parse().ok())
+        .unwrap();
+    for (x, _, t) in &labels {
+        // 14 px sans-serif: under 9 px a character.
+        assert!(
+            x + 9.0 * t.chars().count() as f64 <= width,
+            "legend label {t} at x = {x} runs past the picture's width {width}"
+        );
+    }
+}

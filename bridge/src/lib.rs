@@ -26,6 +26,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use funnelrt_shared::console::say_line;
 use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, StateMsg};
 use funnelrt_shared::realtime::{self, WaitMode};
 use funnelrt_shared::services::{self, Channel, IpcThreadsafe};
@@ -143,15 +144,18 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         None => Vec::new(),
     };
     for w in &rt_warnings {
-        eprintln!("funnelrt bridge ({}): warning: {w}", config.role.name());
+        say_line(&format!(
+            "funnelrt bridge ({}): warning: {w}",
+            config.role.name()
+        ));
     }
     // Also before zenoh starts its threads, so that they inherit the core.
     let pinned = match config.core.map(realtime::pin_to_core) {
         Some(Err(e)) => {
-            eprintln!(
+            say_line(&format!(
                 "funnelrt bridge ({}): warning: not pinned: {e}",
                 config.role.name()
-            );
+            ));
             false
         }
         Some(Ok(())) => true,
@@ -349,13 +353,13 @@ fn say_new_rejects(role: Role, stats: &AllStats, said: &mut [[bool; wire::FRAME_
         for (k, n) in stats[i].rejected().iter().enumerate() {
             if *n > 0 && !said[i][k] {
                 said[i][k] = true;
-                eprintln!(
+                say_line(&format!(
                     "funnelrt bridge ({}): refused {} on {}: {}",
                     role.name(),
                     FrameReject::ALL[k].name(),
                     c.suffix(),
                     FrameReject::ALL[k].explain()
-                );
+                ));
             }
         }
     }

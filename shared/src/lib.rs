@@ -9,6 +9,7 @@ pub use funnelrt_model::{funnel, mechanism, model, param, reference, signals, ti
 pub use funnelrt_wire::{bounded_log, msg, realtime, services};
 
 pub mod alloc_count;
+pub mod console;
 pub mod mjcf;
 pub mod process;
 pub mod process_args;
