@@ -23,15 +23,10 @@ static ALLOC: CountingAllocator = CountingAllocator;
 /// Plant time of the gap's start (s): the reference is at rest, the 0.02 N·m disturbance on.
 const GAP_AT: f64 = 4.0;
 
-/// The bound on ‖u‖ (N·m) the goal of issue 27 sets for every step from the gap on: met for a
-/// 200 ms gap.
+/// The bound on ‖u‖ (N·m) the goal of issue 27 sets for every step from the gap on, for every
+/// gap length here. Before the re-planned start widened the chains' funnel on the plan's
+/// offset (`docs/faults.md` §2) the 500 ms and 1 s gaps reached 0.93 and 1.03 N·m.
 const MAX_INPUT: f64 = 0.5;
-
-/// The bound on ‖u‖ (N·m) asserted for the 500 ms and 1 s gaps, where the re-planned reference
-/// (`docs/faults.md` §2) keeps the loop with 0.93 and 1.03 N·m at the first samples after the
-/// resume: above the goal's [`MAX_INPUT`] (not met yet), far below the 5.2 N·m and the lost
-/// loop (11.9 N·m, 0.93 m) of the re-opened funnel alone.
-const REPLANNED_INPUT: f64 = 1.2;
 
 /// What a run with a gap did after it.
 #[derive(Debug)]
@@ -178,9 +173,9 @@ fn a_200_ms_gap_resumes_with_a_small_input() {
 }
 
 /// A gap that leaves the error outside the prescribed funnel (ε∞ = 2 mm at 4 s): re-planned,
-/// with the plan's widened funnel reported, and recovered within [`REPLANNED_INPUT`].
+/// with the plan's widened funnel reported, and recovered within [`MAX_INPUT`].
 fn replanned(gap_periods: usize) {
-    let a = recovers(gap_periods, REPLANNED_INPUT);
+    let a = recovers(gap_periods, MAX_INPUT);
     assert!(
         a.error_at_resume > 0.002,
         "the gap left the funnel (the case under test): {a:?}"
@@ -216,9 +211,6 @@ fn short_gaps_during_the_reentry_after_a_1_s_gap_keep_the_loop() {
     let a = run_with_gaps(1000, Some(gaps));
     assert_eq!(a.allocations, 0, "the resumed steps allocated: {a:?}");
     assert!(a.max_error < 0.1, "the loop was lost: {a:?}");
-    assert!(
-        a.max_input <= REPLANNED_INPUT,
-        "‖u‖ above {REPLANNED_INPUT} N·m: {a:?}"
-    );
+    assert!(a.max_input <= MAX_INPUT, "‖u‖ above {MAX_INPUT} N·m: {a:?}");
     assert!(a.final_share < 0.5, "the loop did not settle: {a:?}");
 }

@@ -611,9 +611,11 @@ where
     /// At the first sample after a resume whose output error is outside the prescribed funnel
     /// the step is made twice: once to measure the state against the reference in force, then,
     /// from the state before it, on the reference re-planned from that measurement
-    /// ([`Replan`]). At the first sample of a run whose levels do not fit the prescribed level
-    /// funnels, the step is made again on a start planned from the measurement inside a share
-    /// of the prescribed funnel ([`Self::planned_start`]).
+    /// ([`Replan`]), with the level funnels' widening chosen again so that it holds the plan's
+    /// offset ‖d(t0)‖ at most at one half of the widened radius. At the first sample of a run
+    /// whose levels do not fit the prescribed level funnels, the step is made again on a start
+    /// planned from the measurement inside a share of the prescribed funnel
+    /// ([`Self::planned_start`]).
     ///
     /// # Allocation
     /// None.
@@ -637,6 +639,11 @@ where
             Some(plan) => {
                 *state = before;
                 state.replan = Some(plan);
+                // The chains start on the plan at zero, but the observers restarted at the gap
+                // still converge on the state it left: the widening is chosen again, on the
+                // plan's offset too (below), so that the chains act on that at the scale of the
+                // error instead of the prescribed funnel's.
+                state.start = None;
                 self.chain_feedback(state, meas, status, &mut None, None)
             }
             None => {
@@ -829,9 +836,18 @@ where
                     StartWidening::planned(&self.funnel, t, plan, share)
                 } else if resumed {
                     // After a gap: the smallest widening that puts the error and every level at
-                    // most at REOPENED_LEVEL of its funnel (`docs/faults.md` §2).
+                    // most at REOPENED_LEVEL of its funnel (`docs/faults.md` §2); on a plan,
+                    // the plan's offset ‖d‖ too.
+                    let offset = plan.map_or(0.0, |at| at.offset[0].norm());
                     StartWidening::choose(&self.funnel, t, error, |r| {
-                        START_MARGIN / REOPENED_LEVEL * d.largest_level(&signals, &dev.y[0], r)
+                        let levels = d.largest_level(&signals, &dev.y[0], r);
+                        // NaN (a non-finite level) stays NaN: no widening fits it.
+                        let share = if levels.is_nan() {
+                            levels
+                        } else {
+                            levels.max(offset / r)
+                        };
+                        START_MARGIN / REOPENED_LEVEL * share
                     })
                 } else {
                     let start = StartWidening::choose_first(&self.funnel, t, error, |r| {
