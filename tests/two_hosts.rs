@@ -5,7 +5,9 @@
 //!   estimates the controller host's clock within its own error bound (half the round trip);
 //! - the link taken down for 0.3 s, and the plant host's bridge SIGKILLed and restarted 0.3 s
 //!   later: both sides go to their safe inputs within their timeouts, resume when the link is
-//!   back, and the recordings hold every period.
+//!   back, and the recordings hold every period;
+//! - a dead bridge is named within 1 s; a SIGKILLed launcher leaves no namespace and no process
+//!   behind within 1 s.
 //!
 //! Needs root (namespaces, veth, mounts): without it each test says so on stderr and fails
 //! under CI=true.
@@ -335,27 +337,15 @@ fn launcher_child(launcher: &std::process::Child, is: impl Fn(&[&[u8]]) -> bool)
 /// later.
 #[test]
 fn a_dead_bridge_is_named_within_1_s_and_ends_the_run() {
-    let test = "two_hosts_dead_bridge";
-    if !common::require(test, root()) {
+    let Some(Launched {
+        _one,
+        mut run,
+        out,
+        stderr,
+    }) = launch("two_hosts_dead_bridge", &[])
+    else {
         return;
-    }
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = common::out_dir(test);
-    let scenario = common::with_horizon("b-mismatch.toml", 10.0, &dir);
-    let out = dir.join("out");
-    let stderr = dir.join("stderr.txt");
-    let mut run = std::process::Command::new(common::funnelrt_bin())
-        .arg("run")
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&out)
-        .args(["--services", &common::unique_prefix(test)])
-        .args(["--two-hosts", "--controller", "ff+fb", "--wait", "sleep"])
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::fs::File::create(&stderr).unwrap())
-        .spawn()
-        .unwrap();
+    };
     // The run's progress, not a sleep: both bridges, the controller and the plant running.
     let pid = bridge_pid(&run, "controller");
     bridge_pid(&run, "plant");
@@ -395,4 +385,121 @@ fn a_dead_bridge_is_named_within_1_s_and_ends_the_run() {
         "the failure names the bridge: {}",
         summary["error"]
     );
+}
+
+/// A `--two-hosts` launcher a test started and does not wait for: one at a time, its output
+/// directory and the file its stderr goes to.
+struct Launched {
+    _one: std::sync::MutexGuard<'static, ()>,
+    run: std::process::Child,
+    out: std::path::PathBuf,
+    stderr: std::path::PathBuf,
+}
+
+/// Starts `funnelrt run` of a 10 s B-mismatch ff+fb with `--two-hosts` and `extra` for `test`;
+/// None when skipped (no root).
+fn launch(test: &str, extra: &[&str]) -> Option<Launched> {
+    if !common::require(test, root()) {
+        return None;
+    }
+    let one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = common::out_dir(test);
+    let scenario = common::with_horizon("b-mismatch.toml", 10.0, &dir);
+    let (out, stderr) = (dir.join("out"), dir.join("stderr.txt"));
+    let run = std::process::Command::new(common::funnelrt_bin())
+        .arg("run")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .args(["--services", &common::unique_prefix(test)])
+        .args(["--two-hosts", "--controller", "ff+fb", "--wait", "sleep"])
+        .args(extra)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .unwrap();
+    Some(Launched {
+        _one: one,
+        run,
+        out,
+        stderr,
+    })
+}
+
+/// Whether process `pid` still exists (a zombie counts as gone: it holds no namespace).
+fn alive(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        !s.rsplit(')')
+            .next()
+            .unwrap_or("")
+            .trim_start()
+            .starts_with('Z')
+    })
+}
+
+/// SIGKILL of the `--two-hosts` launcher once all four processes and the hosts' reaper run:
+/// within 1 s — measured from the kill, polled every 5 ms — no network namespace of that run
+/// is left under /run/netns and none of its processes (both bridges, the controller, the plant,
+/// the reaper) is alive. Before (issue 27) both namespaces and both bridges were still there
+/// 46 s later; with the parent-death signal alone the processes ended but the namespaces stayed
+/// until the next `--two-hosts` run. The 1 s is asserted where starting one `ip` process took
+/// at most 100 ms just before the kill (the reaper's work is a few of those; a loaded machine
+/// says so on stderr), and 10 s always.
+#[test]
+fn a_killed_launcher_leaves_no_namespace_and_no_process_within_1_s() {
+    let Some(Launched { _one, mut run, .. }) = launch("two_hosts_killed_launcher", &["--no-rt"])
+    else {
+        return;
+    };
+    let launcher = run.id();
+    // The run's progress, not a sleep: the reaper, both bridges, the controller and the plant.
+    let pids = [
+        launcher_child(&run, |args| args.contains(&b"funnelrt-reaper".as_slice())),
+        bridge_pid(&run, "controller"),
+        bridge_pid(&run, "plant"),
+        child_pid(&run, "controller"),
+        child_pid(&run, "plant"),
+    ];
+    let namespaces = [format!("frt{launcher}c"), format!("frt{launcher}p")]
+        .map(|n| std::path::Path::new("/run/netns").join(n));
+    assert!(
+        namespaces.iter().all(|n| n.exists()),
+        "the run's hosts exist before the kill: {namespaces:?}"
+    );
+    let probe = std::time::Instant::now();
+    let listed = std::process::Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let probe_ms = probe.elapsed().as_millis() as u64;
+    assert!(listed, "`ip netns list` runs");
+    run.kill().unwrap();
+    let killed = std::time::Instant::now();
+    let _ = run.wait();
+    let left = || {
+        let ns: Vec<_> = namespaces.iter().filter(|n| n.exists()).collect();
+        let procs: Vec<_> = pids.iter().filter(|&&p| alive(p)).collect();
+        (!ns.is_empty() || !procs.is_empty()).then(|| format!("{ns:?}, pids {procs:?}"))
+    };
+    while let Some(what) = left() {
+        assert!(
+            killed.elapsed() < std::time::Duration::from_secs(10),
+            "10 s after the launcher's SIGKILL still left: {what}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let gone_ms = killed.elapsed().as_secs_f64() * 1e3;
+    println!(
+        "launcher SIGKILLed: its namespaces and processes gone {gone_ms:.0} ms later (one `ip` \
+         took {probe_ms} ms before the kill)"
+    );
+    if common::load_guard(
+        "two_hosts: hosts gone within 1 s of the launcher's SIGKILL",
+        "ms to start one `ip` process",
+        probe_ms,
+        100,
+    ) {
+        assert!(gone_ms < 1000.0, "gone only {gone_ms:.0} ms after the kill");
+    }
 }

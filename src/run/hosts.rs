@@ -3,7 +3,8 @@
 //! share nothing) joined by a veth pair, the plant's host also in a time namespace whose
 //! `CLOCK_MONOTONIC` runs [`PLANT_CLOCK_AHEAD_S`] ahead, so that no code can lean on a shared
 //! clock unnoticed. Needs root. Everything is removed when [`Hosts`] is dropped: at the end, on
-//! failure, and after Ctrl-C (the launcher's loops see the signal and return).
+//! failure, and after Ctrl-C (the launcher's loops see the signal and return); a launcher killed
+//! outright leaves the removal to a reaper process that outlives it ([`Reaper`]).
 
 use std::fs::File;
 use std::os::fd::{AsRawFd as _, RawFd};
@@ -40,6 +41,73 @@ struct Host {
 pub struct Hosts {
     controller: Host,
     plant: Host,
+    /// The reaper that removes both hosts if the launcher dies without dropping this
+    /// ([`Reaper`]).
+    reaper: Option<Reaper>,
+}
+
+/// How long the reaper lets the processes left in the hosts end on their own (the SIGTERM of
+/// their parent-death signal) before it SIGKILLs them and removes the namespaces (s).
+const REAPER_GRACE_S: f64 = 0.4;
+
+/// What the reaper runs (`sh -c`, the two namespace names as `$1` and `$2`, the grace in ns as
+/// `$3`): it blocks on its stdin, a pipe whose only writer is the launcher, so the read returns
+/// at the launcher's end however it ends (SIGKILL included; Ctrl-C and hang-up are ignored, the
+/// launcher handles those); then it waits up to the grace for the processes left in either
+/// namespace, SIGKILLs those still there, and removes both namespaces. After a normal end [`Hosts`] has removed
+/// them already and the script finds nothing.
+const REAPER_SCRIPT: &str = r#"trap '' INT HUP
+read -r _
+end=$(( $(date +%s%N) + $3 ))
+while :; do
+  pids=$(ip netns pids "$1" 2>/dev/null; ip netns pids "$2" 2>/dev/null)
+  [ -z "$pids" ] && break
+  [ "$(date +%s%N)" -ge "$end" ] && break
+  sleep 0.02
+done
+[ -n "$pids" ] && kill -9 $pids 2>/dev/null
+ip netns del "$1" 2>/dev/null
+ip netns del "$2" 2>/dev/null
+exit 0"#;
+
+/// A process that outlives a killed launcher and removes its hosts: the network namespaces
+/// are bind mounts under /run/netns that no process death removes, and the parent-death signal
+/// of the processes in them ends those but not the mounts. Started before the namespaces are
+/// created, without the parent-death signal, holding the read end of a pipe the launcher writes
+/// to ([`REAPER_SCRIPT`]).
+struct Reaper {
+    child: Child,
+    /// The launcher's end of the pipe: dropping it (or the launcher's death) starts the reaper.
+    pipe: Option<std::process::ChildStdin>,
+}
+
+impl Reaper {
+    fn start(controller: &str, plant: &str) -> anyhow::Result<Self> {
+        let grace_ns = (REAPER_GRACE_S * 1e9).round() as u64;
+        let mut child = Command::new("sh")
+            .args(["-c", REAPER_SCRIPT, "funnelrt-reaper", controller, plant])
+            .arg(grace_ns.to_string())
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| {
+                anyhow::anyhow!("--two-hosts: cannot start the hosts' reaper (sh): {e}")
+            })?;
+        let pipe = child.stdin.take();
+        Ok(Self { child, pipe })
+    }
+
+    /// Lets the reaper run (its hosts removed already) and waits for it, at most 2 s.
+    fn finish(&mut self) {
+        drop(self.pipe.take());
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        while matches!(self.child.try_wait(), Ok(None)) && std::time::Instant::now() < until {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 fn ip(args: &[&str]) -> anyhow::Result<()> {
@@ -100,21 +168,24 @@ impl Hosts {
         }
         remove_stale();
         let pid = std::process::id();
+        let (controller, plant) = (format!("frt{pid}c"), format!("frt{pid}p"));
+        let reaper = Some(Reaper::start(&controller, &plant)?);
         let hosts = Self {
             controller: Host {
-                netns: format!("frt{pid}c"),
-                link: format!("frt{pid}c"),
+                netns: controller.clone(),
+                link: controller,
                 addr: "10.213.0.1",
                 clock_ahead_s: 0,
                 joined: None,
             },
             plant: Host {
-                netns: format!("frt{pid}p"),
-                link: format!("frt{pid}p"),
+                netns: plant.clone(),
+                link: plant,
                 addr: "10.213.0.2",
                 clock_ahead_s: PLANT_CLOCK_AHEAD_S,
                 joined: None,
             },
+            reaper,
         };
         // From here on, Drop removes whatever was created.
         let (c, p) = (&hosts.controller, &hosts.plant);
@@ -230,6 +301,9 @@ impl Drop for Hosts {
     fn drop(&mut self) {
         for h in [&self.controller, &self.plant] {
             let _ = ip(&["netns", "del", &h.netns]);
+        }
+        if let Some(mut reaper) = self.reaper.take() {
+            reaper.finish();
         }
     }
 }
