@@ -11,7 +11,8 @@
 //! whose first resumed sample has been measured at up to 1.5 N·m (`docs/faults.md` §5).
 //! Longer pauses (500 ms, 1 s) leave the prescribed funnel during the pause itself; the law
 //! re-plans its reference at the resume and keeps the loop, with a suspended interval reported
-//! and exit code 3, but its first samples exceed the goal's 0.5 N·m (`docs/faults.md` §5).
+//! and exit code 3, within the goal's 0.5 N·m where nothing but the pause disturbed the loop
+//! (`docs/faults.md` §5).
 //! A controller or a plant killed 2 s in still leaves the run's recording and the kill's time,
 //! and the launcher says which log it rebuilt run.csv from.
 
@@ -26,10 +27,11 @@ use std::time::{Duration, Instant};
 /// a 200 ms pause gave 1078 N·m).
 const MAX_INPUT: f64 = 0.5;
 
-/// The largest ‖u‖ (N·m) asserted from a 500 ms or 1 s pause on: the re-planned reference's
-/// first samples measured in process at 0.93–1.03 N·m (`tests/law_gap.rs`), above the goal's
-/// [`MAX_INPUT`]; before the plan, 5.3 N·m and a lost loop.
-const REPLANNED_INPUT: f64 = 1.5;
+/// The largest ‖u‖ (N·m) asserted from a 500 ms or 1 s pause on: the goal's [`MAX_INPUT`].
+/// In process the re-planned reference with the widening chosen again on the plan takes
+/// 0.12–0.22 N·m (`tests/law_gap.rs`); with the old widening 0.93–1.03 N·m, before the plan
+/// 5.3 N·m and a lost loop.
+const REPLANNED_INPUT: f64 = MAX_INPUT;
 
 /// When the pause starts: this plant time (s) answered by the controller.
 const PAUSE_AT: f64 = 4.0;
@@ -250,6 +252,13 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);
     let max_u = max_input_from(&o.out, PAUSE_AT);
+    common::say(&format!(
+        "{test}: max ‖u‖ from {PAUSE_AT} s on {max_u:.3} N·m, max ‖e‖ {} m, {} stale cycles \
+         (the pause's own {})",
+        o.summary["max_e"],
+        o.stale_cycles,
+        paused.own_stale_cycles(pause_ms)
+    ));
     if !common::load_guard(
         &format!(
             "hil_outage: the loop kept with ‖u‖ ≤ {REPLANNED_INPUT} N·m after a {pause_ms} ms pause"
