@@ -606,6 +606,21 @@ struct RunArgs {
     /// the default).
     #[arg(long, default_value = "hybrid")]
     wait: WaitMode,
+    /// With --wait hybrid: the controller spins this many µs before each deadline instead of
+    /// min(80 us, T/10), 0 to 40 % of the period (`funnelrt controller --spin-us`; the 10 kHz
+    /// mode of docs/benchmarks.md).
+    #[arg(long)]
+    spin_us: Option<f64>,
+    /// With --wait hybrid: the plant spins this many µs before each of its two waits per period
+    /// (state out, input in) instead of min(80 us, T/10), 0 to 40 % of the period (`funnelrt
+    /// plant --spin-us`).
+    #[arg(long)]
+    plant_spin_us: Option<f64>,
+    /// When the plant reads the newest input, as a fraction of the period after the
+    /// controller's deadline, 0.1 to 0.6 (`funnelrt plant --input-phase`) [default: 0.25; 0.5
+    /// with --two-hosts].
+    #[arg(long)]
+    input_phase: Option<f64>,
     /// Keep both processes SCHED_OTHER, without mlockall.
     #[arg(long)]
     no_rt: bool,
@@ -756,6 +771,9 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         plant: args.plant.clone(),
         lock_step: args.lock_step,
         wait: args.wait,
+        spin_us: args.spin_us,
+        plant_spin_us: args.plant_spin_us,
+        input_phase: args.input_phase,
         no_rt: args.no_rt,
         services: args.services.clone(),
         cores: (0, 1),
@@ -807,6 +825,9 @@ fn default_run() -> anyhow::Result<()> {
         plant: PlantSelection::Ours(PlantChoice::Scenario),
         lock_step: false,
         wait: WaitMode::Hybrid,
+        spin_us: None,
+        plant_spin_us: None,
+        input_phase: None,
         no_rt: false,
         services: None,
         wait_for_restart: false,

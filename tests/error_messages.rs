@@ -75,3 +75,25 @@ fn iceoryx2_directory_of_another_user_is_explained_with_the_fix() {
         "{err}"
     );
 }
+
+#[test]
+fn a_hybrid_spin_over_forty_percent_of_the_period_is_refused_with_its_range() {
+    // 10 kHz: T = 100 µs, so at most 40 µs; refused before any port is opened.
+    let scenario = common::scenario("b-mismatch-10khz.toml");
+    for process in ["controller", "plant"] {
+        let out = common::funnelrt(&[
+            process,
+            scenario.to_str().unwrap(),
+            "--wait",
+            "hybrid",
+            "--spin-us",
+            "50",
+        ]);
+        let err = common::text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{process}: {err}");
+        assert!(
+            err.contains("--spin-us 50: allowed 0 to 40 (µs, 40 % of the period 100 µs)"),
+            "{process}: {err}"
+        );
+    }
+}

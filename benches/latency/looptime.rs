@@ -92,9 +92,10 @@ fn measure(spec: LoopSpec) -> Result<LoopResult, String> {
     let end = start + spec.duration_ns;
     let tail_from = end - spec.duration_ns / 10;
     let mut deadline = start;
+    let spin = realtime::hybrid_spin(Nanos(spec.period_ns));
     let mut prev_wake: Option<i64> = None;
     while deadline < end {
-        let wake = realtime::wait_until(Nanos(deadline), spec.mode, Nanos(spec.period_ns)).0;
+        let wake = realtime::wait_until(Nanos(deadline), spec.mode, spin).0;
         let late = wake - deadline;
         stats::record(&mut lateness, late);
         if deadline >= tail_from {

@@ -217,7 +217,7 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         sync.ping();
         next_ping = next_ping + config.ping_period;
         say_new_rejects(config.role, &stats, &mut said);
-        realtime::wait_until(next_ping, WaitMode::Sleep, config.ping_period);
+        realtime::wait_until(next_ping, WaitMode::Sleep, Nanos(0));
     };
     stop.store(true, Ordering::Release);
     let poll_result = poller

@@ -11,6 +11,7 @@ use crate::msg::{
 use crate::realtime::{self, WaitMode};
 use crate::recording::RecordingError;
 use crate::services::{self, ChannelPayload, Latest, SetupError};
+use crate::time::Nanos;
 
 /// How one process runs, as far as both processes agree (from [`crate::process_args`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -19,6 +20,9 @@ pub struct RuntimeConfig {
     pub prefix: String,
     /// How to wait for each deadline.
     pub wait: WaitMode,
+    /// How long a hybrid wait spins before each deadline; None: the default of the period,
+    /// [`realtime::hybrid_spin`].
+    pub hybrid_spin: Option<Nanos>,
     /// Core to pin to (None: not pinned).
     pub core: Option<usize>,
     /// Ask for SCHED_FIFO (and mlockall) at this priority; None: stay SCHED_OTHER.
@@ -28,6 +32,13 @@ pub struct RuntimeConfig {
 }
 
 impl RuntimeConfig {
+    /// How long a hybrid wait of a loop with `period` spins before each deadline: the tuned
+    /// value, or [`realtime::hybrid_spin`] of the period.
+    pub fn spin(&self, period: Nanos) -> Nanos {
+        self.hybrid_spin
+            .unwrap_or_else(|| realtime::hybrid_spin(period))
+    }
+
     /// Pins, raises and locks the calling process as configured (before its loop); prints
     /// each warning (what could not be applied) on stderr prefixed by `process`, and returns
     /// them for the report.

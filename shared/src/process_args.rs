@@ -4,8 +4,9 @@
 use std::path::PathBuf;
 
 use crate::process::RuntimeConfig;
-use crate::realtime::WaitMode;
+use crate::realtime::{HYBRID_SPIN_MAX_SHARE, WaitMode};
 use crate::services::DEFAULT_PREFIX;
+use crate::time::Nanos;
 use clap::Args;
 
 /// Services, output directory, core, waiting and scheduling of one process.
@@ -23,6 +24,10 @@ pub struct ProcessArgs {
     /// How to wait for each deadline: sleep, spin or hybrid.
     #[arg(long, default_value = "sleep")]
     pub wait: WaitMode,
+    /// With --wait hybrid: spin this many µs before each deadline instead of min(80 µs, T/10)
+    /// (0 to 40 % of the period T; the 10 kHz mode of docs/benchmarks.md tunes it).
+    #[arg(long)]
+    pub spin_us: Option<f64>,
     /// SCHED_FIFO priority (1..99), used when permitted.
     #[arg(long, default_value_t = 80)]
     pub priority: i32,
@@ -37,14 +42,30 @@ impl ProcessArgs {
         (!self.no_rt).then_some(self.priority)
     }
 
-    /// The runtime configuration these options say.
-    pub fn runtime(&self) -> RuntimeConfig {
-        RuntimeConfig {
+    /// The runtime configuration these options say for a loop with `period`; an error naming
+    /// `--spin-us` and its allowed range when the spin is out of it.
+    pub fn runtime(&self, period: Nanos) -> Result<RuntimeConfig, String> {
+        let hybrid_spin = match self.spin_us {
+            None => None,
+            Some(us) => {
+                let most = period.0 as f64 * 1e-3 * HYBRID_SPIN_MAX_SHARE;
+                if !(0.0..=most).contains(&us) {
+                    return Err(format!(
+                        "--spin-us {us}: allowed 0 to {most} (µs, {:.0} % of the period {} µs)",
+                        HYBRID_SPIN_MAX_SHARE * 100.0,
+                        period.0 as f64 * 1e-3
+                    ));
+                }
+                Some(Nanos((us * 1e3).round() as i64))
+            }
+        };
+        Ok(RuntimeConfig {
             prefix: self.services.clone(),
             wait: self.wait,
+            hybrid_spin,
             core: self.core,
             fifo_priority: self.fifo_priority(),
             out_dir: self.out.clone(),
-        }
+        })
     }
 }

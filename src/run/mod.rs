@@ -63,6 +63,12 @@ pub struct RunSettings {
     pub lock_step: bool,
     /// Wait mode of both processes.
     pub wait: WaitMode,
+    /// The controller's hybrid spin before each deadline (µs; None: its default).
+    pub spin_us: Option<f64>,
+    /// The plant's hybrid spin before each of its waits (µs; None: its default).
+    pub plant_spin_us: Option<f64>,
+    /// The plant's input phase (fraction of the period; None: 0.25, or 0.5 on two hosts).
+    pub input_phase: Option<f64>,
     /// Keep both processes SCHED_OTHER.
     pub no_rt: bool,
     /// Service prefix [default: `funnelrt/run<pid>`].
@@ -234,6 +240,9 @@ fn start_processes(
     let mut ctrl_cmd = process_command("controller")?;
     common(&mut ctrl_cmd, settings.cores.0);
     ctrl_cmd.args(["--controller", settings.controller.name()]);
+    if let Some(spin) = settings.spin_us {
+        ctrl_cmd.args(["--spin-us", &spin.to_string()]);
+    }
     if let Some(grace) = settings.stale_grace_periods {
         ctrl_cmd.args(["--stale-grace-periods", &grace.to_string()]);
     }
@@ -263,9 +272,14 @@ fn start_processes(
             no_rt: settings.no_rt,
             table,
         };
-        if two.is_some() {
+        if let Some(phase) = settings.input_phase {
+            ours.args(["--input-phase", &phase.to_string()]);
+        } else if two.is_some() {
             // The input's way across the link: half a period instead of a quarter.
             ours.args(["--input-phase", "0.5"]);
+        }
+        if let Some(spin) = settings.plant_spin_us {
+            ours.args(["--spin-us", &spin.to_string()]);
         }
         if settings.lock_step {
             ours.arg("--lock-step");

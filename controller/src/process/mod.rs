@@ -88,6 +88,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
 
     let rt_warnings = config.runtime.prepare("funnelrt-controller");
 
+    let spin = config.runtime.spin(period);
     let start = realtime::now() + period;
     let mut deadline = start;
     let end_reason;
@@ -106,7 +107,7 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
             end_reason = "no plant state arrived within the first-state timeout";
             break;
         }
-        let wake = realtime::wait_until(deadline, config.runtime.wait, period);
+        let wake = realtime::wait_until(deadline, config.runtime.wait, spin);
         if wake < deadline {
             // Woken early by a signal: go round and look at the flag.
             continue;

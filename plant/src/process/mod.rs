@@ -182,7 +182,7 @@ fn wait_for_controller<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         realtime::wait_until(
             realtime::now() + Nanos(1_000_000),
             WaitMode::Sleep,
-            Nanos(1_000_000),
+            Nanos(0),
         );
     }
     None
@@ -210,17 +210,18 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
 ) -> String {
     let period = lp.period();
     let wait = config.runtime.wait;
+    let spin = config.runtime.spin(period);
     let mut had_input = false;
     let mut p0 = first;
     let mut sessions = lp.counters().sessions;
     for k in 0..=steps {
         let intended = p0 + period.times(k as i64);
-        realtime::wait_until(intended, wait, period);
+        realtime::wait_until(intended, wait, spin);
         if realtime::termination_requested() {
             return "termination signal".into();
         }
         if config.stall.is_some_and(|s| s.withholds(k)) {
-            realtime::wait_until(intended + config.lead + config.input_delay, wait, period);
+            realtime::wait_until(intended + config.lead + config.input_delay, wait, spin);
             match lp.apply_and_step(intended, realtime::now(), k < steps) {
                 Ok(_) => continue,
                 Err(e) => return format!("plant step {k} failed: {e}"),
@@ -245,7 +246,7 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         if published - intended > Nanos(period.0 / 4) {
             periods.overruns += 1;
         }
-        realtime::wait_until(intended + config.lead + config.input_delay, wait, period);
+        realtime::wait_until(intended + config.lead + config.input_delay, wait, spin);
         if realtime::termination_requested() {
             return "termination signal".into();
         }
@@ -311,8 +312,8 @@ fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     timeout: Nanos,
     periods: &mut Periods,
 ) -> String {
-    let period = lp.period();
-    realtime::wait_until(first, config.runtime.wait, period);
+    let spin = config.runtime.spin(lp.period());
+    realtime::wait_until(first, config.runtime.wait, spin);
     for k in 0..=steps {
         if realtime::termination_requested() {
             return "termination signal".into();
@@ -331,7 +332,7 @@ fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
                     timeout.0 as f64 * 1e-9
                 );
             }
-            realtime::wait_until(now + LOCK_STEP_POLL, WaitMode::Sleep, LOCK_STEP_POLL);
+            realtime::wait_until(now + LOCK_STEP_POLL, WaitMode::Sleep, Nanos(0));
         }
         if let Err(e) = lp.apply_and_step(published, realtime::now(), k < steps) {
             return format!("plant step {k} failed: {e}");

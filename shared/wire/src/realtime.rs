@@ -100,8 +100,15 @@ pub const HYBRID_SPIN_MAX: Nanos = Nanos(80_000);
 /// the other process's wake-ups, too little.
 pub const HYBRID_SPIN_PERIOD_DIVISOR: i64 = 10;
 
-/// How long [`WaitMode::Hybrid`] spins before each deadline of a loop with `period`:
-/// min([`HYBRID_SPIN_MAX`], T / [`HYBRID_SPIN_PERIOD_DIVISOR`]), never negative.
+/// The largest share of a period a tuned hybrid spin (`--spin-us`) may take before one
+/// deadline: 40 %. The plant waits twice per period, so it spins at most 80 % of its core and
+/// leaves at least a fifth of every period to the rest of the machine: with SCHED_FIFO and no
+/// RT throttling, a spin that never ended on both cores at once would starve it.
+pub const HYBRID_SPIN_MAX_SHARE: f64 = 0.4;
+
+/// How long [`WaitMode::Hybrid`] spins before each deadline of a loop with `period` by default:
+/// min([`HYBRID_SPIN_MAX`], T / [`HYBRID_SPIN_PERIOD_DIVISOR`]), never negative. A process
+/// started with `--spin-us` spins that long instead (at most [`HYBRID_SPIN_MAX_SHARE`] of T).
 pub fn hybrid_spin(period: Nanos) -> Nanos {
     Nanos(
         HYBRID_SPIN_MAX
@@ -159,17 +166,18 @@ fn spin_until(deadline: Nanos) {
 }
 
 /// Waits until the absolute time `deadline` on [`now`]'s clock and returns the wake-up time.
-/// `period` is the loop's period, which sizes the hybrid spin ([`hybrid_spin`]). A deadline in
+/// `spin` is how long [`WaitMode::Hybrid`] spins before the deadline (the loop's
+/// [`hybrid_spin`] of its period, or a tuned value; ignored by the other modes). A deadline in
 /// the past returns at once. A termination signal ends the wait early.
 ///
 /// # Allocation
 /// None.
-pub fn wait_until(deadline: Nanos, mode: WaitMode, period: Nanos) -> Nanos {
+pub fn wait_until(deadline: Nanos, mode: WaitMode, spin: Nanos) -> Nanos {
     match mode {
         WaitMode::Sleep => sleep_until(deadline),
         WaitMode::Spin => spin_until(deadline),
         WaitMode::Hybrid => {
-            sleep_until(deadline - hybrid_spin(period));
+            sleep_until(deadline - spin);
             spin_until(deadline);
         }
     }
