@@ -40,7 +40,9 @@
 //! linearizes it along the reference (z' ≈ A z + B_y y + B_dy y' + B_ddy y'' around a sample).
 
 use funnelrt_shared::model::car::Car;
-use funnelrt_shared::model::dynamics::{AffineDynamics, DynamicsError, StateTerms};
+use funnelrt_shared::model::dynamics::{
+    AffineDynamics, DynamicsError, MomentumRatePartials, StateTerms,
+};
 use funnelrt_shared::model::fivebar::{FiveBar, idx};
 use funnelrt_shared::model::linalg::{solve, solve_vector};
 use funnelrt_shared::model::{Matrix, Model, Vector};
@@ -241,9 +243,42 @@ impl<const N: usize, const K: usize> InternalCoordinates<N, K> {
         accel: &Vector<N>,
     ) -> Vector<K> {
         match &terms.momentum_rate_partials {
-            Some(partials) => self.momentum * partials.rate(accel),
+            Some(partials) => self.selected_momentum_rate(partials, accel),
             None => self.momentum_rate_derivative(model, q, v, accel),
         }
+    }
+
+    /// N ṗ = N (drift + (∂p/∂v) a) from the momentum-rate partials, over N's non-zero columns
+    /// only (on B one row of five: the law selects those rows of the partials,
+    /// [`Self::momentum_rows`], and the others are zero): each selected row's sum in the order
+    /// of nalgebra's products (j = 0, 1, …), so for finite accelerations the result is the full
+    /// product `N * partials.rate(a)` without its 5×5 product and the rows N multiplies by zero
+    /// (`docs/benchmarks.md`, fifth pass; the recordings are compared there).
+    ///
+    /// # Allocation
+    /// None.
+    fn selected_momentum_rate(
+        &self,
+        partials: &MomentumRatePartials<N>,
+        accel: &Vector<N>,
+    ) -> Vector<K> {
+        let mut out = Vector::<K>::zeros();
+        for (k, slot) in out.iter_mut().enumerate() {
+            let mut sum = 0.0;
+            for i in 0..N {
+                let n = self.momentum[(k, i)];
+                if n == 0.0 {
+                    continue;
+                }
+                let mut row = 0.0;
+                for j in 0..N {
+                    row += partials.velocity_jacobian[(i, j)] * accel[j];
+                }
+                sum += n * (partials.drift[i] + row);
+            }
+            *slot = sum;
+        }
+        out
     }
 
     /// The N×N matrix [G; h'; C] at q and the position residual [g; h − y; C q − c − η1].
@@ -606,5 +641,28 @@ mod tests {
             "{}",
             determinant(&a)
         );
+    }
+
+    #[test]
+    fn the_selected_momentum_rate_is_the_full_products_bit_for_bit() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/b-nominal.toml");
+        let scenario = funnelrt_shared::scenario::Scenario::load(path).unwrap();
+        let funnelrt_shared::scenario::System::FiveBar { model, rest, .. } = scenario.system else {
+            panic!("B is a five-bar")
+        };
+        let coords = InternalCoordinates::fivebar(&model);
+        let q0 = rest;
+        for step in 0..40 {
+            let x = step as f64 * 0.37;
+            let q = q0 + Vector::<5>::from_fn(|i, _| 0.05 * (x + i as f64).sin());
+            let v = Vector::<5>::from_fn(|i, _| 0.8 * (1.3 * x - i as f64).cos());
+            let accel = Vector::<5>::from_fn(|i, _| 20.0 * (0.7 * x + 2.0 * i as f64).sin());
+            // The law's evaluation (only N's rows) and the full one give the same number.
+            let rows = StateTerms::of_rows(&model, &q, &v, coords.momentum_rows());
+            let full = StateTerms::of(&model, &q, &v);
+            let want = coords.momentum * full.momentum_rate_partials.unwrap().rate(&accel);
+            let got = coords.selected_momentum_rate(&rows.momentum_rate_partials.unwrap(), &accel);
+            assert_eq!(got[0].to_bits(), want[0].to_bits(), "{got} against {want}");
+        }
     }
 }
