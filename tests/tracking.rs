@@ -10,10 +10,7 @@ use clap::ValueEnum as _;
 use funnelrt::record::{Sample, SampleSink};
 use funnelrt::simulate::run_loop;
 use funnelrt_controller::choice::ControllerChoice;
-use funnelrt_plant::initial::fivebar_initial;
-use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
-use funnelrt_shared::scenario::{Scenario, System};
-use funnelrt_shared::timing::Timing;
+use funnelrt_shared::scenario::Scenario;
 
 mod common;
 
@@ -44,21 +41,11 @@ impl SampleSink<5, 2> for Compare {
 fn compare(choice: ControllerChoice) -> Compare {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/b-mismatch.toml");
     let s = Scenario::load(path).unwrap();
-    let System::FiveBar { model, plant, rest } = s.system.clone() else {
-        panic!("five-bar")
-    };
     let best = common::BestFiveBarLaw::of(&s);
     let setup = common::BestFiveBarLaw { choice, ..best };
     let mut law = setup.build(&s);
     // B-mismatch starts at rest with a tip offset, not on the table's initial state.
-    let (q, v) = fivebar_initial(&model, &plant, &rest, &s.plant.initial, None).unwrap();
-    let timing = Timing::of(&s);
-    let mut plant = SimulatedPlant::new(
-        plant,
-        &PlantConfig::from_spec(&s.plant),
-        PlantState { t: timing.t0, q, v },
-    )
-    .unwrap();
+    let (mut plant, timing) = common::fivebar_plant_at_start(&s);
     let mut sink = Compare::default();
     run_loop(
         &mut plant,

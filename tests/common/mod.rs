@@ -402,3 +402,33 @@ pub fn wait_for_plant_time(prefix: &str, t: f64) {
         std::thread::sleep(Duration::from_millis(1));
     }
 }
+
+/// The simulated five-bar plant of `scenario` at its initial state (`plant.initial`: at rest
+/// with a tip offset, not on the table's initial state) and the scenario's timing.
+pub fn fivebar_plant_at_start(
+    scenario: &funnelrt_shared::scenario::Scenario,
+) -> (
+    funnelrt_plant::SimulatedPlant<funnelrt_shared::model::fivebar::FiveBar, 5, 2, 2>,
+    funnelrt_shared::timing::Timing,
+) {
+    let funnelrt_shared::scenario::System::FiveBar { model, plant, rest } = scenario.system.clone()
+    else {
+        panic!("{}: not a five-bar scenario", scenario.path.display())
+    };
+    let (q, v) = funnelrt_plant::initial::fivebar_initial(
+        &model,
+        &plant,
+        &rest,
+        &scenario.plant.initial,
+        None,
+    )
+    .unwrap();
+    let timing = funnelrt_shared::timing::Timing::of(scenario);
+    let plant = funnelrt_plant::SimulatedPlant::new(
+        plant,
+        &funnelrt_plant::PlantConfig::from_spec(&scenario.plant),
+        funnelrt_plant::PlantState { t: timing.t0, q, v },
+    )
+    .unwrap();
+    (plant, timing)
+}

@@ -668,8 +668,14 @@ where
         if let Some(start) = probe {
             let error = start.error[0].norm();
             let rho = self.funnel.radius(start.t0);
+            let p_norm = start.outputs.row(M - 1).norm();
+            let c = super::certificate::funnel_growth_rate(&self.funnel);
             for split in PLAN_SPLITS {
-                if error >= PLAN_FILL * (1.0 - split) * rho {
+                let fill = PLAN_FILL * (1.0 - split) * rho;
+                // No plan inside the envelope can start on the measured χ where the undershoot
+                // it needs exceeds what the envelope allows (`PlannedStart::undershoot_need`).
+                let need = PlannedStart::undershoot_need(start.chi, start.lambda, p_norm, fill, c);
+                if error >= fill || need.is_nan() || need > 1.0 {
                     continue;
                 }
                 let growth_share = PlannedStart::growth_share(&self.funnel, start.t0, split);

@@ -337,6 +337,40 @@ mod tests {
         assert!(Replan::choose_within(&s, PLAN_INPUT, |_| 0.9 * d0).is_none());
     }
 
+    /// The undershoot bound of §5d (`PlannedStart::undershoot_need`): a plan inside the envelope
+    /// E e^{−c s} starts its unstable mode at most at |p| E/(λ + c); every plan found for a
+    /// growing measured χ obeys it (need ≤ 1, up to the check points), the plans stop before
+    /// it, and a χ beyond it has no plan.
+    #[test]
+    fn no_plan_inside_an_envelope_starts_beyond_the_undershoot_bound() {
+        use crate::funnel::start::PlannedStart;
+        let (e, c) = (8e-3, 3.0);
+        let envelope = |t: f64| e * (-c * t).exp();
+        let p_norm = start().outputs.row(1).norm();
+        let mut planned = 0;
+        for k in 1..=40 {
+            let mut s = start();
+            s.error[1] = Vector::<2>::zeros();
+            s.chi = 1.5e-5 * k as f64;
+            let need = PlannedStart::undershoot_need(s.chi, s.lambda, p_norm, e, c);
+            let Some(plan) = Replan::choose_within(&s, 10.0, envelope) else {
+                continue;
+            };
+            planned += 1;
+            assert!((plan.at(s.t0).chi[0] - s.chi).abs() < 1e-9);
+            assert!(
+                need <= 1.0,
+                "chi {}: planned beyond the bound, {need}",
+                s.chi
+            );
+        }
+        assert!(planned >= 10, "only {planned} of 40 planned");
+        let mut beyond = start();
+        beyond.error[1] = Vector::<2>::zeros();
+        beyond.chi = 1.01 * p_norm * e / (beyond.lambda + c);
+        assert!(Replan::choose_within(&beyond, 10.0, envelope).is_none());
+    }
+
     /// A larger error needs a longer plan for the same input.
     #[test]
     fn a_larger_error_is_planned_over_a_longer_time() {

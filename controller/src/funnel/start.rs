@@ -105,6 +105,18 @@ impl PlannedStart {
         (1.0 - split) * funnel.radius(t0) * (-funnel_growth_rate(funnel) * s.max(0.0)).exp()
     }
 
+    /// The necessary condition of a plan's undershoot (`docs/funnel-feedback.md` §5d): a plan
+    /// with ‖d(t0 + s)‖ ≤ E e^{−c s} for all s ≥ 0 has |pᵀd| ≤ |p| E e^{−c s}, so its unstable
+    /// mode's bounded solution χ_p(t0) = −∫ e^{−λ s} pᵀd(t0 + s) ds is at most |p| E/(λ + c) in
+    /// magnitude. Returns |χ(t0)| (λ + c)/(|p| E): above 1, no plan of any shape inside the
+    /// envelope E e^{−c s} can start on the measured χ (`p_norm` = |p|, `envelope` = E).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn undershoot_need(chi: f64, lambda: f64, p_norm: f64, envelope: f64, c: f64) -> f64 {
+        chi.abs() * (lambda + c) / (p_norm * envelope)
+    }
+
     /// sup_t ρ̃′/ρ̃ / c for the law's radius ρ̃ = ρ_y − (1 − F′) ρ_y(t0) e^{−c (t − t0)} of the
     /// share `split` = F′, on a grid of [`GROWTH_POINTS`] times over 20 time constants
     /// (ρ̃′ = ρ_y′ + c w e^{−c s} in closed form; after that the excess is below e^{−20·c·τ_max}
