@@ -393,15 +393,27 @@ impl RunVerdict {
                         let envelope = plan["envelope_share"].as_f64().unwrap_or(f64::NAN);
                         let input = plan["demanded_input"].as_f64().unwrap_or(f64::NAN);
                         let growth = plan["growth_share"].as_f64().unwrap_or(f64::NAN);
+                        // The chains run on F′ ρ_y: a drift in level units is 1/F′ larger,
+                        // so the sampled criterion's drift term asks a rate 1/F′ higher
+                        // (docs/funnel-feedback.md §5d, "the rate of a planned start";
+                        // estimated: found by the falsification, two ff+fb draws at 125 and
+                        // 160 Hz covered and failed without it).
+                        let sampled = certificate.map(|c| &c["sampled"]);
+                        let rate = sampled.and_then(|s| s["rate_hz"].as_f64());
+                        let lowest = sampled.and_then(|s| s["lowest_admissible_rate_hz"].as_f64());
+                        let needed_rate = lowest.unwrap_or(f64::NAN) / factor;
+                        let fast_enough = rate.unwrap_or(f64::NAN) >= needed_rate;
                         let feasible =
                             envelope <= PLAN_FILL && input <= PLAN_START_INPUT && growth <= 1.0;
-                        claim.holds = claim.holds && feasible;
+                        claim.holds = claim.holds && feasible && fast_enough;
                         format!(
                             "first sample: planned start, law's share F' {factor:.2} of the \
                              prescribed funnel, plan {:.3} s filling {envelope:.3} of the rest \
                              (needs <= {PLAN_FILL}), input {input:.3} (needs <= {PLAN_START_INPUT}), \
-                             growth {growth:.3} of c (needs <= 1), largest level share {share:.3}",
-                            plan["duration"].as_f64().unwrap_or(f64::NAN)
+                             growth {growth:.3} of c (needs <= 1), largest level share {share:.3}, \
+                             rate {:.1} Hz (needs >= the lowest admissible / F' = {needed_rate:.1} Hz)",
+                            plan["duration"].as_f64().unwrap_or(f64::NAN),
+                            rate.unwrap_or(f64::NAN)
                         )
                     } else if fits && factor > 1.0 {
                         format!(

@@ -516,26 +516,33 @@ fn a_falsify_row_carries_the_verdict_the_certificate_gives_the_draws_own_scenari
     assert!(judged > 0, "no row reached the certificate");
 }
 
+/// Draw `index` of the wide falsify sweep of `s` with `seed`, as the sweep runs it (the drawn
+/// plant, disturbances, noise, rate and start), without the adaptive bias, whose claim (B)
+/// would refuse the run on its own.
+fn unbiased_falsified_draw(s: &Scenario, seed: u64, index: usize) -> Scenario {
+    let ranges = s.sweep.as_ref().unwrap().ranges(RangeSet::Wide).unwrap();
+    let d = funnelrt::sweep::draw::falsified(
+        draw(ranges, seed, index, true),
+        seed,
+        s.funnel.eps0,
+        true,
+        ranges.falsify_disturbance.as_ref(),
+    );
+    let mut drawn = falsified_scenario(s, ranges, &d).unwrap();
+    drawn.plant.initial = InitialState::TipOffset {
+        tip_offset: d.offset,
+    };
+    drawn.control.adaptive_bias = None;
+    drawn
+}
+
 /// The regression of a covered-but-failed draw (issue 23): B-mismatch wide falsify seed 1 draw
 /// 619, a 15.4 mm start with a distal-link step, was certified covered and the tip left the
 /// funnel (min margin -0.30, no level breached): the widened start now makes (I) refuse it.
 #[test]
 fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
     let s = load("b-mismatch.toml");
-    let ranges = s.sweep.as_ref().unwrap().ranges(RangeSet::Wide).unwrap();
-    let d = funnelrt::sweep::draw::falsified(
-        draw(ranges, 1, 619, true),
-        1,
-        s.funnel.eps0,
-        true,
-        ranges.falsify_disturbance.as_ref(),
-    );
-    let mut drawn = falsified_scenario(&s, ranges, &d).unwrap();
-    drawn.plant.initial = InitialState::TipOffset {
-        tip_offset: d.offset,
-    };
-    // Without the adaptive bias, whose claim (B) would refuse the run on its own.
-    drawn.control.adaptive_bias = None;
+    let drawn = unbiased_falsified_draw(&s, 1, 619);
     let dir = out_dir("sweep-falsify-619");
     let summary =
         funnelrt::simulate::simulate_scenario(&drawn, ControllerChoice::Fb, &dir).unwrap();
@@ -562,4 +569,47 @@ fn a_covered_but_failed_falsify_draw_is_refused_or_holds() {
         initial["holds"], false,
         "the 15 mm start needs widened level funnels: {initial}"
     );
+}
+
+/// The regression of two covered-but-failed draws of the planned start (§5d of
+/// `docs/funnel-feedback.md`): B-mismatch wide falsify seed 2, draws 23 and 187, planned starts
+/// 9.9 and 11.0 mm off near ±y at 160 and 125 Hz, were covered under ff+fb and breached the
+/// levels (21 and 374 samples; the second left the funnel). The chains of a planned start run
+/// on F′ ρ_y, so claim (I) asks the rate to be the lowest admissible one over F′, and refuses
+/// both.
+#[test]
+fn planned_starts_at_a_rate_too_low_for_their_share_are_refused_or_hold() {
+    let s = load("b-mismatch.toml");
+    for index in [23, 187] {
+        let drawn = unbiased_falsified_draw(&s, 2, index);
+        let dir = out_dir(&format!("sweep-falsify-planned-{index}"));
+        let summary =
+            match funnelrt::simulate::simulate_scenario(&drawn, ControllerChoice::FfFb, &dir) {
+                Ok(summary) => summary,
+                Err(funnelrt::simulate::SimError::Run { summary, .. }) => *summary,
+                Err(e) => panic!("draw {index}: {e}"),
+            };
+        let certificate = summary.certificate.as_ref().unwrap();
+        assert!(
+            certificate["initial"]["plan"].is_object(),
+            "draw {index}: not a planned start {}",
+            certificate["initial"]
+        );
+        let covered = certificate["covered"].as_bool() == Some(true);
+        let held = summary.first_exit.is_none() && summary.funnel_breaches == 0;
+        assert!(
+            !covered || held,
+            "draw {index}: covered, but first exit {:?}, {} level breaches",
+            summary.first_exit,
+            summary.funnel_breaches
+        );
+        let initial = certificate["run"]["claims"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["hypothesis"].as_str().unwrap().starts_with("(I)"))
+            .expect("claim (I)")
+            .clone();
+        assert_eq!(initial["holds"], false, "draw {index}: {initial}");
+    }
 }
