@@ -193,7 +193,9 @@ fn planned_hold_and_the_rest_is_refused(
 /// every level and the loop; where the start can be planned inside the prescribed funnel
 /// (§5d) the run is covered and holds the prescribed funnel, elsewhere (the widened start of
 /// §5c) it is not covered. Measured: 60°, 90°, 240°, 270° planned (F′ = 0.3), the other eight
-/// directions refused (the plan's non-minimum-phase undershoot leaves the plan's share).
+/// directions refused (the plan's non-minimum-phase undershoot leaves the plan's share; at 0°,
+/// 150°, 180° and 330° beyond the undershoot bound of §5d, so that no plan of any shape fits at
+/// F′ = 0.3).
 #[test]
 fn b_mismatch_started_half_a_funnel_off_is_covered_where_planned_and_keeps_every_level() {
     let (eps0, runs) = b_mismatch_in_twelve_directions_with(0.5, false);
