@@ -19,6 +19,7 @@ use funnelrt_bridge::Role;
 use funnelrt_bridge::cli::{BridgeArgs, ZenohArgs};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::bvp::BvpOptions;
+use funnelrt_controller::feedforward::phase::rest_phase;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
 use funnelrt_controller::run_table::FeedforwardOptions;
@@ -740,6 +741,7 @@ fn say_line(line: &str) {
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
+    zero_dynamics_phase(&scenario, args.controller, false)?;
     let out = args.out.clone().unwrap_or_else(|| {
         let mut dir = default_out_dir(&scenario, args.controller);
         dir.as_mut_os_string().push("-rt");
@@ -837,6 +839,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         // Checked whatever the controller: a table given is a table meant to be used.
         FeedforwardTable::read_for_scenario(table, &scenario)?;
     }
+    zero_dynamics_phase(&scenario, args.controller, args.json)?;
     let print = |summary: &funnelrt::record::Summary| -> anyhow::Result<()> {
         let wrote = format!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
         if args.json {
@@ -860,6 +863,35 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             Err(e).with_context(|| format!("simulating {}", args.scenario.display()))
         }
     }
+}
+
+/// Setup's phase of the zero dynamics (`docs/mechanisms.md`): the eigenvalues at the initial
+/// rest, printed with the feedforward and the law they fit (on stderr when stdout carries
+/// JSON), and for the funnel laws (`fb`, `ff+fb`) checked against `[control] law`: a law that
+/// does not fit, or a phase no law fits, is refused before the table and the law are built. A
+/// linearization that fails is said and left to the feedforward, whose error names it.
+fn zero_dynamics_phase(
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    json: bool,
+) -> anyhow::Result<()> {
+    let say = |line: &str| {
+        if json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
+    match rest_phase(scenario) {
+        Ok(phase) => {
+            say(&phase.describe());
+            if matches!(controller, ControllerChoice::Fb | ControllerChoice::FfFb) {
+                phase.check_law(scenario.control.law, &scenario.path.display().to_string())?;
+            }
+        }
+        Err(e) => say(&format!("zero dynamics at rest: not linearized ({e})")),
+    }
+    Ok(())
 }
 
 fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {

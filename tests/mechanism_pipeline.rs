@@ -198,3 +198,168 @@ fn c_mismatch_on_arm3_xml_leaves_the_funnel_with_ff_alone_and_holds_it_with_fb_a
         fb.max_e
     );
 }
+
+/// The arm's zero dynamics at rest in closed form, from the rods alone (independent of the
+/// file's tree walk): with the output point (at `site` m along link 3 from joint 3) held still,
+/// joint 3's row of M q̈ = f (no motor, no loop) linearizes at rest to m s² + d3 s + k3 = 0, with
+/// m = e3ᵀ M(q0) t and t the direction of q that keeps the point still, t3 = 1. Roots (re, im),
+/// largest real part first.
+fn arm3_zero_dynamics(site: f64) -> [(f64, f64); 2] {
+    let (l, m, k3, d3) = ([0.30, 0.30, 0.15], [1.0, 0.8, 0.2], 0.05, 0.002);
+    let q0 = [0.3, 1.2, 0.0];
+    let th = [q0[0], q0[0] + q0[1], q0[0] + q0[1] + q0[2]];
+    let perp = |a: f64| [-a.sin(), a.cos()];
+    // ∂p/∂q_k of a point at `along` on link `link`: the links from k to it turn about joint k.
+    let column = |link: usize, along: f64, k: usize| -> [f64; 2] {
+        if k > link {
+            return [0.0, 0.0];
+        }
+        let mut c = [0.0, 0.0];
+        for (j, lj) in l.iter().enumerate().take(link).skip(k) {
+            let u = perp(th[j]);
+            c = [c[0] + lj * u[0], c[1] + lj * u[1]];
+        }
+        let u = perp(th[link]);
+        [c[0] + along * u[0], c[1] + along * u[1]]
+    };
+    let mut mass = [[0.0; 3]; 3];
+    for i in 0..3 {
+        let inertia = m[i] * l[i] * l[i] / 12.0;
+        for (r, row) in mass.iter_mut().enumerate() {
+            for (c, entry) in row.iter_mut().enumerate() {
+                let (jr, jc) = (column(i, l[i] / 2.0, r), column(i, l[i] / 2.0, c));
+                let turns = f64::from(u8::from(r <= i && c <= i));
+                *entry += m[i] * (jr[0] * jc[0] + jr[1] * jc[1]) + inertia * turns;
+            }
+        }
+    }
+    let h = [column(2, site, 0), column(2, site, 1), column(2, site, 2)];
+    // [h0 h1] (t1, t2) = −h2 by Cramer's rule.
+    let det = h[0][0] * h[1][1] - h[1][0] * h[0][1];
+    let t1 = (-h[2][0] * h[1][1] + h[1][0] * h[2][1]) / det;
+    let t2 = (-h[0][0] * h[2][1] + h[2][0] * h[0][1]) / det;
+    let inertia = mass[2][0] * t1 + mass[2][1] * t2 + mass[2][2];
+    let disc = d3 * d3 - 4.0 * inertia * k3;
+    let re = -d3 / (2.0 * inertia);
+    if disc >= 0.0 {
+        let w = disc.sqrt() / (2.0 * inertia).abs();
+        [(re + w, 0.0), (re - w, 0.0)]
+    } else {
+        let w = (-disc).sqrt() / (2.0 * inertia).abs();
+        [(re, w), (re, -w)]
+    }
+}
+
+#[test]
+fn setup_detects_the_zero_dynamics_phase_of_b_and_of_the_arm_with_its_eigenvalues() {
+    use funnelrt_controller::feedforward::phase::{PhaseKind, rest_phase};
+    let phase = |name: &str| {
+        let s =
+            Scenario::load(root().join("scenarios").join(name)).unwrap_or_else(|e| panic!("{e}"));
+        rest_phase(&s).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    // B: the saddle of docs/benchmark-systems.md (+11.7, −7.4 1/s), and the built-in model's to 1e-6.
+    let file = phase("b-mismatch-file.toml");
+    let builtin = phase("b-mismatch.toml");
+    eprintln!("B from fivebar.xml: {}", file.describe());
+    eprintln!("B built in:         {}", builtin.describe());
+    assert_eq!(file.kind, PhaseKind::Saddle);
+    assert_eq!(file.eigenvalues.len(), 2);
+    assert!(
+        (file.eigenvalues[0].0 - 11.7).abs() < 0.05,
+        "{:?}",
+        file.eigenvalues
+    );
+    assert!(
+        (file.eigenvalues[1].0 + 7.4).abs() < 0.05,
+        "{:?}",
+        file.eigenvalues
+    );
+    for (a, b) in file.eigenvalues.iter().zip(&builtin.eigenvalues) {
+        assert!(relative(a.0, b.0) < 1e-6, "{a:?} against {b:?}");
+    }
+    // The arm: the rods' closed form, tip (a saddle) and midpoint (stable, complex).
+    for (name, site, kind) in [
+        ("c-nominal.toml", 0.15, PhaseKind::Saddle),
+        ("c-mismatch.toml", 0.15, PhaseKind::Saddle),
+        ("c-midpoint.toml", 0.09, PhaseKind::MinimumPhase),
+    ] {
+        let ours = phase(name);
+        let closed = arm3_zero_dynamics(site);
+        eprintln!("{name}: {} (closed form {closed:?})", ours.describe());
+        assert_eq!(ours.kind, kind, "{name}");
+        for (a, b) in ours.eigenvalues.iter().zip(&closed) {
+            assert!(
+                (a.0 - b.0).abs() < 1e-6 * (1.0 + b.0.abs())
+                    && (a.1 - b.1).abs() < 1e-6 * (1.0 + b.1.abs()),
+                "{name}: {a:?} against the closed form {b:?}"
+            );
+        }
+    }
+}
+
+/// Runs `choice` on scenario `name`, the summary also when the run left the funnel.
+fn summary_of(name: &str, choice: ControllerChoice) -> funnelrt::record::Summary {
+    let s = Scenario::load(root().join("scenarios").join(name)).unwrap_or_else(|e| panic!("{e}"));
+    let out = out_dir(&format!("{name}-{}", choice.name()));
+    let summary = match simulate_scenario(&s, choice, &out) {
+        Ok(summary) => summary,
+        Err(funnelrt::simulate::SimError::Run { summary, .. }) => *summary,
+        Err(e) => panic!("{name} {}: {e}", choice.name()),
+    };
+    eprintln!(
+        "{name} {}: max |e| {:.7e} m, min margin {:.4}, breaches {}, certificate {}",
+        choice.name(),
+        summary.max_e,
+        summary.min_margin,
+        summary.funnel_breaches,
+        summary
+            .certificate
+            .as_ref()
+            .map_or("none".into(), |c| c.to_string())
+    );
+    summary
+}
+
+#[test]
+fn c_nominal_with_ff_plus_fb_tracks_the_arms_tip_to_a_micrometre() {
+    let both = summary_of("c-nominal.toml", ControllerChoice::FfFb);
+    assert!(both.max_e <= 1e-6, "max |e| {} m", both.max_e);
+    assert_eq!(both.funnel_breaches, 0);
+}
+
+#[test]
+fn simulate_prints_the_phase_and_refuses_a_law_that_does_not_fit_it() {
+    let dir = common::out_dir("mechanism_phase_law");
+    let text = std::fs::read_to_string(root().join("scenarios/c-midpoint.toml")).unwrap();
+    let changed = text
+        .replace("law = \"minimum-phase\"", "law = \"non-minimum-phase\"")
+        .replace(
+            "../mechanisms/",
+            &format!("{}/mechanisms/", root().display()),
+        );
+    assert_ne!(changed, text);
+    let scenario = dir.join("wrong-law.toml");
+    std::fs::write(&scenario, changed).unwrap();
+    let out = common::funnelrt(&[
+        "simulate",
+        scenario.to_str().unwrap(),
+        "--controller",
+        "fb",
+        "--out",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = (common::text(&out.stdout), common::text(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{stdout}{stderr}");
+    assert!(
+        stdout.contains("zero dynamics at rest: eigenvalues -8.667±18.927i 1/s"),
+        "{stdout}"
+    );
+    for wanted in [
+        "wrong-law.toml",
+        "law = \"non-minimum-phase\"",
+        "set law = \"minimum-phase\"",
+    ] {
+        assert!(stderr.contains(wanted), "`{wanted}` not in {stderr}");
+    }
+}

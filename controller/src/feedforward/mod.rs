@@ -26,6 +26,7 @@ pub mod banded;
 pub mod boundary;
 pub mod bvp;
 pub mod forward;
+pub mod phase;
 
 use std::time::Instant;
 
