@@ -329,6 +329,15 @@ fn c_nominal_with_ff_plus_fb_tracks_the_arms_tip_to_a_micrometre() {
 }
 
 #[test]
+fn c_midpoint_is_held_by_the_minimum_phase_law_with_and_without_the_feedforward() {
+    for choice in [ControllerChoice::Fb, ControllerChoice::FfFb] {
+        let s = summary_of("c-midpoint.toml", choice);
+        assert!(s.min_margin > 0.0, "{} holds the funnel", choice.name());
+        assert_eq!(s.funnel_breaches, 0, "{}", choice.name());
+    }
+}
+
+#[test]
 fn simulate_prints_the_phase_and_refuses_a_law_that_does_not_fit_it() {
     let dir = common::out_dir("mechanism_phase_law");
     let text = std::fs::read_to_string(root().join("scenarios/c-midpoint.toml")).unwrap();

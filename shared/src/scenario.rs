@@ -168,6 +168,11 @@ pub struct ControlSpec {
     /// Which funnel law `fb` and `ff+fb` run. Default `minimum-phase`.
     #[serde(default)]
     pub law: FeedbackLaw,
+    /// Whether the minimum-phase law decouples its input through the nominal high-frequency
+    /// gain S(q) = h'(q) W(q): u_fb = −k α(‖w‖²) S(q)⁻¹ w, for MIMO outputs whose S has no
+    /// positive definite symmetric part (`docs/funnel-feedback.md` §2). Default false.
+    #[serde(default)]
+    pub decouple: bool,
     /// Time scale ω of the non-minimum-phase chain (1/s): the derivative of order j of the new
     /// output enters its funnel variable divided by ωʲ. Default 1.
     #[serde(default = "default_time_scale")]
@@ -426,6 +431,7 @@ impl Default for ControlSpec {
             rate_hz: default_rate(),
             gain: default_gain(),
             law: FeedbackLaw::default(),
+            decouple: false,
             time_scale: default_time_scale(),
             alpha_max: default_alpha_max(),
             level0_bound: None,

@@ -7,7 +7,8 @@
 //!
 //! MIMO with N(s) = −s, which needs the high-frequency gain S = h' W of
 //! [`AffineDynamics`] to have a positive definite symmetric part along the reference
-//! ([`check_minimum_phase`]). y is measured; y' = h'(q) v is formed from the measured (q, v)
+//! ([`check_minimum_phase`]), or, decoupled (`[control] decouple`), u_fb = −k α(‖w‖²) S(q)⁻¹ w
+//! with an invertible S. y is measured; y' = h'(q) v is formed from the measured (q, v)
 //! through the controller's nominal kinematics. Only ϕ itself enters the law (no derivative
 //! of ϕ).
 
@@ -15,6 +16,7 @@ use nalgebra::Cholesky;
 
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::dynamics::AffineDynamics;
+use funnelrt_shared::model::linalg::solve_vector;
 use funnelrt_shared::model::{Matrix, Model, Vector};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
@@ -22,6 +24,10 @@ use funnelrt_shared::signals::{Command, ControlStatus, Measurement, Tracking};
 use super::feedback_command;
 use super::gain::{FunnelCounters, FunnelGain};
 use crate::ControlLaw;
+use crate::internal::condition_number;
+
+/// Largest condition number of S the decoupled law accepts along the reference.
+pub const MAX_DECOUPLING_CONDITION: f64 = 1e6;
 
 /// Why the minimum-phase law does not apply to a model along its reference.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -46,6 +52,19 @@ pub enum AssumptionError {
         /// S there, row by row.
         gain: Vec<f64>,
     },
+    /// The decoupled law's S is (nearly) singular: S⁻¹ w is not defined.
+    #[error(
+        "t = {t} s: the high-frequency gain S = {gain:?} (row-major) has condition number \
+         {condition:.3e} (allowed < 1e6): [control] decouple = true needs an invertible S"
+    )]
+    GainSingular {
+        /// Reference time (s).
+        t: f64,
+        /// S there, row by row.
+        gain: Vec<f64>,
+        /// Its condition number.
+        condition: f64,
+    },
     /// The internal dynamics along the reference have an eigenvalue with positive real part.
     #[error(
         "t = {t} s: the internal dynamics are unstable (eigenvalue {eigenvalue:.4} 1/s): the \
@@ -66,14 +85,36 @@ pub fn check_minimum_phase<const N: usize, const L: usize, const M: usize>(
     model: &impl Model<N, L, M>,
     states: impl IntoIterator<Item = (f64, Vector<N>, Vector<N>, f64)>,
 ) -> Result<(), AssumptionError> {
+    check_minimum_phase_with(model, states, false)
+}
+
+/// [`check_minimum_phase`] for the law with or without decoupling: `decoupled` asks for an
+/// invertible S (Frobenius condition number below [`MAX_DECOUPLING_CONDITION`]) instead of S + Sᵀ > 0,
+/// since the decoupled law's high-frequency gain is S S⁻¹ = I on the nominal model.
+pub fn check_minimum_phase_with<const N: usize, const L: usize, const M: usize>(
+    model: &impl Model<N, L, M>,
+    states: impl IntoIterator<Item = (f64, Vector<N>, Vector<N>, f64)>,
+    decoupled: bool,
+) -> Result<(), AssumptionError> {
     for (t, q, v, eigenvalue) in states {
         let dyn_ = AffineDynamics::evaluate(model, &q, &v, &Vector::<N>::zeros())
             .map_err(|source| AssumptionError::Dynamics { t, source })?;
-        let sym: Matrix<M, M> = (dyn_.gain + dyn_.gain.transpose()) * 0.5;
-        let margin = Matrix::<M, M>::identity() * (1e-12 * dyn_.gain.norm());
-        if Cholesky::new(sym - margin).is_none() {
-            let gain = dyn_.gain.transpose().iter().copied().collect();
-            return Err(AssumptionError::GainNotPositiveDefinite { t, gain });
+        let gain = || dyn_.gain.transpose().iter().copied().collect();
+        if decoupled {
+            let condition = condition_number(&dyn_.gain);
+            if condition.is_nan() || condition >= MAX_DECOUPLING_CONDITION {
+                return Err(AssumptionError::GainSingular {
+                    t,
+                    gain: gain(),
+                    condition,
+                });
+            }
+        } else {
+            let sym: Matrix<M, M> = (dyn_.gain + dyn_.gain.transpose()) * 0.5;
+            let margin = Matrix::<M, M>::identity() * (1e-12 * dyn_.gain.norm());
+            if Cholesky::new(sym - margin).is_none() {
+                return Err(AssumptionError::GainNotPositiveDefinite { t, gain: gain() });
+            }
         }
         if eigenvalue >= 0.0 || eigenvalue.is_nan() {
             return Err(AssumptionError::NotMinimumPhase { t, eigenvalue });
@@ -96,6 +137,8 @@ pub struct MinimumPhaseParams<Mo, const N: usize, const L: usize, const M: usize
     pub gain: f64,
     /// α with its saturation.
     pub alpha: FunnelGain,
+    /// Whether u_fb is decoupled through the nominal S(q)⁻¹ ([`MinimumPhaseFunnel::decoupled`]).
+    pub decouple: bool,
 }
 
 /// What the step changes: the warning counters, the last levels and the first breach.
@@ -139,9 +182,19 @@ where
                 funnel,
                 gain,
                 alpha,
+                decouple: false,
             },
             state: MinimumPhaseState::default(),
         }
+    }
+
+    /// The law with u_fb = −k α(‖w‖²) S(q)⁻¹ w (`decouple`), S = h'(q) W(q) the nominal
+    /// high-frequency gain at the measured state: the plant then sees the gain S_true S⁻¹ ≈ I,
+    /// which a MIMO output whose own S has no positive definite symmetric part needs. Call
+    /// [`check_minimum_phase_with`] with `decoupled = true` first.
+    pub fn decoupled(mut self, decouple: bool) -> Self {
+        self.params.decouple = decouple;
+        self
     }
 
     /// How often the boundary behaviour was used so far.
@@ -198,7 +251,21 @@ where
         let e0 = e * phi;
         let w = de * phi + self.alpha.scaled_vector(&e0, status);
         state.last_levels = [e0.norm_squared(), w.norm_squared()];
-        let u_fb = self.alpha.scaled_vector(&w, status) * -self.gain;
+        let mut u_fb = self.alpha.scaled_vector(&w, status) * -self.gain;
+        if self.decouple {
+            // S(q) at the measured state; a state where it cannot be formed or inverted is a
+            // bad measurement (the command falls back to the safe behaviour).
+            let solved = AffineDynamics::evaluate(&self.model, &meas.q, &meas.v, &Vector::zeros())
+                .ok()
+                .and_then(|d| solve_vector(&d.gain, &u_fb));
+            match solved {
+                Some(x) if x.iter().all(|c| c.is_finite()) => u_fb = x,
+                _ => {
+                    status.insert(ControlStatus::BAD_MEASUREMENT);
+                    u_fb = Vector::zeros();
+                }
+            }
+        }
         (u_fb, Some(Tracking { e, funnel: radius }))
     }
 }

@@ -12,7 +12,7 @@ use funnelrt_shared::table::{FeedforwardTable, TableError, TableSample};
 
 use super::certificate::{Certificate, FunnelSizing, LevelBounds, SampledCriterion};
 use super::gain::{FunnelCounters, FunnelGain};
-use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase};
+use super::minimum_phase::{AssumptionError, MinimumPhaseFunnel, check_minimum_phase_with};
 use super::non_minimum_phase::{
     ChainDesign, ChainSizingError, NonMinimumPhaseFunnel, NonMinimumPhaseParams,
     SampledCriterionError,
@@ -249,19 +249,22 @@ where
                     .unwrap_or(f64::INFINITY);
                 (s.t, s.q, s.v, eig)
             });
-            check_minimum_phase(model, states).map_err(|source| {
+            check_minimum_phase_with(model, states, c.decouple).map_err(|source| {
                 FeedbackSetupError::Assumption {
                     file: file.clone(),
                     source,
                 }
             })?;
-            Ok(FunnelFeedback::MinimumPhase(MinimumPhaseFunnel::new(
-                model.clone(),
-                *reference,
-                scenario.funnel,
-                c.gain,
-                FunnelGain::new(c.alpha_max),
-            )))
+            Ok(FunnelFeedback::MinimumPhase(
+                MinimumPhaseFunnel::new(
+                    model.clone(),
+                    *reference,
+                    scenario.funnel,
+                    c.gain,
+                    FunnelGain::new(c.alpha_max),
+                )
+                .decoupled(c.decouple),
+            ))
         }
         FeedbackLaw::NonMinimumPhase => {
             let schedule = NewOutputSchedule::build_designed(
