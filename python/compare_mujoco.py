@@ -1,5 +1,8 @@
 #!/usr/bin/env python3
-"""Open-loop agreement of the MuJoCo five-bar with our DAE plant (docs/plants.md).
+"""Open-loop agreement of MuJoCo with our DAE plant (docs/plants.md): the five-bar of
+python/fivebar_mujoco.py for `model = "fivebar"`, the scenario's own file for `model =
+"PATH.xml"` (python/mjcf_mujoco.py, the nominal file: run it on a scenario whose plant is the
+model).
 
 Runs `funnelrt simulate SCENARIO --controller ff` (our DAE plant, projected RK4, under the
 feedforward u_ff alone), then feeds the recorded input, held over each period, to the MuJoCo
@@ -25,6 +28,7 @@ import tomllib
 import numpy as np
 
 import fivebar_mujoco as fm
+import mjcf_mujoco
 
 # The alternatives of docs/plants.md: (timestep, integrator, solref, solimp).
 LOOSE = (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's default solimp
@@ -41,23 +45,29 @@ SWEEP = [
 ]
 
 
-def load_run(path):
-    """(t, u, y, q0, v0) of a run.csv."""
+def load_run(path, n, m):
+    """(t, u, y, q0, v0) of a run.csv of a model with n coordinates and m inputs."""
     with open(path) as fh:
         rows = list(csv.DictReader(fh))
     col = lambda name: np.array([float(r[name]) for r in rows])
     t = col("t")
-    u = np.stack([col(f"u{i}") for i in range(1, fm.M + 1)], axis=1)
-    y = np.stack([col(f"y{i}") for i in range(1, fm.M + 1)], axis=1)
-    q0 = np.array([float(rows[0][f"q{i}"]) for i in range(1, fm.N + 1)])
-    v0 = np.array([float(rows[0][f"v{i}"]) for i in range(1, fm.N + 1)])
+    u = np.stack([col(f"u{i}") for i in range(1, m + 1)], axis=1)
+    y = np.stack([col(f"y{i}") for i in range(1, m + 1)], axis=1)
+    q0 = np.array([float(rows[0][f"q{i}"]) for i in range(1, n + 1)])
+    v0 = np.array([float(rows[0][f"v{i}"]) for i in range(1, n + 1)])
     return t, u, y, q0, v0
 
 
-def compare(scenario, run, settings):
+def simulator(scenario_path, scenario, settings):
+    """MuJoCo's model of the scenario's nominal mechanism with `settings`."""
+    if mjcf_mujoco.is_file_model(scenario):
+        return mjcf_mujoco.FileMujoco(mjcf_mujoco.file_path(scenario_path, scenario), {}, **settings)
+    return fm.FiveBarMujoco(fm.params_of(scenario, nominal=True), fm.spring_rest_angle(scenario), **settings)
+
+
+def compare(sim, run):
     """The figures of one MJCF setting against the recorded DAE run."""
     t, u, y, q0, v0 = run
-    sim = fm.FiveBarMujoco(fm.params_of(scenario, nominal=True), fm.spring_rest_angle(scenario), **settings)
     sim.set_state(q0, v0, t[0])
     tip_diff, gap, step_s = 0.0, 0.0, 0.0
     for k in range(len(t)):
@@ -65,10 +75,9 @@ def compare(scenario, run, settings):
         gap = max(gap, sim.loop_gap())
         if k + 1 < len(t):
             before = time.perf_counter()
-            sim.step(u[k], np.zeros(fm.N), t[k + 1] - t[k])
+            sim.step(u[k], np.zeros(len(q0)), t[k + 1] - t[k])
             step_s += time.perf_counter() - before
     return {
-        **settings,
         "horizon_s": float(t[-1] - t[0]),
         "max_tip_diff_m": tip_diff,
         "max_loop_gap_m": gap,
@@ -92,13 +101,14 @@ def main() -> int:
     if sim.returncode != 0:
         print(f"compare_mujoco.py: funnelrt simulate failed: {sim.stderr.strip()}", file=sys.stderr)
         return 1
-    run = load_run(os.path.join(work, "run.csv"))
     if args.sweep:
         cases = [dict(timestep=h, integrator=i, solref=r, solimp=s) for h, i, r, s in SWEEP]
     else:
         cases = [fm.settings_from(args)]
     for settings in cases:
-        print(json.dumps(compare(scenario, run, settings)), flush=True)
+        sim = simulator(args.scenario, scenario, settings)
+        run = load_run(os.path.join(work, "run.csv"), len(sim.q()), len(sim.data.ctrl))
+        print(json.dumps({**settings, **compare(sim, run)}), flush=True)
     return 0
 
 

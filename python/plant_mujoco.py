@@ -1,8 +1,11 @@
 #!/usr/bin/env python3
-"""Benchmark B (five-bar with elastic tool) simulated by MuJoCo, as a real-time plant speaking
-docs/protocol.md behind the unchanged Rust controller.
+"""MuJoCo as a real-time plant speaking docs/protocol.md behind the unchanged Rust controller:
+the scenario's own mechanism file for `model = "PATH.xml"` (python/mjcf_mujoco.py: the file the
+controller's model was read from, [plant.params] applied by element name and attribute, the
+MJCF settings below written into it; coordinates are the file's, MuJoCo's own), or benchmark B
+(five-bar with elastic tool) for `model = "fivebar"`.
 
-The MJCF is generated from the scenario's parameters (python/fivebar_mujoco.py: cranks, distal
+For benchmark B the MJCF is generated from the scenario's parameters (python/fivebar_mujoco.py: cranks, distal
 links, the loop closed by a `connect` equality, the tool on a hinge with the spring and damper,
 the tip as a site, no gravity) and stepped with MuJoCo's own integrator (settings and their
 measured accuracy: docs/plants.md), one `mj_step(..., nstep)` call per control period. Timing,
@@ -28,6 +31,7 @@ import tomllib
 import numpy as np
 
 import fivebar_mujoco as fm
+import mjcf_mujoco
 import protocol_plant as proto
 
 PROGRAM = "plant_mujoco.py"
@@ -37,13 +41,13 @@ def floats(text: str):
     return [float(x) for x in text.split(",")]
 
 
-class MujocoFiveBar:
-    """The protocol's model object (python/protocol_plant.py) around a FiveBarMujoco."""
+class MujocoPlant:
+    """The protocol's model object (python/protocol_plant.py) around a FiveBarMujoco or a
+    FileMujoco (n coordinates, m inputs)."""
 
-    n, m = fm.N, fm.M
-
-    def __init__(self, sim, q0, v0, t0, disturbances, noise):
+    def __init__(self, sim, n, m, q0, v0, t0, disturbances, noise):
         self.sim = sim
+        self.n, self.m = n, m
         self.disturbances = disturbances
         self.q_std = noise.get("q_std", 0.0)
         self.y_std = noise.get("y_std", 0.0)
@@ -76,7 +80,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     proto.add_arguments(ap)
     ap.add_argument("--plant", default="scenario", choices=["scenario", "nominal", "perturbed", "disturbed", "noisy"])
-    ap.add_argument("--q0", type=floats, help="initial q (θ1,θ2,φ1,φ2,ψ in rad) [default: rest]")
+    ap.add_argument("--q0", type=floats, help="initial q (B: θ1,θ2,φ1,φ2,ψ in rad; a file: its joints) [default: rest]")
     ap.add_argument("--v0", type=floats, help="initial v (rad/s) [default: 0]")
     fm.add_setting_arguments(ap)
     args = ap.parse_args()
@@ -89,25 +93,39 @@ def main() -> int:
         return 2
     with open(args.scenario, "rb") as fh:
         sc = tomllib.load(fh)
-    if sc.get("model") != "fivebar":
-        print(f"{PROGRAM}: {args.scenario}: model must be \"fivebar\" (benchmark B)", file=sys.stderr)
+    file_model = mjcf_mujoco.is_file_model(sc)
+    if sc.get("model") != "fivebar" and not file_model:
+        print(f"{PROGRAM}: {args.scenario}: model must be \"fivebar\" (benchmark B) or a mechanism file \"PATH.xml\"",
+              file=sys.stderr)
         return 2
     plant_spec = sc.get("plant", {})
-    p = fm.params_of(sc, nominal=args.plant not in ("scenario", "perturbed"))
+    perturbed = args.plant in ("scenario", "perturbed")
     disturbances = plant_spec.get("disturbance", []) if args.plant in ("scenario", "disturbed") else []
     noise = plant_spec.get("noise", {}) if args.plant in ("scenario", "noisy") else {}
-    q0, v0 = fm.rest_state(sc, p)
+    settings = fm.settings_from(args)
+    if file_model:
+        path = mjcf_mujoco.file_path(args.scenario, sc)
+        try:
+            sim = mjcf_mujoco.FileMujoco(path, plant_spec.get("params", {}) if perturbed else {}, **settings)
+        except (OSError, ValueError) as e:
+            print(f"{PROGRAM}: {args.scenario}: {path}: {e}", file=sys.stderr)
+            return 2
+        n, m = sim.n, sim.m
+        q0, v0 = np.array(sc.get("rest", {}).get("q", [0.0] * n), dtype=float), np.zeros(n)
+    else:
+        p = fm.params_of(sc, nominal=not perturbed)
+        sim = fm.FiveBarMujoco(p, fm.spring_rest_angle(sc), **settings)
+        n, m = fm.N, fm.M
+        q0, v0 = fm.rest_state(sc, p)
     if args.q0 is not None:
         q0 = np.array(args.q0)
     if args.v0 is not None:
         v0 = np.array(args.v0)
-    if len(q0) != fm.N or len(v0) != fm.N:
-        print(f"{PROGRAM}: --q0 and --v0 need {fm.N} comma-separated numbers", file=sys.stderr)
+    if len(q0) != n or len(v0) != n:
+        print(f"{PROGRAM}: --q0 and --v0 need {n} comma-separated numbers", file=sys.stderr)
         return 2
-    settings = fm.settings_from(args)
-    sim = fm.FiveBarMujoco(p, fm.spring_rest_angle(sc), **settings)
     _, t0, _ = proto.grid(sc)
-    model = MujocoFiveBar(sim, q0, v0, t0 * 1e-9, disturbances, noise)
+    model = MujocoPlant(sim, n, m, q0, v0, t0 * 1e-9, disturbances, noise)
     extra = {"mujoco": {"version": mujoco.__version__, **settings}}
     code = proto.run(PROGRAM, iox, model, sc, args, extra_report=extra)
     if args.out:

@@ -1,16 +1,17 @@
 //! Which plant `funnelrt run` starts behind the controller (`--plant`), and how: our plant
 //! process with one of its variants, a recorded run replayed by it, or a plant in Python
-//! (`python/plant_mujoco.py`: benchmark B in MuJoCo; `python/plant_a1.py`: benchmark A). Every
+//! (`python/plant_mujoco.py`: benchmark B or the scenario's mechanism file in MuJoCo; `python/plant_a1.py`: benchmark A). Every
 //! one speaks docs/protocol.md; the controller is not told which it faces.
 
 use std::path::PathBuf;
 use std::process::{Child, Command};
 
-use funnelrt_plant::initial::fivebar_initial;
+use funnelrt_plant::initial::InitialStateOf;
 use funnelrt_plant::replay::ReplayPlant;
 use funnelrt_shared::model::{Vector, car, fivebar};
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
 use funnelrt_shared::table::FeedforwardTable;
+use funnelrt_shared::with_system;
 
 use funnelrt_plant::cli::PlantChoice;
 
@@ -22,7 +23,7 @@ pub const PYTHON_INSTALL: &str = "python3 -m pip install mujoco iceoryx2==0.9.3"
 pub enum PlantSelection {
     /// Our plant process (`funnelrt plant --plant CHOICE`).
     Ours(PlantChoice),
-    /// Benchmark B in MuJoCo (`python/plant_mujoco.py`), the scenario's plant.
+    /// MuJoCo (`python/plant_mujoco.py`): benchmark B or the scenario's mechanism file, the scenario's plant.
     Mujoco,
     /// Benchmark A in Python (`python/plant_a1.py`).
     Python,
@@ -116,8 +117,8 @@ pub fn check_selection(
             scenario_path.display()
         ),
         PlantSelection::Mujoco if car => anyhow::bail!(
-            "--plant mujoco is benchmark B (python/plant_mujoco.py): {} is not a five-bar \
-             scenario (for a car scenario: --plant python)",
+            "--plant mujoco is benchmark B or a mechanism file (python/plant_mujoco.py): {} is \
+             a car scenario (for a car scenario: --plant python)",
             scenario_path.display()
         ),
         PlantSelection::Python | PlantSelection::Mujoco => Ok(()),
@@ -194,11 +195,10 @@ pub fn plant_command(
             python_plant(launch, "plant_a1.py", "iceoryx2")
         }
         PlantSelection::Mujoco => {
-            let (q0, v0) = fivebar_initial_state(launch)?;
+            let (q0, v0) = mujoco_initial_state(launch)?;
             let mut cmd = python_plant(launch, "plant_mujoco.py", "iceoryx2, mujoco")?;
             // `--opt=value`: a value that starts with a minus sign is not taken for an option.
-            cmd.arg(format!("--q0={}", join(&q0)))
-                .arg(format!("--v0={}", join(&v0)));
+            cmd.arg(format!("--q0={q0}")).arg(format!("--v0={v0}"));
             Ok(cmd)
         }
     }
@@ -258,15 +258,17 @@ fn python_plant(launch: &PlantLaunch, script: &str, modules: &str) -> anyhow::Re
     Ok(cmd)
 }
 
-/// The initial state our plant process would start the scenario's five-bar plant from.
-fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vector<5>)> {
+/// The initial state our plant process would start the scenario's plant from, as the
+/// comma-separated `--q0` and `--v0` of `python/plant_mujoco.py` (benchmark B or a mechanism
+/// file; a car is refused).
+fn mujoco_initial_state(launch: &PlantLaunch) -> anyhow::Result<(String, String)> {
     let scenario = launch.scenario;
-    let System::FiveBar { model, plant, rest } = &scenario.system else {
+    if matches!(scenario.system, System::Car { .. }) {
         anyhow::bail!(
-            "--plant mujoco is benchmark B (python/plant_mujoco.py): {} is not a five-bar scenario",
+            "--plant mujoco is benchmark B or a mechanism file (python/plant_mujoco.py): {} is a car scenario",
             launch.scenario_path.display()
         );
-    };
+    }
     let table = match (&scenario.plant.initial, launch.table) {
         (InitialState::Feedforward, Some(path)) => {
             Some(FeedforwardTable::read_for_scenario(path, scenario)?)
@@ -278,13 +280,16 @@ fn fivebar_initial_state(launch: &PlantLaunch) -> anyhow::Result<(Vector<5>, Vec
         }
         _ => None,
     };
-    Ok(fivebar_initial(
-        model,
-        plant,
-        rest,
-        &scenario.plant.initial,
-        table.as_ref().map(|t| t.initial_state()),
-    )?)
+    with_system!(&scenario.system, |model, plant, rest| {
+        let (q0, v0) = InitialStateOf::initial_state(
+            model,
+            plant,
+            rest,
+            &scenario.plant.initial,
+            table.as_ref().map(|t| t.initial_state()),
+        )?;
+        Ok((join(&q0), join(&v0)))
+    })
 }
 
 /// Starts `cmd` as the plant.
