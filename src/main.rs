@@ -587,7 +587,8 @@ struct RunArgs {
     external_plant: bool,
     /// Which plant runs behind the controller: scenario, nominal, perturbed, disturbed,
     /// noisy (our plant process with the scenario's [plant] or one deviation of it alone);
-    /// mujoco (benchmark B simulated by MuJoCo, python/plant_mujoco.py); python (benchmark A
+    /// mujoco (benchmark B, or the scenario's mechanism file `model = "PATH.xml"`, simulated by
+    /// MuJoCo, python/plant_mujoco.py); python (benchmark A
     /// in Python, python/plant_a1.py); replay:<controller.csv|plant.csv> (our plant process
     /// publishing a recorded run's states in order at the rate: the measured states its law ran
     /// on, which make the same controller command bit for bit what it commanded, or the true

@@ -1,7 +1,7 @@
 //! Which plant `funnelrt run` starts behind the controller (`--plant`), and how: our plant
 //! process with one of its variants, a recorded run replayed by it, or a plant in Python
-//! (`python/plant_mujoco.py`: benchmark B or the scenario's mechanism file in MuJoCo; `python/plant_a1.py`: benchmark A). Every
-//! one speaks docs/protocol.md; the controller is not told which it faces.
+//! (`python/plant_mujoco.py`: benchmark B or the scenario's mechanism file in MuJoCo;
+//! `python/plant_a1.py`: benchmark A). Every one speaks docs/protocol.md; the controller is not told which it faces.
 
 use std::path::PathBuf;
 use std::process::{Child, Command};
