@@ -113,8 +113,13 @@ impl<const N: usize> Kin<N> {
         }
     }
 
-    /// The point with coordinates `local` in this frame.
+    /// The point with coordinates `local` in this frame. The frame's own origin (a hinge at
+    /// its body's origin, the common case) is the frame itself: no rotation to evaluate, which
+    /// saves two of the three sin/cos of a walk's hinge step.
     fn point<const SECOND: bool>(&self, local: DVec2) -> Self {
+        if local == DVec2::ZERO {
+            return *self;
+        }
         self.moved_by::<SECOND>(DVec2::from_angle(self.angle).rotate(local))
     }
 }
