@@ -742,7 +742,7 @@ fn say_line(line: &str) {
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    zero_dynamics_phase(&scenario, args.controller, false)?;
+    zero_dynamics_phase(&scenario, args.controller)?;
     let out = args.out.clone().unwrap_or_else(|| {
         let mut dir = default_out_dir(&scenario, args.controller);
         dir.as_mut_os_string().push("-rt");
@@ -840,7 +840,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         // Checked whatever the controller: a table given is a table meant to be used.
         FeedforwardTable::read_for_scenario(table, &scenario)?;
     }
-    zero_dynamics_phase(&scenario, args.controller, args.json)?;
+    zero_dynamics_phase(&scenario, args.controller)?;
     let print = |summary: &funnelrt::record::Summary| -> anyhow::Result<()> {
         let wrote = format!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
         if args.json {
@@ -867,22 +867,12 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
 }
 
 /// Setup's phase of the zero dynamics (`docs/mechanisms.md`): the eigenvalues at the initial
-/// rest, printed with the feedforward and the law they fit (on stderr when stdout carries
-/// JSON), and for the funnel laws (`fb`, `ff+fb`) checked against `[control] law`: a law that
+/// rest, printed on stderr with the other setup notes (stdout keeps the summary alone) with the
+/// feedforward and the law they fit, and for the funnel laws (`fb`, `ff+fb`) checked against `[control] law`: a law that
 /// does not fit, or a phase no law fits, is refused before the table and the law are built. A
 /// linearization that fails is said and left to the feedforward, whose error names it.
-fn zero_dynamics_phase(
-    scenario: &Scenario,
-    controller: ControllerChoice,
-    json: bool,
-) -> anyhow::Result<()> {
-    let say = |line: &str| {
-        if json {
-            eprintln!("{line}");
-        } else {
-            println!("{line}");
-        }
-    };
+fn zero_dynamics_phase(scenario: &Scenario, controller: ControllerChoice) -> anyhow::Result<()> {
+    let say = |line: &str| eprintln!("funnelrt: {line}");
     match rest_phase(scenario) {
         Ok(phase) => {
             say(&phase.describe());

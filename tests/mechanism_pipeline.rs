@@ -361,8 +361,8 @@ fn simulate_prints_the_phase_and_refuses_a_law_that_does_not_fit_it() {
     let (stdout, stderr) = (common::text(&out.stdout), common::text(&out.stderr));
     assert_eq!(out.status.code(), Some(1), "{stdout}{stderr}");
     assert!(
-        stdout.contains("zero dynamics at rest: eigenvalues -8.667±18.927i 1/s"),
-        "{stdout}"
+        stderr.contains("funnelrt: zero dynamics at rest: eigenvalues -8.667±18.927i 1/s"),
+        "{stderr}"
     );
     for wanted in [
         "wrong-law.toml",
