@@ -19,6 +19,7 @@ use funnelrt_bridge::Role;
 use funnelrt_bridge::cli::{BridgeArgs, ZenohArgs};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::feedforward::bvp::BvpOptions;
+use funnelrt_controller::feedforward::phase::rest_phase;
 use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
 use funnelrt_controller::run_table::FeedforwardOptions;
@@ -587,7 +588,8 @@ struct RunArgs {
     external_plant: bool,
     /// Which plant runs behind the controller: scenario, nominal, perturbed, disturbed,
     /// noisy (our plant process with the scenario's [plant] or one deviation of it alone);
-    /// mujoco (benchmark B simulated by MuJoCo, python/plant_mujoco.py); python (benchmark A
+    /// mujoco (benchmark B, or the scenario's mechanism file `model = "PATH.xml"`, simulated by
+    /// MuJoCo, python/plant_mujoco.py); python (benchmark A
     /// in Python, python/plant_a1.py); replay:<controller.csv|plant.csv> (our plant process
     /// publishing a recorded run's states in order at the rate: the measured states its law ran
     /// on, which make the same controller command bit for bit what it commanded, or the true
@@ -744,6 +746,7 @@ fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
 
 fn run(args: &RunArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
+    zero_dynamics_phase(&scenario, args.controller)?;
     let out = args.out.clone().unwrap_or_else(|| {
         let mut dir = default_out_dir(&scenario, args.controller);
         dir.as_mut_os_string().push("-rt");
@@ -847,6 +850,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         // Checked whatever the controller: a table given is a table meant to be used.
         FeedforwardTable::read_for_scenario(table, &scenario)?;
     }
+    zero_dynamics_phase(&scenario, args.controller)?;
     let print = |summary: &funnelrt::record::Summary| -> anyhow::Result<()> {
         let wrote = format!("wrote {}/{{run.csv,summary.json,plot.svg}}", out.display());
         if args.json {
@@ -870,6 +874,25 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             Err(e).with_context(|| format!("simulating {}", args.scenario.display()))
         }
     }
+}
+
+/// Setup's phase of the zero dynamics (`docs/mechanisms.md`): the eigenvalues at the initial
+/// rest, printed on stderr with the other setup notes (stdout keeps the summary alone) with the
+/// feedforward and the law they fit, and for the funnel laws (`fb`, `ff+fb`) checked against `[control] law`: a law that
+/// does not fit, or a phase no law fits, is refused before the table and the law are built. A
+/// linearization that fails is said and left to the feedforward, whose error names it.
+fn zero_dynamics_phase(scenario: &Scenario, controller: ControllerChoice) -> anyhow::Result<()> {
+    let say = |line: &str| eprintln!("funnelrt: {line}");
+    match rest_phase(scenario) {
+        Ok(phase) => {
+            say(&phase.describe());
+            if matches!(controller, ControllerChoice::Fb | ControllerChoice::FfFb) {
+                phase.check_law(scenario.control.law, &scenario.path.display().to_string())?;
+            }
+        }
+        Err(e) => say(&format!("zero dynamics at rest: not linearized ({e})")),
+    }
+    Ok(())
 }
 
 fn feedforward(args: &FeedforwardArgs) -> anyhow::Result<()> {
