@@ -33,23 +33,16 @@ def _point(value) -> str:
     return " ".join(repr(x) for x in values)
 
 
-def _named(root, tag: str, name: str):
-    for element in root.iter(tag):
-        if element.get("name") == name:
-            return element
-    raise ValueError(f"no <{tag}> named `{name}`")
-
-
 def apply_params(root, params: dict) -> None:
     """Applies `"ELEMENT.ATTRIBUTE" = value` changes (the keys funnelrt's scenario reader
     accepts, docs/mechanisms.md) to the parsed file."""
+    named = {e.get("name"): e for e in root.iter() if e.get("name") is not None}
     for key, value in params.items():
         name, _, attribute = key.partition(".")
-        names = {e.get("name"): e.tag for e in root.iter() if e.get("name") is not None}
-        tag = names.get(name)
-        if tag is None:
+        element = named.get(name)
+        if element is None:
             raise ValueError(f"{key}: no element named `{name}`")
-        element = _named(root, tag, name)
+        tag = element.tag
         if tag == "body" and attribute == "pos":
             element.set("pos", _point(value))
         elif tag == "body" and attribute == "inertial.pos":

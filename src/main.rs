@@ -882,7 +882,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
 /// does not fit, or a phase no law fits, is refused before the table and the law are built. A
 /// linearization that fails is said and left to the feedforward, whose error names it.
 fn zero_dynamics_phase(scenario: &Scenario, controller: ControllerChoice) -> anyhow::Result<()> {
-    let say = |line: &str| eprintln!("funnelrt: {line}");
+    let say = |line: &str| say_line(&format!("funnelrt: {line}"));
     match rest_phase(scenario) {
         Ok(phase) => {
             say(&phase.describe());

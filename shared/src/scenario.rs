@@ -153,6 +153,16 @@ pub enum FeedbackLaw {
     NonMinimumPhase,
 }
 
+impl FeedbackLaw {
+    /// The name a scenario file gives the law (`[control] law`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MinimumPhase => "minimum-phase",
+            Self::NonMinimumPhase => "non-minimum-phase",
+        }
+    }
+}
+
 /// Control settings shared by every controller.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -93,10 +93,18 @@ impl Default for GeneratorOptions {
     }
 }
 
+/// [`GeneratorReport::method`] of a table whose internal dynamics were integrated forward
+/// (stable zero dynamics).
+pub const FORWARD_METHOD: &str = "forward-rk4";
+
+/// [`GeneratorReport::method`] of a table from the boundary value problem of stable inversion
+/// (a saddle mode).
+pub const BVP_METHOD: &str = "bvp-lobatto3a";
+
 /// Figures of one generator run, for the final line of the CLI and the docs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GeneratorReport {
-    /// `forward-rk4` or `bvp-lobatto3a`.
+    /// [`FORWARD_METHOD`] or [`BVP_METHOD`].
     pub method: &'static str,
     /// Boundary conditions (empty for forward integration).
     pub boundary: String,
@@ -469,7 +477,7 @@ where
             .map(|(c, f)| (c - f).amax() / (1.0 + f.amax()))
             .fold(0.0, f64::max);
         let report = GeneratorReport {
-            method: "forward-rk4",
+            method: FORWARD_METHOD,
             boundary: String::new(),
             rms_residual: error,
             newton_residual: 0.0,
@@ -518,7 +526,7 @@ where
         let sol = bvp::solve(&mut system, &bc, mesh, guess, &opts.bvp, progress)?;
         let states = (0..=self.steps).map(|i| sol.eval(self.grid(i)).0).collect();
         let report = GeneratorReport {
-            method: "bvp-lobatto3a",
+            method: BVP_METHOD,
             boundary: opts.boundary.name(),
             rms_residual: sol.rms_residual,
             newton_residual: sol.newton_residual,

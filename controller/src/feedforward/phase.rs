@@ -18,7 +18,7 @@ use funnelrt_shared::scenario::{FeedbackLaw, Scenario, rest_output};
 use funnelrt_shared::with_system;
 use nalgebra::DMatrix;
 
-use super::{FeedforwardError, Inversion};
+use super::{BVP_METHOD, FORWARD_METHOD, FeedforwardError, Inversion};
 use crate::funnel::setup::InternalModel;
 use crate::internal::{InternalCoordinates, ZeroDynamics};
 
@@ -86,14 +86,6 @@ pub enum PhaseError {
     },
 }
 
-/// The scenario-file name of a law.
-fn law_name(law: FeedbackLaw) -> &'static str {
-    match law {
-        FeedbackLaw::MinimumPhase => "minimum-phase",
-        FeedbackLaw::NonMinimumPhase => "non-minimum-phase",
-    }
-}
-
 impl RestPhase {
     /// The phase of eigenvalues (re, im) (sorted here, largest real part first).
     pub fn of(mut eigenvalues: Vec<(f64, f64)>) -> Self {
@@ -127,8 +119,8 @@ impl RestPhase {
     /// The feedforward method this phase takes ([`super::GeneratorReport::method`]).
     pub fn feedforward_method(&self) -> &'static str {
         match self.kind {
-            PhaseKind::MinimumPhase => "forward-rk4",
-            _ => "bvp-lobatto3a",
+            PhaseKind::MinimumPhase => FORWARD_METHOD,
+            _ => BVP_METHOD,
         }
     }
 
@@ -161,9 +153,9 @@ impl RestPhase {
 
     /// The setup line: eigenvalues, phase, feedforward method and law.
     pub fn describe(&self) -> String {
-        let law = self.fitting_law().map_or("no funnel law fits".into(), |l| {
-            format!("law {}", law_name(l))
-        });
+        let law = self
+            .fitting_law()
+            .map_or("no funnel law fits".into(), |l| format!("law {}", l.name()));
         format!(
             "zero dynamics at rest: eigenvalues {} 1/s, {}: feedforward {}, {law}",
             self.eigenvalues_text(),
@@ -183,10 +175,10 @@ impl RestPhase {
             }),
             Some(fits) if fits != law => Err(PhaseError::LawDoesNotFit {
                 file: file.into(),
-                law: law_name(law),
+                law: law.name(),
                 phase: self.phase(),
                 eigenvalues: self.eigenvalues_text(),
-                fits: law_name(fits),
+                fits: fits.name(),
             }),
             Some(_) => Ok(()),
         }
