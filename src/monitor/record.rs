@@ -67,6 +67,16 @@ fn known(x: f64, digits: usize) -> String {
     }
 }
 
+/// `x` in the plain line's scientific notation, or `-` when not known (NaN): a stale or
+/// open-loop cycle measures no error, and its telemetry's `e_norm` and `funnel` are NaN.
+fn known_exp(x: f64) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.4e}")
+    }
+}
+
 /// The law's gains of `s`, comma-separated, without the unused slots (NaN); `none` when the
 /// law reports none.
 fn gains_field(s: &ControllerTelemetry) -> String {
@@ -96,13 +106,13 @@ pub fn plain_line(view: &View, late_max_us: f64) -> String {
         .plant
         .map_or("none".to_owned(), |p| plant_bits(p.status));
     format!(
-        "t={:.3} cycle={} e_norm={:.4e} funnel={:.4e} min_margin={} min_margin_t={} \
+        "t={:.3} cycle={} e_norm={} funnel={} min_margin={} min_margin_t={} \
          min_margin_over={} gains={} late_max_us={} late_p99_bin_us={} misses={} stale={} \
          rejected={} rejected_by={} status={} plant={} received={} missed={} coverage={:.4}",
         s.t.as_secs_f64(),
         s.seq,
-        s.e_norm,
-        s.funnel,
+        known_exp(s.e_norm),
+        known_exp(s.funnel),
         known(min_margin, 4),
         known(min_margin_t, 3),
         if view.covers_whole_run() {
@@ -205,5 +215,20 @@ mod tests {
         let line = plain_line(&view, 1.0);
         assert!(line.contains("gains=2.0000e0,5.0000e-1 "), "{line}");
         assert!(line.contains("min_margin_over=whole_run"), "{line}");
+    }
+
+    #[test]
+    fn a_cycle_without_a_measured_error_prints_dashes_not_nan() {
+        let mut view = View::default();
+        view.telemetry(&ControllerTelemetry {
+            seq: 4,
+            state_seq: 3,
+            e_norm: f64::NAN,
+            funnel: f64::NAN,
+            ..ControllerTelemetry::default()
+        });
+        let line = plain_line(&view, 1.0);
+        assert!(line.contains(" e_norm=- funnel=- "), "{line}");
+        assert!(!line.contains("NaN"), "{line}");
     }
 }
