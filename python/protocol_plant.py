@@ -1,7 +1,7 @@
 """The plant side of docs/protocol.md in Python, shared by every Python plant.
 
 What each plant supplies is a model object (dimensions, measure, truth, step); this module does
-the rest exactly as the Rust plant process (plant/src/process): the iceoryx2 0.9.3 ports with the
+the rest exactly as the Rust plant process (plant/process/src): the iceoryx2 0.9.3 ports with the
 settings of funnelrt_wire::services, the wait for the controller's first input and the
 alignment to its deadline grid (publish state k at D_k − T/4, read the newest input at
 D_k + T/4, hold it over [t_k, t_k + T)), the input checks (schema, dimension, finite, bound,
@@ -352,7 +352,7 @@ def step_time_summary(step_ns):
 
 
 def write_logs(out: str, n: int, m: int, rows, report: dict) -> None:
-    """plant.csv and plant.json in the format of plant/src/process/record.rs."""
+    """plant.csv and plant.json in the format of plant/process/src/record.rs."""
     os.makedirs(out, exist_ok=True)
     seqf = lambda s: "" if s == NO_SEQ else str(s)
     header = ["seq", "t_ns", "published_ns", "input_read_ns", "status", "input_seq", "answered_state_seq"]

@@ -24,7 +24,7 @@ use funnelrt_controller::feedforward::{BoundaryKind, GeneratorOptions};
 use funnelrt_controller::feedforward_law::LookupPoint;
 use funnelrt_controller::run_table::FeedforwardOptions;
 use funnelrt_controller::{cli as controller_cli, cli::ControllerArgs};
-use funnelrt_plant::cli::{self as plant_cli, PlantArgs, PlantChoice};
+use funnelrt_plant_process::cli::{self as plant_cli, PlantArgs, PlantChoice};
 use funnelrt_shared::console::say_line;
 use funnelrt_shared::realtime::WaitMode;
 use funnelrt_shared::scenario::Scenario;

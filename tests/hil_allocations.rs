@@ -11,8 +11,8 @@ use std::cell::Cell;
 
 use funnelrt_controller::process::{self as ctrl, ControllerLoop, LoopModel};
 use funnelrt_plant::initial::fivebar_initial;
-use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_plant_process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{SCHEMA_VERSION, StateMsg};
 use funnelrt_shared::scenario::{Scenario, System};

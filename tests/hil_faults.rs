@@ -14,7 +14,7 @@ mod common;
 
 use std::time::Duration;
 
-use funnelrt_plant::process::{PlantLog, read_plant_csv};
+use funnelrt_plant_process::{PlantLog, read_plant_csv};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, StateMsg};
 use funnelrt_shared::realtime;

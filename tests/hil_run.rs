@@ -15,8 +15,8 @@ use std::time::Duration;
 
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_plant::initial::fivebar_initial;
-use funnelrt_plant::process::read_plant_csv;
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_plant_process::read_plant_csv;
 use funnelrt_shared::msg::PlantStatus;
 use funnelrt_shared::scenario::{Scenario, System};
 use funnelrt_shared::timing::Timing;

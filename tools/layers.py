@@ -39,6 +39,7 @@ CRATES = {
     "funnelrt-wire": "shared/wire/src",
     "funnelrt-shared": "shared/src",
     "funnelrt-plant": "plant/src",
+    "funnelrt-plant-process": "plant/process/src",
     "funnelrt-controller": "controller/src",
     "funnelrt-bridge": "bridge/src",
     "funnelrt": "src",

@@ -12,7 +12,7 @@
 //! carries its three legs from the messages' stamps: state hop, controller, input hop.
 
 use funnelrt_controller::process::{ControllerLoop, LoopModel};
-use funnelrt_plant::process::{PlantLoop, PlantLoopModel};
+use funnelrt_plant_process::{PlantLoop, PlantLoopModel};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::realtime;
 use funnelrt_shared::services::{Channel, Wakeup, WakeupListener};
@@ -82,7 +82,7 @@ pub fn run(spec: &RowSpec, mode: Mode) -> Result<Row, String> {
     let b = B::load()?;
     let mut plant = b.plant()?;
     let prefix = format!("{}/funnelrt", sys::run_tag());
-    let (node, ports) = funnelrt_plant::process::open_ports("bench_plant", &prefix).map_err(err)?;
+    let (node, ports) = funnelrt_plant_process::open_ports("bench_plant", &prefix).map_err(err)?;
     let session = realtime::session_id();
     let mut pl = PlantLoop::new(plant_loop_model(&b), &mut plant, ports, session, 16);
     let wake = match mode {
@@ -206,7 +206,7 @@ fn measure<const N: usize, const M: usize, P: funnelrt_plant::Plant<N, M>>(
 pub fn tunnel_ping(prefix: &str, warmup_ms: u64, measure_ms: u64, out: &str) -> Result<(), String> {
     let b = B::load()?;
     let mut plant = b.plant()?;
-    let (_node, ports) = funnelrt_plant::process::open_ports("bench_plant", prefix).map_err(err)?;
+    let (_node, ports) = funnelrt_plant_process::open_ports("bench_plant", prefix).map_err(err)?;
     let session = realtime::session_id();
     let mut pl = PlantLoop::new(plant_loop_model(&b), &mut plant, ports, session, 16);
     let spec = RowSpec {
@@ -267,7 +267,7 @@ pub fn costs(b: &B, secs: f64) -> Result<Vec<Row>, String> {
     let prefix = format!("{}/costs", sys::run_tag());
     let mut plant = b.plant()?;
     let (_pn, pports) =
-        funnelrt_plant::process::open_ports("bench_costs_plant", &prefix).map_err(err)?;
+        funnelrt_plant_process::open_ports("bench_costs_plant", &prefix).map_err(err)?;
     let mut law = b.law()?;
     let (_cn, cports) =
         funnelrt_controller::process::open_ports("bench_costs_ctrl", &prefix).map_err(err)?;

@@ -4,11 +4,11 @@
 //! plant's constraint manifold; the controller's nominal model only supplies the reference
 //! points (the nominal rest configuration and its tip T0).
 
-use funnelrt_shared::model::car::{self, Car};
-use funnelrt_shared::model::fivebar::{self, FiveBar, idx};
-use funnelrt_shared::model::tree::TreeModel;
-use funnelrt_shared::model::{Matrix, Model, Vector, linalg};
-use funnelrt_shared::scenario::InitialState;
+use funnelrt_model::model::car::{self, Car};
+use funnelrt_model::model::fivebar::{self, FiveBar, idx};
+use funnelrt_model::model::tree::TreeModel;
+use funnelrt_model::model::{Matrix, Model, Vector, linalg};
+use funnelrt_model::plant_spec::InitialState;
 use glam::DVec2;
 
 /// Why the initial state could not be formed.
@@ -43,7 +43,7 @@ pub enum InitialStateError {
 }
 
 /// The plant's initial state per model, so that setup code generic over the model (inside
-/// [`funnelrt_shared::with_system`]) calls one function: [`car_initial`] or [`fivebar_initial`].
+/// [`funnelrt_model::with_system`]) calls one function: [`car_initial`] or [`fivebar_initial`].
 pub trait InitialStateOf<const N: usize>: Sized {
     /// Initial (q, v) of the plant `plant` for `initial`, with the nominal `model` and its rest
     /// configuration `rest` as the reference points and `feedforward` the table's first state.
@@ -81,7 +81,7 @@ impl InitialStateOf<{ fivebar::N }> for FiveBar {
 }
 
 /// A mechanism file's plant: `rest` assembles it with the tip at the nominal rest tip and the
-/// free joint (the internal coordinate, [`funnelrt_shared::mechanism::Mechanism::free_joints`])
+/// free joint (the internal coordinate, [`funnelrt_model::mechanism::Mechanism::free_joints`])
 /// at its nominal rest value; `tip-offset` with the tip at the nominal rest tip + offset and
 /// the free joint at the plant's spring rest (`springref`); both at rest and in the plant's
 /// own geometry; `feedforward`: the state supplied.

@@ -19,8 +19,8 @@
 //! The velocity projection in the metric of M removes the constraint-violating part with the
 //! least change of kinetic energy.
 
-use funnelrt_shared::model::dynamics::{DynamicsError, constrained_acceleration};
-use funnelrt_shared::model::{Matrix, Model, Vector};
+use funnelrt_model::model::dynamics::{DynamicsError, constrained_acceleration};
+use funnelrt_model::model::{Matrix, Model, Vector};
 use nalgebra::Cholesky;
 
 /// Why a step could not be taken. The state is left unchanged when a step fails.

@@ -5,10 +5,10 @@
 //! noise stay on this side. The in-process simulator, the plant process and tests all drive a
 //! `dyn Plant<N, M>` or a generic `P: Plant<N, M>`, so any plant can stand behind the same law.
 
-use funnelrt_shared::model::{Model, Vector};
-use funnelrt_shared::scenario::{Disturbance, NoiseSpec, PlantSpec};
-use funnelrt_shared::signals::Measurement;
-use funnelrt_shared::time::Nanos;
+use funnelrt_model::model::{Model, Vector};
+use funnelrt_model::plant_spec::{Disturbance, NoiseSpec, PlantSpec};
+use funnelrt_model::signals::Measurement;
+use funnelrt_model::time::Nanos;
 
 use crate::integrator::{ProjectedRk4, StepError, constraint_residuals};
 use crate::noise::GaussianNoise;

@@ -5,7 +5,9 @@
 //! launcher), so it lives in one crate and is defined once.
 #![deny(missing_docs)]
 
-pub use funnelrt_model::{funnel, mechanism, model, param, reference, signals, time, with_system};
+pub use funnelrt_model::{
+    funnel, mechanism, model, param, plant_spec, reference, signals, time, with_system,
+};
 pub use funnelrt_wire::{bounded_log, msg, realtime, services};
 
 pub mod alloc_count;

@@ -1,4 +1,4 @@
-//! The real-time plant process (`funnelrt-plant --help`); logic in `funnelrt_plant::cli`.
+//! The real-time plant process (`funnelrt-plant --help`); logic in `funnelrt_plant_process::cli`.
 fn main() -> std::process::ExitCode {
-    funnelrt_plant::cli::main()
+    funnelrt_plant_process::cli::main()
 }

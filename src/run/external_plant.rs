@@ -7,13 +7,13 @@ use std::path::PathBuf;
 use std::process::{Child, Command};
 
 use funnelrt_plant::initial::InitialStateOf;
-use funnelrt_plant::replay::ReplayPlant;
+use funnelrt_plant_process::replay::ReplayPlant;
 use funnelrt_shared::model::{Vector, car, fivebar};
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
 use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::with_system;
 
-use funnelrt_plant::cli::PlantChoice;
+use funnelrt_plant_process::cli::PlantChoice;
 
 /// The Python package versions the Python plants need (the iceoryx2 of the Rust crate).
 pub const PYTHON_INSTALL: &str = "python3 -m pip install mujoco iceoryx2==0.9.3";

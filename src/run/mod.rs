@@ -1,7 +1,7 @@
 //! `funnelrt run`: the two-process real-time run. Solves the feedforward table once (when the
 //! law or the plant's initial state needs it) and writes it into the output directory, starts
 //! this executable's `controller` subcommand pinned to core 0 and its `plant` subcommand pinned
-//! to core 1 (`funnelrt_controller::cli`, `funnelrt_plant::cli`), both with `--table` and
+//! to core 1 (`funnelrt_controller::cli`, `funnelrt_plant_process::cli`), both with `--table` and
 //! service names of their own, waits for the horizon, and turns their logs into the same
 //! `run.csv`, `summary.json` and `plot.svg` as `simulate` (via [`crate::record`] and
 //! [`crate::plot`]) plus `timing.json`.
@@ -23,7 +23,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::funnel::coverage::PlantCoverage;
 use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
-use funnelrt_plant::process::{PlantLog, PlantRecord, read_plant_csv};
+use funnelrt_plant_process::{PlantLog, PlantRecord, read_plant_csv};
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::{Model, Vector};
 use funnelrt_shared::msg::PlantStatus;

@@ -14,6 +14,7 @@ pub mod funnel;
 pub mod mechanism;
 pub mod model;
 pub mod param;
+pub mod plant_spec;
 pub mod reference;
 pub mod signals;
 pub mod time;

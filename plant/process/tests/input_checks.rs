@@ -5,8 +5,8 @@
 
 use std::path::PathBuf;
 
-use funnelrt_plant::process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
+use funnelrt_plant_process::{self as plant_process, PlantLoop, PlantLoopModel};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::model::car::Car;
 use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, Reject};
@@ -23,7 +23,7 @@ fn with_plant_loop(
     body: impl FnOnce(&mut PlantLoop<'_, 2, 1, SimulatedPlant<Car, 2, 0, 1>>, &Sender<ControlInput>),
 ) {
     let scenario =
-        Scenario::load(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/a1.toml"))
+        Scenario::load(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/a1.toml"))
             .unwrap();
     let System::Car { plant, .. } = &scenario.system else {
         panic!("A1 is a car scenario")

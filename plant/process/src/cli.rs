@@ -1,6 +1,6 @@
 //! `funnelrt-plant`: the plant process's command line and setup. Loads the scenario, builds the
 //! chosen plant (the controller is not told which) and its initial state, and hands it to
-//! [`crate::process::run`]. The plant never solves the feedforward: a scenario that starts on
+//! [`crate::run`]. The plant never solves the feedforward: a scenario that starts on
 //! the table's initial state reads the `--table` file (`funnelrt run` passes the one it solved).
 
 use std::path::PathBuf;
@@ -14,10 +14,11 @@ use funnelrt_shared::time::Nanos;
 use funnelrt_shared::timing::Timing;
 use funnelrt_shared::with_system;
 
-use crate::initial::InitialStateOf;
-use crate::process::{self, PlantLoopModel, PlantProcessConfig, PlantReport, Stall};
+use funnelrt_plant::initial::InitialStateOf;
+use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
+
 use crate::replay::ReplayPlant;
-use crate::{PlantConfig, PlantState, SimulatedPlant};
+use crate::{PlantLoopModel, PlantProcessConfig, PlantReport, Stall};
 
 /// Which plant runs behind the controller.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -216,7 +217,7 @@ fn replay<const N: usize, const M: usize>(
     let mut plant = ReplayPlant::<N, M>::read_csv(std::io::BufReader::new(file))
         .map_err(|e| anyhow::anyhow!("--replay {}: {e}", path.display()))?;
     let steps = plant.steps().min(timing.steps);
-    Ok(process::run(
+    Ok(crate::run(
         &mut plant,
         loop_model::<M>(timing, args),
         steps as u64,
@@ -254,7 +255,7 @@ where
         },
     )
     .map_err(|e| anyhow::anyhow!("plant initial state: {e}"))?;
-    Ok(process::run(
+    Ok(crate::run(
         &mut plant,
         loop_model::<M>(timing, args),
         timing.steps as u64,

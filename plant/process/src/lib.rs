@@ -1,5 +1,9 @@
-//! The plant process: integrates the plant in real time and talks to the controller over
-//! iceoryx2 (`docs/protocol.md`).
+//! funnelrt plant process: puts a plant of the plant floor (`funnelrt-plant`) behind the wire,
+//! integrates it in real time and talks to the controller over iceoryx2 (`docs/protocol.md`).
+//!
+//! - this module: the loop ([`run`]), its configuration and its timing;
+//! - [`cli`]: the `funnelrt plant` command line (a scenario in, the process run);
+//! - [`replay`]: a plant that publishes the states of a recorded run in order.
 //!
 //! Timing. The controller runs on its own absolute grid of deadlines `D_j = start + j·T` and
 //! stamps each input with its deadline. The plant waits for the first input, aligns its grid to
@@ -31,9 +35,12 @@
 //! Faults: no new valid input within `input_timeout` (controller dead or late) → the safe input
 //! ([`PlantStatus::SAFE_INPUT`]); a non-finite, out-of-range, wrong-schema or backwards input
 //! is rejected and counted, never applied.
+#![deny(missing_docs)]
 
+pub mod cli;
 mod counters;
 mod record;
+pub mod replay;
 mod step;
 
 use std::path::Path;
@@ -49,7 +56,7 @@ pub use counters::PlantCounters;
 pub use record::{PlantLog, PlantRecord, PlantReport, read_plant_csv};
 pub use step::{PlantLoop, PlantLoopModel};
 
-use crate::Plant;
+use funnelrt_plant::Plant;
 
 /// How the plant process runs (from its command line).
 #[derive(Clone, Debug, PartialEq)]

@@ -8,9 +8,10 @@ use funnelrt_shared::services::Sender;
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
 
-use super::counters::PlantCounters;
-use super::record::{PlantLog, PlantRecord};
-use crate::{Plant, StepError};
+use funnelrt_plant::{Plant, StepError};
+
+use crate::counters::PlantCounters;
+use crate::record::{PlantLog, PlantRecord};
 
 /// What is fixed for the whole run of a plant loop.
 #[derive(Clone, Copy, Debug, PartialEq)]

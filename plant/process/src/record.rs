@@ -13,7 +13,7 @@ use funnelrt_shared::signals::{Command, ControlStatus};
 use funnelrt_shared::time::Nanos;
 use serde::Serialize;
 
-use super::counters::PlantCounters;
+use crate::counters::PlantCounters;
 
 /// One plant period.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -16,9 +16,9 @@ use funnelrt_shared::msg::{NO_SEQ, PlantStatus};
 use funnelrt_shared::signals::{Command, Measurement};
 use funnelrt_shared::time::Nanos;
 
-use crate::integrator::StepError;
-use crate::plant::{Plant, PlantState, Truth};
-use crate::process::{PlantLog, PlantRecord, read_plant_csv};
+use funnelrt_plant::{Plant, PlantState, StepError, Truth};
+
+use crate::{PlantLog, PlantRecord, read_plant_csv};
 
 /// The recorded rows and the one being replayed.
 #[derive(Clone, Debug, PartialEq)]
