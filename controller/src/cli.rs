@@ -79,10 +79,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<ControllerReport> {
         anyhow::bail!("--max-seconds must be > 0");
     }
     let config = ProcessConfig {
-        runtime: args
-            .process
-            .runtime(timing.period)
-            .map_err(anyhow::Error::msg)?,
+        runtime: args.process.runtime(timing.period)?,
         max_cycles: process::cycles_for(max_seconds, timing.period, 0.0),
         first_state_timeout_cycles: process::cycles_for(
             args.first_state_timeout,

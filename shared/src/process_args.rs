@@ -9,6 +9,22 @@ use crate::services::DEFAULT_PREFIX;
 use crate::time::Nanos;
 use clap::Args;
 
+/// A `--spin-us` outside 0 to [`HYBRID_SPIN_MAX_SHARE`] of the period: a spin that long would
+/// leave the other process on the core too little of each period.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "--spin-us {spin_us}: allowed 0 to {most_us} (µs, {share:.0} % of the period {period_us} µs)",
+    share = HYBRID_SPIN_MAX_SHARE * 100.0
+)]
+pub struct SpinOutOfRange {
+    /// The spin asked for (µs).
+    pub spin_us: f64,
+    /// The longest spin allowed at this period (µs).
+    pub most_us: f64,
+    /// The loop's period (µs).
+    pub period_us: f64,
+}
+
 /// Services, output directory, core, waiting and scheduling of one process.
 #[derive(Args, Debug)]
 pub struct ProcessArgs {
@@ -44,17 +60,18 @@ impl ProcessArgs {
 
     /// The runtime configuration these options say for a loop with `period`; an error naming
     /// `--spin-us` and its allowed range when the spin is out of it.
-    pub fn runtime(&self, period: Nanos) -> Result<RuntimeConfig, String> {
+    pub fn runtime(&self, period: Nanos) -> Result<RuntimeConfig, SpinOutOfRange> {
         let hybrid_spin = match self.spin_us {
             None => None,
             Some(us) => {
-                let most = period.0 as f64 * 1e-3 * HYBRID_SPIN_MAX_SHARE;
-                if !(0.0..=most).contains(&us) {
-                    return Err(format!(
-                        "--spin-us {us}: allowed 0 to {most} (µs, {:.0} % of the period {} µs)",
-                        HYBRID_SPIN_MAX_SHARE * 100.0,
-                        period.0 as f64 * 1e-3
-                    ));
+                let period_us = period.0 as f64 * 1e-3;
+                let most_us = period_us * HYBRID_SPIN_MAX_SHARE;
+                if !(0.0..=most_us).contains(&us) {
+                    return Err(SpinOutOfRange {
+                        spin_us: us,
+                        most_us,
+                        period_us,
+                    });
                 }
                 Some(Nanos((us * 1e3).round() as i64))
             }

@@ -188,10 +188,7 @@ fn process_config(args: &PlantArgs, timing: &Timing) -> anyhow::Result<PlantProc
         _ => None,
     };
     Ok(PlantProcessConfig {
-        runtime: args
-            .process
-            .runtime(timing.period)
-            .map_err(anyhow::Error::msg)?,
+        runtime: args.process.runtime(timing.period)?,
         start_timeout: Nanos::from_secs_f64(args.start_timeout),
         lead,
         input_delay,
