@@ -97,3 +97,18 @@ fn a_hybrid_spin_over_forty_percent_of_the_period_is_refused_with_its_range() {
         );
     }
 }
+
+#[test]
+fn an_input_phase_outside_its_range_is_refused_with_its_range() {
+    // Refused before any port is opened: the plant names the flag and its range.
+    let scenario = common::scenario("b-mismatch.toml");
+    for phase in ["0.05", "0.7"] {
+        let out = common::funnelrt(&["plant", scenario.to_str().unwrap(), "--input-phase", phase]);
+        let err = common::text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{phase}: {err}");
+        assert!(
+            err.contains(&format!("--input-phase {phase}: allowed 0.1 to 0.6")),
+            "{phase}: {err}"
+        );
+    }
+}

@@ -68,10 +68,11 @@ pub struct PlantArgs {
     pub start_timeout: f64,
     /// When to read the newest input, as a fraction of the period after the controller's
     /// deadline (0.1..=0.6; the state is published 0.25 before it, and the plant integrates in
-    /// what is left of the period). 0.25 on one host; `funnelrt run --two-hosts` passes 0.5,
-    /// giving the input's way across the link half a period (docs/protocol.md, "Two hosts").
-    #[arg(long, default_value_t = 0.25)]
-    pub input_phase: f64,
+    /// what is left of the period) [default: 0.25, a quarter period]. `funnelrt run
+    /// --two-hosts` passes 0.5, giving the input's way across the link half a period
+    /// (docs/protocol.md, "Two hosts").
+    #[arg(long)]
+    pub input_phase: Option<f64>,
     /// Feedforward table file (from `funnelrt feedforward`), read only when the scenario's
     /// `plant.initial.kind = "feedforward"` (its first row is the initial state); required then.
     #[arg(long)]
@@ -158,15 +159,14 @@ pub fn run(args: &PlantArgs) -> anyhow::Result<PlantReport> {
 
 fn process_config(args: &PlantArgs, timing: &Timing) -> anyhow::Result<PlantProcessConfig> {
     let (lead, mut input_delay) = PlantProcessConfig::default_phases(timing.period);
-    if !(0.1..=0.6).contains(&args.input_phase) {
-        anyhow::bail!(
-            "--input-phase {}: allowed 0.1 to 0.6 (fraction of the period after the \
-             controller's deadline)",
-            args.input_phase
-        );
-    }
-    if args.input_phase != 0.25 {
-        input_delay = Nanos((timing.period.0 as f64 * args.input_phase).round() as i64);
+    if let Some(phase) = args.input_phase {
+        if !(0.1..=0.6).contains(&phase) {
+            anyhow::bail!(
+                "--input-phase {phase}: allowed 0.1 to 0.6 (fraction of the period after the \
+                 controller's deadline)"
+            );
+        }
+        input_delay = Nanos((timing.period.0 as f64 * phase).round() as i64);
     }
     let stall = match (args.stall_at, args.stall_periods) {
         (Some(at), Some(periods)) => {

@@ -94,12 +94,17 @@ impl Stall {
     }
 }
 
+/// The default phase as a divisor of the period, 4: a quarter period. The state is
+/// published T/4 before the controller's deadline and the input read T/4 after it.
+pub const DEFAULT_PHASE_DIVISOR: i64 = 4;
+
 impl PlantProcessConfig {
     /// The default phases for period `period`: state published T/4 before the controller's
     /// deadline, input read T/4 after it (the controller has T/4 for lateness and compute, the
     /// plant T/2 to integrate).
     pub fn default_phases(period: Nanos) -> (Nanos, Nanos) {
-        (Nanos(period.0 / 4), Nanos(period.0 / 4))
+        let quarter = Nanos(period.0 / DEFAULT_PHASE_DIVISOR);
+        (quarter, quarter)
     }
 }
 
@@ -198,7 +203,8 @@ fn wait_for_controller<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
 /// What the periods of a plant run counted.
 #[derive(Default)]
 struct Periods {
-    /// Publications later than a quarter period after their intended time.
+    /// Publications later than the lead after their intended time (after the controller's
+    /// deadline).
     overruns: u64,
     /// The first period on the safe input after the controller had been heard.
     first_safe_after_contact: Option<u64>,
@@ -250,7 +256,7 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
             }
         }
         let published = lp.publish_state(k, realtime::now);
-        if published - intended > Nanos(period.0 / 4) {
+        if published - intended > config.lead {
             periods.overruns += 1;
         }
         realtime::wait_until(intended + config.lead + config.input_delay, wait, spin);

@@ -201,7 +201,8 @@ pub struct PlantReport {
     /// Failed sends or receives.
     pub io_faults: u64,
     /// Periods in which the plant published its state after the intended time by more than
-    /// a quarter period (it could not keep real time).
+    /// its lead, a quarter period by default: after the controller's deadline (it could not
+    /// keep real time).
     pub overruns: u64,
     /// First step (seq of the state it started from) that ran with the safe input after a
     /// valid input had been applied: when the controller went silent.
