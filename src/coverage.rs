@@ -10,11 +10,15 @@ use funnelrt_controller::funnel::coverage::{
 use funnelrt_controller::funnel::gain::TopLevelGain;
 use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
+use funnelrt_shared::mechanism::AttributeValue;
+use funnelrt_shared::model::Dimensions;
 use funnelrt_shared::model::car::{Car, CarParams};
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
-use funnelrt_shared::scenario::{FeedbackLaw, Scenario, System};
+use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::ControlStatus;
 use funnelrt_shared::table::FeedforwardTable;
+use funnelrt_shared::with_system;
 
 use crate::record::Summary;
 use funnelrt_controller::funnel::non_minimum_phase::TOP_LEVEL_RANGE;
@@ -34,20 +38,14 @@ pub fn scenario_coverage(
     if scenario.control.law != FeedbackLaw::NonMinimumPhase {
         return Ok(None);
     }
-    Ok(Some(match &scenario.system {
-        System::Car { model, plant, .. } => {
-            NominalLaw::new::<0>(scenario, model, table)?.coverage::<0>(plant, ROW_STRIDE)
+    Ok(Some(with_system!(
+        &scenario.system,
+        Mdl,
+        |model, plant, _| {
+            NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?
+                .coverage::<{ Mdl::L }>(plant, ROW_STRIDE)
         }
-        System::FiveBar { model, plant, .. } => {
-            NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
-        }
-        System::Tree5 { model, plant, .. } => {
-            NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
-        }
-        System::Tree3 { model, plant, .. } => {
-            NominalLaw::new::<0>(scenario, model, table)?.coverage::<0>(plant, ROW_STRIDE)
-        }
-    }))
+    )))
 }
 
 /// For each model parameter alone, the covered relative range around the NOMINAL model, up
@@ -62,41 +60,86 @@ pub fn parameter_ranges(
     }
     // A coarser row grid than the single check: the scan runs the check ~20 times per side.
     let stride = 4 * ROW_STRIDE;
-    Ok(Some(match &scenario.system {
-        System::Car { model, .. } => NominalLaw::new::<0>(scenario, model, table)?
-            .parameter_ranges::<0>(&CAR_PARAMETERS, limit, stride, |name, f| {
-                let mut p: CarParams = model.params;
-                let field = match name {
-                    "m1" => &mut p.m1,
-                    "m2" => &mut p.m2,
-                    "k" => &mut p.k,
-                    "d" => &mut p.d,
-                    _ => return None,
-                };
-                *field *= f;
-                Car::new(p).ok()
-            }),
-        System::FiveBar { model, .. } => NominalLaw::new::<2>(scenario, model, table)?
-            .parameter_ranges::<2>(&FIVEBAR_PARAMETERS, limit, stride, |name, f| {
-                let mut p: FiveBarParams = model.params;
-                let field = match name {
-                    "mc" => &mut p.mc,
-                    "md" => &mut p.md,
-                    "mt" => &mut p.mt,
-                    "k" => &mut p.k,
-                    "d" => &mut p.d,
-                    "l1" => &mut p.l1,
-                    "l2" => &mut p.l2,
-                    "L" => &mut p.tool_length,
-                    _ => return None,
-                };
-                *field *= f;
-                FiveBar::new(p, model.delta0).ok()
-            }),
-        // The scan names its parameters with static names (the built-in models' fields); a
-        // file's attributes have none yet.
-        System::Tree5 { .. } | System::Tree3 { .. } => return Ok(None),
-    }))
+    Ok(Some(with_system!(&scenario.system, Mdl, |model, _, _| {
+        let names = model.scanned();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?.parameter_ranges::<{ Mdl::L }>(
+            &names,
+            limit,
+            stride,
+            |name, f| model.scaled(name, f),
+        )
+    })))
+}
+
+/// The parameters of a model that the coverage scan ([`parameter_ranges`]) moves, one way per
+/// model: a built-in model's scenario field names, a file model's `"ELEMENT.ATTRIBUTE"` keys
+/// ([`Mechanism::scanned_keys`](funnelrt_shared::mechanism::Mechanism::scanned_keys)).
+trait ScannedParameters: Sized {
+    /// The parameters' names, in scan order.
+    fn scanned(&self) -> Vec<String>;
+    /// The model with parameter `name` multiplied by `factor` (a point: both coordinates),
+    /// the others unchanged; `None` when that is not a valid model or no such parameter.
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self>;
+}
+
+impl ScannedParameters for Car {
+    fn scanned(&self) -> Vec<String> {
+        CAR_PARAMETERS.map(String::from).to_vec()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut p: CarParams = self.params;
+        let field = match name {
+            "m1" => &mut p.m1,
+            "m2" => &mut p.m2,
+            "k" => &mut p.k,
+            "d" => &mut p.d,
+            _ => return None,
+        };
+        *field *= factor;
+        Car::new(p).ok()
+    }
+}
+
+impl ScannedParameters for FiveBar {
+    fn scanned(&self) -> Vec<String> {
+        FIVEBAR_PARAMETERS.map(String::from).to_vec()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut p: FiveBarParams = self.params;
+        let field = match name {
+            "mc" => &mut p.mc,
+            "md" => &mut p.md,
+            "mt" => &mut p.mt,
+            "k" => &mut p.k,
+            "d" => &mut p.d,
+            "l1" => &mut p.l1,
+            "l2" => &mut p.l2,
+            "L" => &mut p.tool_length,
+            _ => return None,
+        };
+        *field *= factor;
+        FiveBar::new(p, self.delta0).ok()
+    }
+}
+
+impl<const N: usize, const L: usize, const M: usize> ScannedParameters for TreeModel<N, L, M> {
+    fn scanned(&self) -> Vec<String> {
+        self.mechanism().scanned_keys()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut mechanism = self.mechanism().clone();
+        let attribute = mechanism.attribute(name).ok()?;
+        let value = match mechanism.value(attribute) {
+            AttributeValue::Number(x) => AttributeValue::Number(factor * x),
+            AttributeValue::Point(p) => AttributeValue::Point(factor * p),
+        };
+        mechanism.set(attribute, value, name).ok()?;
+        TreeModel::new(&mechanism).ok()
+    }
 }
 
 /// Puts `coverage` into the summary's certificate (key `plant`), creating the certificate
@@ -523,32 +566,14 @@ pub fn run_verdict(
     plant: &PlantCoverage,
     with_feedforward: bool,
 ) -> Result<RunVerdict, CoverageError> {
-    Ok(match &scenario.system {
-        System::Car { model, .. } => run_verdict_of::<_, 2, 0, 1>(
-            &NominalLaw::new::<0>(scenario, model, table)?,
+    Ok(with_system!(&scenario.system, Mdl, |model, _, _| {
+        run_verdict_of::<_, { Mdl::N }, { Mdl::L }, { Mdl::M }>(
+            &NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?,
             scenario,
             plant,
             with_feedforward,
-        ),
-        System::FiveBar { model, .. } => run_verdict_of::<_, 5, 2, 2>(
-            &NominalLaw::new::<2>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-        System::Tree5 { model, .. } => run_verdict_of::<_, 5, 2, 2>(
-            &NominalLaw::new::<2>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-        System::Tree3 { model, .. } => run_verdict_of::<_, 3, 0, 2>(
-            &NominalLaw::new::<0>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-    })
+        )
+    }))
 }
 
 /// [`run_verdict`] with the nominal side `law` already built for `scenario`'s model, funnel,

@@ -424,9 +424,11 @@ fn coverage(args: &CoverageArgs) -> anyhow::Result<()> {
         "each parameter alone, from the nominal model (covered range, up to ±{:.0} %):",
         100.0 * args.limit
     );
+    // Names in one column: the built-in models' fit in 4, a file's keys are longer.
+    let width = ranges.iter().map(|r| r.name.len()).fold(4, usize::max);
     for r in &ranges {
         println!(
-            "  {:4} -{:5.1} % .. +{:5.1} %",
+            "  {:width$} -{:5.1} % .. +{:5.1} %",
             r.name,
             100.0 * r.decrease,
             100.0 * r.increase

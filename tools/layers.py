@@ -13,9 +13,9 @@ and prints:
     own ancestors (a child naming its parent's items, a parent re-exporting its child) are left
     out: they are the module tree itself. A circle is a strongly connected set of two or more
     files; each is listed with the edges that close it.
-(b) hand-written matches on the model enum: `match` expressions with a `System::Car` or
-    `System::FiveBar` arm outside the one dispatch (the `with_system!` macro), and the
-    single-variant tests (`let System::X {..} = .. else`, `if let`, `matches!`) listed apart.
+(b) hand-written matches on the model enum: `match` expressions with a `System::Car`,
+    `System::FiveBar`, `System::Tree5` or `System::Tree3` arm outside the one dispatch (the
+    `with_system!` macro), and the single-variant tests (`let System::X {..} = .. else`, `if let`, `matches!`) listed apart.
 (c) the layer arrows: which of serde, toml, iceoryx2, clap (and zenoh, libc) appear under each
     crate in `cargo tree -p CRATE -e normal`.
 (d) production lines per crate (non-blank lines that are not only a comment, outside
@@ -274,7 +274,7 @@ def circles(src: pathlib.Path, parsed):
     return out
 
 
-ARM = re.compile(r"(\$crate::(?:\w+::)*)?\bSystem::(Car|FiveBar)\b")
+ARM = re.compile(r"(\$crate::(?:\w+::)*)?\bSystem::(Car|FiveBar|Tree5|Tree3)\b")
 
 
 def skip_balanced(code: str, j: int) -> int:

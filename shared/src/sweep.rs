@@ -2,14 +2,17 @@
 //! (`docs/robustness.md`, `scenarios/README.md`).
 //!
 //! Two range sets, `[sweep.moderate]` (the default of `--ranges`) and `[sweep.wide]`, each with
-//! - `params`: relative half-widths r per parameter of `[params]`; a draw sets the plant's
-//!   parameter to nominal·(1 + r·(2U − 1)), U uniform, and keeps the other `[plant.params]`;
+//! - `params`: relative half-widths r per parameter of `[params]` (a mechanism file: per
+//!   numeric attribute `"ELEMENT.ATTRIBUTE"` of the file, its nominal value the file's); a draw
+//!   sets the plant's parameter to nominal·(1 + r·(2U − 1)), U uniform, and keeps the other
+//!   `[plant.params]`;
 //! - `disturbance` (optional): a constant generalized force on one of `coordinates` (drawn
 //!   uniformly), of a value uniform in [−amplitude, amplitude], switched on at a time uniform
 //!   in `t_start`; it replaces the scenario's `[[plant.disturbance]]`;
-//! - `initial_offset`: five-bar: the tip starts displaced by up to this distance (m) in any
-//!   direction (uniform on the disk) from the nominal rest tip, at rest, tool at its spring rest
-//!   angle, assembled in the drawn plant's geometry; car: the car position starts displaced by
+//! - `initial_offset`: five-bar or mechanism file (an output point in the plane): the tip
+//!   starts displaced by up to this distance (m) in any direction (uniform on the disk) from
+//!   the nominal rest tip, at rest, the internal joint at its spring rest angle, assembled in
+//!   the drawn plant's geometry; car: the car position starts displaced by
 //!   a value uniform in [−initial_offset, initial_offset] (m) from the scenario's initial state.
 //!
 //! - `falsify_disturbance` (optional, read by `funnelrt sweep --falsify` only): amplitudes per
@@ -283,14 +286,13 @@ impl SweepSpec {
         let section = format!("sweep.{}", set.name());
         let mut ranges = Vec::new();
         for (key, &relative) in &raw.params {
-            let nominal = params
-                .get(key)
-                .and_then(number)
+            let nominal = with_system!(system, |model, _, _| model.nominal_value(params, key))
                 .ok_or_else(|| ScenarioError::Parse {
                     file: file.to_owned(),
                     message: format!(
-                        "{section}.params.{key}: not a parameter of [params] (allowed: {})",
-                        params.keys().cloned().collect::<Vec<_>>().join(", ")
+                        "{section}.params.{key}: not a parameter of {} (allowed: {})",
+                        with_system!(system, Mdl, |_, _, _| Mdl::PARAMETERS),
+                        with_system!(system, |model, _, _| model.parameter_keys(params)).join(", ")
                     ),
                 })?;
             if !(0.0..=1.0).contains(&relative) {
@@ -345,6 +347,25 @@ impl SweepSpec {
         }
     }
 
+    /// The plant model of a draw: the nominal `model` rebuilt from the plant's parameters with
+    /// `values` (key, absolute value) replaced, as [`Self::plant_system`] makes its plant, for
+    /// code that is generic over the model (inside [`with_system!`]).
+    pub fn plant_model<Mdl: WithParams>(
+        &self,
+        model: &Mdl,
+        values: &[(&str, f64)],
+    ) -> Result<Mdl, ParamError> {
+        model.with_params(self.table_with(values))
+    }
+
+    fn table_with(&self, values: &[(&str, f64)]) -> toml::Table {
+        let mut table = self.plant_params.clone();
+        for &(key, value) in values {
+            table.insert(key.to_owned(), toml::Value::Float(value));
+        }
+        table
+    }
+
     /// The scenario's `system` with its plant model rebuilt from the plant's parameters with
     /// `values` (key, absolute value) replaced; the controller's model is unchanged. Fails with
     /// the model's own range error when the drawn parameters do not make a valid model.
@@ -353,23 +374,39 @@ impl SweepSpec {
         system: &System,
         values: &[(&str, f64)],
     ) -> Result<System, ParamError> {
-        let mut table = self.plant_params.clone();
-        for &(key, value) in values {
-            table.insert(key.to_owned(), toml::Value::Float(value));
-        }
         with_system!(system, Mdl, |model, _, rest| {
             #[allow(clippy::clone_on_copy)] // the built-in models are Copy, the file models not
-            Ok(Mdl::system(model.clone(), model.with_params(table)?, *rest))
+            Ok(Mdl::system(
+                model.clone(),
+                self.plant_model(model, values)?,
+                *rest,
+            ))
         })
     }
 }
 
-/// A model rebuilt from a parameter table shaped as the scenario's `[params]`: how a draw
-/// makes its plant, one way per model.
-trait WithParams: Sized {
+/// A model rebuilt from a parameter table shaped as the scenario's `[params]` (a built-in
+/// model) or `[plant.params]` (a mechanism file: `"ELEMENT.ATTRIBUTE"` keys): how a draw makes
+/// its plant, one way per model.
+pub trait WithParams: Sized {
+    /// Where the model's parameters are written, for messages.
+    const PARAMETERS: &'static str = "[params]";
+
     /// The model with the parameters of `table`; what the table does not hold (the five-bar's
     /// spring rest angle δ0, a property of the joint) is the nominal `self`'s.
     fn with_params(&self, table: toml::Table) -> Result<Self, ParamError>;
+
+    /// The nominal value of the numeric parameter `key`, which a draw's relative change is
+    /// taken of: a built-in model's from the scenario's `[params]`, a file model's from the
+    /// file; `None` when the model has no such number.
+    fn nominal_value(&self, params: &toml::Table, key: &str) -> Option<f64> {
+        params.get(key).and_then(number)
+    }
+
+    /// The keys [`Self::nominal_value`] knows, for a message.
+    fn parameter_keys(&self, params: &toml::Table) -> Vec<String> {
+        params.keys().cloned().collect()
+    }
 }
 
 /// The keys and types were checked when the scenario was read (only the values of a draw
@@ -410,5 +447,24 @@ impl<const N: usize, const L: usize, const M: usize> WithParams
         }
         Self::new(&mechanism)
             .map_err(|e| ParamError::new("params", e.found as f64, "the file's dimensions"))
+    }
+
+    const PARAMETERS: &'static str = "the mechanism file's numbers";
+
+    fn nominal_value(&self, _params: &toml::Table, key: &str) -> Option<f64> {
+        let mechanism = self.mechanism();
+        match mechanism.value(mechanism.attribute(key).ok()?) {
+            crate::mechanism::AttributeValue::Number(x) => Some(x),
+            crate::mechanism::AttributeValue::Point(_) => None,
+        }
+    }
+
+    fn parameter_keys(&self, params: &toml::Table) -> Vec<String> {
+        let mechanism = self.mechanism();
+        mechanism
+            .scanned_keys()
+            .into_iter()
+            .filter(|k| self.nominal_value(params, k).is_some())
+            .collect()
     }
 }

@@ -8,7 +8,10 @@ use std::process::{Child, Command};
 
 use funnelrt_plant::initial::InitialStateOf;
 use funnelrt_plant::replay::ReplayPlant;
-use funnelrt_shared::model::{Vector, car, fivebar};
+use funnelrt_shared::model::car::Car;
+use funnelrt_shared::model::fivebar::FiveBar;
+use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::model::{Dimensions, Vector};
 use funnelrt_shared::scenario::{InitialState, Scenario, System};
 use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::with_system;
@@ -108,7 +111,7 @@ pub fn check_selection(
     scenario: &Scenario,
     scenario_path: &std::path::Path,
 ) -> anyhow::Result<()> {
-    let car = matches!(scenario.system, System::Car { .. });
+    let car = python_plant_of(&scenario.system) == PythonPlant::A1;
     match selection {
         PlantSelection::Ours(_) => Ok(()),
         PlantSelection::Python if !car => anyhow::bail!(
@@ -127,15 +130,9 @@ pub fn check_selection(
                 anyhow::anyhow!("--plant replay:{}: cannot be read ({e})", path.display())
             })?;
             let input = std::io::BufReader::new(file);
-            let read = match &scenario.system {
-                System::Car { .. } => {
-                    ReplayPlant::<{ car::N }, { car::M }>::read_csv(input).map(|_| ())
-                }
-                System::FiveBar { .. } | System::Tree5 { .. } => {
-                    ReplayPlant::<{ fivebar::N }, { fivebar::M }>::read_csv(input).map(|_| ())
-                }
-                System::Tree3 { .. } => ReplayPlant::<3, 2>::read_csv(input).map(|_| ()),
-            };
+            let read = with_system!(&scenario.system, Mdl, |_, _, _| {
+                ReplayPlant::<{ Mdl::N }, { Mdl::M }>::read_csv(input).map(|_| ())
+            });
             read.map_err(|e| {
                 anyhow::anyhow!(
                     "--plant replay:{}: not a recording of {}'s model ({e}); give the \
@@ -156,17 +153,50 @@ pub fn external_plant_hint(
     scenario_path: &std::path::Path,
     prefix: &str,
 ) -> String {
-    match scenario.system {
-        System::Car { .. } => format!(
+    match python_plant_of(&scenario.system) {
+        PythonPlant::A1 => format!(
             "python3 python/plant_a1.py {} --services {prefix}",
             scenario_path.display()
         ),
-        System::FiveBar { .. } | System::Tree5 { .. } | System::Tree3 { .. } => format!(
+        PythonPlant::Mujoco => format!(
             "python3 python/plant_mujoco.py {} --services {prefix} --q0=.. --v0=.. \
              (docs/protocol.md)",
             scenario_path.display()
         ),
     }
+}
+
+/// The Python plant that simulates a model: benchmark A's own (`python/plant_a1.py`) for the
+/// car, MuJoCo (`python/plant_mujoco.py`) for the five-bar and every mechanism file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum PythonPlant {
+    /// `python/plant_a1.py` (`--plant python`).
+    A1,
+    /// `python/plant_mujoco.py` (`--plant mujoco`).
+    Mujoco,
+}
+
+/// The Python plant of each model kind, one way per model.
+trait PythonPlantOf {
+    /// The script that simulates this model.
+    const PYTHON: PythonPlant;
+}
+
+impl PythonPlantOf for Car {
+    const PYTHON: PythonPlant = PythonPlant::A1;
+}
+
+impl PythonPlantOf for FiveBar {
+    const PYTHON: PythonPlant = PythonPlant::Mujoco;
+}
+
+impl<const N: usize, const L: usize, const M: usize> PythonPlantOf for TreeModel<N, L, M> {
+    const PYTHON: PythonPlant = PythonPlant::Mujoco;
+}
+
+/// The Python plant of the scenario's model.
+fn python_plant_of(system: &System) -> PythonPlant {
+    with_system!(system, Mdl, |_, _, _| <Mdl as PythonPlantOf>::PYTHON)
 }
 
 /// The command that starts `selection`. `ours` is our plant process's command with the
@@ -186,7 +216,7 @@ pub fn plant_command(
             Ok(ours)
         }
         PlantSelection::Python => {
-            if !matches!(launch.scenario.system, System::Car { .. }) {
+            if python_plant_of(&launch.scenario.system) != PythonPlant::A1 {
                 anyhow::bail!(
                     "--plant python is benchmark A (python/plant_a1.py): {} is not a car scenario",
                     launch.scenario_path.display()
@@ -263,7 +293,7 @@ fn python_plant(launch: &PlantLaunch, script: &str, modules: &str) -> anyhow::Re
 /// file; a car is refused).
 fn mujoco_initial_state(launch: &PlantLaunch) -> anyhow::Result<(String, String)> {
     let scenario = launch.scenario;
-    if matches!(scenario.system, System::Car { .. }) {
+    if python_plant_of(&scenario.system) != PythonPlant::Mujoco {
         anyhow::bail!(
             "--plant mujoco is benchmark B or a mechanism file (python/plant_mujoco.py): {} is a car scenario",
             launch.scenario_path.display()

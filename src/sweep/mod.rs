@@ -20,16 +20,20 @@ use funnelrt_controller::choice::{ControllerChoice, ControllerError, LawPrototyp
 use funnelrt_controller::funnel::coverage::{NominalLaw, ROW_STRIDE};
 use funnelrt_controller::funnel::setup::InternalModel;
 use funnelrt_controller::run_table::{FeedforwardOptions, FeedforwardSetupError, table_for_run};
-use funnelrt_plant::initial::{InitialStateError, car_initial, fivebar_initial};
+use funnelrt_plant::initial::{InitialStateOf, car_initial};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
-use funnelrt_shared::model::{Model, Vector};
+use funnelrt_shared::model::car::{self, Car};
+use funnelrt_shared::model::fivebar::{self, FiveBar};
+use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::model::{Dimensions, Model, Vector};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{
     FeedbackLaw, InitialState, PlantSpec, Scenario, System, rest_output,
 };
-use funnelrt_shared::sweep::{RangeSet, SweepRanges};
+use funnelrt_shared::sweep::{RangeSet, SweepRanges, SweepSpec, WithParams};
 use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::timing::Timing;
+use funnelrt_shared::with_system;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
@@ -82,9 +86,6 @@ pub enum SweepError {
     /// The feedforward table could not be set up.
     #[error(transparent)]
     Feedforward(#[from] FeedforwardSetupError),
-    /// The scenario's own initial state could not be formed (car: the offset is added to it).
-    #[error(transparent)]
-    Initial(#[from] InitialStateError),
     /// A controller refused the nominal setup.
     #[error("controller {choice}: {source}")]
     Controller {
@@ -193,7 +194,7 @@ impl<'a> PreparedSweep<'a> {
                 set: settings.ranges,
             })?
             .clone();
-        let planar = matches!(scenario.system, System::FiveBar { .. });
+        let planar = planar(&scenario.system);
         let eps0 = scenario.funnel.eps0;
         let draws = (0..settings.draws)
             .map(|i| {
@@ -237,42 +238,10 @@ impl<'a> PreparedSweep<'a> {
             settings,
             bar: &bar,
         };
-        let planar = matches!(scenario.system, System::FiveBar { .. });
-        let rows = match &scenario.system {
-            System::Car { model, rest, .. } => {
-                let base = car_initial(&scenario.plant.initial, Some(table.initial_state()))?;
-                pool.install(|| {
-                    context.run(model, rest, draws, |system, d| {
-                        let System::Car { plant, .. } = system else {
-                            unreachable!("the car's draws rebuild a car")
-                        };
-                        let mut q = base.0;
-                        q[0] += d.offset[0];
-                        Ok((plant, (q, base.1)))
-                    })
-                })?
-            }
-            System::FiveBar { model, rest, .. } => pool.install(|| {
-                context.run(model, rest, draws, |system, d| {
-                    let System::FiveBar { model, plant, rest } = system else {
-                        unreachable!("the five-bar's draws rebuild a five-bar")
-                    };
-                    let initial = InitialState::TipOffset {
-                        tip_offset: d.offset,
-                    };
-                    let state = fivebar_initial(&model, &plant, &rest, &initial, None)
-                        .map_err(|e| e.to_string())?;
-                    Ok((plant, state))
-                })
-            })?,
-            System::Tree5 { .. } | System::Tree3 { .. } => {
-                return Err(SweepError::Setting(
-                    "funnelrt sweep runs the built-in models only (a mechanism file's scenario \
-                     has no [sweep] ranges yet)"
-                        .into(),
-                ));
-            }
-        };
+        let planar = planar(&scenario.system);
+        let rows = with_system!(&scenario.system, Mdl, |model, _, rest| pool.install(|| {
+            context.run::<Mdl, { Mdl::N }, { Mdl::L }, { Mdl::M }>(model, rest, draws)
+        }))?;
         bar.finish_and_clear();
         Ok(SweepResult {
             scenario: scenario.name.clone(),
@@ -328,18 +297,18 @@ type DrawnPlant<Mo, const N: usize> = Result<(Mo, (Vector<N>, Vector<N>)), Strin
 
 impl Context<'_> {
     /// Sets every controller up once against the nominal `model` (a falsification sweep: once
-    /// per drawn rate) and runs every draw with each of them in parallel; `plant_of` turns a
-    /// draw's system into the plant model and its initial state (or says why it cannot).
+    /// per drawn rate) and runs every draw with each of them in parallel, each on its drawn
+    /// plant ([`Self::drawn_plant`]).
     fn run<Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         model: &Mo,
         rest: &Vector<N>,
         draws: &[Draw],
-        plant_of: impl Fn(System, &Draw) -> DrawnPlant<Mo, N> + Sync,
     ) -> Result<Vec<Row>, SweepError>
     where
-        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+        Mo: SweptModel<N, L, M>,
     {
+        let plant_of = |draw: &Draw| self.drawn_plant(model, rest, draw);
         let reference = self.scenario.reference(rest_output(model, rest));
         if self.settings.falsify {
             return Ok(self.run_falsify::<Mo, N, L, M>(model, &reference, draws, plant_of));
@@ -357,8 +326,7 @@ impl Context<'_> {
                 let (d, c) = (job / per_draw, job % per_draw);
                 let draw = &draws[d];
                 let spec = plant_spec(self.scenario, draw);
-                let plant =
-                    drawn_system(self.scenario, self.ranges, draw).and_then(|s| plant_of(s, draw));
+                let plant = plant_of(draw);
                 let (outcome, _) =
                     self.run_one(self.scenario, &spec, plant, laws[c].as_ref(), &reference);
                 self.bar.inc(1);
@@ -371,6 +339,32 @@ impl Context<'_> {
             .collect())
     }
 
+    /// A draw's plant: the nominal `model` with the draw's parameters
+    /// ([`SweepSpec::plant_model`]) and its initial state ([`DrawnStart`]), or why it cannot be
+    /// formed (the draw then fails).
+    fn drawn_plant<Mo, const N: usize, const L: usize, const M: usize>(
+        &self,
+        model: &Mo,
+        rest: &Vector<N>,
+        draw: &Draw,
+    ) -> DrawnPlant<Mo, N>
+    where
+        Mo: SweptModel<N, L, M>,
+    {
+        let plant = sweep_spec(self.scenario)?
+            .plant_model(model, &drawn_values(self.ranges, draw))
+            .map_err(|e| e.to_string())?;
+        let state = Mo::drawn_start(
+            model,
+            &plant,
+            rest,
+            &self.scenario.plant.initial,
+            self.table.initial_state(),
+            draw.offset,
+        )?;
+        Ok((plant, state))
+    }
+
     /// The falsification sweep: the laws and the certificate's nominal side set up once per
     /// rate the draws use, then every draw in parallel, its controllers in turn sharing the
     /// draw's plant coverage.
@@ -379,10 +373,10 @@ impl Context<'_> {
         model: &Mo,
         reference: &Reference<M>,
         draws: &[Draw],
-        plant_of: impl Fn(System, &Draw) -> DrawnPlant<Mo, N> + Sync,
+        plant_of: impl Fn(&Draw) -> DrawnPlant<Mo, N> + Sync,
     ) -> Vec<Row>
     where
-        Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+        Mo: SweptModel<N, L, M>,
     {
         let used = |rate: f64| {
             draws
@@ -399,8 +393,8 @@ impl Context<'_> {
             .par_iter()
             .enumerate()
             .map(|(d, draw)| {
-                let outcomes = self
-                    .run_falsified::<Mo, N, L, M>(draw, &designs, reference, |s| plant_of(s, draw));
+                let outcomes =
+                    self.run_falsified::<Mo, N, L, M>(draw, &designs, reference, || plant_of(draw));
                 self.bar.inc(outcomes.len() as u64);
                 outcomes
                     .into_iter()
@@ -482,7 +476,7 @@ impl Context<'_> {
         draw: &Draw,
         designs: &[Option<RateDesign<'_, Mo, N, M>>],
         reference: &Reference<M>,
-        plant_of: impl Fn(System) -> DrawnPlant<Mo, N>,
+        plant_of: impl Fn() -> DrawnPlant<Mo, N>,
     ) -> Vec<Outcome>
     where
         Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
@@ -501,7 +495,7 @@ impl Context<'_> {
         let Ok(scenario) = falsified_scenario(&design.scenario, self.ranges, draw) else {
             return vec![failed(); controllers.len()];
         };
-        let plant = plant_of(scenario.system.clone());
+        let plant = plant_of();
         let mut coverage = None;
         controllers
             .iter()
@@ -620,20 +614,93 @@ pub fn falsified_scenario(
     Ok(drawn)
 }
 
-/// The scenario's system with the draw's parameters in the plant.
-fn drawn_system(scenario: &Scenario, ranges: &SweepRanges, draw: &Draw) -> Result<System, String> {
-    let values: Vec<(&str, f64)> = ranges
+/// The draw's values of the swept parameters, (key, absolute value).
+fn drawn_values<'r>(ranges: &'r SweepRanges, draw: &Draw) -> Vec<(&'r str, f64)> {
+    ranges
         .params
         .iter()
         .zip(&draw.params)
         .map(|(p, &v)| (p.key.as_str(), v))
-        .collect();
-    scenario
+        .collect()
+}
+
+/// The scenario's system with the draw's parameters in the plant.
+fn drawn_system(scenario: &Scenario, ranges: &SweepRanges, draw: &Draw) -> Result<System, String> {
+    sweep_spec(scenario)?
+        .plant_system(&scenario.system, &drawn_values(ranges, draw))
+        .map_err(|e| e.to_string())
+}
+
+fn sweep_spec(scenario: &Scenario) -> Result<&SweepSpec, String> {
+    Ok(scenario
         .sweep
         .as_ref()
-        .ok_or("the scenario has no [sweep] section")?
-        .plant_system(&scenario.system, &values)
-        .map_err(|e| e.to_string())
+        .ok_or("the scenario has no [sweep] section")?)
+}
+
+/// Whether the model's outputs are a point in the plane (M = 2: the five-bar, a mechanism
+/// file), so that a draw's initial offset is a tip displacement, not a car position.
+fn planar(system: &System) -> bool {
+    with_system!(system, Mdl, |_, _, _| Mdl::M == 2)
+}
+
+/// What a sweep needs of a model: the law's and the plant's model, its draws' plants
+/// ([`WithParams`]) and their initial states ([`DrawnStart`]), shared by the worker threads.
+trait SweptModel<const N: usize, const L: usize, const M: usize>:
+    Model<N, L, M> + InternalModel<N> + WithParams + DrawnStart<N> + Clone + Send + Sync + 'static
+{
+}
+
+impl<Mo, const N: usize, const L: usize, const M: usize> SweptModel<N, L, M> for Mo where
+    Mo: Model<N, L, M>
+        + InternalModel<N>
+        + WithParams
+        + DrawnStart<N>
+        + Clone
+        + Send
+        + Sync
+        + 'static
+{
+}
+
+/// A draw's initial state per model (`[sweep] initial_offset`, `docs/robustness.md`).
+trait DrawnStart<const N: usize>: InitialStateOf<N> {
+    /// Initial (q, v) of the drawn `plant` with the draw's initial offset `offset`: a planar
+    /// model's tip displaced by `offset` from the nominal rest tip, at rest, the internal joint
+    /// at its spring rest, assembled in the plant's geometry (`tip-offset`); `initial` and the
+    /// table's first state `feedforward` are the car's only.
+    fn drawn_start(
+        model: &Self,
+        plant: &Self,
+        rest: &Vector<N>,
+        initial: &InitialState,
+        feedforward: (Vector<N>, Vector<N>),
+        offset: [f64; 2],
+    ) -> Result<(Vector<N>, Vector<N>), String> {
+        let _ = (initial, feedforward);
+        let initial = InitialState::TipOffset { tip_offset: offset };
+        Self::initial_state(model, plant, rest, &initial, None).map_err(|e| e.to_string())
+    }
+}
+
+impl DrawnStart<{ fivebar::N }> for FiveBar {}
+
+impl<const N: usize, const L: usize, const M: usize> DrawnStart<N> for TreeModel<N, L, M> {}
+
+/// The car: the scenario's own initial state with the car position displaced by `offset[0]`.
+impl DrawnStart<{ car::N }> for Car {
+    fn drawn_start(
+        _model: &Self,
+        _plant: &Self,
+        _rest: &Vector<{ car::N }>,
+        initial: &InitialState,
+        feedforward: (Vector<{ car::N }>, Vector<{ car::N }>),
+        offset: [f64; 2],
+    ) -> Result<(Vector<{ car::N }>, Vector<{ car::N }>), String> {
+        let (mut q, v) = car_initial(initial, Some(feedforward)).map_err(|e| e.to_string())?;
+        q[0] += offset[0];
+        Ok((q, v))
+    }
 }
 
 /// The scenario's `[plant]` with the draw's disturbances (a falsification draw's added step or

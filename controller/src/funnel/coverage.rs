@@ -992,7 +992,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
     /// scaled; `None` where the factor is not a valid model).
     pub fn parameter_ranges<const L: usize>(
         &self,
-        parameters: &[&'static str],
+        parameters: &[&str],
         limit: f64,
         stride: usize,
         perturb: impl Fn(&str, f64) -> Option<Mo>,
@@ -1021,7 +1021,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
         parameters
             .iter()
             .map(|&name| ParameterRange {
-                name,
+                name: name.to_owned(),
                 decrease: edge(name, -1.0),
                 increase: edge(name, 1.0),
             })
@@ -1032,8 +1032,9 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
 /// How far one parameter may move alone (relative) with the plant still covered.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ParameterRange {
-    /// The parameter (scenario field name).
-    pub name: &'static str,
+    /// The parameter (a built-in model's scenario field name, a mechanism file's
+    /// `"ELEMENT.ATTRIBUTE"` key).
+    pub name: String,
     /// Largest covered relative decrease (0.2 = −20 %).
     pub decrease: f64,
     /// Largest covered relative increase.

@@ -258,6 +258,47 @@ impl Mechanism {
         })
     }
 
+    /// The value `attribute` has in this mechanism (a point for [`Attribute::takes_point`],
+    /// else a number): what a relative change (a sweep's draw, the coverage scan) is taken of.
+    pub fn value(&self, attribute: Attribute) -> AttributeValue {
+        use AttributeValue::{Number, Point};
+        match attribute {
+            Attribute::BodyPos(b) => Point(self.bodies[b].placement.origin),
+            Attribute::Com(b) => Point(self.bodies[b].com),
+            Attribute::SitePos => Point(self.site.pos),
+            Attribute::Mass(b) => Number(self.bodies[b].mass),
+            Attribute::Inertia(b) => Number(self.bodies[b].inertia),
+            Attribute::Stiffness(j) => Number(self.joints[j].stiffness),
+            Attribute::Damping(j) => Number(self.joints[j].damping),
+            Attribute::Springref(j) => Number(self.joints[j].springref),
+            Attribute::Gear(m) => Number(self.motors[m].gear),
+        }
+    }
+
+    /// The physical parameters a relative change can move, as `"ELEMENT.ATTRIBUTE"` keys in
+    /// file order: each body's mass and moment of inertia, each joint's stiffness and damping
+    /// where they are not 0 (a relative change of 0 changes nothing), and each body's position
+    /// in its parent (its link length) where it is not the origin; elements without a name
+    /// have no key. The coverage scan moves each of them alone.
+    pub fn scanned_keys(&self) -> Vec<String> {
+        let mut keys = Vec::new();
+        for b in self.bodies.iter().filter(|b| !b.name.is_empty()) {
+            keys.push(format!("{}.mass", b.name));
+            keys.push(format!("{}.diaginertia", b.name));
+            if b.placement.origin != DVec2::ZERO {
+                keys.push(format!("{}.pos", b.name));
+            }
+        }
+        for j in self.joints.iter().filter(|j| !j.name.is_empty()) {
+            for (attr, value) in [("stiffness", j.stiffness), ("damping", j.damping)] {
+                if value != 0.0 {
+                    keys.push(format!("{}.{attr}", j.name));
+                }
+            }
+        }
+        keys
+    }
+
     /// Sets `attribute` to `value` (a point for [`Attribute::takes_point`], else a number),
     /// checked against its range; `field` names it in the error. A changed geometry redraws
     /// the connections ([`Self::redraw_connects`]).
