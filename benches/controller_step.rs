@@ -7,7 +7,8 @@
 //! decoupling), the fb step alone, and one control period of the B-mismatch plant
 //! (projected RK4, disturbance, noise, measurement); on A1 the minimum-phase step. The
 //! measurements cycle through the reference states of the table (offset, so that the law
-//! computes a non-trivial u_fb), so every step reads a different part of the tables.
+//! computes a non-trivial u_fb), so every step reads a different part of the tables. The
+//! ff+fb and fb steps again on B-mismatch-file, the model read from mechanisms/fivebar.xml.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -153,8 +154,45 @@ fn benches(c: &mut Criterion) {
     );
 }
 
+/// The same ff+fb and fb steps on B-mismatch-file: the law set up on the model read from
+/// mechanisms/fivebar.xml (the tree model, `docs/mechanisms.md`), next to the built-in rows
+/// above (goal: within 1.5x of them).
+fn file_benches(c: &mut Criterion) {
+    let s = scenario("b-mismatch-file");
+    let table = Arc::new(
+        generate(&s, &GeneratorOptions::default(), &mut |_| {})
+            .unwrap()
+            .table,
+    );
+    let System::Tree5 { model, rest, .. } = &s.system else {
+        panic!("b-mismatch-file.toml reads a five-joint file")
+    };
+    let reference = s.reference(rest_output(model, rest));
+    let meas = measurements(model, &table, s.control_period());
+    let ff = FeedforwardLaw::<2>::new(
+        table.clone(),
+        s.control_period(),
+        LookupPoint::Middle,
+        Interpolation::Linear,
+    )
+    .unwrap();
+    let mut both = WithFeedforward {
+        feedforward: ff,
+        feedback: funnel_feedback(&s, model, &reference, &table).unwrap(),
+    };
+    bench_law(
+        c,
+        "B-file ff+fb controller step (fivebar.xml, non-minimum-phase law)",
+        &mut both,
+        &meas,
+    );
+    let mut fb = funnel_feedback(&s, model, &reference, &table).unwrap();
+    bench_law(c, "B-file fb controller step (fivebar.xml)", &mut fb, &meas);
+}
+
 fn main() {
     let mut c = Criterion::default().configure_from_args();
     benches(&mut c);
+    file_benches(&mut c);
     c.final_summary();
 }

@@ -3,7 +3,8 @@
 //!
 //! Criterion times one integrator step of B (projected RK4, h = 1 ms), one control period of
 //! the B-mismatch plant (disturbance and noise, default substeps = 1, and 4 substeps for
-//! comparison, with measurement), and one control period of the A2-mismatch plant from rest.
+//! comparison, with measurement), one control period of the A2-mismatch plant from rest, and
+//! one of the B-mismatch-file plant (the model read from mechanisms/fivebar.xml).
 //! Criterion keeps baselines
 //! (`-- --save-baseline before`, then `-- --baseline before`), so a later change can be compared
 //! against this one. After the timings the bench runs the whole in-process loop of B-mismatch
@@ -17,7 +18,7 @@ use criterion::{BatchSize, Criterion};
 use funnelrt::record::Recording;
 use funnelrt::simulate::run_loop;
 use funnelrt_controller::ZeroInput;
-use funnelrt_plant::initial::{car_initial, fivebar_initial};
+use funnelrt_plant::initial::{InitialStateOf, car_initial, fivebar_initial};
 use funnelrt_plant::{Plant, PlantConfig, PlantState, ProjectedRk4, SimulatedPlant};
 use funnelrt_shared::model::Vector;
 use funnelrt_shared::model::fivebar::FiveBar;
@@ -196,9 +197,51 @@ fn real_time_factors() {
     }
 }
 
+/// One control period of the B-mismatch-file plant (the model read from
+/// mechanisms/fivebar.xml, the tree model), set moving as the built-in row's, next to it
+/// (goal: within 1.5x of the built-in B plant period).
+fn file_benches(c: &mut Criterion) {
+    let s = scenario("b-mismatch-file");
+    let System::Tree5 { model, plant, rest } = s.system.clone() else {
+        panic!("b-mismatch-file.toml reads a five-joint file")
+    };
+    let (q, v) =
+        InitialStateOf::initial_state(&model, &plant, &rest, &s.plant.initial, None).unwrap();
+    let mut plant = SimulatedPlant::new(
+        plant,
+        &PlantConfig::from_spec(&s.plant),
+        PlantState {
+            t: Nanos::ZERO,
+            q,
+            v,
+        },
+    )
+    .unwrap();
+    // Set moving along the loop: 20 periods under a larger input give velocities that
+    // satisfy the constraints (the built-in row's are set by hand in its own coordinates).
+    for _ in 0..20 {
+        plant.step(&Vector::<2>::new(0.05, -0.05), PERIOD).unwrap();
+    }
+    let u = Vector::<2>::new(0.01, -0.01);
+    c.bench_function(
+        "B-file plant period 1 ms, 1 substep(s), measure + step (fivebar.xml)",
+        |b| {
+            b.iter_batched_ref(
+                || (plant.clone(), Measurement::<5, 2>::default()),
+                |(p, m)| {
+                    p.measure(m);
+                    p.step(black_box(&u), PERIOD).unwrap();
+                },
+                BatchSize::SmallInput,
+            )
+        },
+    );
+}
+
 fn main() {
     let mut c = Criterion::default().configure_from_args();
     benches(&mut c);
+    file_benches(&mut c);
     c.final_summary();
     real_time_factors();
 }
