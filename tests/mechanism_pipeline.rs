@@ -197,6 +197,41 @@ fn c_mismatch_on_arm3_xml_leaves_the_funnel_with_ff_alone_and_holds_it_with_fb_a
         both.max_e,
         fb.max_e
     );
+    // The whole run's max |e| is the 1 mm start's transient at t ~ 0.1 s, while the reference
+    // rests and u_ff holds the rest: the same for both laws (they differ by 1e-9 m there).
+    // During the motion, t in [1, 2] s, the feedforward carries the tip: ff+fb's max |e| is
+    // measurably smaller (8.56e-4 against 9.98e-4 m when written).
+    let motion =
+        |name: &str| max_error_between(&out_dir_of(&format!("c-mismatch-{name}")), 1.0, 2.0);
+    let (fb_motion, both_motion) = (motion("fb"), motion("ff+fb"));
+    eprintln!(
+        "C-mismatch max |e| during the motion: fb {fb_motion:.4e}, ff+fb {both_motion:.4e} m"
+    );
+    assert!(fb_motion > 0.0 && both_motion > 0.0, "run.csv has the motion's rows");
+    assert!(
+        both_motion <= 0.9 * fb_motion,
+        "ff+fb {both_motion} against fb {fb_motion} during the motion"
+    );
+}
+
+/// The run directory of `test` (as [`out_dir`] names it), without clearing it.
+fn out_dir_of(test: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("mechanism-{test}"))
+}
+
+/// The largest `e_norm` of the run's `run.csv` in `out` with `t` in [t0, t1] (s).
+fn max_error_between(out: &std::path::Path, t0: f64, t1: f64) -> f64 {
+    let text = std::fs::read_to_string(out.join("run.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (t, e) = (column("t"), column("e_norm"));
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter_map(|row| Some((row[t].parse::<f64>().ok()?, row[e].parse::<f64>().ok()?)))
+        .filter(|&(time, err)| (t0..=t1).contains(&time) && err.is_finite())
+        .map(|(_, err)| err)
+        .fold(0.0, f64::max)
 }
 
 /// The arm's zero dynamics at rest in closed form, from the rods alone (independent of the
