@@ -8,16 +8,21 @@ use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
 use funnelrt_controller::funnel::gain::TopLevelGain;
+use funnelrt_controller::funnel::minimum_phase::MAX_DECOUPLING_CONDITION;
+use funnelrt_controller::funnel::setup::{InternalModel, frozen_time_eigenvalue};
 use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
+use funnelrt_controller::internal::{ZeroDynamics, condition_number};
 use funnelrt_shared::mechanism::AttributeValue;
 use funnelrt_shared::model::Dimensions;
 use funnelrt_shared::model::car::{Car, CarParams};
+use funnelrt_shared::model::dynamics::AffineDynamics;
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
 use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::model::{Matrix, Vector};
 use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::ControlStatus;
-use funnelrt_shared::table::FeedforwardTable;
+use funnelrt_shared::table::{FeedforwardTable, TableSample};
 use funnelrt_shared::with_system;
 
 use crate::record::Summary;
@@ -617,5 +622,234 @@ pub fn attach_verdict(summary: &mut Summary, verdict: &RunVerdict) {
             map.insert("covered".into(), serde_json::Value::Bool(verdict.covered));
         }
         _ => summary.certificate = Some(serde_json::json!({ "run": value })),
+    }
+}
+
+/// The certificate of the minimum-phase law (`docs/mechanisms.md`, "The minimum-phase law's
+/// certificate"): its hypotheses along the feedforward table's reference states, each with how
+/// it is established. `covered` only when every claim holds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MinimumPhaseVerdict {
+    /// Every claim holds.
+    pub covered: bool,
+    /// The claims.
+    pub claims: Vec<Claim>,
+}
+
+impl MinimumPhaseVerdict {
+    /// One line for the terminal.
+    pub fn describe(&self) -> String {
+        let claims: Vec<String> = self
+            .claims
+            .iter()
+            .map(|c| {
+                let standing = match c.standing {
+                    Standing::Proven => "proven",
+                    Standing::Checked => "checked",
+                    Standing::Estimated => "estimated",
+                };
+                let holds = if c.holds { "holds" } else { "FAILS" };
+                format!("{} {holds} ({standing}): {}", c.hypothesis, c.detail)
+            })
+            .collect();
+        let verdict = if self.covered {
+            "covered"
+        } else {
+            "NOT covered"
+        };
+        format!(
+            "minimum-phase certificate: run {verdict}; {}",
+            claims.join("; ")
+        )
+    }
+}
+
+/// The minimum-phase law's certificate for `scenario` along `table`'s reference states;
+/// `None` for the non-minimum-phase law (its certificate is [`run_verdict`]).
+pub fn minimum_phase_verdict(
+    scenario: &Scenario,
+    table: &FeedforwardTable,
+) -> Option<MinimumPhaseVerdict> {
+    if scenario.control.law != FeedbackLaw::MinimumPhase {
+        return None;
+    }
+    with_system!(&scenario.system, Mdl, |model, plant, _| {
+        minimum_phase_verdict_of::<_, { Mdl::N }, { Mdl::L }, { Mdl::M }>(
+            scenario, model, plant, table,
+        )
+    })
+}
+
+/// [`frozen_time_eigenvalue`] of `model` at each of `rows`, with its time.
+fn frozen_eigenvalues<Mo, const N: usize, const L: usize, const M: usize>(
+    model: &Mo,
+    rows: &[TableSample<N, M, 2>],
+) -> Vec<(f64, f64)>
+where
+    Mo: funnelrt_shared::model::Model<N, L, M> + InternalModel<N>,
+{
+    let zd = ZeroDynamics::new(model, model.internal_coordinates());
+    rows.iter()
+        .map(|s| (s.t, frozen_time_eigenvalue(model, &zd, s)))
+        .collect()
+}
+
+/// [`minimum_phase_verdict`] for one model: the nominal `model`'s internal dynamics and
+/// high-frequency gain S = h' W on the table's reference states (checked), the true `plant`'s
+/// there (estimated: the plant's own states differ from the nominal reference by the run's
+/// error), the funnel (proven) and the run's delay and input limit (checked).
+fn minimum_phase_verdict_of<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    plant: &Mo,
+    table: &FeedforwardTable,
+) -> Option<MinimumPhaseVerdict>
+where
+    Mo: funnelrt_shared::model::Model<N, L, M> + InternalModel<N>,
+{
+    table.check_dimensions::<N, M, 2>().ok()?;
+    let rows: Vec<TableSample<N, M, 2>> = (0..table.len())
+        .map(|i| table.sample::<N, M, 2>(i))
+        .collect();
+    let worst = |values: Vec<(f64, f64)>| {
+        values.into_iter().fold(
+            (f64::NAN, f64::NEG_INFINITY),
+            |a, b| if b.1 > a.1 { b } else { a },
+        )
+    };
+    let zero_claim = |h: &'static str, standing, (t, sigma): (f64, f64)| Claim {
+        hypothesis: h,
+        standing,
+        holds: sigma < 0.0,
+        detail: format!(
+            "largest real part of the frozen-time eigenvalues of the internal dynamics along \
+             the reference {sigma:+.3} 1/s (at t = {t:.3} s; needs < 0)"
+        ),
+    };
+    let decoupled = scenario.control.decouple;
+    // Per row: the nominal S's figure (decoupled: its condition number; else the smallest
+    // eigenvalue of its symmetric part) and the true plant's gain as the law applies it
+    // (decoupled: S_true S^-1, else S_true): the smallest eigenvalue of its symmetric part.
+    let mut nominal_worst = (f64::NAN, if decoupled { 0.0 } else { f64::INFINITY });
+    let mut true_worst = (f64::NAN, f64::INFINITY);
+    for s in &rows {
+        let zero = Vector::<N>::zeros();
+        let (Ok(nom), Ok(tru)) = (
+            AffineDynamics::evaluate(model, &s.q, &s.v, &zero),
+            AffineDynamics::evaluate(plant, &s.q, &s.v, &zero),
+        ) else {
+            return None;
+        };
+        let least_sym = |g: &Matrix<M, M>| {
+            let sym = (g + g.transpose()) * 0.5;
+            nalgebra::DMatrix::from_fn(M, M, |r, c| sym[(r, c)])
+                .symmetric_eigenvalues()
+                .min()
+        };
+        let nominal = if decoupled {
+            condition_number(&nom.gain)
+        } else {
+            least_sym(&nom.gain)
+        };
+        let worse = nominal.is_nan()
+            || if decoupled {
+                nominal > nominal_worst.1
+            } else {
+                nominal < nominal_worst.1
+            };
+        if worse {
+            nominal_worst = (s.t, nominal);
+        }
+        let applied = if decoupled {
+            funnelrt_shared::model::linalg::solve(&nom.gain.transpose(), &tru.gain.transpose())
+                .map(|x| x.transpose())
+                .unwrap_or(Matrix::<M, M>::from_element(f64::NAN))
+        } else {
+            tru.gain
+        };
+        let least = least_sym(&applied);
+        if least.is_nan() || least < true_worst.1 {
+            true_worst = (s.t, least);
+        }
+    }
+    let gain_claim = if decoupled {
+        Claim {
+            hypothesis: "(S) decoupling matrix invertible",
+            standing: Standing::Checked,
+            holds: nominal_worst.1 < MAX_DECOUPLING_CONDITION,
+            detail: format!(
+                "largest condition number of the nominal S = h' W along the reference {:.3e} \
+                 (at t = {:.3} s; needs < {MAX_DECOUPLING_CONDITION:.0e})",
+                nominal_worst.1, nominal_worst.0
+            ),
+        }
+    } else {
+        Claim {
+            hypothesis: "(S) high-frequency gain positive definite",
+            standing: Standing::Checked,
+            holds: nominal_worst.1 > 0.0,
+            detail: format!(
+                "smallest eigenvalue of (S + S^T)/2 along the reference {:.4e} (at t = {:.3} s; \
+                 needs > 0)",
+                nominal_worst.1, nominal_worst.0
+            ),
+        }
+    };
+    let applied = if decoupled { "S_true S^-1" } else { "S_true" };
+    let p = &scenario.plant;
+    let claims = vec![
+        Claim {
+            hypothesis: "(F) exponential funnel",
+            standing: Standing::Proven,
+            holds: true,
+            detail: "checked by scenario validation".into(),
+        },
+        zero_claim(
+            "(Z) stable internal dynamics, nominal",
+            Standing::Checked,
+            worst(frozen_eigenvalues(model, &rows)),
+        ),
+        zero_claim(
+            "(Z') stable internal dynamics, true plant",
+            Standing::Estimated,
+            worst(frozen_eigenvalues(plant, &rows)),
+        ),
+        gain_claim,
+        Claim {
+            hypothesis: "(S') the true plant's gain as applied",
+            standing: Standing::Estimated,
+            holds: true_worst.1 > 0.0,
+            detail: format!(
+                "smallest eigenvalue of the symmetric part of {applied} along the reference \
+                 {:.4} (at t = {:.3} s; needs > 0)",
+                true_worst.1, true_worst.0
+            ),
+        },
+        Claim {
+            hypothesis: "(D) no input delay, no input limit",
+            standing: Standing::Checked,
+            holds: p.delay_samples == 0 && p.input_limit.is_none(),
+            detail: format!(
+                "delay_samples = {}, input_limit = {:?}",
+                p.delay_samples, p.input_limit
+            ),
+        },
+    ];
+    Some(MinimumPhaseVerdict {
+        covered: claims.iter().all(|c| c.holds),
+        claims,
+    })
+}
+
+/// Puts the minimum-phase certificate into the summary's certificate (key `minimum_phase`,
+/// and its verdict as `covered`), creating the certificate object when the law reported none.
+pub fn attach_minimum_phase(summary: &mut Summary, verdict: &MinimumPhaseVerdict) {
+    let value = serde_json::to_value(verdict).expect("plain data serializes");
+    let certificate = summary
+        .certificate
+        .get_or_insert_with(|| serde_json::json!({}));
+    if let Some(map) = certificate.as_object_mut() {
+        map.insert("minimum_phase".into(), value);
+        map.insert("covered".into(), verdict.covered.into());
     }
 }

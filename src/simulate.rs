@@ -266,20 +266,33 @@ pub fn simulate_scenario_with(
         }),
         _ => None,
     };
-    let Some(coverage) = coverage else {
-        return result;
+    // The minimum-phase law's certificate (that law has no plant coverage).
+    let minimum_phase = match (&table, funnel) {
+        (Some(t), true) => crate::coverage::minimum_phase_verdict(scenario, t),
+        _ => None,
     };
-    eprintln!("funnelrt: {}", crate::coverage::describe(&coverage));
+    if coverage.is_none() && minimum_phase.is_none() {
+        return result;
+    }
+    if let Some(verdict) = &minimum_phase {
+        eprintln!("funnelrt: {}", verdict.describe());
+    }
+    if let Some(coverage) = &coverage {
+        eprintln!("funnelrt: {}", crate::coverage::describe(coverage));
+    }
     let mut result = result;
     let summary = match &mut result {
         Ok(summary) => summary,
         Err(SimError::Run { summary, .. }) => summary.as_mut(),
         Err(_) => return result,
     };
-    crate::coverage::attach(summary, &coverage);
-    if let Some(t) = &table {
+    if let Some(verdict) = &minimum_phase {
+        crate::coverage::attach_minimum_phase(summary, verdict);
+    }
+    if let (Some(coverage), Some(t)) = (&coverage, &table) {
+        crate::coverage::attach(summary, coverage);
         let with_ff = matches!(choice, ControllerChoice::FfFb);
-        match crate::coverage::run_verdict(scenario, t, &coverage, with_ff) {
+        match crate::coverage::run_verdict(scenario, t, coverage, with_ff) {
             Ok(verdict) => {
                 let verdict = verdict.with_initial(summary.certificate.as_ref());
                 eprintln!("funnelrt: {}", verdict.describe());

@@ -207,7 +207,10 @@ fn c_mismatch_on_arm3_xml_leaves_the_funnel_with_ff_alone_and_holds_it_with_fb_a
     eprintln!(
         "C-mismatch max |e| during the motion: fb {fb_motion:.4e}, ff+fb {both_motion:.4e} m"
     );
-    assert!(fb_motion > 0.0 && both_motion > 0.0, "run.csv has the motion's rows");
+    assert!(
+        fb_motion > 0.0 && both_motion > 0.0,
+        "run.csv has the motion's rows"
+    );
     assert!(
         both_motion <= 0.9 * fb_motion,
         "ff+fb {both_motion} against fb {fb_motion} during the motion"
@@ -369,6 +372,31 @@ fn c_midpoint_is_held_by_the_minimum_phase_law_with_and_without_the_feedforward(
         let s = summary_of("c-midpoint.toml", choice);
         assert!(s.min_margin > 0.0, "{} holds the funnel", choice.name());
         assert_eq!(s.funnel_breaches, 0, "{}", choice.name());
+        // The minimum-phase law's certificate: every hypothesis named with its standing, and
+        // on the arm's midpoint every one holds (stable internal dynamics for the nominal and
+        // the true plant, an invertible decoupling matrix, the true gain as applied positive).
+        let certificate = &s.certificate.as_ref().expect("a certificate")["minimum_phase"];
+        let claims = certificate["claims"].as_array().expect("claims");
+        let named = |label: &str| {
+            claims
+                .iter()
+                .find(|c| c["hypothesis"].as_str().unwrap().starts_with(label))
+                .unwrap_or_else(|| panic!("{label} in {certificate}"))
+        };
+        for (label, standing) in [
+            ("(F)", "proven"),
+            ("(Z)", "checked"),
+            ("(Z')", "estimated"),
+            ("(S)", "checked"),
+            ("(S')", "estimated"),
+            ("(D)", "checked"),
+        ] {
+            let claim = named(label);
+            assert_eq!(claim["standing"], standing, "{claim}");
+            assert_eq!(claim["holds"], true, "{claim}");
+        }
+        assert!(named("(Z)")["detail"].as_str().unwrap().contains("1/s"));
+        assert_eq!(certificate["covered"], true, "{certificate}");
     }
 }
 

@@ -196,6 +196,32 @@ fn rows<const N: usize, const M: usize>(
         .collect())
 }
 
+/// The largest real part of the frozen-time eigenvalues of the linearized internal dynamics
+/// `zd` of `model` at the table sample `s` (∞ where they cannot be evaluated): what the
+/// minimum-phase law's setup checks on every reference state, and its certificate reports.
+pub fn frozen_time_eigenvalue<Mo, const N: usize, const L: usize, const M: usize>(
+    model: &Mo,
+    zd: &ZeroDynamics<'_, Mo, N, L, M, 1>,
+    s: &TableSample<N, M, 2>,
+) -> f64
+where
+    Mo: Model<N, L, M> + InternalModel<N>,
+{
+    let coords = model.internal_coordinates();
+    let z = Vector::<2>::new(coords.position_level(&s.q)[0], (coords.position * s.v)[0]);
+    zd.jacobians(&[s.y, s.dy, s.ddy], &z, &s.q)
+        .map(|(a, _)| {
+            let (tr, det) = (a.trace(), a.determinant());
+            let disc = 0.25 * tr * tr - det;
+            if disc >= 0.0 {
+                0.5 * tr + disc.sqrt()
+            } else {
+                0.5 * tr
+            }
+        })
+        .unwrap_or(f64::INFINITY)
+}
+
 /// Builds and checks the scenario's funnel feedback against the nominal `model`, along the
 /// reference of the feedforward `table` (its reference state is where the assumptions are
 /// checked and, for the non-minimum-phase law, the new output is built), for a law that runs
@@ -231,24 +257,9 @@ where
     let zd = ZeroDynamics::new(model, model.internal_coordinates());
     match c.law {
         FeedbackLaw::MinimumPhase => {
-            let coords = model.internal_coordinates();
-            let states = rows.iter().map(|s| {
-                let z =
-                    Vector::<2>::new(coords.position_level(&s.q)[0], (coords.position * s.v)[0]);
-                let eig = zd
-                    .jacobians(&[s.y, s.dy, s.ddy], &z, &s.q)
-                    .map(|(a, _)| {
-                        let (tr, det) = (a.trace(), a.determinant());
-                        let disc = 0.25 * tr * tr - det;
-                        if disc >= 0.0 {
-                            0.5 * tr + disc.sqrt()
-                        } else {
-                            0.5 * tr
-                        }
-                    })
-                    .unwrap_or(f64::INFINITY);
-                (s.t, s.q, s.v, eig)
-            });
+            let states = rows
+                .iter()
+                .map(|s| (s.t, s.q, s.v, frozen_time_eigenvalue(model, &zd, s)));
             check_minimum_phase_with(model, states, c.decouple).map_err(|source| {
                 FeedbackSetupError::Assumption {
                     file: file.clone(),
