@@ -8,13 +8,22 @@ use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
 use funnelrt_controller::funnel::gain::TopLevelGain;
+use funnelrt_controller::funnel::minimum_phase::MAX_DECOUPLING_CONDITION;
+use funnelrt_controller::funnel::setup::{InternalModel, frozen_time_eigenvalue};
 use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
+use funnelrt_controller::internal::{ZeroDynamics, condition_number};
+use funnelrt_shared::mechanism::AttributeValue;
+use funnelrt_shared::model::Dimensions;
 use funnelrt_shared::model::car::{Car, CarParams};
+use funnelrt_shared::model::dynamics::AffineDynamics;
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
-use funnelrt_shared::scenario::{FeedbackLaw, Scenario, System};
+use funnelrt_shared::model::tree::TreeModel;
+use funnelrt_shared::model::{Matrix, Vector};
+use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::signals::ControlStatus;
-use funnelrt_shared::table::FeedforwardTable;
+use funnelrt_shared::table::{FeedforwardTable, TableSample};
+use funnelrt_shared::with_system;
 
 use crate::record::Summary;
 use funnelrt_controller::funnel::non_minimum_phase::TOP_LEVEL_RANGE;
@@ -34,20 +43,14 @@ pub fn scenario_coverage(
     if scenario.control.law != FeedbackLaw::NonMinimumPhase {
         return Ok(None);
     }
-    Ok(Some(match &scenario.system {
-        System::Car { model, plant, .. } => {
-            NominalLaw::new::<0>(scenario, model, table)?.coverage::<0>(plant, ROW_STRIDE)
+    Ok(Some(with_system!(
+        &scenario.system,
+        Mdl,
+        |model, plant, _| {
+            NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?
+                .coverage::<{ Mdl::L }>(plant, ROW_STRIDE)
         }
-        System::FiveBar { model, plant, .. } => {
-            NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
-        }
-        System::Tree5 { model, plant, .. } => {
-            NominalLaw::new::<2>(scenario, model, table)?.coverage::<2>(plant, ROW_STRIDE)
-        }
-        System::Tree3 { model, plant, .. } => {
-            NominalLaw::new::<0>(scenario, model, table)?.coverage::<0>(plant, ROW_STRIDE)
-        }
-    }))
+    )))
 }
 
 /// For each model parameter alone, the covered relative range around the NOMINAL model, up
@@ -62,41 +65,86 @@ pub fn parameter_ranges(
     }
     // A coarser row grid than the single check: the scan runs the check ~20 times per side.
     let stride = 4 * ROW_STRIDE;
-    Ok(Some(match &scenario.system {
-        System::Car { model, .. } => NominalLaw::new::<0>(scenario, model, table)?
-            .parameter_ranges::<0>(&CAR_PARAMETERS, limit, stride, |name, f| {
-                let mut p: CarParams = model.params;
-                let field = match name {
-                    "m1" => &mut p.m1,
-                    "m2" => &mut p.m2,
-                    "k" => &mut p.k,
-                    "d" => &mut p.d,
-                    _ => return None,
-                };
-                *field *= f;
-                Car::new(p).ok()
-            }),
-        System::FiveBar { model, .. } => NominalLaw::new::<2>(scenario, model, table)?
-            .parameter_ranges::<2>(&FIVEBAR_PARAMETERS, limit, stride, |name, f| {
-                let mut p: FiveBarParams = model.params;
-                let field = match name {
-                    "mc" => &mut p.mc,
-                    "md" => &mut p.md,
-                    "mt" => &mut p.mt,
-                    "k" => &mut p.k,
-                    "d" => &mut p.d,
-                    "l1" => &mut p.l1,
-                    "l2" => &mut p.l2,
-                    "L" => &mut p.tool_length,
-                    _ => return None,
-                };
-                *field *= f;
-                FiveBar::new(p, model.delta0).ok()
-            }),
-        // The scan names its parameters with static names (the built-in models' fields); a
-        // file's attributes have none yet.
-        System::Tree5 { .. } | System::Tree3 { .. } => return Ok(None),
-    }))
+    Ok(Some(with_system!(&scenario.system, Mdl, |model, _, _| {
+        let names = model.scanned();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?.parameter_ranges::<{ Mdl::L }>(
+            &names,
+            limit,
+            stride,
+            |name, f| model.scaled(name, f),
+        )
+    })))
+}
+
+/// The parameters of a model that the coverage scan ([`parameter_ranges`]) moves, one way per
+/// model: a built-in model's scenario field names, a file model's `"ELEMENT.ATTRIBUTE"` keys
+/// ([`Mechanism::scanned_keys`](funnelrt_shared::mechanism::Mechanism::scanned_keys)).
+trait ScannedParameters: Sized {
+    /// The parameters' names, in scan order.
+    fn scanned(&self) -> Vec<String>;
+    /// The model with parameter `name` multiplied by `factor` (a point: both coordinates),
+    /// the others unchanged; `None` when that is not a valid model or no such parameter.
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self>;
+}
+
+impl ScannedParameters for Car {
+    fn scanned(&self) -> Vec<String> {
+        CAR_PARAMETERS.map(String::from).to_vec()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut p: CarParams = self.params;
+        let field = match name {
+            "m1" => &mut p.m1,
+            "m2" => &mut p.m2,
+            "k" => &mut p.k,
+            "d" => &mut p.d,
+            _ => return None,
+        };
+        *field *= factor;
+        Car::new(p).ok()
+    }
+}
+
+impl ScannedParameters for FiveBar {
+    fn scanned(&self) -> Vec<String> {
+        FIVEBAR_PARAMETERS.map(String::from).to_vec()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut p: FiveBarParams = self.params;
+        let field = match name {
+            "mc" => &mut p.mc,
+            "md" => &mut p.md,
+            "mt" => &mut p.mt,
+            "k" => &mut p.k,
+            "d" => &mut p.d,
+            "l1" => &mut p.l1,
+            "l2" => &mut p.l2,
+            "L" => &mut p.tool_length,
+            _ => return None,
+        };
+        *field *= factor;
+        FiveBar::new(p, self.delta0).ok()
+    }
+}
+
+impl<const N: usize, const L: usize, const M: usize> ScannedParameters for TreeModel<N, L, M> {
+    fn scanned(&self) -> Vec<String> {
+        self.mechanism().scanned_keys()
+    }
+
+    fn scaled(&self, name: &str, factor: f64) -> Option<Self> {
+        let mut mechanism = self.mechanism().clone();
+        let attribute = mechanism.attribute(name).ok()?;
+        let value = match mechanism.value(attribute) {
+            AttributeValue::Number(x) => AttributeValue::Number(factor * x),
+            AttributeValue::Point(p) => AttributeValue::Point(factor * p),
+        };
+        mechanism.set(attribute, value, name).ok()?;
+        TreeModel::new(&mechanism).ok()
+    }
 }
 
 /// Puts `coverage` into the summary's certificate (key `plant`), creating the certificate
@@ -523,32 +571,14 @@ pub fn run_verdict(
     plant: &PlantCoverage,
     with_feedforward: bool,
 ) -> Result<RunVerdict, CoverageError> {
-    Ok(match &scenario.system {
-        System::Car { model, .. } => run_verdict_of::<_, 2, 0, 1>(
-            &NominalLaw::new::<0>(scenario, model, table)?,
+    Ok(with_system!(&scenario.system, Mdl, |model, _, _| {
+        run_verdict_of::<_, { Mdl::N }, { Mdl::L }, { Mdl::M }>(
+            &NominalLaw::new::<{ Mdl::L }>(scenario, model, table)?,
             scenario,
             plant,
             with_feedforward,
-        ),
-        System::FiveBar { model, .. } => run_verdict_of::<_, 5, 2, 2>(
-            &NominalLaw::new::<2>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-        System::Tree5 { model, .. } => run_verdict_of::<_, 5, 2, 2>(
-            &NominalLaw::new::<2>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-        System::Tree3 { model, .. } => run_verdict_of::<_, 3, 0, 2>(
-            &NominalLaw::new::<0>(scenario, model, table)?,
-            scenario,
-            plant,
-            with_feedforward,
-        ),
-    })
+        )
+    }))
 }
 
 /// [`run_verdict`] with the nominal side `law` already built for `scenario`'s model, funnel,
@@ -592,5 +622,234 @@ pub fn attach_verdict(summary: &mut Summary, verdict: &RunVerdict) {
             map.insert("covered".into(), serde_json::Value::Bool(verdict.covered));
         }
         _ => summary.certificate = Some(serde_json::json!({ "run": value })),
+    }
+}
+
+/// The certificate of the minimum-phase law (`docs/mechanisms.md`, "The minimum-phase law's
+/// certificate"): its hypotheses along the feedforward table's reference states, each with how
+/// it is established. `covered` only when every claim holds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MinimumPhaseVerdict {
+    /// Every claim holds.
+    pub covered: bool,
+    /// The claims.
+    pub claims: Vec<Claim>,
+}
+
+impl MinimumPhaseVerdict {
+    /// One line for the terminal.
+    pub fn describe(&self) -> String {
+        let claims: Vec<String> = self
+            .claims
+            .iter()
+            .map(|c| {
+                let standing = match c.standing {
+                    Standing::Proven => "proven",
+                    Standing::Checked => "checked",
+                    Standing::Estimated => "estimated",
+                };
+                let holds = if c.holds { "holds" } else { "FAILS" };
+                format!("{} {holds} ({standing}): {}", c.hypothesis, c.detail)
+            })
+            .collect();
+        let verdict = if self.covered {
+            "covered"
+        } else {
+            "NOT covered"
+        };
+        format!(
+            "minimum-phase certificate: run {verdict}; {}",
+            claims.join("; ")
+        )
+    }
+}
+
+/// The minimum-phase law's certificate for `scenario` along `table`'s reference states;
+/// `None` for the non-minimum-phase law (its certificate is [`run_verdict`]).
+pub fn minimum_phase_verdict(
+    scenario: &Scenario,
+    table: &FeedforwardTable,
+) -> Option<MinimumPhaseVerdict> {
+    if scenario.control.law != FeedbackLaw::MinimumPhase {
+        return None;
+    }
+    with_system!(&scenario.system, Mdl, |model, plant, _| {
+        minimum_phase_verdict_of::<_, { Mdl::N }, { Mdl::L }, { Mdl::M }>(
+            scenario, model, plant, table,
+        )
+    })
+}
+
+/// [`frozen_time_eigenvalue`] of `model` at each of `rows`, with its time.
+fn frozen_eigenvalues<Mo, const N: usize, const L: usize, const M: usize>(
+    model: &Mo,
+    rows: &[TableSample<N, M, 2>],
+) -> Vec<(f64, f64)>
+where
+    Mo: funnelrt_shared::model::Model<N, L, M> + InternalModel<N>,
+{
+    let zd = ZeroDynamics::new(model, model.internal_coordinates());
+    rows.iter()
+        .map(|s| (s.t, frozen_time_eigenvalue(model, &zd, s)))
+        .collect()
+}
+
+/// [`minimum_phase_verdict`] for one model: the nominal `model`'s internal dynamics and
+/// high-frequency gain S = h' W on the table's reference states (checked), the true `plant`'s
+/// there (estimated: the plant's own states differ from the nominal reference by the run's
+/// error), the funnel (proven) and the run's delay and input limit (checked).
+fn minimum_phase_verdict_of<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    plant: &Mo,
+    table: &FeedforwardTable,
+) -> Option<MinimumPhaseVerdict>
+where
+    Mo: funnelrt_shared::model::Model<N, L, M> + InternalModel<N>,
+{
+    table.check_dimensions::<N, M, 2>().ok()?;
+    let rows: Vec<TableSample<N, M, 2>> = (0..table.len())
+        .map(|i| table.sample::<N, M, 2>(i))
+        .collect();
+    let worst = |values: Vec<(f64, f64)>| {
+        values.into_iter().fold(
+            (f64::NAN, f64::NEG_INFINITY),
+            |a, b| if b.1 > a.1 { b } else { a },
+        )
+    };
+    let zero_claim = |h: &'static str, standing, (t, sigma): (f64, f64)| Claim {
+        hypothesis: h,
+        standing,
+        holds: sigma < 0.0,
+        detail: format!(
+            "largest real part of the frozen-time eigenvalues of the internal dynamics along \
+             the reference {sigma:+.3} 1/s (at t = {t:.3} s; needs < 0)"
+        ),
+    };
+    let decoupled = scenario.control.decouple;
+    // Per row: the nominal S's figure (decoupled: its condition number; else the smallest
+    // eigenvalue of its symmetric part) and the true plant's gain as the law applies it
+    // (decoupled: S_true S^-1, else S_true): the smallest eigenvalue of its symmetric part.
+    let mut nominal_worst = (f64::NAN, if decoupled { 0.0 } else { f64::INFINITY });
+    let mut true_worst = (f64::NAN, f64::INFINITY);
+    for s in &rows {
+        let zero = Vector::<N>::zeros();
+        let (Ok(nom), Ok(tru)) = (
+            AffineDynamics::evaluate(model, &s.q, &s.v, &zero),
+            AffineDynamics::evaluate(plant, &s.q, &s.v, &zero),
+        ) else {
+            return None;
+        };
+        let least_sym = |g: &Matrix<M, M>| {
+            let sym = (g + g.transpose()) * 0.5;
+            nalgebra::DMatrix::from_fn(M, M, |r, c| sym[(r, c)])
+                .symmetric_eigenvalues()
+                .min()
+        };
+        let nominal = if decoupled {
+            condition_number(&nom.gain)
+        } else {
+            least_sym(&nom.gain)
+        };
+        let worse = nominal.is_nan()
+            || if decoupled {
+                nominal > nominal_worst.1
+            } else {
+                nominal < nominal_worst.1
+            };
+        if worse {
+            nominal_worst = (s.t, nominal);
+        }
+        let applied = if decoupled {
+            funnelrt_shared::model::linalg::solve(&nom.gain.transpose(), &tru.gain.transpose())
+                .map(|x| x.transpose())
+                .unwrap_or(Matrix::<M, M>::from_element(f64::NAN))
+        } else {
+            tru.gain
+        };
+        let least = least_sym(&applied);
+        if least.is_nan() || least < true_worst.1 {
+            true_worst = (s.t, least);
+        }
+    }
+    let gain_claim = if decoupled {
+        Claim {
+            hypothesis: "(S) decoupling matrix invertible",
+            standing: Standing::Checked,
+            holds: nominal_worst.1 < MAX_DECOUPLING_CONDITION,
+            detail: format!(
+                "largest condition number of the nominal S = h' W along the reference {:.3e} \
+                 (at t = {:.3} s; needs < {MAX_DECOUPLING_CONDITION:.0e})",
+                nominal_worst.1, nominal_worst.0
+            ),
+        }
+    } else {
+        Claim {
+            hypothesis: "(S) high-frequency gain positive definite",
+            standing: Standing::Checked,
+            holds: nominal_worst.1 > 0.0,
+            detail: format!(
+                "smallest eigenvalue of (S + S^T)/2 along the reference {:.4e} (at t = {:.3} s; \
+                 needs > 0)",
+                nominal_worst.1, nominal_worst.0
+            ),
+        }
+    };
+    let applied = if decoupled { "S_true S^-1" } else { "S_true" };
+    let p = &scenario.plant;
+    let claims = vec![
+        Claim {
+            hypothesis: "(F) exponential funnel",
+            standing: Standing::Proven,
+            holds: true,
+            detail: "checked by scenario validation".into(),
+        },
+        zero_claim(
+            "(Z) stable internal dynamics, nominal",
+            Standing::Checked,
+            worst(frozen_eigenvalues(model, &rows)),
+        ),
+        zero_claim(
+            "(Z') stable internal dynamics, true plant",
+            Standing::Estimated,
+            worst(frozen_eigenvalues(plant, &rows)),
+        ),
+        gain_claim,
+        Claim {
+            hypothesis: "(S') the true plant's gain as applied",
+            standing: Standing::Estimated,
+            holds: true_worst.1 > 0.0,
+            detail: format!(
+                "smallest eigenvalue of the symmetric part of {applied} along the reference \
+                 {:.4} (at t = {:.3} s; needs > 0)",
+                true_worst.1, true_worst.0
+            ),
+        },
+        Claim {
+            hypothesis: "(D) no input delay, no input limit",
+            standing: Standing::Checked,
+            holds: p.delay_samples == 0 && p.input_limit.is_none(),
+            detail: format!(
+                "delay_samples = {}, input_limit = {:?}",
+                p.delay_samples, p.input_limit
+            ),
+        },
+    ];
+    Some(MinimumPhaseVerdict {
+        covered: claims.iter().all(|c| c.holds),
+        claims,
+    })
+}
+
+/// Puts the minimum-phase certificate into the summary's certificate (key `minimum_phase`,
+/// and its verdict as `covered`), creating the certificate object when the law reported none.
+pub fn attach_minimum_phase(summary: &mut Summary, verdict: &MinimumPhaseVerdict) {
+    let value = serde_json::to_value(verdict).expect("plain data serializes");
+    let certificate = summary
+        .certificate
+        .get_or_insert_with(|| serde_json::json!({}));
+    if let Some(map) = certificate.as_object_mut() {
+        map.insert("minimum_phase".into(), value);
+        map.insert("covered".into(), verdict.covered.into());
     }
 }
