@@ -10,6 +10,7 @@ use funnelrt_controller::funnel::coverage::{
 use funnelrt_controller::funnel::gain::TopLevelGain;
 use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
+use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::car::{Car, CarParams};
 use funnelrt_shared::model::fivebar::{FiveBar, FiveBarParams};
 use funnelrt_shared::scenario::{FeedbackLaw, Scenario, System};
@@ -173,6 +174,20 @@ pub struct RunVerdict {
     pub covered: bool,
     /// The claims, in the order of the theorem's table.
     pub claims: Vec<Claim>,
+    /// What the authority claim of a planned start needs from setup ([`Self::with_initial`]).
+    #[serde(skip)]
+    authority: Option<AuthorityBudget>,
+}
+
+/// Setup's side of a planned start's authority claim (`docs/funnel-feedback.md` §5d): the
+/// plant's coverage (its (H3) drift row by row and the coupling), the prescribed funnel, the
+/// sampled criterion at the run's rate and whether the feedforward runs.
+#[derive(Clone, Debug, PartialEq)]
+struct AuthorityBudget {
+    plant: PlantCoverage,
+    funnel: ExponentialFunnel,
+    sampled: SampledCriterion,
+    with_feedforward: bool,
 }
 
 /// The run's own estimates that [`RunVerdict::of`] judges besides the plant's coverage.
@@ -363,6 +378,12 @@ impl RunVerdict {
         Self {
             covered: plant.covered && claims.iter().all(|c| c.holds),
             claims,
+            authority: Some(AuthorityBudget {
+                plant: plant.clone(),
+                funnel: scenario.funnel,
+                sampled: sampled.clone(),
+                with_feedforward,
+            }),
         }
     }
 
@@ -372,6 +393,8 @@ impl RunVerdict {
     /// only, and a start the widening could not fit is not covered either.
     pub fn with_initial(mut self, certificate: Option<&serde_json::Value>) -> Self {
         let initial = certificate.and_then(|c| c.get("initial"));
+        let mut authority = None;
+        let budget = &self.authority;
         if let Some(claim) = self
             .claims
             .iter_mut()
@@ -406,6 +429,7 @@ impl RunVerdict {
                         let feasible =
                             envelope <= PLAN_FILL && input <= PLAN_START_INPUT && growth <= 1.0;
                         claim.holds = claim.holds && feasible && fast_enough;
+                        authority = Some(authority_claim(budget.as_ref(), i, plan));
                         format!(
                             "first sample: planned start, law's share F' {factor:.2} of the \
                              prescribed funnel, plan {:.3} s filling {envelope:.3} of the rest \
@@ -417,7 +441,9 @@ impl RunVerdict {
                         )
                     } else if fits && factor > 1.0 {
                         format!(
-                            "first sample: the levels fit only with the widening {factor:.3},                              which bounds the output error by {factor:.3} rho_y at t0, not by                              the prescribed funnel (largest level share {share:.3})"
+                            "first sample: the levels fit only with the widening {factor:.3}, \
+                             which bounds the output error by {factor:.3} rho_y at t0, not by \
+                             the prescribed funnel (largest level share {share:.3})"
                         )
                     } else {
                         format!(
@@ -428,6 +454,7 @@ impl RunVerdict {
                 None => claim.detail = "checked by the law at its first sample".into(),
             }
         }
+        self.claims.extend(authority);
         self.covered = self.covered && self.claims.iter().all(|c| c.holds);
         self
     }
@@ -445,6 +472,73 @@ impl RunVerdict {
         } else {
             format!("run NOT covered by the guarantee: {}", failing.join("; "))
         }
+    }
+}
+
+/// The authority claim (A) of a planned start (`docs/funnel-feedback.md` §5d): the sampled
+/// top levels' box of (S′) (§10, T3) on the law's radius ρ̃, with the drift of (S′) rescaled
+/// onto ρ̃ (drift(t) ρ_y/ρ̃ at each reference row) plus the plan's own drift (`plan.top_drift`,
+/// computed by the law at the plan's check points); it holds when the box stays within the
+/// linear point e*, as (S′) requires. Estimated, as (S′) is (its drift is (H3)'s estimate at the
+/// reference state). `budget`: setup's side; `initial` and `plan`: the certificate's `initial`
+/// and its `plan`.
+fn authority_claim(
+    budget: Option<&AuthorityBudget>,
+    initial: &serde_json::Value,
+    plan: &serde_json::Value,
+) -> Claim {
+    let get = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let (t0, extra, decay) = (
+        get(initial, "t0"),
+        get(initial, "extra"),
+        get(initial, "decay"),
+    );
+    let (own, end) = (get(plan, "top_drift"), t0 + get(plan, "duration"));
+    let (holds, figures) = match budget {
+        Some(b) => {
+            // ρ̃ = ρ_y + extra e^{−c (t − t0)} with extra = −(1 − F′) ρ_y(t0) < 0.
+            let ratio = |t: f64| {
+                let t = t.max(t0);
+                let rho = b.funnel.radius(t);
+                rho / (rho + extra * (-decay * (t - t0)).exp())
+            };
+            let drift = b
+                .plant
+                .planned_start_drift(b.with_feedforward, ratio, own, end);
+            let top = TopLevelGain::new(b.sampled.linear_point);
+            let boxed = sampled_box(
+                b.sampled.product,
+                b.sampled.least_gain_share,
+                &b.plant.coupling,
+                drift,
+                &top,
+            );
+            match boxed {
+                Some(x) => (
+                    x.level <= b.sampled.linear_point,
+                    format!(
+                        "|e_top| <= {:.4} on the law's radius (needs <= e* = {:.3}), from the \
+                         drift {drift:.3} k: the plan's own {own:.3} k plus (S')'s drift \
+                         rescaled onto the law's radius",
+                        x.level, b.sampled.linear_point
+                    ),
+                ),
+                None => (
+                    false,
+                    format!(
+                        "no box below 1 for the drift {drift:.3} k (the plan's own {own:.3} k \
+                         plus (S')'s drift rescaled onto the law's radius)"
+                    ),
+                ),
+            }
+        }
+        None => (false, "no setup estimate".into()),
+    };
+    Claim {
+        hypothesis: "(A) authority of the planned start",
+        standing: Standing::Estimated,
+        holds,
+        detail: figures,
     }
 }
 

@@ -175,7 +175,22 @@ fn planned_hold_and_the_rest_is_refused(
         if initial["plan"].is_object() {
             planned += 1;
             let factor = initial["factor"].as_f64();
-            if s.min_margin <= 0.0 || factor >= Some(1.0) || (covered && !is_covered) {
+            // The authority claim (A) of a planned start (§5d) is judged and holds.
+            let authority = c["run"]["claims"]
+                .as_array()
+                .and_then(|claims| {
+                    claims.iter().find(|claim| {
+                        claim["hypothesis"]
+                            .as_str()
+                            .is_some_and(|h| h.starts_with("(A)"))
+                    })
+                })
+                .and_then(|claim| claim["holds"].as_bool());
+            if s.min_margin <= 0.0
+                || factor >= Some(1.0)
+                || (covered && !is_covered)
+                || (covered && authority != Some(true))
+            {
                 wrong.push(format!(
                     "{tag} {name}: planned, margin {} {initial}",
                     s.min_margin
@@ -191,11 +206,14 @@ fn planned_hold_and_the_rest_is_refused(
 
 /// 10 mm (0.5 ε0) in 12 directions without the bias (which claim (B) refuses): every run keeps
 /// every level and the loop; where the start can be planned inside the prescribed funnel
-/// (§5d) the run is covered and holds the prescribed funnel, elsewhere (the widened start of
-/// §5c) it is not covered. Measured: 60°, 90°, 240°, 270° planned (F′ = 0.3), the other eight
-/// directions refused (the plan's non-minimum-phase undershoot leaves the plan's share; at 0°,
-/// 150°, 180° and 330° beyond the undershoot bound of §5d, so that no plan of any shape fits at
-/// F′ = 0.3).
+/// (§5d) the run is covered (with its authority claim (A) holding) and holds the prescribed
+/// funnel, elsewhere (the widened start of §5c) it is not covered. Measured: 60°, 90°, 240°,
+/// 270° planned (F′ = 0.3, the plan's drift 1.51–1.62 k, box 0.74–0.76 within e* = 0.873); the
+/// other eight refused: at 0°, 150°, 180° and 330° beyond the undershoot bound of §5d at every
+/// split the authority admits, at 30°, 120°, 210°, 300° no plan within the envelope, the input
+/// and the authority at once (the small splits that fit the undershoot ask a drift beyond the
+/// law's share of the authority: the 120°/300° starts planned at F′ = 0.1 without it breached
+/// the levels).
 #[test]
 fn b_mismatch_started_half_a_funnel_off_is_covered_where_planned_and_keeps_every_level() {
     let (eps0, runs) = b_mismatch_in_twelve_directions_with(0.5, false);

@@ -158,3 +158,43 @@ fn no_rows_are_not_covered() {
         v.failed
     );
 }
+
+/// A planned start's drift (`docs/funnel-feedback.md` §5d, claim (A)): each row's drift at the
+/// full gain rescaled by ρ_y/ρ̃ at its time, plus the plan's own drift on the rows up to the
+/// plan's end and on the first row after it (so that a sparse row grid still meets it), the
+/// worst row deciding; the drift of the feedforward error with the feedforward, the whole
+/// demand's for fb.
+#[test]
+fn a_planned_starts_drift_rescales_each_row_and_adds_the_plan_where_it_lasts() {
+    let mut rows = vec![good_row(0.0), good_row(0.5), good_row(1.0)];
+    rows[2].top_drift = 0.3 * drift_limit();
+    rows[1].feedback_drift = 0.4 * drift_limit();
+    let v = verdict(&rows);
+    let k = design().gain;
+    let (low, mid, high) = (
+        0.1 * drift_limit() / k,
+        0.3 * drift_limit() / k,
+        0.4 * drift_limit() / k,
+    );
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+    // No rescaling, no plan: the largest row.
+    assert!(close(v.planned_start_drift(true, |_| 1.0, 0.0, 0.0), mid));
+    assert!(close(v.planned_start_drift(false, |_| 1.0, 0.0, 0.0), high));
+    // The plan ends at 0.2 s: it goes with the rows at 0 and 0.5 s, not with the one at 1 s.
+    assert!(close(
+        v.planned_start_drift(true, |_| 1.0, 5.0, 0.2),
+        low + 5.0
+    ));
+    assert!(close(v.planned_start_drift(true, |_| 1.0, 0.01, 0.2), mid));
+    // ρ_y/ρ̃ = 3 at the last row only.
+    let ratio = |t: f64| if t > 0.9 { 3.0 } else { 1.0 };
+    assert!(close(
+        v.planned_start_drift(true, ratio, 0.0, 0.2),
+        3.0 * mid
+    ));
+    assert!(
+        verdict(&[])
+            .planned_start_drift(true, |_| 1.0, 0.0, 0.2)
+            .is_nan()
+    );
+}

@@ -631,6 +631,12 @@ pub struct PlantCoverage {
     pub covered: bool,
     /// The hypotheses that fail, in words (empty when covered).
     pub failed: Vec<String>,
+    /// (H3)'s drift row by row relative to the full gain k (a planned start runs it), [t (s),
+    /// [`RowCheck::top_drift`] k(t)/k², [`RowCheck::feedback_drift`] k(t)/k²]: what a planned start's
+    /// authority claim rescales onto its narrower radius ρ̃ at each row's time
+    /// (`docs/funnel-feedback.md` §5d). Not written into the certificate (its maxima are there).
+    #[serde(skip)]
+    pub drift_profile: Vec<[f64; 3]>,
 }
 
 impl PlantCoverage {
@@ -712,7 +718,52 @@ impl PlantCoverage {
             biases: vec![0.0],
             covered: failed.is_empty(),
             failed,
+            drift_profile: checks
+                .iter()
+                .map(|c| {
+                    let full = design.gain_factor(funnel, c.t) / design.gain;
+                    [c.t, c.top_drift * full, c.feedback_drift * full]
+                })
+                .collect(),
         }
+    }
+
+    /// The drift a planned start's top levels meet (`docs/funnel-feedback.md` §5d, the
+    /// authority claim), relative to the gain like `relative_drift`: the largest over the rows
+    /// of (H3)'s drift rescaled onto the law's radius, drift(t_i) ρ_y(t_i)/ρ̃(t_i) (the level
+    /// funnels are constant multiples of ρ̃ instead of ρ_y), plus the plan's own drift
+    /// `plan_drift` on the rows up to `plan_end` (s) and on the first row after it — the
+    /// feedforward error's drift with the feedforward (`with_feedforward`), the whole demand's
+    /// for fb, as the sampled box (S′) takes them. `ratio(t)` = ρ_y(t)/ρ̃(t) ≥ 1. NaN without
+    /// rows.
+    pub fn planned_start_drift(
+        &self,
+        with_feedforward: bool,
+        ratio: impl Fn(f64) -> f64,
+        plan_drift: f64,
+        plan_end: f64,
+    ) -> f64 {
+        let column = if with_feedforward { 1 } else { 2 };
+        // The plan's drift goes with every row up to its end and with the first row after it,
+        // so that rows checked sparsely (a stride) still meet it once.
+        let after = self
+            .drift_profile
+            .iter()
+            .map(|row| row[0])
+            .filter(|&t| t > plan_end)
+            .fold(f64::INFINITY, f64::min);
+        let last = if after.is_finite() { after } else { plan_end };
+        self.drift_profile.iter().fold(
+            if self.drift_profile.is_empty() {
+                f64::NAN
+            } else {
+                0.0
+            },
+            |worst, row| {
+                let own = if row[0] <= last { plan_drift } else { 0.0 };
+                worst.max(row[column] * ratio(row[0]) + own)
+            },
+        )
     }
 }
 

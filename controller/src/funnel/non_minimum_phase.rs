@@ -49,8 +49,8 @@ use super::gain::{
 use super::replan::{PlanStart, Replan};
 use super::schedule::NewOutputSchedule;
 use super::start::{
-    PLAN_FILL, PLAN_SPLITS, PLAN_START_INPUT, PlannedStart, REOPENED_LEVEL, START_MARGIN,
-    StartWidening,
+    PLAN_DRIFT_SHARE, PLAN_FILL, PLAN_SPLITS, PLAN_START_INPUT, PlannedStart, REOPENED_LEVEL,
+    START_MARGIN, StartWidening,
 };
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
@@ -293,7 +293,8 @@ impl ChainDesign {
     }
 
     /// [`Self::gain_factor`] with the exponent β/G for a start whose level funnels were widened
-    /// by G ≥ 1 ([`super::start::StartWidening`]): the gentle early gain is for a start that fits;
+    /// by G ≥ 1 ([`super::start::StartWidening`]), 1 (the full gain) for a planned start (G =
+    /// F′ < 1, `docs/funnel-feedback.md` §5d): the gentle early gain is for a start that fits;
     /// a start that needs widening is corrected at nearly the full gain, which the
     /// non-minimum-phase undershoot of a large offset needs (`docs/funnel-feedback.md` §5c). In
     /// [(ε∞/ε0)^β, 1] like the share itself, so the theorem's gain bounds are unchanged.
@@ -301,8 +302,12 @@ impl ChainDesign {
     /// # Allocation
     /// None.
     pub fn started_gain_factor(&self, funnel: &ExponentialFunnel, t: f64, widening: f64) -> f64 {
-        // A planned start (widening F′ < 1, `docs/funnel-feedback.md` §5d) keeps the filed gain.
-        if self.funnel_gain_exponent == 0.0 || widening <= 1.0 {
+        // A planned start (widening F′ < 1, `docs/funnel-feedback.md` §5d) runs the full gain:
+        // its chains start at zero against the plan and must carry the plan's acceleration,
+        // whose drift on the top levels the authority condition bounds at the full gain.
+        if widening < 1.0 {
+            1.0
+        } else if self.funnel_gain_exponent == 0.0 || widening == 1.0 {
             self.gain_factor(funnel, t)
         } else {
             (funnel.eps_inf / funnel.radius(t)).powf(self.funnel_gain_exponent / widening)
@@ -656,7 +661,8 @@ where
     /// The first sample of a run (`docs/funnel-feedback.md` §5d): where its levels fit the
     /// prescribed level funnels (G = 1) the step as measured; otherwise, for the largest law's
     /// share F′ of [`PLAN_SPLITS`] whose plan from the measurement keeps ‖d‖ within
-    /// [`PLAN_FILL`] of the rest of the prescribed funnel ([`Replan::choose_within`]) and whose
+    /// [`PLAN_FILL`] of the rest of the prescribed funnel, whose drift on the top levels fits
+    /// [`PLAN_DRIFT_SHARE`] of their authority on ρ̃ ([`Replan::choose_within_where`]) and whose
     /// levels then fit their funnels on F′ ρ_y, the step on that plan; where none does, the
     /// widened start of [`StartWidening::choose_first`].
     ///
@@ -677,6 +683,9 @@ where
             let rho = self.funnel.radius(start.t0);
             let p_norm = start.outputs.row(M - 1).norm();
             let c = super::certificate::funnel_growth_rate(&self.funnel);
+            let d = &self.design;
+            let mut unit = ControlStatus::OK;
+            let drift_limit = PLAN_DRIFT_SHARE * d.top.scaled(d.top.linear_point(), &mut unit);
             for split in PLAN_SPLITS {
                 let fill = PLAN_FILL * (1.0 - split) * rho;
                 // No plan inside the envelope can start on the measured χ where the undershoot
@@ -691,7 +700,25 @@ where
                 }
                 let envelope =
                     |s: f64| PLAN_FILL * PlannedStart::envelope(&self.funnel, start.t0, split, s);
-                let Some(plan) = Replan::choose_within(&start, PLAN_START_INPUT, envelope) else {
+                // The authority condition (§5d): the plan's acceleration A d″ is a drift on the
+                // top levels, in level units on ρ̃ = ρ_y − envelope relative to the gain k.
+                let scale = |i: usize, s: f64| {
+                    let t = start.t0 + s;
+                    let rho_tilde = self.funnel.radius(t)
+                        - PlannedStart::envelope(&self.funnel, start.t0, split, s);
+                    let per_level = if i + 1 == M {
+                        d.scale_chi * d.omega * d.omega * d.omega
+                    } else {
+                        d.scale_other * d.omega * d.omega
+                    };
+                    // At the planned start's full gain ([`ChainDesign::started_gain_factor`]).
+                    1.0 / (per_level * rho_tilde * d.gain)
+                };
+                let Some(plan) =
+                    Replan::choose_within_where(&start, PLAN_START_INPUT, envelope, |plan| {
+                        plan.level_drift(scale) <= drift_limit
+                    })
+                else {
                     continue;
                 };
                 let planned = PlannedStart {
@@ -700,6 +727,7 @@ where
                     envelope_share: PLAN_FILL * plan.envelope_share(envelope),
                     demanded_input: plan.demanded_input,
                     growth_share,
+                    top_drift: plan.level_drift(scale),
                 };
                 let after_probe = *state;
                 *state = before;

@@ -172,6 +172,22 @@ impl<const M: usize> Replan<M> {
         input: f64,
         envelope: impl Fn(f64) -> f64,
     ) -> Option<Self> {
+        Self::choose_within_where(start, input, envelope, |_| true)
+    }
+
+    /// [`Self::choose_within`] with one more condition on the plan, `accept` (the planned
+    /// start's authority condition of `docs/funnel-feedback.md` §5d: the plan's own drift on
+    /// the top levels, [`Self::level_drift`], within the share of the chains' authority left
+    /// to it): the shortest duration on the grid that meets all three.
+    ///
+    /// # Allocation
+    /// None (as [`Self::choose`]).
+    pub fn choose_within_where(
+        start: &PlanStart<M>,
+        input: f64,
+        envelope: impl Fn(f64) -> f64,
+        accept: impl Fn(&Self) -> bool,
+    ) -> Option<Self> {
         if start.lambda <= 0.0 || !start.lambda.is_finite() {
             return None;
         }
@@ -179,12 +195,42 @@ impl<const M: usize> Replan<M> {
         let mut duration = PLAN_SHORTEST;
         while duration <= PLAN_LONGEST {
             let plan = Self::with_duration(start, inverse_outputs, duration);
-            if plan.demanded_input <= input && plan.envelope_share(&envelope) <= 1.0 {
+            if plan.demanded_input <= input
+                && plan.envelope_share(&envelope) <= 1.0
+                && accept(&plan)
+            {
                 return Some(plan);
             }
             duration *= PLAN_STEP;
         }
         None
+    }
+
+    /// The largest drift the plan's own acceleration puts on the top levels, max over the
+    /// check points s and the outputs i of |w_i″(s)| · `scale(i, s)`, where w = A d (the c
+    /// directions, then pᵀd) and `scale(i, s)` turns output i's acceleration at t0 + s into
+    /// the units of its top level's rate per unit of the gain in force (`docs/funnel-feedback.md`
+    /// §5d, the authority condition). To keep the chains' outputs (δy − d, χ − χ_p) at rest the
+    /// input must produce the output acceleration d″; the chains' top levels see A d″ as a drift
+    /// (the χ row through χ‴'s δy″ coefficient p, the c rows through c_jᵀδy″). NaN for a
+    /// non-finite plan.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn level_drift(&self, scale: impl Fn(usize, f64) -> f64) -> f64 {
+        let mut worst = 0.0f64;
+        for i in 0..=CHECK_POINTS {
+            let s = self.duration * i as f64 / CHECK_POINTS as f64;
+            let w2 = self.w(2, s);
+            for (j, a) in w2.iter().enumerate() {
+                let drift = a.abs() * scale(j, s);
+                if !drift.is_finite() {
+                    return f64::NAN;
+                }
+                worst = worst.max(drift);
+            }
+        }
+        worst
     }
 
     /// The largest ‖d(t0 + s)‖ / `envelope(s)` over the plan's check points and its end (NaN
@@ -335,6 +381,49 @@ mod tests {
             assert!(d <= 1.01 * envelope(t), "t = {t}: {d} vs {}", envelope(t));
         }
         assert!(Replan::choose_within(&s, PLAN_INPUT, |_| 0.9 * d0).is_none());
+    }
+
+    /// The plan's drift on the top levels is A d″ (the acceleration of w = A d) read at the
+    /// check points: the same as A times the offset's acceleration of [`Replan::at`] (central
+    /// differences of d′ there), and a plan asked for less drift is longer and asks less.
+    #[test]
+    fn the_plans_drift_is_its_output_acceleration_and_a_bound_on_it_lengthens_the_plan() {
+        let s = start();
+        let d0 = s.error[0].norm();
+        let envelope = |t: f64| 2.0 * d0 * (-0.5 * t).exp();
+        let plan = Replan::choose_within(&s, 10.0, envelope).expect("a plan inside");
+        let scale = [1.0, 0.5];
+        let drift = plan.level_drift(|i, _| scale[i]);
+        let h = 1e-6;
+        let mut seen = 0.0f64;
+        for i in 0..CHECK_POINTS {
+            // d″ by differences of d′ (forward at t0, where the plan starts); at t0 + T the
+            // quintics end with zero curvature.
+            let t = s.t0 + plan.duration * i as f64 / CHECK_POINTS as f64;
+            let accel = if i == 0 {
+                (plan.at(t + h).offset[1] - plan.at(t).offset[1]) / h
+            } else {
+                (plan.at(t + h).offset[1] - plan.at(t - h).offset[1]) / (2.0 * h)
+            };
+            let w2 = s.outputs * accel;
+            seen = seen
+                .max((w2[0] * scale[0]).abs())
+                .max((w2[1] * scale[1]).abs());
+        }
+        assert!(
+            (drift - seen).abs() <= 1e-4 * drift,
+            "{drift} vs {seen} (finite differences)"
+        );
+        let gentler = Replan::choose_within_where(&s, 10.0, envelope, |p| {
+            p.level_drift(|i, _| scale[i]) <= 0.5 * drift
+        })
+        .expect("a longer plan");
+        assert!(gentler.duration > plan.duration, "{gentler:?} vs {plan:?}");
+        assert!(gentler.level_drift(|i, _| scale[i]) <= 0.5 * drift);
+        assert!(
+            Replan::choose_within_where(&s, 10.0, envelope, |_| false).is_none(),
+            "a plan refused by the condition"
+        );
     }
 
     /// The undershoot bound of §5d (`PlannedStart::undershoot_need`): a plan inside the envelope

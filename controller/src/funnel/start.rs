@@ -62,10 +62,22 @@ pub const REOPENED_END: f64 = 1e-3;
 /// The law's shares F′ of the prescribed funnel tried, largest first, for a start planned from
 /// the measurement (`docs/funnel-feedback.md` §5d): the chains run on ρ̃ = ρ_y − (1 − F′) ρ_y(t0)
 /// e^{−c (t − t0)} and the plan keeps ‖d‖ within the rest, so that ‖δy‖ ≤ ‖d‖ + ‖δy − d‖ stays
-/// inside ρ_y itself. Not below 0.3: at F′ = 0.1 the chains' authority (proportional to ρ̃)
-/// was too small for the plan's own acceleration on B-mismatch (10 mm at 120° and 300°: the
-/// funnel held, but 17 and 5 level breaches; `docs/funnel-feedback.md` §5d).
-pub const PLAN_SPLITS: [f64; 6] = [0.8, 0.7, 0.6, 0.5, 0.4, 0.3];
+/// inside ρ_y itself. A small share is no longer cut off by a floor (0.3 before): the plan's
+/// drift on the top levels must fit [`PLAN_DRIFT_SHARE`] of the chains' authority on ρ̃ (the
+/// law's check), and the run certificate adds the model's drift rescaled onto ρ̃ (the authority
+/// claim (A)). Not below 0.1: there the growth of ρ̃ back to ρ_y (`PlannedStart::growth_share`,
+/// 0.18 of c at 0.1 on B) and the rate the drift asks (the lowest admissible rate / F′) leave
+/// little, and no start measured needed less.
+pub const PLAN_SPLITS: [f64; 9] = [0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.15, 0.1];
+
+/// The share of the top levels' authority at their linear point, Â(e*) relative to the gain,
+/// that a planned start's own acceleration may take as a drift (`PlannedStart::top_drift`,
+/// [`super::replan::Replan::level_drift`] on ρ̃ relative to the full gain k): the law
+/// does not know the true plant, so it leaves the other half to the model error, the coupling
+/// and the sampling, which the run certificate's authority claim adds (the box of the sampled
+/// top levels, `docs/funnel-feedback.md` §10 T3, with (H3)'s drift rescaled onto ρ̃ plus this
+/// one, within e*).
+pub const PLAN_DRIFT_SHARE: f64 = 0.5;
 
 /// The share of the plan's part (1 − F′) ρ_y(t0) e^{−c (t − t0)} of the funnel that its offset
 /// ‖d‖ may fill at the plan's check points: the margin covers ‖d‖ between them (a quintic of
@@ -93,6 +105,11 @@ pub struct PlannedStart {
     /// sup ρ̃′/ρ̃ / c ([`Self::growth_share`]): the lemma of §5a holds for |μ| ≤ μ̄, so the
     /// law's radius may grow back towards ρ_y at most at the rate c (≤ 1 for a feasible split).
     pub growth_share: f64,
+    /// The plan's own drift on the top levels on ρ̃ relative to the gain (the units of the
+    /// sampled box's drift, (H3)'s drift / k): max over the plan's check points and outputs of
+    /// |(A d″)_i| ϕ̃_i/ω^{r_i+1} / k, ϕ̃_i = 1/(β_i ρ̃) and r_i the relative degree of output i
+    /// (a planned start runs the full gain k; ≤ [`PLAN_DRIFT_SHARE`] Â(e*) for a feasible plan).
+    pub top_drift: f64,
 }
 
 impl PlannedStart {
@@ -386,6 +403,7 @@ mod tests {
                 envelope_share: 0.5,
                 demanded_input: 0.1,
                 growth_share: PlannedStart::growth_share(&f, 0.0, split),
+                top_drift: 0.1,
             };
             let start = StartWidening::planned(&f, 0.0, plan, 0.2);
             assert!(start.holds && start.factor == split, "{start:?}");
