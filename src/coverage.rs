@@ -8,7 +8,7 @@ use funnelrt_controller::funnel::coverage::{
     CoverageError, DOMINANCE_MARGIN, NominalLaw, ParameterRange, PlantCoverage, ROW_STRIDE,
 };
 use funnelrt_controller::funnel::gain::TopLevelGain;
-use funnelrt_controller::funnel::start::{PLAN_FILL, PLAN_START_INPUT};
+use funnelrt_controller::funnel::start::PLAN_FILL;
 use funnelrt_controller::funnel::top_level::{lowest_rate_for_box, sampled_box};
 use funnelrt_shared::funnel::ExponentialFunnel;
 use funnelrt_shared::model::car::{Car, CarParams};
@@ -412,7 +412,7 @@ impl RunVerdict {
                     let plan = &i["plan"];
                     claim.detail = if plan.is_object() {
                         // A planned start (§5d): the chains on F′ ρ_y, the plan's offset within
-                        // PLAN_FILL of the rest, its input within the re-plan's share.
+                        // PLAN_FILL of the rest, its drift on the top levels in claim (A).
                         let envelope = plan["envelope_share"].as_f64().unwrap_or(f64::NAN);
                         let input = plan["demanded_input"].as_f64().unwrap_or(f64::NAN);
                         let growth = plan["growth_share"].as_f64().unwrap_or(f64::NAN);
@@ -426,14 +426,14 @@ impl RunVerdict {
                         let lowest = sampled.and_then(|s| s["lowest_admissible_rate_hz"].as_f64());
                         let needed_rate = lowest.unwrap_or(f64::NAN) / factor;
                         let fast_enough = rate.unwrap_or(f64::NAN) >= needed_rate;
-                        let feasible =
-                            envelope <= PLAN_FILL && input <= PLAN_START_INPUT && growth <= 1.0;
+                        // The plan's input is reported only: claim (A) bounds its effect.
+                        let feasible = envelope <= PLAN_FILL && growth <= 1.0;
                         claim.holds = claim.holds && feasible && fast_enough;
                         authority = Some(authority_claim(budget.as_ref(), i, plan));
                         format!(
                             "first sample: planned start, law's share F' {factor:.2} of the \
                              prescribed funnel, plan {:.3} s filling {envelope:.3} of the rest \
-                             (needs <= {PLAN_FILL}), input {input:.3} (needs <= {PLAN_START_INPUT}), \
+                             (needs <= {PLAN_FILL}), input {input:.3} (bounded through claim (A)), \
                              growth {growth:.3} of c (needs <= 1), largest level share {share:.3}, \
                              rate {:.1} Hz (needs >= the lowest admissible / F' = {needed_rate:.1} Hz)",
                             plan["duration"].as_f64().unwrap_or(f64::NAN),

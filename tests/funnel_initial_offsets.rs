@@ -229,7 +229,8 @@ fn b_mismatch_started_nine_tenths_of_half_a_funnel_off_holds_the_funnel_and_ever
 }
 
 #[test]
-fn a2_mismatch_started_up_to_half_a_funnel_off_holds_the_funnel_and_every_level() {
+fn a2_mismatch_started_up_to_half_a_funnel_off_holds_the_funnel_and_every_level_and_is_covered_where_planned()
+ {
     let eps0 = variant("a2-mismatch.toml", A2_INITIAL, A2_INITIAL)
         .funnel
         .eps0;
@@ -246,5 +247,10 @@ fn a2_mismatch_started_up_to_half_a_funnel_off_holds_the_funnel_and_every_level(
             )
         })
         .collect();
-    check(&run_all(cases), eps0, true);
+    let runs = run_all(cases);
+    check(&runs, eps0, true);
+    // ±¼ ε0 is planned and covered (with claim (A)), ±½ ε0 widened and refused
+    // (`docs/funnel-feedback.md` §5d, measured with the authority condition).
+    let planned = planned_hold_and_the_rest_is_refused(&runs, true);
+    assert!(planned >= 4, "only {planned} of 8 A2 runs planned");
 }

@@ -674,13 +674,32 @@ fn the_sweep_plot_keeps_its_legend_beside_the_curves_not_over_them() {
 /// 9.9 and 11.0 mm off near ±y at 160 and 125 Hz, were covered under ff+fb and breached the
 /// levels (21 and 374 samples; the second left the funnel). The chains of a planned start run
 /// on F′ ρ_y, so claim (I) asks the rate to be the lowest admissible one over F′, and refuses
-/// both.
+/// both. Since the authority condition of §5d (the plan's drift on the top levels bounded,
+/// no input share) neither draw is planned any more (both starts are widened, which (I)
+/// refuses as well), so a start that is planned is added: the filed plant without the bias,
+/// 10 mm off along +y at rest (planned at F′ = 0.3 at 1 kHz, §5d) at 300 Hz, below the lowest
+/// admissible rate over F′ (354 Hz for ff+fb); it must still be planned, so that the rate rule
+/// stays exercised (at 250 Hz and below the law no longer plans it: measured, promise6).
 #[test]
 fn planned_starts_at_a_rate_too_low_for_their_share_are_refused_or_hold() {
     let s = load("b-mismatch.toml");
-    for index in [23, 187] {
-        let drawn = unbiased_falsified_draw(&s, 2, index);
-        let dir = out_dir(&format!("sweep-falsify-planned-{index}"));
+    let mut slow = s.clone();
+    slow.control.adaptive_bias = None;
+    slow.control.rate_hz = 300.0;
+    slow.plant.initial = InitialState::TipOffset {
+        tip_offset: [0.0, 0.01],
+    };
+    let cases = [
+        ("23", unbiased_falsified_draw(&s, 2, 23)),
+        ("187", unbiased_falsified_draw(&s, 2, 187)),
+        ("10 mm along +y at 300 Hz", slow),
+    ];
+    let mut planned = Vec::new();
+    for (index, drawn) in cases {
+        let dir = out_dir(&format!(
+            "sweep-falsify-planned-{}",
+            index.replace(' ', "-")
+        ));
         let summary =
             match funnelrt::simulate::simulate_scenario(&drawn, ControllerChoice::FfFb, &dir) {
                 Ok(summary) => summary,
@@ -688,11 +707,15 @@ fn planned_starts_at_a_rate_too_low_for_their_share_are_refused_or_hold() {
                 Err(e) => panic!("draw {index}: {e}"),
             };
         let certificate = summary.certificate.as_ref().unwrap();
-        assert!(
-            certificate["initial"]["plan"].is_object(),
-            "draw {index}: not a planned start {}",
-            certificate["initial"]
-        );
+        let initial = &certificate["initial"];
+        if initial["plan"].is_object() {
+            planned.push(index);
+        } else {
+            assert!(
+                initial["factor"].as_f64() > Some(1.0),
+                "draw {index}: neither planned nor widened {initial}"
+            );
+        }
         let covered = certificate["covered"].as_bool() == Some(true);
         let held = summary.first_exit.is_none() && summary.funnel_breaches == 0;
         assert!(
@@ -710,4 +733,8 @@ fn planned_starts_at_a_rate_too_low_for_their_share_are_refused_or_hold() {
             .clone();
         assert_eq!(initial["holds"], false, "draw {index}: {initial}");
     }
+    assert!(
+        planned.contains(&"10 mm along +y at 300 Hz"),
+        "the slow start is not planned: {planned:?}"
+    );
 }

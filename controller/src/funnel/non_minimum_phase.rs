@@ -49,8 +49,8 @@ use super::gain::{
 use super::replan::{PlanStart, Replan};
 use super::schedule::NewOutputSchedule;
 use super::start::{
-    PLAN_DRIFT_SHARE, PLAN_FILL, PLAN_SPLITS, PLAN_START_INPUT, PlannedStart, REOPENED_LEVEL,
-    START_MARGIN, StartWidening,
+    PLAN_DRIFT_SHARE, PLAN_FILL, PLAN_SPLITS, PlannedStart, REOPENED_LEVEL, START_MARGIN,
+    StartWidening,
 };
 use super::{FirstBreach, feedback_command};
 use crate::ControlLaw;
@@ -715,7 +715,9 @@ where
                     1.0 / (per_level * rho_tilde * d.gain)
                 };
                 let Some(plan) =
-                    Replan::choose_within_where(&start, PLAN_START_INPUT, envelope, |plan| {
+                    // No input share: the authority condition bounds what the plan's
+                    // acceleration does to the chains, in the chains' own units (§5d claim 4).
+                    Replan::choose_within_where(&start, f64::INFINITY, envelope, |plan| {
                         plan.level_drift(scale) <= drift_limit
                     })
                 else {

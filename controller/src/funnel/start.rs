@@ -84,11 +84,6 @@ pub const PLAN_DRIFT_SHARE: f64 = 0.5;
 /// bounded rate) and keeps the error strictly inside.
 pub const PLAN_FILL: f64 = 0.9;
 
-/// The input (N·m or N, in the norm of u) a planned start's own acceleration may ask, ‖S⁻¹ d″‖
-/// over the plan (`docs/funnel-feedback.md` §5d): more than a resume's share (0.2), because at
-/// the first sample the chains start at zero against the plan and need little of the input.
-pub const PLAN_START_INPUT: f64 = 0.5;
-
 /// What a planned start decided (`docs/funnel-feedback.md` §5d): the law's share F′ of the
 /// prescribed funnel and the plan's feasibility, the conditions the run certificate checks.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -100,7 +95,9 @@ pub struct PlannedStart {
     /// The largest ‖d(t)‖ / ((1 − F′) ρ_y(t0) e^{−c (t − t0)}) at the plan's check points
     /// (≤ [`PLAN_FILL`] for a feasible plan).
     pub envelope_share: f64,
-    /// The largest ‖S⁻¹ d″‖ over the plan (≤ [`PLAN_START_INPUT`]).
+    /// The largest ‖S⁻¹ d″‖ over the plan (N·m or N): reported, not bounded — what the plan's
+    /// acceleration does to the chains is bounded by the authority condition (`top_drift`),
+    /// which replaced the earlier fixed input share 0.5 (`docs/funnel-feedback.md` §5d claim 4).
     pub demanded_input: f64,
     /// sup ρ̃′/ρ̃ / c ([`Self::growth_share`]): the lemma of §5a holds for |μ| ≤ μ̄, so the
     /// law's radius may grow back towards ρ_y at most at the rate c (≤ 1 for a feasible split).
