@@ -198,6 +198,34 @@ fn fivebar_dynamics_terms_equal_the_separate_evaluations() {
     );
 }
 
+/// `AffineDynamics::from_terms_into` gives, in storage that held another state's dynamics and
+/// factors, the dynamics and the constrained response of a fresh `from_terms_factored` bit for
+/// bit (nothing of the earlier state is left over), and refuses a mass matrix that is not
+/// positive definite.
+#[test]
+fn dynamics_written_into_used_storage_equal_a_fresh_evaluation_bit_for_bit() {
+    let (model, q0) = fivebar();
+    let first = q0 + Vector::<5>::new(-0.2, 0.1, 0.05, -0.1, 0.4);
+    let q = q0 + Vector::<5>::new(0.1, -0.05, 0.2, 0.07, -0.3);
+    let v = Vector::<5>::new(0.7, -1.1, 0.4, 1.9, -2.3);
+    let f_ext = Vector::<5>::new(0.01, 0.0, -0.02, 0.0, 0.005);
+    let (mut out, mut factors) =
+        AffineDynamics::from_terms_factored(&StateTerms::of(&model, &first, &-v), &f_ext)
+            .expect("regular");
+    let terms = StateTerms::of(&model, &q, &v);
+    AffineDynamics::from_terms_into(&terms, &f_ext, &mut out, &mut factors).expect("regular");
+    let (fresh, fresh_factors) = AffineDynamics::from_terms_factored(&terms, &f_ext).unwrap();
+    assert_eq!(out, fresh);
+    let force = Vector::<5>::new(0.0, 0.0, 0.0, 0.0, 1.0);
+    assert_eq!(
+        factors.constrained_response(&force),
+        fresh_factors.constrained_response(&force)
+    );
+    let mut singular = terms;
+    singular.mass[(4, 4)] = -1.0;
+    assert!(AffineDynamics::from_terms_into(&singular, &f_ext, &mut out, &mut factors).is_err());
+}
+
 /// The five-bar's one-pass `state_terms` equals its separate evaluations to the last bit
 /// (what the law reads from it is what the single methods give).
 #[test]

@@ -747,7 +747,11 @@ where
         let (q, v) = (&meas.q, &meas.v);
         // The nominal model at the measured state, evaluated once for every level; of Ṁ[v] v
         // and the momentum-rate partials only the rows the momentum selector reads.
-        let terms = StateTerms::of_rows(&self.model, q, v, self.coords.momentum_rows());
+        // Filled in place, not returned by `StateTerms::of_rows`: the move cost ≈ 110
+        // instructions of `memcpy` a step (`docs/benchmarks.md`, sixth pass).
+        let mut terms = StateTerms::zeros();
+        terms.momentum_rows = self.coords.momentum_rows();
+        self.model.state_terms(q, v, &mut terms);
         let mut dev = s.deviation_from(&terms, &self.coords, q, v, &meas.y);
         // The tip sensor through the complementary filter with the kinematic rate δy'.
         dev.y[0] = state.sensor.update(t, &meas.y, &(dev.y[1] + s.y[1])) - s.y[0];
@@ -961,11 +965,16 @@ where
         residual: Option<f64>,
         status: &mut ControlStatus,
     ) -> Vector<N> {
-        let Ok((dynamics, factors)) = AffineDynamics::from_terms_factored(terms, &Vector::zeros())
-        else {
+        // Written into storage here rather than returned: the move of the dynamics and its
+        // factors cost more than their products (`docs/benchmarks.md`, sixth pass).
+        let mut dynamics = AffineDynamics::zeros();
+        let mut factors = DynamicsFactors::zeros();
+        let zero_force = Vector::zeros();
+        if AffineDynamics::from_terms_into(terms, &zero_force, &mut dynamics, &mut factors).is_err()
+        {
             status.insert(ControlStatus::BAD_MEASUREMENT);
             return Vector::<N>::zeros();
-        };
+        }
         let mut accel = match dynamics.servo_input(ddy) {
             Some(u) => dynamics.acceleration(&u),
             None => {

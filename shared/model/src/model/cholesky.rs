@@ -19,13 +19,32 @@ pub struct FixedCholesky<const N: usize> {
 }
 
 impl<const N: usize> FixedCholesky<N> {
+    /// Storage for [`Self::factor_from`]: the factor of the identity.
+    pub fn identity() -> Self {
+        Self {
+            l: Matrix::<N, N>::identity().data.0,
+        }
+    }
+
     /// Factors the lower triangle of `a`; `None` where a pivot is zero, negative or NaN (`a` not
     /// numerically positive definite), as nalgebra's `Cholesky::new`.
     ///
     /// # Allocation
     /// None.
     pub fn new(a: &Matrix<N, N>) -> Option<Self> {
-        let mut l = a.data.0;
+        let mut factor = Self::identity();
+        factor.factor_from(a).then_some(factor)
+    }
+
+    /// [`Self::new`] into this storage (no factor returned by value, for a caller that keeps
+    /// it): `false` where a pivot is zero, negative or NaN, and then the storage holds no
+    /// factor.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn factor_from(&mut self, a: &Matrix<N, N>) -> bool {
+        self.l = a.data.0;
+        let l = &mut self.l;
         for j in 0..N {
             for k in 0..j {
                 let factor = l[k][j];
@@ -37,7 +56,7 @@ impl<const N: usize> FixedCholesky<N> {
             let diag = l[j][j];
             // nalgebra's test: a non-zero diagonal with a real square root.
             if diag.is_nan() || diag <= 0.0 {
-                return None;
+                return false;
             }
             let denom = diag.sqrt();
             l[j][j] = denom;
@@ -45,7 +64,7 @@ impl<const N: usize> FixedCholesky<N> {
                 *entry /= denom;
             }
         }
-        Some(Self { l })
+        true
     }
 
     /// Overwrites each column of `b` with the solution x of A x = b.

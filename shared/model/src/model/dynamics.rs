@@ -147,6 +147,16 @@ pub struct DynamicsFactors<const N: usize, const L: usize> {
 }
 
 impl<const N: usize, const L: usize> DynamicsFactors<N, L> {
+    /// Storage for [`AffineDynamics::from_terms_into`]: identity factors, zero Jacobians.
+    pub fn zeros() -> Self {
+        Self {
+            mass: FixedCholesky::identity(),
+            constraint: FixedCholesky::identity(),
+            constraint_jacobian: Matrix::zeros(),
+            minv_gt: Matrix::zeros(),
+        }
+    }
+
     /// The accelerations a generalized force F causes when the constraints' reactions keep
     /// G v' = 0: from M a = F + Gᵀ λ and G a = 0, λ = −A⁻¹ G M⁻¹ F and
     /// a = P F = M⁻¹ F − M⁻¹ Gᵀ A⁻¹ G M⁻¹ F. One solve with each factor, no factorization.
@@ -154,8 +164,10 @@ impl<const N: usize, const L: usize> DynamicsFactors<N, L> {
     /// # Allocation
     /// None.
     pub fn constrained_response(&self, force: &Vector<N>) -> Vector<N> {
-        let minv_f = self.mass.solve(force);
-        let lambda = self.constraint.solve(&(self.constraint_jacobian * minv_f));
+        let mut minv_f = *force;
+        self.mass.solve_in_place(&mut minv_f);
+        let mut lambda = self.constraint_jacobian * minv_f;
+        self.constraint.solve_in_place(&mut lambda);
         minv_f - self.minv_gt * lambda
     }
 }
@@ -207,36 +219,63 @@ impl<const N: usize, const L: usize, const M: usize> AffineDynamics<N, L, M> {
         terms: &StateTerms<N, L, M>,
         f_ext: &Vector<N>,
     ) -> Result<(Self, DynamicsFactors<N, L>), DynamicsError> {
+        let mut dynamics = Self::zeros();
+        let mut factors = DynamicsFactors::zeros();
+        Self::from_terms_into(terms, f_ext, &mut dynamics, &mut factors)?;
+        Ok((dynamics, factors))
+    }
+
+    /// All terms zero: storage for [`Self::from_terms_into`].
+    pub fn zeros() -> Self {
+        Self {
+            a0: Vector::zeros(),
+            w: Matrix::zeros(),
+            lambda0: Vector::zeros(),
+            lambda_gain: Matrix::zeros(),
+            output_drift: Vector::zeros(),
+            gain: Matrix::zeros(),
+        }
+    }
+
+    /// [`Self::from_terms_factored`] written into caller-owned storage (`out`, `factors`):
+    /// the same arithmetic in the same order, without moving the dynamics and the factors
+    /// through a returned value (on the law's step that move was ≈ 150 instructions of
+    /// `memcpy`, `docs/benchmarks.md`). On an error, `out` and `factors` hold no meaning.
+    ///
+    /// # Allocation
+    /// None: two Cholesky factorizations of N×N and L×L stack matrices.
+    pub fn from_terms_into(
+        terms: &StateTerms<N, L, M>,
+        f_ext: &Vector<N>,
+        out: &mut Self,
+        factors: &mut DynamicsFactors<N, L>,
+    ) -> Result<(), DynamicsError> {
         let g_jac = &terms.constraint_jacobian;
-        let f = terms.forces + f_ext;
         // The factorizations written out for fixed size: nalgebra's arithmetic in its order
         // (bit for bit), without its dynamically sized views.
-        let mass_chol =
-            FixedCholesky::new(&terms.mass).ok_or(DynamicsError::MassNotPositiveDefinite)?;
-        let minv_f = mass_chol.solve(&f);
-        let minv_gt = mass_chol.solve(&g_jac.transpose());
-        let minv_b = mass_chol.solve(&terms.input);
-        let a_chol =
-            FixedCholesky::new(&(g_jac * minv_gt)).ok_or(DynamicsError::ConstraintsSingular)?;
-        let lambda0 = a_chol.solve(&(-terms.constraint_curvature - g_jac * minv_f));
-        let lambda_gain = a_chol.solve(&(g_jac * minv_b));
-        let a0 = minv_f + minv_gt * lambda0;
-        let w = minv_b - minv_gt * lambda_gain;
-        let dynamics = Self {
-            a0,
-            w,
-            lambda0,
-            lambda_gain,
-            output_drift: terms.output_jacobian * a0 + terms.output_curvature,
-            gain: terms.output_jacobian * w,
-        };
-        let factors = DynamicsFactors {
-            mass: mass_chol,
-            constraint: a_chol,
-            constraint_jacobian: *g_jac,
-            minv_gt,
-        };
-        Ok((dynamics, factors))
+        if !factors.mass.factor_from(&terms.mass) {
+            return Err(DynamicsError::MassNotPositiveDefinite);
+        }
+        let mut minv_f = terms.forces + f_ext;
+        factors.mass.solve_in_place(&mut minv_f);
+        factors.minv_gt = g_jac.transpose();
+        factors.mass.solve_in_place(&mut factors.minv_gt);
+        let mut minv_b = terms.input;
+        factors.mass.solve_in_place(&mut minv_b);
+        let minv_gt = &factors.minv_gt;
+        if !factors.constraint.factor_from(&(g_jac * minv_gt)) {
+            return Err(DynamicsError::ConstraintsSingular);
+        }
+        out.lambda0 = -terms.constraint_curvature - g_jac * minv_f;
+        factors.constraint.solve_in_place(&mut out.lambda0);
+        out.lambda_gain = g_jac * minv_b;
+        factors.constraint.solve_in_place(&mut out.lambda_gain);
+        out.a0 = minv_f + minv_gt * out.lambda0;
+        out.w = minv_b - minv_gt * out.lambda_gain;
+        out.output_drift = terms.output_jacobian * out.a0 + terms.output_curvature;
+        out.gain = terms.output_jacobian * out.w;
+        factors.constraint_jacobian = *g_jac;
+        Ok(())
     }
 
     /// Accelerations v' for input u (the plant's own evaluation is
