@@ -296,6 +296,15 @@ fn fivebar_state_terms_for_selected_rows_equal_the_full_ones_in_those_rows() {
         rest.momentum_rate_partials = full.momentum_rate_partials;
         rest.momentum_rows = full.momentum_rows;
         assert_eq!(rest, full, "the other terms do not depend on the rows");
+        // Storage that held the full evaluation (every row of the partials non-zero) gives the
+        // same: the partials are written whole, the unselected rows set to zero.
+        let mut reused = full;
+        reused.momentum_rows = rows;
+        model.state_terms(&q, &v, &mut reused);
+        assert_eq!(
+            reused.momentum_rate_partials, selected.momentum_rate_partials,
+            "{rows:?}"
+        );
     }
 }
 

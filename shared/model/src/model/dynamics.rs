@@ -70,6 +70,14 @@ pub struct MomentumRatePartials<const N: usize> {
 }
 
 impl<const N: usize> MomentumRatePartials<N> {
+    /// Drift and ∂p/∂v zero: storage for a model that writes the partials in place.
+    pub fn zeros() -> Self {
+        Self {
+            drift: Vector::zeros(),
+            velocity_jacobian: Matrix::zeros(),
+        }
+    }
+
     /// ṗ along the accelerations `a`.
     pub fn rate(&self, a: &Vector<N>) -> Vector<N> {
         self.drift + self.velocity_jacobian * a

@@ -277,17 +277,18 @@ impl FiveBar {
     /// The rate of p = Ṁ[v] v + f along (v, a) from the unit vectors `e` of the angles: the
     /// inertia's part from the closed-form M(q) and f(q, v) plus the rate of the spring-damper
     /// torque, τ' = −k(ψ' − φ2') − d(ψ'' − φ2''), with the signs of [`Self::add_spring_torque`].
-    /// Only the rows with `rows[i]` are computed; the others are zero.
-    fn momentum_rate_partials(
+    /// Only the rows with `rows[i]` are computed; the others are zero. Written into `p` (every
+    /// entry), the storage of the caller's terms.
+    fn momentum_rate_partials_into(
         &self,
         e: &[DVec2; N],
         v: &Vector<N>,
         rows: &[bool; N],
-    ) -> MomentumRatePartials<N> {
+        p: &mut MomentumRatePartials<N>,
+    ) {
         use idx::{PHI2, PSI};
-        let mut p = self
-            .inertia
-            .momentum_rate_partials(e, v, self.params.g, rows);
+        self.inertia
+            .momentum_rate_partials_into(e, v, self.params.g, rows, p);
         let stiffness = -self.params.k * (v[PSI] - v[PHI2]);
         let d = self.params.d;
         if rows[PSI] {
@@ -300,7 +301,6 @@ impl FiveBar {
             p.velocity_jacobian[(PHI2, PSI)] += d;
             p.velocity_jacobian[(PHI2, PHI2)] -= d;
         }
-        p
     }
 }
 
@@ -354,9 +354,9 @@ impl Model<N, L, M> for FiveBar {
         a: &Vector<N>,
         out: &mut Vector<N>,
     ) {
-        *out = self
-            .momentum_rate_partials(&unit_vectors(q), v, &[true; N])
-            .rate(a);
+        let mut partials = MomentumRatePartials::zeros();
+        self.momentum_rate_partials_into(&unit_vectors(q), v, &[true; N], &mut partials);
+        *out = partials.rate(a);
     }
 
     /// One sin/cos per angle for every term; Ṁ[v] v and the momentum-rate partials only in
@@ -378,7 +378,11 @@ impl Model<N, L, M> for FiveBar {
         let rows = out.momentum_rows;
         self.inertia
             .mass_rate_times_v(&e, v, &rows, &mut out.mass_rate_times_v);
-        out.momentum_rate_partials = Some(self.momentum_rate_partials(&e, v, &rows));
+        // In place: returned by value, the partials cost a `memcpy` of their 30 numbers.
+        let partials = out
+            .momentum_rate_partials
+            .get_or_insert_with(MomentumRatePartials::zeros);
+        self.momentum_rate_partials_into(&e, v, &rows, partials);
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {

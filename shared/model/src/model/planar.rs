@@ -215,21 +215,27 @@ impl<const N: usize> AngleInertia<N> {
     /// ṗᵢ = aᵢ Σⱼ Kᵢⱼ σᵢⱼ vⱼ + vᵢ Σⱼ Kᵢⱼ (γᵢⱼ (vⱼ − vᵢ) vⱼ + σᵢⱼ aⱼ) + g cᵢ sin qᵢ vᵢ
     /// ```
     ///
-    /// returned as its drift (the a-free part) and ∂p/∂v (the coefficients of a). Pairs with
-    /// Kᵢⱼ = 0 (angles of no common body: 6 of the five-bar's 10) are skipped: their terms
-    /// are zero, so the sums are the same, at about two thirds of the cost. Only the rows with
-    /// `rows[i]` are computed (the others stay zero), as in [`Self::mass_rate_times_v`].
-    pub fn momentum_rate_partials(
+    /// written into `out` as its drift (the a-free part) and ∂p/∂v (the coefficients of a),
+    /// every entry of it, in the caller's storage (returned by value the partials cost a
+    /// `memcpy` of their 30 numbers on the law's step). Pairs with Kᵢⱼ = 0 (angles of no
+    /// common body: 6 of the five-bar's 10) are skipped: their terms are zero, so the sums are
+    /// the same, at about two thirds of the cost. Only the rows with `rows[i]` are computed
+    /// (the others are set to zero), as in [`Self::mass_rate_times_v`].
+    pub fn momentum_rate_partials_into(
         &self,
         e: &[DVec2; N],
         v: &Vector<N>,
         g: f64,
         rows: &[bool; N],
-    ) -> MomentumRatePartials<N> {
-        let mut drift = Vector::<N>::zeros();
-        let mut jac = Matrix::<N, N>::zeros();
+        out: &mut MomentumRatePartials<N>,
+    ) {
+        let jac = &mut out.velocity_jacobian;
         for i in 0..N {
             if !rows[i] {
+                out.drift[i] = 0.0;
+                for j in 0..N {
+                    jac[(i, j)] = 0.0;
+                }
                 continue;
             }
             let perp = e[i].perp();
@@ -241,14 +247,12 @@ impl<const N: usize> AngleInertia<N> {
                     sigma_v += k * sigma * v[j];
                     rest += k * e[i].dot(e[j]) * (v[j] - v[i]) * v[j];
                     jac[(i, j)] = v[i] * k * sigma;
+                } else {
+                    jac[(i, j)] = 0.0;
                 }
             }
             jac[(i, i)] = sigma_v;
-            drift[i] = v[i] * rest + g * self.gravity_lever[i] * e[i].y * v[i];
-        }
-        MomentumRatePartials {
-            drift,
-            velocity_jacobian: jac,
+            out.drift[i] = v[i] * rest + g * self.gravity_lever[i] * e[i].y * v[i];
         }
     }
 }
