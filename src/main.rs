@@ -642,12 +642,14 @@ struct RunArgs {
     /// bridges' round trip, the clock offset estimate against the true one, their counts.
     #[arg(long)]
     two_hosts: bool,
-    /// With --two-hosts, a fault test: take the link down AT seconds after the start, for FOR
-    /// seconds (`ip link set .. down`, then up), written AT,FOR.
+    /// With --two-hosts, a fault test: take the link down once the run reaches plant time t =
+    /// AT s (the newest state the plant host's bridge carried), for FOR seconds of wall time
+    /// (`ip link set .. down`, then up), written AT,FOR; timing.json's two_hosts.faults says
+    /// when it began.
     #[arg(long, value_name = "AT,FOR", value_parser = parse_window, requires = "two_hosts")]
     link_down: Option<FaultWindow>,
-    /// With --two-hosts, a fault test: SIGKILL the plant host's bridge AT seconds after the
-    /// start and start a new one FOR seconds later, written AT,FOR.
+    /// With --two-hosts, a fault test: SIGKILL the plant host's bridge once the run reaches
+    /// plant time t = AT s and start a new one FOR seconds (wall time) later, written AT,FOR.
     #[arg(long, value_name = "AT,FOR", value_parser = parse_window, requires = "two_hosts")]
     kill_bridge: Option<FaultWindow>,
 }
@@ -729,13 +731,16 @@ fn bridge(args: &BridgeArgs) -> anyhow::Result<()> {
     let report = funnelrt_bridge::run(&args.config())
         .with_context(|| format!("funnelrt bridge ({})", args.role.name()))?;
     say_line(&format!(
-        "funnelrt bridge ({}): {}; clock round trip p50 {:.1} us, p99 {:.1} us over {} pings, \
-         peer offset {}",
+        "funnelrt bridge ({}): {}; clock round trip p50 {:.1} us, p99 {:.1} us over {} pings \
+         ({} held by {} outages of the link, longest {:.0} ms, left out), peer offset {}",
         report.role,
         report.end_reason,
         report.clock.round_trip_p50_us,
         report.clock.round_trip_p99_us,
-        report.clock.exchanges,
+        report.clock.exchanges - report.clock.held_by_outage,
+        report.clock.held_by_outage,
+        report.clock.outages,
+        report.clock.longest_silence_ms,
         report
             .clock
             .offset_ns

@@ -4,8 +4,9 @@
 //! - B-mismatch ff+fb completes at 1 kHz inside the funnel, and the plant host's bridge
 //!   estimates the controller host's clock within its own error bound (half the round trip);
 //! - the link taken down for 0.3 s, and the plant host's bridge SIGKILLed and restarted 0.3 s
-//!   later: both sides go to their safe inputs within their timeouts, resume when the link is
-//!   back, and the recordings hold every period;
+//!   later, each at plant time 1.5 s: the fault happened (≥ 250 periods on the plant's safe
+//!   input from 1.5 s on), both sides go to their safe inputs within their timeouts, resume when
+//!   the link is back, and the recordings hold every period;
 //! - a dead bridge is named within 1 s; a SIGKILLed launcher leaves no namespace and no process
 //!   behind within 1 s.
 //!
@@ -23,10 +24,16 @@ use funnelrt_shared::signals::ControlStatus;
 const STALE_PERIODS: usize = 3;
 const STALE_GRACE_PERIODS: usize = 10;
 const INPUT_TIMEOUT_PERIODS: usize = 5;
-/// The fault window, seconds after the launch: the processes need about a second to start,
-/// connect and settle the clock estimate, and the run lasts 3 s after that; the checks below
-/// fail if the fault missed the run.
-const LINK_FAULT: &str = "2.2,0.3";
+/// The fault window: from plant time 1.5 s of the 3 s run, 0.3 s long. The launcher starts it
+/// when the run has reached that time (not a time after the launch, which a slow start under
+/// load put after the run's end); the checks below fail if the fault missed the run.
+const FAULT_AT_S: f64 = 1.5;
+const LINK_FAULT: &str = "1.5,0.3";
+/// Periods of the fault window at 1 kHz, and the share of them the plant must have spent on its
+/// safe input for the fault to count as having happened (the input timeout comes off the
+/// front).
+const FAULT_PERIODS: usize = 300;
+const FAULT_SAFE_PERIODS: usize = 250;
 /// B-mismatch: 3 s at 1 kHz.
 const STATES: usize = 3001;
 
@@ -243,6 +250,83 @@ fn check_controller_goes_safe_and_resumes(dir: &Path) -> usize {
     episodes.len()
 }
 
+/// The plant's longest stretch on the safe input, from `plant.csv`: its first period's plant
+/// time (s), its length in periods, and the outage it belongs to (ms): from the last new input
+/// the plant read before it to the first new input after it.
+struct Outage {
+    safe_from_s: f64,
+    safe_periods: usize,
+    outage_ms: f64,
+}
+
+fn longest_outage(dir: &Path) -> Outage {
+    let (h, rows) = common::csv(&dir.join("plant.csv"));
+    let status = common::column(&h, &rows, "status");
+    let input_seq = common::column(&h, &rows, "input_seq");
+    let t = common::column(&h, &rows, "t_ns");
+    let safe: Vec<bool> = status
+        .iter()
+        .map(|s| s.parse::<u32>().unwrap() & PlantStatus::SAFE_INPUT.0 != 0)
+        .collect();
+    let (mut best, mut start) = ((0, 0), None);
+    for (i, &s) in safe.iter().chain([&false]).enumerate() {
+        match (s, start) {
+            (true, None) => start = Some(i),
+            (false, Some(a)) => {
+                if i - a > best.1 - best.0 {
+                    best = (a, i);
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    let (a, b) = best;
+    let secs = |i: usize| t[i].parse::<f64>().unwrap() / 1e9;
+    // The last new input before the stretch, and the first period after it (on a new input).
+    let last_new = (1..a.max(1))
+        .rev()
+        .find(|&i| input_seq[i] != input_seq[i - 1])
+        .unwrap_or(0);
+    let back = b.min(t.len() - 1);
+    Outage {
+        safe_from_s: secs(a),
+        safe_periods: b - a,
+        outage_ms: (secs(back) - secs(last_new)) * 1e3,
+    }
+}
+
+/// Asserts that the scheduled fault really happened in the run: a stretch of at least
+/// [`FAULT_SAFE_PERIODS`] periods on the plant's safe input, beginning after the window's
+/// plant time, and `timing.json` saying when it began. A fault the run missed fails here.
+fn check_the_fault_happened(test: &str, dir: &Path, fault: &str) -> Outage {
+    let outage = longest_outage(dir);
+    let timing = common::json(&dir.join("timing.json"));
+    let began = timing["two_hosts"]["faults"][fault]["began_at_plant_t_s"].as_f64();
+    common::say(&format!(
+        "{test}: fault began at plant time {began:?} s; longest safe stretch {} periods from \
+         t = {:.3} s; outage {:.1} ms (last new input to the next)",
+        outage.safe_periods, outage.safe_from_s, outage.outage_ms
+    ));
+    let began = began.unwrap_or_else(|| panic!("{test}: the fault never began: {timing}"));
+    assert!(
+        began >= FAULT_AT_S,
+        "began at plant time {began} s, before the window's {FAULT_AT_S} s"
+    );
+    assert!(
+        outage.safe_periods >= FAULT_SAFE_PERIODS,
+        "the fault did not happen in the run: the longest stretch on the safe input was {} \
+         periods (a {FAULT_PERIODS}-period fault gives at least {FAULT_SAFE_PERIODS})",
+        outage.safe_periods
+    );
+    assert!(
+        outage.safe_from_s >= FAULT_AT_S,
+        "the safe stretch began at t = {} s, before the fault",
+        outage.safe_from_s
+    );
+    outage
+}
+
 fn check_fault_run(test: &str, dir: &Path) {
     assert_complete(dir);
     let safe = check_plant_goes_safe_within_its_timeout(dir);
@@ -277,6 +361,31 @@ fn the_link_down_for_300_ms_makes_both_sides_go_safe_and_the_run_resumes() {
         return;
     };
     check_fault_run("two_hosts_link_down", &dir);
+    check_the_fault_happened("two_hosts_link_down", &dir, "link_down");
+    check_the_round_trip_is_not_poisoned("two_hosts_link_down", &dir);
+}
+
+/// The bridges' round-trip figures are the link's, not the outage's: the plant host's bridge
+/// saw the silence (at least 20 of its 10 ms pings held by it, left out of the figures), and
+/// the p99 of the rest stays below 50 ms — a sixth of the outage; with the held pings in it
+/// was the outage's own ~555 ms (issue 27).
+fn check_the_round_trip_is_not_poisoned(test: &str, dir: &Path) {
+    let link = &common::json(&dir.join("timing.json"))["two_hosts"];
+    let held = link["clock_exchanges_held_by_outage"].as_u64().unwrap();
+    let p99 = link["round_trip_p99_us"].as_f64().unwrap();
+    common::say(&format!(
+        "{test}: round trip p50 {} us, p99 {p99} us; {} outage(s) of the link, longest {} ms, \
+         {held} pings held by it",
+        link["round_trip_p50_us"], link["clock_outages"], link["clock_longest_silence_ms"]
+    ));
+    assert!(
+        link["clock_outages"].as_u64().unwrap() >= 1 && held >= 20,
+        "the plant host's bridge did not see the outage: {link}"
+    );
+    assert!(
+        p99 < 50_000.0,
+        "round trip p99 {p99} us: poisoned by the outage"
+    );
 }
 
 #[test]
@@ -285,6 +394,7 @@ fn a_killed_bridge_makes_both_sides_go_safe_and_a_restarted_one_resumes_the_run(
         return;
     };
     check_fault_run("two_hosts_bridge_kill", &dir);
+    check_the_fault_happened("two_hosts_bridge_kill", &dir, "bridge_kill");
     let timing = common::json(&dir.join("timing.json"));
     assert_eq!(timing["two_hosts"]["bridge_starts"], 3);
 }

@@ -64,6 +64,11 @@ pub struct BridgeArgs {
     /// Stop after this many seconds (default: at SIGINT/SIGTERM).
     #[arg(long)]
     pub max_seconds: Option<f64>,
+    /// Write the run's progress to this file at every ping: the plant time t (ns, 8 bytes
+    /// little-endian) of the newest plant state this bridge carried, either way. `funnelrt run
+    /// --two-hosts` reads it to start its fault windows at a time of the run.
+    #[arg(long)]
+    pub progress: Option<PathBuf>,
 }
 
 impl BridgeArgs {
@@ -84,6 +89,7 @@ impl BridgeArgs {
             poll_priority: (!self.no_rt).then_some(self.poll_priority),
             out_dir: self.out.clone(),
             max_duration: self.max_seconds.map(Nanos::from_secs_f64),
+            progress: self.progress.clone(),
         }
     }
 }

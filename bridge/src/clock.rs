@@ -136,12 +136,18 @@ pub trait Clocked {
     const HAS_TIMES: bool;
     /// Rewrites the absolute times, given peer clock minus local clock.
     fn to_local(&mut self, peer_minus_local: Nanos);
+    /// The run's time the sample belongs to (the plant's `t`, the scenario's clock): the same
+    /// on both hosts, so it dates the run's progress (`--progress`) without any clock.
+    fn run_time(&self) -> Nanos;
 }
 
 impl Clocked for funnelrt_shared::msg::StateMsg {
     const HAS_TIMES: bool = true;
     fn to_local(&mut self, d: Nanos) {
         self.stamp = self.stamp - d;
+    }
+    fn run_time(&self) -> Nanos {
+        self.t
     }
 }
 
@@ -151,12 +157,18 @@ impl Clocked for funnelrt_shared::msg::ControlInput {
         self.deadline = self.deadline - d;
         self.stamp = self.stamp - d;
     }
+    fn run_time(&self) -> Nanos {
+        self.t
+    }
 }
 
 impl Clocked for funnelrt_shared::msg::ControllerTelemetry {
     // Durations only (lateness, compute, period): nothing to translate.
     const HAS_TIMES: bool = false;
     fn to_local(&mut self, _: Nanos) {}
+    fn run_time(&self) -> Nanos {
+        self.t
+    }
 }
 
 #[cfg(test)]

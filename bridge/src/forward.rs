@@ -13,7 +13,7 @@
 //! one host.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 
 use funnelrt_shared::process::Sequenced;
 use funnelrt_shared::services::{Ipc, IpcThreadsafe, Latest, Sender, SetupError};
@@ -27,7 +27,7 @@ use crate::wire::{self, FRAME_REJECT_KINDS, FrameReject, MAX_FRAME, Plain};
 
 /// Counts of one channel through one bridge (atomics: written on zenoh's and the poll thread,
 /// read by the main thread).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct ChannelStats {
     /// Local samples put on zenoh.
     pub sent: AtomicU64,
@@ -43,6 +43,27 @@ pub struct ChannelStats {
     pub rejected: [AtomicU64; FRAME_REJECT_KINDS],
     /// Failed iceoryx2 receives or publishes, or zenoh puts.
     pub io_faults: AtomicU64,
+    /// The run time ([`Clocked::run_time`], ns) of the newest sample carried either way,
+    /// [`NO_RUN_TIME`] before the first: the run's progress as this bridge sees it.
+    pub newest_run_time: AtomicI64,
+}
+
+/// [`ChannelStats::newest_run_time`] before any sample.
+pub const NO_RUN_TIME: i64 = i64::MIN;
+
+impl Default for ChannelStats {
+    fn default() -> Self {
+        Self {
+            sent: AtomicU64::default(),
+            answered: AtomicU64::default(),
+            received: AtomicU64::default(),
+            forwarded: AtomicU64::default(),
+            before_sync: AtomicU64::default(),
+            rejected: Default::default(),
+            io_faults: AtomicU64::default(),
+            newest_run_time: AtomicI64::new(NO_RUN_TIME),
+        }
+    }
 }
 
 impl ChannelStats {
@@ -53,6 +74,19 @@ impl ChannelStats {
     /// Rejected frames per reason.
     pub fn rejected(&self) -> [u64; FRAME_REJECT_KINDS] {
         core::array::from_fn(|i| self.rejected[i].load(Ordering::Relaxed))
+    }
+
+    /// Notes the run time of a sample carried (the newest stays: a late one does not move it
+    /// back).
+    fn carried(&self, run_time: Nanos) {
+        self.newest_run_time
+            .fetch_max(run_time.0, Ordering::Relaxed);
+    }
+
+    /// The run time of the newest sample carried, None before the first.
+    pub fn newest_run_time(&self) -> Option<Nanos> {
+        let t = self.newest_run_time.load(Ordering::Relaxed);
+        (t != NO_RUN_TIME).then_some(Nanos(t))
     }
 }
 
@@ -134,6 +168,7 @@ impl<T: Bridged, S: Service> Outgoing<T, S> {
             Ok(Some(value)) => {
                 let mut buf = [0u8; MAX_FRAME];
                 let n = wire::encode(&value, self.hash, &mut buf);
+                self.stats.carried(value.run_time());
                 match self.publisher.put(&buf[..n]).wait() {
                     Ok(()) => ChannelStats::bump(&self.stats.sent),
                     Err(_) => ChannelStats::bump(&self.stats.io_faults),
@@ -207,6 +242,7 @@ fn deliver<T: Bridged>(
         ChannelStats::bump(&stats.rejected[FrameReject::SeqBackwards as usize]);
         return false;
     }
+    stats.carried(msg.run_time());
     match tx.send(&msg) {
         Ok(()) => {
             ChannelStats::bump(&stats.forwarded);

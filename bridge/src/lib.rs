@@ -17,6 +17,7 @@ pub mod answer;
 pub mod cli;
 pub mod clock;
 pub mod forward;
+pub mod progress;
 pub mod report;
 pub mod session;
 pub mod sync;
@@ -105,6 +106,10 @@ pub struct BridgeConfig {
     pub out_dir: Option<PathBuf>,
     /// Stop after this long (None: at SIGINT/SIGTERM only).
     pub max_duration: Option<Nanos>,
+    /// File the run's progress is written to at every ping (None: not written): the plant
+    /// time of the newest state carried ([`progress`]), for a launcher that times its faults by
+    /// the run's own clock.
+    pub progress: Option<PathBuf>,
 }
 
 /// Why a bridge could not run.
@@ -202,6 +207,13 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
     let stop = Arc::new(AtomicBool::new(false));
     let poller = spawn_poller(config, &session, &stats, answer, stop.clone())?;
 
+    let progress = config
+        .progress
+        .as_deref()
+        .map(progress::Writer::create)
+        .transpose()
+        .map_err(BridgeError::Other)?;
+    let state_stats = &stats[channel_index(Channel::PlantState)];
     let started = realtime::now();
     let mut said = [[false; wire::FRAME_REJECT_KINDS]; 3];
     let mut next_ping = started;
@@ -221,6 +233,9 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         sync.ping();
         next_ping = next_ping + config.ping_period;
         say_new_rejects(config.role, &stats, &mut said);
+        if let (Some(w), Some(t)) = (&progress, state_stats.newest_run_time()) {
+            w.write(t);
+        }
         realtime::wait_until(next_ping, WaitMode::Sleep, Nanos(0));
     };
     stop.store(true, Ordering::Release);
@@ -235,7 +250,7 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         connect: config.endpoints.connect.clone(),
         poll_us: config.poll.0 as f64 / 1e3,
         channels: channel_reports(config.role, &stats),
-        clock: ClockReport::of(&clock.exchanges(), clock::WINDOW),
+        clock: ClockReport::of(&clock.exchanges(), clock::WINDOW, config.ping_period.0),
         end_reason: match poll_result {
             Ok(()) => end_reason,
             Err(e) => format!("{end_reason}: {e}"),

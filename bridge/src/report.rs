@@ -58,12 +58,22 @@ impl ChannelReport {
 pub struct ClockReport {
     /// Exchanges completed.
     pub exchanges: usize,
-    /// Round trip bridge → peer bridge → bridge through zenoh, p50 (µs).
+    /// Round trip bridge → peer bridge → bridge through zenoh, p50 (µs), over the exchanges
+    /// not held by an outage (`held_by_outage`).
     pub round_trip_p50_us: f64,
-    /// p99 (µs).
+    /// p99 (µs), likewise.
     pub round_trip_p99_us: f64,
-    /// Largest (µs).
+    /// Largest (µs), likewise.
     pub round_trip_max_us: f64,
+    /// Silences of the link: gaps of more than [`SILENCE_PINGS`] ping periods between two
+    /// answers received (a link outage, a dead peer bridge).
+    pub outages: usize,
+    /// The longest of them (ms; 0 without one).
+    pub longest_silence_ms: f64,
+    /// Exchanges whose ping was sent before the link fell silent or during the silence, and
+    /// whose answer came after it: their round trip measured the outage, not the link, and is
+    /// left out of the figures above (a 300 ms outage made p99 555 ms otherwise).
+    pub held_by_outage: usize,
     /// The final estimate of peer clock − local clock (ns), from the least delayed exchange of
     /// the last window.
     pub offset_ns: Option<i64>,
@@ -74,6 +84,9 @@ pub struct ClockReport {
     pub offset_bound_us: Option<f64>,
 }
 
+/// Ping periods without an answer that make a silence of the link ([`ClockReport::outages`]).
+pub const SILENCE_PINGS: i64 = 5;
+
 fn quantile(sorted: &[i64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
@@ -82,13 +95,40 @@ fn quantile(sorted: &[i64], q: f64) -> f64 {
     sorted[i] as f64 / 1e3
 }
 
+/// Which exchanges (in the order their answers came) an outage held: where two answers came
+/// more than `silence` ns apart, the later one ends a silence, and it and every following
+/// exchange pinged before it arrived were held. Also the number of silences and the longest.
+fn held_by_outage(exchanges: &[Exchange], silence: i64) -> (Vec<bool>, usize, i64) {
+    let (mut held, mut outages, mut longest) = (Vec::with_capacity(exchanges.len()), 0, 0);
+    let mut silence_end = i64::MIN;
+    for (i, x) in exchanges.iter().enumerate() {
+        if let Some(prev) = i.checked_sub(1).map(|p| exchanges[p]) {
+            let gap = x.t4 - prev.t4;
+            if gap > silence {
+                outages += 1;
+                longest = longest.max(gap);
+                silence_end = x.t4;
+            }
+        }
+        held.push(x.t1 < silence_end);
+    }
+    (held, outages, longest)
+}
+
 impl ClockReport {
-    /// The figures of `exchanges` (in order), the estimate being the least delayed of each
-    /// window of `window`.
-    pub fn of(exchanges: &[Exchange], window: usize) -> Self {
-        let mut rtt: Vec<i64> = exchanges.iter().map(Exchange::round_trip).collect();
+    /// The figures of `exchanges` (in order), pinged every `ping_period` ns, the estimate being
+    /// the least delayed of each window of `window`.
+    pub fn of(exchanges: &[Exchange], window: usize, ping_period: i64) -> Self {
+        let (held, outages, longest) = held_by_outage(exchanges, SILENCE_PINGS * ping_period);
+        let kept: Vec<Exchange> = exchanges
+            .iter()
+            .zip(&held)
+            .filter(|(_, h)| !**h)
+            .map(|(x, _)| *x)
+            .collect();
+        let mut rtt: Vec<i64> = kept.iter().map(Exchange::round_trip).collect();
         rtt.sort_unstable();
-        let estimates: Vec<Exchange> = exchanges
+        let estimates: Vec<Exchange> = kept
             .chunks(window.max(1))
             .filter_map(|w| w.iter().min_by_key(|e| e.round_trip()).copied())
             .collect();
@@ -108,6 +148,9 @@ impl ClockReport {
             round_trip_p50_us: quantile(&rtt, 0.5),
             round_trip_p99_us: quantile(&rtt, 0.99),
             round_trip_max_us: rtt.last().map_or(f64::NAN, |&v| v as f64 / 1e3),
+            outages,
+            longest_silence_ms: longest as f64 / 1e6,
+            held_by_outage: held.iter().filter(|h| **h).count(),
             offset_ns,
             offset_spread_ns,
             offset_bound_us: last.map(|e| e.round_trip() as f64 / 2e3),
@@ -136,4 +179,64 @@ pub struct BridgeReport {
     pub end_reason: String,
     /// Real-time settings that could not be applied.
     pub rt_warnings: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pings every 10 ms with a 50 µs round trip, the link silent from 1.0 s to 1.3 s: the
+    /// pings of the silence (and the one just before it) are answered at 1.6 s, all at once,
+    /// as TCP delivers them after its retransmission.
+    fn run_with_an_outage() -> Vec<Exchange> {
+        let ms = 1_000_000;
+        (0..300)
+            .map(|k| {
+                let t1 = k * 10 * ms;
+                let t4 = if (995 * ms..1600 * ms).contains(&t1) {
+                    1600 * ms + k * 1000
+                } else {
+                    t1 + 50_000
+                };
+                Exchange {
+                    t1,
+                    t2: t1 + 25_000,
+                    t3: t1 + 25_000,
+                    t4,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_outage_is_counted_and_left_out_of_the_round_trip_figures() {
+        let x = run_with_an_outage();
+        let r = ClockReport::of(&x, 16, 10_000_000);
+        assert_eq!(r.outages, 1);
+        assert!((r.longest_silence_ms - 610.0).abs() < 1.0, "{r:?}");
+        // The 61 pings from 1.0 s to 1.6 s measured the outage.
+        assert_eq!(r.held_by_outage, 61);
+        assert_eq!(r.round_trip_p99_us, 50.0);
+        assert_eq!(r.round_trip_max_us, 50.0);
+        assert_eq!(r.offset_ns, Some(0));
+        assert_eq!(r.offset_spread_ns, Some([0, 0]));
+        // Without the rule the outage's pings poisoned p99 (what issue 27 saw: 555 ms).
+        let mut all: Vec<i64> = x.iter().map(Exchange::round_trip).collect();
+        all.sort_unstable();
+        assert!(quantile(&all, 0.99) > 100_000.0);
+    }
+
+    #[test]
+    fn a_link_without_an_outage_keeps_every_exchange() {
+        let x: Vec<Exchange> = run_with_an_outage()
+            .into_iter()
+            .map(|e| Exchange {
+                t4: e.t1 + 50_000,
+                ..e
+            })
+            .collect();
+        let r = ClockReport::of(&x, 16, 10_000_000);
+        assert_eq!((r.outages, r.held_by_outage), (0, 0));
+        assert_eq!(r.longest_silence_ms, 0.0);
+    }
 }

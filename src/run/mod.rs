@@ -480,7 +480,10 @@ fn supervise(
         signalled: false,
         death: None,
     };
-    let mut watch = watch::Watch::new(prefix);
+    let mut watch = match settings.two_hosts {
+        Some(_) => watch::Watch::of_progress(two_hosts::progress_file(&settings.out)),
+        None => watch::Watch::new(prefix),
+    };
     let grace = Nanos::from_secs_f64(scenario.control_period()).times(watch::GRACE_PERIODS);
     while ended.controller.is_none() || (plant.is_some() && ended.plant.is_none()) {
         watch.poll();
