@@ -77,6 +77,18 @@ impl Phase {
         }
     }
 
+    /// The same phase, an active one's wall time restarted now: called once its fault is in
+    /// place.
+    fn started_now(self) -> Self {
+        match self {
+            Phase::Active { plant_t, .. } => Phase::Active {
+                since: realtime::now(),
+                plant_t,
+            },
+            other => other,
+        }
+    }
+
     fn is_active(self) -> bool {
         matches!(self, Phase::Active { .. })
     }
@@ -222,8 +234,12 @@ impl Running {
                 );
             }
             self.hosts.set_link(up)?;
+            // The window's wall time runs from when the link is down, not from the tick that
+            // decided it: starting `ip` took up to 110 ms under load.
+            self.link = link.started_now();
+        } else {
+            self.link = link;
         }
-        self.link = link;
         let kill = self.kill.next(self.settings.bridge_kill, plant_t, now);
         if kill.is_active() != self.kill.is_active() {
             if kill.is_active() {
@@ -243,8 +259,15 @@ impl Running {
                 self.bridges[1] = Some(self.hosts.spawn(Side::Plant, again, "plant's bridge")?);
                 self.bridge_starts += 1;
             }
+            self.kill = kill.started_now();
+        } else {
+            self.kill = kill;
         }
-        self.kill = kill;
+        self.dead_bridge()
+    }
+
+    /// A bridge that ended outside the fault schedule, once (see [`Self::tick`]).
+    fn dead_bridge(&mut self) -> anyhow::Result<Option<(&'static str, ExitStatus)>> {
         // A bridge the schedule did not end (the scheduled kill takes the plant's out first).
         for (slot, name) in self.bridges.iter_mut().zip(BRIDGE_NAMES) {
             if let Some(status) = slot.as_mut().map(Child::try_wait).transpose()?.flatten() {
