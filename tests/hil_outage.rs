@@ -62,15 +62,6 @@ impl Paused {
             Self::Controller => 0,
         }
     }
-
-    /// The plant states a pause of `pause_ms` supersedes by itself: a paused plant's catch-up
-    /// (its periods, one more for the period the stop fell in); none for a paused controller.
-    fn own_superseded(self, pause_ms: u64) -> u64 {
-        match self {
-            Self::Plant => pause_ms + 1,
-            Self::Controller => 0,
-        }
-    }
 }
 
 /// The pid of the launcher's child running `subcommand` (`funnelrt plant` or `funnelrt
@@ -179,42 +170,102 @@ fn figure(summary: &serde_json::Value, name: &str) -> f64 {
 
 /// max ‖u‖ over the samples of run.csv from `t0` on.
 fn max_input_from(out: &Path, t0: f64) -> f64 {
-    let (header, rows) = common::csv(&out.join("run.csv"));
-    let t = common::column(&header, &rows, "t");
-    let u1 = common::column(&header, &rows, "u1");
-    let u2 = common::column(&header, &rows, "u2");
-    let mut max = 0.0f64;
-    for ((t, a), b) in t.iter().zip(u1).zip(u2) {
-        let (t, a, b): (f64, f64, f64) =
-            (t.parse().unwrap(), a.parse().unwrap(), b.parse().unwrap());
-        if t >= t0 {
-            max = max.max(a.hypot(b));
-        }
-    }
+    let (max, _, _) = max_input_outside(out, t0, &[]);
     println!("max ‖u‖ from t = {t0} s on: {max:.4} N·m");
     max
 }
 
-/// A short pause: the input stays below [`MAX_INPUT`] from the pause on where the load held the
-/// plant off no more than 20 periods beyond the pause's own catch-up, the exit code agrees
+/// A hold-off of the machine's load as the law sees it: at least this many plant periods
+/// between two states the controller answered (each such gap is a resume of its own, with a
+/// first sample of up to 1.57 N·m measured after a 13-period one, `docs/faults.md` §5).
+const LOAD_GAP_PERIODS: u64 = 8;
+
+/// How long after a load gap the samples are left out of the input bound (s).
+const AFTER_LOAD_GAP_S: f64 = 0.02;
+
+/// The plant times (s) of the states the controller answered right after a gap of at least
+/// [`LOAD_GAP_PERIODS`] periods outside the pause's own window (plant time [`PAUSE_AT`] to
+/// its end plus 50 ms of catch-up), from `controller.csv`: gaps of the load, which the pause
+/// cannot make.
+fn load_gaps(out: &Path, pause_ms: u64) -> Vec<f64> {
+    let (header, rows) = common::csv(&out.join("controller.csv"));
+    let seq = common::column(&header, &rows, "state_seq");
+    let t = common::column(&header, &rows, "state_t_ns");
+    let answered: Vec<(u64, f64)> = seq
+        .iter()
+        .zip(&t)
+        .filter(|(s, _)| !s.is_empty())
+        .map(|(s, t)| (s.parse().unwrap(), t.parse::<f64>().unwrap() / 1e9))
+        .collect();
+    let window = PAUSE_AT..=PAUSE_AT + pause_ms as f64 / 1e3 + 0.05;
+    answered
+        .windows(2)
+        .filter(|w| w[1].0 >= w[0].0 + LOAD_GAP_PERIODS && !window.contains(&w[1].1))
+        .map(|w| w[1].1)
+        .collect()
+}
+
+/// max ‖u‖ over the samples of run.csv from `t0` on that are not within [`AFTER_LOAD_GAP_S`]
+/// after one of `gaps`; also how many samples were left out and their max ‖u‖.
+fn max_input_outside(out: &Path, t0: f64, gaps: &[f64]) -> (f64, usize, f64) {
+    let (header, rows) = common::csv(&out.join("run.csv"));
+    let t = common::column(&header, &rows, "t");
+    let u1 = common::column(&header, &rows, "u1");
+    let u2 = common::column(&header, &rows, "u2");
+    let (mut max, mut left_out, mut max_left_out) = (0.0f64, 0, 0.0f64);
+    for ((t, a), b) in t.iter().zip(u1).zip(u2) {
+        let (t, a, b): (f64, f64, f64) =
+            (t.parse().unwrap(), a.parse().unwrap(), b.parse().unwrap());
+        if t < t0 {
+            continue;
+        }
+        let u = a.hypot(b);
+        if gaps
+            .iter()
+            .any(|g| (*g..=g + AFTER_LOAD_GAP_S).contains(&t))
+        {
+            left_out += 1;
+            max_left_out = max_left_out.max(u);
+        } else {
+            max = max.max(u);
+        }
+    }
+    (max, left_out, max_left_out)
+}
+
+/// Asserts ‖u‖ ≤ `bound` from the pause on at every sample but the [`AFTER_LOAD_GAP_S`] after
+/// each hold-off of the load outside the pause's window ([`load_gaps`]): the pause's own resume
+/// and the whole re-entry are checked on a loaded machine too, and what the load's hold-offs
+/// did is said, not asserted. Before, the bound was asserted only on runs with at most 20
+/// stale cycles beyond the pause's own, which under load (hundreds of them) was never.
+fn input_bounded_but_after_load_gaps(test: &str, out: &Path, pause_ms: u64, bound: f64) {
+    let gaps = load_gaps(out, pause_ms);
+    let (max_u, left_out, max_left_out) = max_input_outside(out, PAUSE_AT, &gaps);
+    common::say(&format!(
+        "{test}: max ‖u‖ from {PAUSE_AT} s on {max_u:.3} N·m, leaving out {left_out} samples \
+         after {} load gaps of ≥ {LOAD_GAP_PERIODS} periods outside the pause (max ‖u‖ there \
+         {max_left_out:.3} N·m)",
+        gaps.len()
+    ));
+    assert!(
+        max_u <= bound,
+        "‖u‖ {max_u} above {bound} N·m from the pause on, outside the load's gaps"
+    );
+}
+
+/// A short pause: the input stays below [`MAX_INPUT`] from the pause on but right after the
+/// load's own hold-offs ([`input_bounded_but_after_load_gaps`]), the exit code agrees
 /// with the summary (0 held, 3 left), and on a loop undisturbed but for the pause the funnel
 /// holds (the law may still re-open its own funnel where a higher level was outside at the
 /// resume; that is reported). Under load (more stale cycles than the pause's own plus 20) the
 /// funnel check is left out and said so: one such run left it by 4 % (min margin −0.04).
 fn holds(test: &str, paused: Paused, pause_ms: u64) {
     let o = run_with_pause(test, paused, pause_ms);
-    let max_u = max_input_from(&o.out, PAUSE_AT);
-    // The input bound needs a plant not held off by the load: a hold-off of 18 periods after a
-    // 200 ms pause gave one resumed sample of 1.70 N·m (1337 states superseded in that run,
-    // when the plant superseded a state as soon as it was a period behind).
-    if common::load_guard(
-        &format!("hil_outage: ‖u‖ ≤ {MAX_INPUT} N·m from a {pause_ms} ms pause on"),
-        "plant states superseded beyond the pause's own",
-        o.superseded.saturating_sub(paused.own_superseded(pause_ms)),
-        20,
-    ) {
-        assert!(max_u <= MAX_INPUT, "‖u‖ {max_u} above {MAX_INPUT} N·m");
-    }
+    max_input_from(&o.out, PAUSE_AT);
+    // A hold-off of 18 periods after a 200 ms pause gave one resumed sample of 1.70 N·m (when
+    // the plant superseded a state as soon as it was a period behind): the samples after such
+    // load gaps are left out of the bound, and said.
+    input_bounded_but_after_load_gaps(test, &o.out, pause_ms, MAX_INPUT);
     exit_code_says_the_verdict(&o);
     // The funnel itself needs a loop undisturbed but for the pause: its own periods plus a few.
     if common::load_guard(
@@ -246,12 +297,14 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
 /// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
-/// those are left out and said so (hundreds of stale cycles of the load's own at a load average
+/// those are left out and said so, but for the input bound outside the load's own hold-offs
+/// ([`input_bounded_but_after_load_gaps`]), which is asserted whatever the load (hundreds of stale cycles of the load's own at a load average
 /// of 10; the runs measured there are in `docs/faults.md` §5).
 fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     let o = run_with_pause(test, paused, pause_ms);
     let left = exit_code_says_the_verdict(&o);
     let max_u = max_input_from(&o.out, PAUSE_AT);
+    input_bounded_but_after_load_gaps(test, &o.out, pause_ms, REPLANNED_INPUT);
     common::say(&format!(
         "{test}: max ‖u‖ from {PAUSE_AT} s on {max_u:.3} N·m, max ‖e‖ {} m, {} stale cycles \
          (the pause's own {})",
