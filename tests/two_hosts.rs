@@ -361,8 +361,60 @@ fn the_link_down_for_300_ms_makes_both_sides_go_safe_and_the_run_resumes() {
         return;
     };
     check_fault_run("two_hosts_link_down", &dir);
-    check_the_fault_happened("two_hosts_link_down", &dir, "link_down");
+    let outage = check_the_fault_happened("two_hosts_link_down", &dir, "link_down");
     check_the_round_trip_is_not_poisoned("two_hosts_link_down", &dir);
+    check_the_outage_costs_no_more_than_the_link_down("two_hosts_link_down", &dir, &outage);
+}
+
+/// What an outage may cost beyond the link's downtime: the plant's input timeout, the
+/// bridges' probe period and a few periods of both loops.
+const OUTAGE_SLACK_MS: f64 = 50.0;
+
+/// Controller wake-ups later than this (ms) say the machine starved the run's processes,
+/// bridges included (a link-down makes the controller's states stale, never its wake-ups
+/// late).
+const STARVED_WAKE_MS: f64 = 50.0;
+
+/// The outage the plant saw (last new input to the next) is at most the link's real downtime
+/// (`lasted_s`, from `ip link set down` done to `up` done) plus [`OUTAGE_SLACK_MS`]: the
+/// bridges reconnect at once (docs/faults.md section 7), not at TCP's or the neighbour
+/// table's next retry (630 ms for a 300 ms downtime before). Asserted unless the machine
+/// starved the run (controller wake-ups more than [`STARVED_WAKE_MS`] late).
+fn check_the_outage_costs_no_more_than_the_link_down(test: &str, dir: &Path, outage: &Outage) {
+    let timing = common::json(&dir.join("timing.json"));
+    let lasted_ms = timing["two_hosts"]["faults"]["link_down"]["lasted_s"]
+        .as_f64()
+        .expect("lasted_s of the link-down")
+        * 1e3;
+    let (h, rows) = common::csv(&dir.join("controller.csv"));
+    let wake = common::column(&h, &rows, "wake_ns");
+    let deadline = common::column(&h, &rows, "deadline_ns");
+    let starved = wake
+        .iter()
+        .zip(&deadline)
+        .filter_map(|(w, d)| Some(w.parse::<f64>().ok()? - d.parse::<f64>().ok()?))
+        .filter(|late| *late > STARVED_WAKE_MS * 1e6)
+        .count() as u64;
+    common::say(&format!(
+        "{test}: link down for {lasted_ms:.1} ms cost an outage of {:.1} ms; link resets by the \
+         bridges: controller {}, plant {}",
+        outage.outage_ms,
+        common::json(&dir.join("bridge-controller.json"))["link_resets"],
+        common::json(&dir.join("bridge-plant.json"))["link_resets"],
+    ));
+    if common::load_guard(
+        &format!("{test}: outage at most the downtime + {OUTAGE_SLACK_MS} ms"),
+        &format!("controller wake-ups more than {STARVED_WAKE_MS} ms late"),
+        starved,
+        0,
+    ) {
+        assert!(
+            outage.outage_ms <= lasted_ms + OUTAGE_SLACK_MS,
+            "a {lasted_ms:.1} ms link-down cost an outage of {:.1} ms (more than {OUTAGE_SLACK_MS} \
+             ms beyond it)",
+            outage.outage_ms
+        );
+    }
 }
 
 /// The bridges' round-trip figures are the link's, not the outage's: the plant host's bridge

@@ -18,6 +18,7 @@ pub mod cli;
 pub mod clock;
 pub mod forward;
 pub mod progress;
+pub mod relink;
 pub mod report;
 pub mod session;
 pub mod sync;
@@ -213,6 +214,7 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         .map(progress::Writer::create)
         .transpose()
         .map_err(BridgeError::Other)?;
+    let relinker = spawn_relink(config, sync.heard(), stop.clone())?;
     let state_stats = &stats[channel_index(Channel::PlantState)];
     let started = realtime::now();
     let mut said = [[false; wire::FRAME_REJECT_KINDS]; 3];
@@ -242,6 +244,9 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
     let poll_result = poller
         .join()
         .map_err(|_| BridgeError::Other("the poll thread panicked".into()))?;
+    let link_resets = relinker
+        .join()
+        .map_err(|_| BridgeError::Other("the relink thread panicked".into()))?;
     drop(subscribers);
     let report = BridgeReport {
         role: config.role.name().into(),
@@ -251,6 +256,7 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         poll_us: config.poll.0 as f64 / 1e3,
         channels: channel_reports(config.role, &stats),
         clock: ClockReport::of(&clock.exchanges(), clock::WINDOW, config.ping_period.0),
+        link_resets,
         end_reason: match poll_result {
             Ok(()) => end_reason,
             Err(e) => format!("{end_reason}: {e}"),
@@ -261,6 +267,48 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         write_report(dir, config.role, &report)?;
     }
     Ok(report)
+}
+
+/// Starts the thread that resets zenoh's connection when the link is back but the connection
+/// waits for TCP's retransmission timer ([`relink`]). Its own thread, once per ping period:
+/// the main loop's ping blocks in zenoh while the link is down. Returns the resets.
+fn spawn_relink(
+    config: &BridgeConfig,
+    heard: Arc<sync::Heard>,
+    stop: Arc<AtomicBool>,
+) -> Result<std::thread::JoinHandle<u64>, BridgeError> {
+    let (mut relink, problems) = relink::Relink::new(
+        &config.endpoints.listen,
+        &config.endpoints.connect,
+        config.ping_period,
+    );
+    let role = config.role.name();
+    for p in &problems {
+        say_line(&format!(
+            "funnelrt bridge ({role}): warning: link probe: {p} (a link outage then ends at \
+             TCP's next retransmission, not at once)"
+        ));
+    }
+    let period = config.ping_period;
+    std::thread::Builder::new()
+        .name("bridge-relink".into())
+        .spawn(move || {
+            let mut next = realtime::now();
+            while relink.is_active() && !stop.load(Ordering::Acquire) {
+                if let Some((silence, n)) = relink.tick(realtime::now(), heard.at()) {
+                    say_line(&format!(
+                        "funnelrt bridge ({role}): zenoh silent for {:.0} ms while the link \
+                         probe answers: reset {n} TCP connection(s) stuck in retransmission \
+                         backoff",
+                        silence.0 as f64 / 1e6
+                    ));
+                }
+                next = next + period;
+                realtime::wait_until(next, WaitMode::Sleep, Nanos(0));
+            }
+            relink.resets
+        })
+        .map_err(|e| BridgeError::Other(format!("cannot start the relink thread: {e}")))
 }
 
 /// Starts the poll thread; its iceoryx2 node and ports are created on it (they are not `Send`),

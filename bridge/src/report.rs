@@ -175,6 +175,10 @@ pub struct BridgeReport {
     pub channels: Vec<ChannelReport>,
     /// Link round trip and the peer's clock.
     pub clock: ClockReport,
+    /// TCP connections the bridge reset because the link probe answered while zenoh was
+    /// silent (`crate::relink`): each ended an outage at once instead of at TCP's next
+    /// retransmission.
+    pub link_resets: u64,
     /// Why it ended.
     pub end_reason: String,
     /// Real-time settings that could not be applied.

@@ -3,9 +3,11 @@
 //! (`P/bridge/pong/<peer role>`); the answers to its own pings come back on its pong key.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, Ordering};
 
 use funnelrt_shared::realtime;
 use funnelrt_shared::services::SetupError;
+use funnelrt_shared::time::Nanos;
 use zenoh::Wait as _;
 
 use crate::Role;
@@ -51,6 +53,32 @@ pub struct ClockSync {
     ping: zenoh::pubsub::Publisher<'static>,
     _answer: zenoh::pubsub::Subscriber<()>,
     _collect: zenoh::pubsub::Subscriber<()>,
+    heard: Arc<Heard>,
+}
+
+/// When zenoh last carried a ping or a pong from the peer (local clock): the link's silence is
+/// measured from it. Shared with the thread that watches for a stuck link (`crate::relink`),
+/// which must not wait on zenoh (a put blocks while the link is down).
+#[derive(Debug)]
+pub struct Heard(AtomicI64);
+
+/// [`Heard`] before the peer's first message.
+const NEVER: i64 = i64::MIN;
+
+impl Heard {
+    fn new() -> Self {
+        Self(AtomicI64::new(NEVER))
+    }
+
+    fn mark(&self, t: i64) {
+        self.0.store(t, Ordering::Relaxed);
+    }
+
+    /// The time of the peer's last ping or pong, None before the first.
+    pub fn at(&self) -> Option<Nanos> {
+        let t = self.0.load(Ordering::Relaxed);
+        (t != NEVER).then_some(Nanos(t))
+    }
 }
 
 impl ClockSync {
@@ -61,6 +89,7 @@ impl ClockSync {
         role: Role,
         clock: Arc<ClockEstimate>,
     ) -> Result<Self, SetupError> {
+        let heard = Arc::new(Heard::new());
         let ping_key = key(prefix, "ping", role);
         let ping = session
             .declare_publisher(ping_key.clone())
@@ -72,10 +101,12 @@ impl ClockSync {
             .wait()
             .map_err(|e| zenoh_error("zenoh publisher", pong_key, e))?;
         let peer_ping = key(prefix, "ping", role.peer());
+        let heard_ping = heard.clone();
         let answer = session
             .declare_subscriber(peer_ping.clone())
             .callback(move |sample| {
                 let t2 = realtime::now().0;
+                heard_ping.mark(t2);
                 if let Some([t1, _, _]) = decode(&sample.payload().to_bytes()) {
                     let frame = encode([t1, t2, realtime::now().0]);
                     let _ = pong.put(&frame[..]).wait();
@@ -84,10 +115,12 @@ impl ClockSync {
             .wait()
             .map_err(|e| zenoh_error("zenoh subscriber", peer_ping, e))?;
         let my_pong = key(prefix, "pong", role);
+        let heard_pong = heard.clone();
         let collect = session
             .declare_subscriber(my_pong.clone())
             .callback(move |sample| {
                 let t4 = realtime::now().0;
+                heard_pong.mark(t4);
                 if let Some([t1, t2, t3]) = decode(&sample.payload().to_bytes()) {
                     clock.add(Exchange { t1, t2, t3, t4 });
                 }
@@ -98,7 +131,13 @@ impl ClockSync {
             ping,
             _answer: answer,
             _collect: collect,
+            heard,
         })
+    }
+
+    /// When zenoh last carried a ping or a pong from the peer ([`Heard`]).
+    pub fn heard(&self) -> Arc<Heard> {
+        self.heard.clone()
     }
 
     /// Sends one ping stamped now.

@@ -235,8 +235,15 @@ impl Running {
             }
             self.hosts.set_link(up)?;
             // The window's wall time runs from when the link is down, not from the tick that
-            // decided it: starting `ip` took up to 110 ms under load.
-            self.link = link.started_now();
+            // decided it: starting `ip` took up to 110 ms under load. Likewise it ends when
+            // the link is up again, so that `lasted_s` is the link's real downtime.
+            self.link = match (link, self.link) {
+                (Phase::Over { plant_t, .. }, Phase::Active { since, .. }) => Phase::Over {
+                    plant_t,
+                    lasted_s: (realtime::now() - since).as_secs_f64(),
+                },
+                (l, _) => l.started_now(),
+            };
         } else {
             self.link = link;
         }
