@@ -19,7 +19,7 @@ use funnelrt_controller::ControlLaw;
 use funnelrt_controller::feedforward::{GeneratorOptions, generate};
 use funnelrt_controller::feedforward_law::{FeedforwardLaw, LookupPoint};
 use funnelrt_controller::funnel::WithFeedforward;
-use funnelrt_controller::funnel::setup::funnel_feedback;
+use funnelrt_controller::funnel::setup::{InternalModel, funnel_feedback};
 use funnelrt_plant::initial::fivebar_initial;
 use funnelrt_plant::{Plant, PlantConfig, PlantState, SimulatedPlant};
 use funnelrt_shared::model::{Model, Vector};
@@ -83,27 +83,17 @@ fn benches(c: &mut Criterion) {
     let System::FiveBar { model, plant, rest } = &s.system else {
         panic!("five-bar")
     };
-    let reference = s.reference(rest_output(model, rest));
-    let meas = measurements(model, &table, s.control_period());
-    let ff = FeedforwardLaw::<2>::new(
-        table.clone(),
-        s.control_period(),
-        LookupPoint::Middle,
-        Interpolation::Linear,
-    )
-    .unwrap();
-    let mut both = WithFeedforward {
-        feedforward: ff,
-        feedback: funnel_feedback(&s, model, &reference, &table).unwrap(),
-    };
-    bench_law(
+    bench_five_joint_laws(
         c,
-        "B ff+fb controller step (non-minimum-phase law)",
-        &mut both,
-        &meas,
+        &s,
+        model,
+        rest,
+        &table,
+        [
+            "B ff+fb controller step (non-minimum-phase law)",
+            "B fb controller step",
+        ],
     );
-    let mut fb = funnel_feedback(&s, model, &reference, &table).unwrap();
-    bench_law(c, "B fb controller step", &mut fb, &meas);
 
     let (q, v) = fivebar_initial(model, plant, rest, &s.plant.initial, None).unwrap();
     let mut sim = SimulatedPlant::new(
@@ -167,8 +157,34 @@ fn file_benches(c: &mut Criterion) {
     let System::Tree5 { model, rest, .. } = &s.system else {
         panic!("b-mismatch-file.toml reads a five-joint file")
     };
+    bench_five_joint_laws(
+        c,
+        &s,
+        model,
+        rest,
+        &table,
+        [
+            "B-file ff+fb controller step (fivebar.xml, non-minimum-phase law)",
+            "B-file fb controller step (fivebar.xml)",
+        ],
+    );
+}
+
+/// The ff+fb and fb steps of a five-joint scenario's non-minimum-phase law, benched under
+/// `names` on 3000 measurements along the feedforward: the built-in five-bar and the same
+/// mechanism read from its file share it.
+fn bench_five_joint_laws<Mo>(
+    c: &mut Criterion,
+    s: &Scenario,
+    model: &Mo,
+    rest: &Vector<5>,
+    table: &Arc<FeedforwardTable>,
+    names: [&str; 2],
+) where
+    Mo: Model<5, 2, 2> + InternalModel<5> + Clone,
+{
     let reference = s.reference(rest_output(model, rest));
-    let meas = measurements(model, &table, s.control_period());
+    let meas = measurements(model, table, s.control_period());
     let ff = FeedforwardLaw::<2>::new(
         table.clone(),
         s.control_period(),
@@ -178,16 +194,11 @@ fn file_benches(c: &mut Criterion) {
     .unwrap();
     let mut both = WithFeedforward {
         feedforward: ff,
-        feedback: funnel_feedback(&s, model, &reference, &table).unwrap(),
+        feedback: funnel_feedback(s, model, &reference, table).unwrap(),
     };
-    bench_law(
-        c,
-        "B-file ff+fb controller step (fivebar.xml, non-minimum-phase law)",
-        &mut both,
-        &meas,
-    );
-    let mut fb = funnel_feedback(&s, model, &reference, &table).unwrap();
-    bench_law(c, "B-file fb controller step (fivebar.xml)", &mut fb, &meas);
+    bench_law(c, names[0], &mut both, &meas);
+    let mut fb = funnel_feedback(s, model, &reference, table).unwrap();
+    bench_law(c, names[1], &mut fb, &meas);
 }
 
 fn main() {

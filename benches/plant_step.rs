@@ -89,18 +89,11 @@ fn benches(c: &mut Criterion) {
     }
     for substeps in [1, 4] {
         let plant = fivebar_plant(substeps);
-        c.bench_function(
+        bench_plant_period(
+            c,
             &format!("B plant period 1 ms, {substeps} substep(s), measure + step"),
-            |b| {
-                b.iter_batched_ref(
-                    || (plant.clone(), Measurement::<5, 2>::default()),
-                    |(p, m)| {
-                        p.measure(m);
-                        p.step(black_box(&u), PERIOD).unwrap();
-                    },
-                    BatchSize::SmallInput,
-                )
-            },
+            &plant,
+            &u,
         );
     }
     let s = scenario("a2-mismatch");
@@ -223,19 +216,32 @@ fn file_benches(c: &mut Criterion) {
         plant.step(&Vector::<2>::new(0.05, -0.05), PERIOD).unwrap();
     }
     let u = Vector::<2>::new(0.01, -0.01);
-    c.bench_function(
+    bench_plant_period(
+        c,
         "B-file plant period 1 ms, 1 substep(s), measure + step (fivebar.xml)",
-        |b| {
-            b.iter_batched_ref(
-                || (plant.clone(), Measurement::<5, 2>::default()),
-                |(p, m)| {
-                    p.measure(m);
-                    p.step(black_box(&u), PERIOD).unwrap();
-                },
-                BatchSize::SmallInput,
-            )
-        },
+        &plant,
+        &u,
     );
+}
+
+/// One control period of a five-joint plant, measure then step with `u` held, from a fresh
+/// clone of `plant` each iteration (the built-in five-bar and the same mechanism from its file).
+fn bench_plant_period<P: Plant<5, 2> + Clone>(
+    c: &mut Criterion,
+    name: &str,
+    plant: &P,
+    u: &Vector<2>,
+) {
+    c.bench_function(name, |b| {
+        b.iter_batched_ref(
+            || (plant.clone(), Measurement::<5, 2>::default()),
+            |(p, m)| {
+                p.measure(m);
+                p.step(black_box(u), PERIOD).unwrap();
+            },
+            BatchSize::SmallInput,
+        )
+    });
 }
 
 fn main() {
