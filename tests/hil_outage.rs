@@ -314,7 +314,8 @@ fn reenters(test: &str, paused: Paused, pause_ms: u64) -> Outage {
     ));
     if !common::load_guard(
         &format!(
-            "hil_outage: the loop kept with ‖u‖ ≤ {REPLANNED_INPUT} N·m after a {pause_ms} ms pause"
+            "hil_outage: the loop kept (max ‖e‖ < 0.1 m, a suspended interval) after a {pause_ms} ms \
+             pause"
         ),
         "stale cycles",
         o.stale_cycles,
