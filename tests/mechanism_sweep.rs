@@ -6,7 +6,7 @@ mod common;
 
 use common::scenario;
 use funnelrt::coverage::{parameter_ranges, scenario_coverage};
-use funnelrt::sweep::{SweepSettings, run_sweep};
+use funnelrt::sweep::{SweepResult, SweepSettings, run_sweep};
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::run_table::{FeedforwardOptions, table_for_run};
 use funnelrt_shared::mechanism::AttributeValue;
@@ -15,6 +15,16 @@ use funnelrt_shared::sweep::RangeSet;
 
 fn load(name: &str) -> Scenario {
     Scenario::load(scenario(name)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The keys of the parameters a sweep drew, in its order.
+fn drawn_keys(result: &SweepResult) -> Vec<&str> {
+    result
+        .ranges
+        .params
+        .iter()
+        .map(|p| p.key.as_str())
+        .collect()
 }
 
 fn settings(draws: usize) -> SweepSettings {
@@ -52,12 +62,7 @@ fn a_sweep_of_c_mismatch_draws_the_arms_attributes_around_the_files_values_and_r
         result.planar,
         "the arm's tip offset is a displacement in the plane"
     );
-    let keys: Vec<&str> = result
-        .ranges
-        .params
-        .iter()
-        .map(|p| p.key.as_str())
-        .collect();
+    let keys = drawn_keys(&result);
     assert_eq!(keys, ["j3.damping", "j3.stiffness", "link3.mass"]);
     // The nominal values are the file's (arm3.xml), not the scenario's [plant.params].
     let nominal: Vec<f64> = result.ranges.params.iter().map(|p| p.nominal).collect();
@@ -104,12 +109,7 @@ fn a_sweep_of_c_mismatch_draws_the_arms_attributes_around_the_files_values_and_r
 fn a_sweep_of_b_mismatch_file_runs_on_the_five_bars_file_with_its_attributes_drawn() {
     let s = load("b-mismatch-file.toml");
     let result = run_sweep(&s, &settings(2)).unwrap_or_else(|e| panic!("{e}"));
-    let keys: Vec<&str> = result
-        .ranges
-        .params
-        .iter()
-        .map(|p| p.key.as_str())
-        .collect();
+    let keys = drawn_keys(&result);
     assert_eq!(keys, ["tool.mass", "wrist.damping", "wrist.stiffness"]);
     assert_eq!(result.rows.len(), 2 * 2);
     assert!(
