@@ -131,19 +131,35 @@ fn a_stalled_plant_gets_the_feedforward_for_the_grace_period_then_the_safe_input
     let skipped: i64 = (last..back)
         .map(|i| (num(deadline[i + 1]) as i64 - num(deadline[i]) as i64) / PERIOD_NS - 1)
         .sum();
+    // The stall as the controller saw it: the publish stamps of the last state before and the
+    // first state after. A plant running late (machine load) publishes the states after the
+    // stall in a catch-up burst, so the 10 withheld periods can shrink on the wall clock (CI saw
+    // the state back 4 periods after 1099, with 57 late inputs in the plant): the safe-input
+    // phase then never starts, and that is correct behaviour, not a fault of the controller.
+    let seen_gap = (num(stamp[back]) as i64 - stamp_last) as f64 / PERIOD_NS as f64;
+    // On time, state 1110 is published 11 periods after 1099; the safe input starts at an age of
+    // more than STALE + GRACE = 6 periods, so a gap of 9 periods still leaves a cycle for it.
+    let shrunk = (11.0 - seen_gap).max(0.0).ceil() as u64;
     println!(
-        "stall of 10 periods: {open_loop} open-loop cycles, then {safe} on the safe input \
-         ({skipped} deadlines skipped meanwhile)"
+        "stall of 10 periods, state gap seen as {seen_gap:.1} periods: {open_loop} open-loop cycles, then {safe} \
+         on the safe input ({skipped} deadlines skipped meanwhile)"
     );
     assert!(open_loop <= GRACE + 1, "{open_loop} open-loop cycles");
-    // Each phase lasts three periods or more: a controller that met every deadline of the
-    // stall has run in both.
-    if common::load_guard(
+    // Each phase lasts three periods or more: a controller that met every deadline of a stall
+    // the plant kept on time has run in both.
+    let controller_on_time = common::load_guard(
         "hil_stale_grace: a cycle in each phase",
         "deadlines skipped during the stall",
         skipped as u64,
         0,
-    ) {
+    );
+    let plant_on_time = common::load_guard(
+        "hil_stale_grace: a cycle in each phase",
+        "periods of the stall lost to the plant's lateness",
+        shrunk,
+        2,
+    );
+    if controller_on_time && plant_on_time {
         assert!(open_loop >= 1, "no open-loop cycle in the grace period");
         assert!(safe >= 1, "the safe input after the grace period");
     }
