@@ -57,13 +57,16 @@ struct ShortGaps {
     first: f64,
     every: f64,
     periods: usize,
+    /// Whether the law is told of each gap ([`funnelrt_controller::ControlLaw::resume`]), as the
+    /// controller process does when the plant's time jumps by more than its stale limit.
+    resume: bool,
 }
 
 fn run_with_gap(gap_periods: usize) -> AfterGap {
-    run_with_gaps(gap_periods, None)
+    run_with_gaps(GAP_AT, gap_periods, None)
 }
 
-fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
+fn run_with_gaps(gap_at: f64, gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
     let dir = common::out_dir(&format!("law_gap_{gap_periods}"));
     let path = common::with_horizon("b-mismatch.toml", 10.0, &dir);
     let scenario = Scenario::load(&path).expect("scenario");
@@ -91,7 +94,7 @@ fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
     };
     let mut meas = Measurement::default();
     let mut cmd = Command::default();
-    for _ in 0..steps(GAP_AT) {
+    for _ in 0..steps(gap_at) {
         sim.measure(&mut meas);
         law.step(&meas, &mut cmd);
         sim.step(&cmd.u, period).expect("plant step");
@@ -101,7 +104,9 @@ fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
     }
     let before = allocations();
     assert!(before > 0, "the counter counts (the setup allocated)");
-    law.resume();
+    if gap_periods > 0 {
+        law.resume();
+    }
     let mut after = AfterGap {
         max_input: 0.0,
         max_input_at: f64::NAN,
@@ -124,7 +129,9 @@ fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
             for _ in 0..g.periods {
                 sim.step(&cmd.u, period).expect("plant step");
             }
-            law.resume();
+            if g.resume {
+                law.resume();
+            }
             continue;
         }
         let e = error(&sim);
@@ -148,7 +155,7 @@ fn run_with_gaps(gap_periods: usize, short: Option<ShortGaps>) -> AfterGap {
         sim.step(&cmd.u, period).expect("plant step");
     }
     after.allocations = allocations() - before;
-    println!("gap of {gap_periods} periods at t = {GAP_AT} s: {after:?}");
+    println!("gap of {gap_periods} periods at t = {gap_at} s: {after:?}");
     after
 }
 
@@ -207,10 +214,51 @@ fn short_gaps_during_the_reentry_after_a_1_s_gap_keep_the_loop() {
         first: 0.1,
         every: 0.05,
         periods: 4,
+        resume: true,
     };
-    let a = run_with_gaps(1000, Some(gaps));
+    let a = run_with_gaps(GAP_AT, 1000, Some(gaps));
     assert_eq!(a.allocations, 0, "the resumed steps allocated: {a:?}");
     assert!(a.max_error < 0.1, "the loop was lost: {a:?}");
     assert!(a.max_input <= MAX_INPUT, "‖u‖ above {MAX_INPUT} N·m: {a:?}");
     assert!(a.final_share < 0.5, "the loop did not settle: {a:?}");
+}
+
+/// Gaps of 1–4 periods throughout the run (every 17.3 ms from 0.2 s, through the motion), as
+/// a loaded machine makes them: the plant holds the last input while the law misses states,
+/// told of the gap (the controller resumes the law when the plant's time jumped by more than
+/// its stale limit) or not. The input stays within a quarter above the gap-free run's and the
+/// error inside the funnel. Before the observers' fixed points were made independent of the
+/// step (`docs/faults.md` §2), a 3-period gap during the motion commanded 1.55 N·m for one
+/// step (0.99 N·m when resumed; the gap-free run's max is 0.10 N·m).
+#[test]
+fn gaps_of_a_few_periods_during_the_motion_keep_the_input_small() {
+    let free = run_with_gaps(0.2, 0, None);
+    for periods in 1..=4 {
+        for resume in [false, true] {
+            let gaps = ShortGaps {
+                first: 0.0,
+                every: 0.0173,
+                periods,
+                resume,
+            };
+            let a = run_with_gaps(0.2, 0, Some(gaps));
+            let case = format!("{periods}-period gaps, resumed: {resume}");
+            assert_eq!(a.allocations, 0, "{case}: the steps allocated");
+            assert!(
+                a.max_input <= 1.25 * free.max_input,
+                "{case}: max ‖u‖ {:.4} N·m at {:.3} s against {:.4} N·m without gaps",
+                a.max_input,
+                a.max_input_at,
+                free.max_input
+            );
+            assert!(
+                a.final_share < 0.5,
+                "{case}: the loop did not settle: {a:?}"
+            );
+            assert!(
+                a.back_inside_at <= 0.21,
+                "{case}: the error left the funnel: {a:?}"
+            );
+        }
+    }
 }

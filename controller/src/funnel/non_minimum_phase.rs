@@ -1075,17 +1075,24 @@ fn residual_from_factors<const N: usize, const L: usize, const M: usize>(
 /// momentum's noise, which r1 carries unfiltered (times 1/τ1), reaches the law's level 2 only
 /// through the low-pass τ2 (`docs/funnel-feedback.md` §4). With τ3 = 0 there is no third
 /// stage: r̂ = r2, r̂' = (r1 − r2)/τ2.
+///
+/// The first stage is sampled as the low-pass of the step's mean residual, r1 ← r1 + (1 −
+/// e^{−Δt/τ1}) (d̄ − r1) with d̄ = Δη2/Δt − ½ (η2'(t_prev) + η2'(t)): at a constant Δt this is
+/// the observer of ξ (the same numbers up to rounding), and unlike an ξ carried between steps
+/// its fixed point r1 = d does not depend on Δt, so a longer step (a state the controller
+/// missed on a loaded machine) does not read as a jump of the residual (`docs/faults.md` §2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MomentumObserver {
     tau: [DecayFactor; 3],
-    estimate: f64,
+    /// η2 and η2'(q, v) at the last sample: what the next step's mean residual d̄ is read from.
+    momentum: f64,
     rate: f64,
     correction: f64,
     filtered: f64,
     smoothed: f64,
+    /// The third stage's last rate r̂': what [`Self::resume`] continues.
+    smoothed_rate: f64,
     t_prev: Option<f64>,
-    /// The last step (s; 0 before the second sample): where [`Self::resume`] places ξ.
-    dt: f64,
 }
 
 impl MomentumObserver {
@@ -1094,20 +1101,20 @@ impl MomentumObserver {
     pub fn new(tau: [f64; 3]) -> Self {
         Self {
             tau: tau.map(DecayFactor::new),
-            estimate: 0.0,
+            momentum: 0.0,
             rate: 0.0,
             correction: 0.0,
             filtered: 0.0,
             smoothed: 0.0,
+            smoothed_rate: 0.0,
             t_prev: None,
-            dt: 0.0,
         }
     }
 
-    /// After a gap in the samples: ξ starts over at the next measured η2 (no integration across
-    /// the gap), behind it by the gap that sustains the last correction r1 (the update's fixed
-    /// point, η2 − ξ = r1 Δt/(1 − e^{−Δt/τ1})); the residual's stages (r1, r2, r̂) are kept, so
-    /// r̂ and its rate continue where they were (r̂' is 0 at that sample).
+    /// After a gap in the samples: no residual is read across the gap (the next sample only
+    /// starts the next step's difference); the residual's stages (r1, r2, r̂) and the rate r̂'
+    /// are kept, so r̂ and r̂' continue where they were (bumpless: a zero r̂' at that sample
+    /// moved level 2 by n r̂', 30 units of its funnel on B-mismatch during the motion).
     ///
     /// # Allocation
     /// None.
@@ -1121,11 +1128,26 @@ impl MomentumObserver {
     /// # Allocation
     /// None.
     pub fn update(&mut self, t: f64, eta2: f64, model_rate: f64) -> (f64, f64) {
-        // ξ advanced by the trapezoidal rule in the model rate (the part that varies along the
-        // reference) and by the previous correction: exact to O(Δt³) on the nominal model.
-        match self.t_prev.filter(|&tp| t > tp) {
+        // The third stage's rate is its change over the step divided by Δt (exact for the
+        // sampled stage, → (r2 − r̂)/τ3 for Δt ≪ τ3); its value at the end of the step,
+        // e^{−Δt/τ3} times that, would vanish for Δt ≫ τ3.
+        let (first, third_rate) = match self.t_prev.filter(|&tp| t > tp) {
             Some(tp) => {
-                self.estimate += (t - tp) * (0.5 * (self.rate + model_rate) + self.correction)
+                let dt = t - tp;
+                // The mean residual over the step: the momentum's change less the trapezoidal
+                // rule in the model rate (the part that varies along the reference), exact to
+                // O(Δt²) on the nominal model.
+                let residual = (eta2 - self.momentum) / dt - 0.5 * (self.rate + model_rate);
+                let first = self.correction + self.tau[0].at(dt) * (residual - self.correction);
+                self.filtered += self.tau[1].at(dt) * (first - self.filtered);
+                let step = if self.tau[2].tau() > 0.0 {
+                    self.tau[2].at(dt) * (self.filtered - self.smoothed)
+                } else {
+                    0.0
+                };
+                self.smoothed += step;
+                self.smoothed_rate = step / dt;
+                (first, self.smoothed_rate)
             }
             None => {
                 // Time that does not advance is a restarted plant: its residual is not the old
@@ -1134,37 +1156,12 @@ impl MomentumObserver {
                     self.correction = 0.0;
                     self.filtered = 0.0;
                     self.smoothed = 0.0;
-                    self.dt = 0.0;
+                    self.smoothed_rate = 0.0;
                 }
-                let lag = if self.dt > 0.0 {
-                    self.correction * self.dt / self.tau[0].at(self.dt)
-                } else {
-                    0.0
-                };
-                self.estimate = eta2 - lag;
+                (self.correction, self.smoothed_rate)
             }
-        }
-        // r1 = (1 − e^{−Δt/τ1}) (η2 − ξ)/Δt: 1/τ1 times the error for Δt ≪ τ1, and the
-        // error decays by e^{−Δt/τ1} per step at every sample period (no Euler bound on Δt).
-        // The third stage's rate is its change over the step divided by Δt (exact for the
-        // sampled stage, → (r2 − r̂)/τ3 for Δt ≪ τ3); its value at the end of the step,
-        // e^{−Δt/τ3} times that, would vanish for Δt ≫ τ3.
-        let (first, third_rate) = match self.t_prev.filter(|&tp| t > tp) {
-            Some(tp) => {
-                let dt = t - tp;
-                self.dt = dt;
-                let first = self.tau[0].at(dt) * (eta2 - self.estimate) / dt;
-                self.filtered += self.tau[1].at(dt) * (first - self.filtered);
-                let step = if self.tau[2].tau() > 0.0 {
-                    self.tau[2].at(dt) * (self.filtered - self.smoothed)
-                } else {
-                    0.0
-                };
-                self.smoothed += step;
-                (first, step / dt)
-            }
-            None => (self.correction, 0.0),
         };
+        self.momentum = eta2;
         self.rate = model_rate;
         self.correction = first;
         self.t_prev = Some(t);
@@ -1227,16 +1224,19 @@ impl<const K: usize> ComplementaryFilter<K> {
 
 /// The rate of a measured signal from its samples: a first-order filter with time constant τ
 /// (the "disturbance observer" of `docs/funnel-feedback.md` §4), exact for ramps at any
-/// sample period: with β = 1 − e^{−Δt/τ}, the rate is β (x − x_f)/Δt and x_f ← x_f + β (x − x_f).
+/// sample period: with β = 1 − e^{−Δt/τ}, the rate is the low-pass of the difference
+/// quotient, rate ← rate + β ((x − x_prev)/Δt − rate). (At a constant Δt this equals the
+/// filter x_f ← x_f + β (x − x_f) with rate β (x − x_f)/Δt, up to rounding; unlike that form
+/// its fixed point on a ramp does not depend on Δt, so a longer step, a state missed on a
+/// loaded machine, does not bump the rate.)
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RateObserver<const K: usize> {
     tau: DecayFactor,
-    filtered: Vector<K>,
+    /// The last sample: what the next difference quotient is read from.
+    last: Vector<K>,
     t_prev: Option<f64>,
-    /// The last rate returned and the step it was over (s): what [`Self::resume`] continues.
+    /// The last rate returned: what [`Self::resume`] continues.
     rate: Vector<K>,
-    dt: f64,
-    resumed: bool,
 }
 
 impl<const K: usize> RateObserver<K> {
@@ -1244,22 +1244,19 @@ impl<const K: usize> RateObserver<K> {
     pub fn new(tau: f64) -> Self {
         Self {
             tau: DecayFactor::new(tau),
-            filtered: Vector::<K>::zeros(),
+            last: Vector::<K>::zeros(),
             t_prev: None,
             rate: Vector::<K>::zeros(),
-            dt: 0.0,
-            resumed: false,
         }
     }
 
     /// After a gap in the samples: instead of reading the whole change across the gap as one
-    /// rate, the filter starts over at the next sample, placed where a signal moving at the
-    /// last rate would have it, so that the rate continues from its last value (bumpless).
+    /// rate, the next sample only starts the next difference, and the rate continues from its
+    /// last value (bumpless).
     ///
     /// # Allocation
     /// None.
     pub fn resume(&mut self) {
-        self.resumed = self.t_prev.is_some() && self.dt > 0.0;
         self.t_prev = None;
     }
 
@@ -1268,27 +1265,20 @@ impl<const K: usize> RateObserver<K> {
     /// # Allocation
     /// None.
     pub fn rate(&mut self, t: f64, x: &Vector<K>) -> Vector<K> {
-        let Some(t_prev) = self.t_prev.filter(|&tp| t > tp) else {
-            self.t_prev = Some(t);
-            if std::mem::take(&mut self.resumed) {
-                // The filter's lag behind a ramp of slope `rate` after a step of dt: x − x_f =
-                // (1 − β) rate dt / β (the fixed point of the update).
-                let beta = self.tau.at(self.dt);
-                self.filtered = x - self.rate * ((1.0 - beta) * self.dt / beta);
-                return self.rate;
+        match self.t_prev.filter(|&tp| t > tp) {
+            Some(tp) => {
+                let dt = t - tp;
+                let quotient = (x - self.last) / dt;
+                self.rate += (quotient - self.rate) * self.tau.at(dt);
             }
-            self.filtered = *x;
-            self.rate = Vector::<K>::zeros();
-            return self.rate;
-        };
-        let dt = t - t_prev;
-        let beta = self.tau.at(dt);
-        let rate = (x - self.filtered) * (beta / dt);
-        self.filtered += (x - self.filtered) * beta;
+            // Time that does not advance is a restarted plant: its rate starts over at 0. The
+            // first sample (rate 0), or one after [`Self::resume`], keeps the rate.
+            None if self.t_prev.is_some() => self.rate = Vector::<K>::zeros(),
+            None => {}
+        }
+        self.last = *x;
         self.t_prev = Some(t);
-        self.rate = rate;
-        self.dt = dt;
-        rate
+        self.rate
     }
 }
 
@@ -1377,6 +1367,64 @@ mod tests {
             (across - 0.3).abs() > 0.04,
             "the gap read as a step: {across}"
         );
+    }
+
+    /// A ramp of slope 0.3 at 1 kHz, then steps of 2, 3 and 4 ms (states missed, no resume):
+    /// the rate stays the ramp's; the observer that carried a lag sustaining the last rate at
+    /// the last Δt read the first 4 ms step as 1.17 times the slope.
+    #[test]
+    fn a_longer_step_does_not_bump_the_rate() {
+        let mut obs = RateObserver::<1>::new(0.005);
+        let mut t = 0.0;
+        for _ in 0..200 {
+            obs.rate(t, &Vector::<1>::new(0.3 * t));
+            t += 1e-3;
+        }
+        for dt in [2e-3, 3e-3, 4e-3, 1e-3] {
+            t += dt;
+            let r = obs.rate(t, &Vector::<1>::new(0.3 * t))[0];
+            assert!((r - 0.3).abs() < 1e-9, "after a {dt} s step: {r}");
+        }
+    }
+
+    /// A constant residual d (η2 = d t, zero model rate) at 1 kHz, then a 4 ms step: r̂ stays d
+    /// and r̂' zero; the observer of ξ carried between steps read it as r1 = 0.76 d.
+    #[test]
+    fn a_longer_step_does_not_bump_the_residual() {
+        let d = 0.3;
+        let mut obs = MomentumObserver::new([0.005, 0.01, 0.005]);
+        let mut t = 0.0;
+        for _ in 0..500 {
+            obs.update(t, d * t, 0.0);
+            t += 1e-3;
+        }
+        for dt in [4e-3, 1e-3, 3e-3] {
+            t += dt;
+            let (r_hat, dr_hat) = obs.update(t, d * t, 0.0);
+            assert!((r_hat - d).abs() < 1e-9, "after a {dt} s step: r̂ = {r_hat}");
+            assert!(dr_hat.abs() < 1e-6, "after a {dt} s step: r̂' = {dr_hat}");
+        }
+    }
+
+    /// A residual ramping at 0.5/s: after a resume, r̂' at the first sample is the last one
+    /// (bumpless), not zero.
+    #[test]
+    fn a_resumed_momentum_observer_continues_the_residuals_rate() {
+        let mut obs = MomentumObserver::new([0.005, 0.01, 0.005]);
+        let eta2 = |t: f64| 0.25 * t * t;
+        let mut last = (0.0, 0.0);
+        for k in 0..400 {
+            let t = k as f64 * 1e-3;
+            last = obs.update(t, eta2(t), 0.0);
+        }
+        obs.resume();
+        let (r_hat, dr_hat) = obs.update(0.6, eta2(0.6), 0.0);
+        assert_eq!(
+            (r_hat, dr_hat),
+            last,
+            "the resumed sample continues r̂ and r̂'"
+        );
+        assert!((dr_hat - 0.5).abs() < 0.05, "r̂' = {dr_hat}");
     }
 
     /// Feeds `eta2(k)` at `rate_hz` with a zero model rate; returns every (r̂, r̂').
