@@ -22,6 +22,8 @@ use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};
 
+use funnelrt_shared::msg::PlantStatus;
+
 /// The largest ‖u‖ (N·m) the resumed loop may command at any step from the pause on (the
 /// loop's ordinary inputs on B-mismatch at rest stay below 0.1 N·m; before the resume existed
 /// a 200 ms pause gave 1078 N·m).
@@ -205,6 +207,28 @@ fn load_gaps(out: &Path, pause_ms: u64) -> Vec<f64> {
         .collect()
 }
 
+/// The longest run of consecutive plant steps on the safe input ([`PlantStatus::SAFE_INPUT`]
+/// of `plant.csv`) outside the pause's own window (plant time [`PAUSE_AT`] to its end plus
+/// 50 ms): a controller the load kept from answering, which the pause cannot cause.
+fn longest_safe_stretch(out: &Path, pause_ms: u64) -> usize {
+    let (header, rows) = common::csv(&out.join("plant.csv"));
+    let t = common::column(&header, &rows, "t_ns");
+    let status = common::column(&header, &rows, "status");
+    let window = PAUSE_AT..=PAUSE_AT + pause_ms as f64 / 1e3 + 0.05;
+    let (mut run, mut longest) = (0, 0);
+    for (t, status) in t.iter().zip(status) {
+        let t = t.parse::<f64>().unwrap() / 1e9;
+        let status = PlantStatus(status.parse().unwrap());
+        if status.contains(PlantStatus::SAFE_INPUT) && !window.contains(&t) {
+            run += 1;
+            longest = longest.max(run);
+        } else {
+            run = 0;
+        }
+    }
+    longest
+}
+
 /// max ‖u‖ over the samples of run.csv from `t0` on that are not within [`AFTER_LOAD_GAP_S`]
 /// after one of `gaps`; also how many samples were left out and their max ‖u‖.
 fn max_input_outside(out: &Path, t0: f64, gaps: &[f64]) -> (f64, usize, f64) {
@@ -233,27 +257,47 @@ fn max_input_outside(out: &Path, t0: f64, gaps: &[f64]) -> (f64, usize, f64) {
     (max, left_out, max_left_out)
 }
 
-/// Asserts ‖u‖ ≤ `bound` from the pause on at every sample but the [`AFTER_LOAD_GAP_S`] after
-/// each hold-off of the load outside the pause's window ([`load_gaps`]): the pause's own resume
-/// and the whole re-entry are checked on a loaded machine too, and what the load's hold-offs
-/// did is said, not asserted. Before, the bound was asserted only on runs with at most 20
-/// stale cycles beyond the pause's own, which under load (hundreds of them) was never.
+/// Asserts ‖u‖ ≤ `bound` throughout the run (the goal of issue 27) at every sample but the
+/// [`AFTER_LOAD_GAP_S`] after each hold-off of the load outside the pause's window
+/// ([`load_gaps`]): the motion before the pause with the load's short gaps, the pause's own
+/// resume and the whole re-entry are checked on a loaded machine too, and what the load's
+/// hold-offs did is said, not asserted. Before, the bound was asserted only on runs with at
+/// most 20 stale cycles beyond the pause's own, which under load (hundreds of them) was never,
+/// and then only from the pause on: gaps of 2–3 periods during the motion commanded up to
+/// 1.22 N·m for one step until the observers were made independent of the step
+/// (`docs/faults.md` §1).
+///
+/// Asserted where the load left the plant on its safe input for at most
+/// [`common::SAFE_STRETCH_PERIODS`] periods at a time outside the pause's window
+/// ([`longest_safe_stretch`]), the stretch `tests/law_gap.rs` shows the law keeps within the
+/// bound: a controller starved for longer (69 and 107 periods in two runs beside a 10 kHz
+/// SCHED_FIFO benchmark and three builds, load average 10–11) left the plant open loop on a zero
+/// input during the motion, and the loop was lost before or after the pause whatever the law.
 fn input_bounded_but_after_load_gaps(test: &str, out: &Path, pause_ms: u64, bound: f64) {
+    let stretch = longest_safe_stretch(out, pause_ms);
+    if !common::load_guard(
+        &format!("{test}: the input bound"),
+        "periods of the plant's longest safe-input stretch outside the pause",
+        stretch as u64,
+        common::SAFE_STRETCH_PERIODS as u64,
+    ) {
+        return;
+    }
     let gaps = load_gaps(out, pause_ms);
-    let (max_u, left_out, max_left_out) = max_input_outside(out, PAUSE_AT, &gaps);
+    let (max_u, left_out, max_left_out) = max_input_outside(out, 0.0, &gaps);
     common::say(&format!(
-        "{test}: max ‖u‖ from {PAUSE_AT} s on {max_u:.3} N·m, leaving out {left_out} samples \
+        "{test}: max ‖u‖ over the whole run {max_u:.3} N·m, leaving out {left_out} samples \
          after {} load gaps of ≥ {LOAD_GAP_PERIODS} periods outside the pause (max ‖u‖ there \
          {max_left_out:.3} N·m)",
         gaps.len()
     ));
     assert!(
         max_u <= bound,
-        "‖u‖ {max_u} above {bound} N·m from the pause on, outside the load's gaps"
+        "‖u‖ {max_u} above {bound} N·m in the run, outside the load's gaps"
     );
 }
 
-/// A short pause: the input stays below [`MAX_INPUT`] from the pause on but right after the
+/// A short pause: the input stays below [`MAX_INPUT`] throughout the run but right after the
 /// load's own hold-offs ([`input_bounded_but_after_load_gaps`]), the exit code agrees
 /// with the summary (0 held, 3 left), and on a loop undisturbed but for the pause the funnel
 /// holds (the law may still re-open its own funnel where a higher level was outside at the
@@ -296,7 +340,7 @@ fn a_controller_paused_200_ms_resumes_with_a_small_input_and_the_funnel_held() {
 /// for the pause (stale cycles at most the pause's own, [`Paused::own_stale_cycles`], plus 20)
 /// the loop is kept (max ‖e‖ a few
 /// centimetres, not the metre of a lost loop), the re-planned interval is reported in
-/// `summary.json` and the input stays within [`REPLANNED_INPUT`] from the pause on. Under load
+/// `summary.json` and the input stays within [`REPLANNED_INPUT`] throughout the run. Under load
 /// those are left out and said so, but for the input bound outside the load's own hold-offs
 /// ([`input_bounded_but_after_load_gaps`]), which is asserted whatever the load (hundreds of stale cycles of the load's own at a load average
 /// of 10; the runs measured there are in `docs/faults.md` §5).

@@ -60,6 +60,9 @@ struct ShortGaps {
     /// Whether the law is told of each gap ([`funnelrt_controller::ControlLaw::resume`]), as the
     /// controller process does when the plant's time jumps by more than its stale limit.
     resume: bool,
+    /// Whether the plant applies its safe (zero) input during the gap, as it does once no
+    /// fresh input came within its input timeout, instead of holding the last one.
+    safe: bool,
 }
 
 fn run_with_gap(gap_periods: usize) -> AfterGap {
@@ -126,8 +129,9 @@ fn run_with_gaps(gap_at: f64, gap_periods: usize, short: Option<ShortGaps>) -> A
             && t >= at
         {
             next_short = Some(at + g.every);
+            let input = if g.safe { Vector::<2>::zeros() } else { cmd.u };
             for _ in 0..g.periods {
-                sim.step(&cmd.u, period).expect("plant step");
+                sim.step(&input, period).expect("plant step");
             }
             if g.resume {
                 law.resume();
@@ -215,6 +219,7 @@ fn short_gaps_during_the_reentry_after_a_1_s_gap_keep_the_loop() {
         every: 0.05,
         periods: 4,
         resume: true,
+        safe: false,
     };
     let a = run_with_gaps(GAP_AT, 1000, Some(gaps));
     assert_eq!(a.allocations, 0, "the resumed steps allocated: {a:?}");
@@ -240,6 +245,7 @@ fn gaps_of_a_few_periods_during_the_motion_keep_the_input_small() {
                 every: 0.0173,
                 periods,
                 resume,
+                safe: false,
             };
             let a = run_with_gaps(0.2, 0, Some(gaps));
             let case = format!("{periods}-period gaps, resumed: {resume}");
@@ -260,5 +266,38 @@ fn gaps_of_a_few_periods_during_the_motion_keep_the_input_small() {
                 "{case}: the error left the funnel: {a:?}"
             );
         }
+    }
+}
+
+/// The plant's safe (zero) input for 10, 20 and [`common::SAFE_STRETCH_PERIODS`] periods every
+/// 250 ms through the whole run, each followed by a resume: what a starved controller leaves a
+/// plant that has stopped waiting for its inputs. The loop is kept within the input bound of
+/// issue 27 (60 periods reached 1.71 N·m). `tests/hil_outage.rs` asserts its input bound on
+/// two-process runs whose load left no longer stretch than this outside the pause.
+#[test]
+fn the_plants_safe_input_for_up_to_40_periods_during_the_motion_keeps_the_loop() {
+    for periods in [10, 20, common::SAFE_STRETCH_PERIODS] {
+        let gaps = ShortGaps {
+            first: 0.0,
+            every: 0.25,
+            periods,
+            resume: true,
+            safe: true,
+        };
+        let a = run_with_gaps(0.2, 0, Some(gaps));
+        let case = format!("{periods} periods of the safe input every 250 ms");
+        assert_eq!(a.allocations, 0, "{case}: the steps allocated");
+        assert!(
+            a.max_input <= MAX_INPUT,
+            "{case}: ‖u‖ above {MAX_INPUT} N·m: {a:?}"
+        );
+        assert!(
+            a.back_inside_at < 0.25,
+            "{case}: the error left the funnel: {a:?}"
+        );
+        assert!(
+            a.final_share < 0.5,
+            "{case}: the loop did not settle: {a:?}"
+        );
     }
 }

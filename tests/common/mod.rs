@@ -183,6 +183,13 @@ impl BestFiveBarLaw {
     }
 }
 
+/// The longest stretch of the plant's safe input (periods) during the motion that
+/// `tests/law_gap.rs` shows the law keeps within the input bound of issue 27, in process
+/// (every 250 ms, each followed by a resume). Two-process runs whose load left a longer stretch
+/// outside the fault under test are past what any check here covers: the plant ran open loop
+/// on a zero input for longer than that because the controller did not run.
+pub const SAFE_STRETCH_PERIODS: usize = 40;
+
 /// Writes `line` to the test process's stderr, bypassing the test harness's output capture, so
 /// a check left out (machine load, a missing prerequisite) is seen in every run.
 pub fn say(line: &str) {
