@@ -42,6 +42,13 @@ impl<const N: usize> FixedCholesky<N> {
     ///
     /// # Allocation
     /// None.
+    ///
+    /// # Inlining
+    /// Never inlined: where LLVM inlined them into `AffineDynamics::from_terms_into` (a
+    /// code-generation choice that changed with a merge, not with this code), the factorization
+    /// and the solves below cost ≈ 450 instructions more per law step than as calls of their
+    /// own (callgrind, `docs/benchmarks.md`, seventh pass).
+    #[inline(never)]
     pub fn factor_from(&mut self, a: &Matrix<N, N>) -> bool {
         self.l = a.data.0;
         let l = &mut self.l;
@@ -71,6 +78,10 @@ impl<const N: usize> FixedCholesky<N> {
     ///
     /// # Allocation
     /// None.
+    ///
+    /// # Inlining
+    /// Never inlined, as [`Self::factor_from`].
+    #[inline(never)]
     pub fn solve_in_place<const C: usize>(&self, b: &mut Matrix<N, C>) {
         let l = &self.l;
         for column in b.data.0.iter_mut() {
