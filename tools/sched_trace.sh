@@ -15,8 +15,14 @@
 # /proc/stat lines and the load average before and after, and report.txt (the attribution).
 # The trace clock is CLOCK_MONOTONIC, the clock of the recordings' *_ns columns.
 set -euo pipefail
-if [[ $# -lt 2 || $1 == -h || $1 == --help ]]; then
-  sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
+usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; }
+if [[ ${1:-} == -h || ${1:-} == --help ]]; then
+  usage
+  exit 0
+fi
+if [[ $# -lt 2 ]]; then
+  usage >&2
+  echo "sched_trace.sh: needs OUT_DIR and the arguments of funnelrt run (at least the scenario)" >&2
   exit 2
 fi
 root=$(cd "$(dirname "$0")/.." && pwd)
