@@ -22,6 +22,7 @@ pub mod linalg;
 pub mod planar;
 pub mod system;
 pub mod tree;
+pub mod tree_walk;
 
 use nalgebra::{SMatrix, SVector};
 

@@ -2,32 +2,37 @@
 //! [`Model`] of a tree of rigid bodies moved by hinge and slide joints and closed by point
 //! connections, with the file's coordinates (one per joint, from the drawn pose).
 //!
-//! Every term is evaluated by one walk from the world to the body that carries a point,
-//! carrying the frame's origin, angle, velocity, velocity-quadratic ("bias") acceleration and
-//! Jacobians, so that M(q), f(q, v), G(q), the curvatures and the output are exact (no finite
-//! difference). With ω the frame's angular rate and r a vector fixed in it, a point moves with
-//! ṗ = ȯ + ω r⊥ and has the bias acceleration ä − ω² r; a slide adds 2 ω (R a)⊥ ṡ (Coriolis).
-//! The mass matrix is Σ m Jcᵀ Jc + I Jθᵀ Jθ, and since each body's angle is linear in q the
-//! forces are f = Σ m Jcᵀ (g − a_c) − K (q − q_ref) − D v (docs/mechanisms.md, "The model").
-//! `Ṁ[v] v` is exact too (the walk carries J̇), and so is the momentum-rate derivative: a walk
-//! along a given acceleration also carries the frame's angular acceleration α and J̈, with
-//! (r⊥)¨ = −α r − ω² r⊥ for r fixed in the frame.
+//! Every evaluation makes one walk over the bodies at the state ([`Walk`]: each body frame's
+//! origin, rotation, rate and bias acceleration, each joint's axis point or direction, one
+//! sin/cos per body) and reads every point it needs from it, so that M(q), f(q, v), G(q), the
+//! curvatures and the output are exact (no finite difference) and the terms of one state share
+//! one walk ([`Model::state_terms`], [`Model::dynamics_terms`]). A hinge k through the world
+//! point a_k moves a point p with the Jacobian column s_k (p − a_k)⊥, a slide with its direction.
+//! The mass matrix is Σ m Jcᵀ Jc + I Jθᵀ Jθ (the rotational part constant, since each body's
+//! angle is linear in q), and the forces f = Σ m Jcᵀ (g − a_c) − K (q − q_ref) − D v
+//! (docs/mechanisms.md, "The model"). `Ṁ[v] v` is exact, and so are the momentum-rate partials
+//! (drift and ∂p/∂v of ṗ, p = Ṁ[v] v + f), in closed form from the same walk.
 
 use glam::DVec2;
 
+use super::dynamics::{MomentumRatePartials, StateTerms};
+use super::tree_walk::{MAX_BODIES, PointKin, Walk, perp};
 use super::{Dimensions, Matrix, Model, Vector};
-use crate::mechanism::{Body, JointKind, Mechanism};
+use crate::mechanism::{JointKind, Mechanism};
 
-/// A mechanism whose dimensions do not fit the model's `N`, `L`, `M`.
+/// A mechanism whose dimensions do not fit the model's `N`, `L`, `M` (or with more bodies than
+/// the model's walk holds).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("the mechanism has {what} = {found}, the model is built for {expected}")]
+#[error("the mechanism has {what} = {found}, the model is built for {}{expected}", if *at_most { "at most " } else { "" })]
 pub struct TreeDimensionError {
-    /// Which count differs (coordinates, constraints, motors).
+    /// Which count differs (coordinates, constraints, motors, bodies).
     pub what: &'static str,
     /// The mechanism's count.
     pub found: usize,
     /// The model's.
     pub expected: usize,
+    /// Whether `expected` is an upper bound (the bodies) rather than the exact count.
+    pub at_most: bool,
 }
 
 /// The model of a planar mechanism with `N` joints, `L` / 2 loop connections and `M` motors
@@ -36,97 +41,28 @@ pub struct TreeDimensionError {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TreeModel<const N: usize, const L: usize, const M: usize> {
     mechanism: Mechanism,
-    /// For each body, the bodies from the world down to it (itself last).
+    /// For each body, the joints from the world down to it (ascending: the file lists the
+    /// joints depth first).
     paths: Vec<Vec<usize>>,
+    /// B: each motor's gear in its joint's row (constant).
+    input: Matrix<N, M>,
+    /// Σ I_b Jθ_b Jθ_bᵀ, the rotational part of M (constant: each angle is linear in q).
+    rotational_mass: Matrix<N, N>,
 }
 
-/// A point's kinematics at (q, v): world position, velocity, bias acceleration (the
-/// acceleration at v' = 0) and its Jacobian, with the carrying frame's angle, rate and angle
-/// Jacobian.
-#[derive(Clone, Copy, Debug)]
-struct Kin<const N: usize> {
-    origin: DVec2,
-    velocity: DVec2,
-    bias: DVec2,
-    jacobian: Matrix<2, N>,
-    /// The Jacobian's rate along v, J̇ (J̇ v is the bias acceleration).
-    jacobian_rate: Matrix<2, N>,
-    /// The Jacobian's second rate J̈ along q' = v, v' = a (only in a walk with accelerations,
-    /// zero otherwise).
-    jacobian_accel: Matrix<2, N>,
-    angle: f64,
-    rate: f64,
-    /// The frame's angular acceleration Jθ a (only in a walk with accelerations).
-    accel: f64,
-    angle_jacobian: Vector<N>,
-}
-
-fn perp(r: DVec2) -> DVec2 {
-    DVec2::new(-r.y, r.x)
-}
-
-impl<const N: usize> Kin<N> {
-    /// The world frame: at rest, no Jacobian.
-    fn world() -> Self {
-        Self {
-            origin: DVec2::ZERO,
-            velocity: DVec2::ZERO,
-            bias: DVec2::ZERO,
-            jacobian: Matrix::<2, N>::zeros(),
-            jacobian_rate: Matrix::<2, N>::zeros(),
-            jacobian_accel: Matrix::<2, N>::zeros(),
-            angle: 0.0,
-            rate: 0.0,
-            accel: 0.0,
-            angle_jacobian: Vector::<N>::zeros(),
-        }
-    }
-
-    /// The point `r` (world components) away from this frame's origin, fixed in the frame;
-    /// with `SECOND`, J̈ too.
-    fn moved_by<const SECOND: bool>(&self, r: DVec2) -> Self {
-        let mut out = *self;
-        out.origin += r;
-        out.velocity += self.rate * perp(r);
-        out.bias -= self.rate * self.rate * r;
-        // r turns with the frame: ṙ = ω r⊥, so (r⊥)˙ = −ω r (the angle Jacobian is constant).
-        let rp = perp(r);
-        let rp_rate = -self.rate * r;
-        for k in 0..N {
-            out.jacobian[(0, k)] += rp.x * self.angle_jacobian[k];
-            out.jacobian[(1, k)] += rp.y * self.angle_jacobian[k];
-            out.jacobian_rate[(0, k)] += rp_rate.x * self.angle_jacobian[k];
-            out.jacobian_rate[(1, k)] += rp_rate.y * self.angle_jacobian[k];
-        }
-        if SECOND {
-            let rp_accel = -self.accel * r - self.rate * self.rate * rp;
-            out.add_jacobian_accel(rp_accel, &self.angle_jacobian);
-        }
-        out
-    }
-
-    /// J̈ += `w` times the row `angle_jacobian` (each component).
-    fn add_jacobian_accel(&mut self, w: DVec2, angle_jacobian: &Vector<N>) {
-        for k in 0..N {
-            self.jacobian_accel[(0, k)] += w.x * angle_jacobian[k];
-            self.jacobian_accel[(1, k)] += w.y * angle_jacobian[k];
-        }
-    }
-
-    /// The point with coordinates `local` in this frame. The frame's own origin (a hinge at
-    /// its body's origin, the common case) is the frame itself: no rotation to evaluate, which
-    /// saves two of the three sin/cos of a walk's hinge step.
-    fn point<const SECOND: bool>(&self, local: DVec2) -> Self {
-        if local == DVec2::ZERO {
-            return *self;
-        }
-        self.moved_by::<SECOND>(DVec2::from_angle(self.angle).rotate(local))
-    }
+/// Which of the per-body sums an evaluation wants: each `Some` is written (every entry).
+struct BodySums<'a, const N: usize> {
+    mass: Option<&'a mut Matrix<N, N>>,
+    forces: Option<&'a mut Vector<N>>,
+    mass_rate: Option<&'a mut Vector<N>>,
+    /// The momentum-rate partials in the selected rows (the others zero).
+    partials: Option<(&'a mut MomentumRatePartials<N>, &'a [bool; N])>,
 }
 
 impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
     /// The model of `mechanism`, which must have `N` joints, `L` / 2 connections and `M`
-    /// motors (and `M` = 2: the output is the site's position).
+    /// motors (and `M` = 2: the output is the site's position), and at most
+    /// [`MAX_BODIES`] bodies.
     pub fn new(mechanism: &Mechanism) -> Result<Self, TreeDimensionError> {
         let check = |what, found, expected| {
             if found == expected {
@@ -136,6 +72,7 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
                     what,
                     found,
                     expected,
+                    at_most: false,
                 })
             }
         };
@@ -143,15 +80,37 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         check("constraints (2 per connect)", mechanism.constraints(), L)?;
         check("inputs (motors)", mechanism.motors.len(), M)?;
         check("outputs (the site's x and y)", 2, M)?;
+        if mechanism.bodies.len() > MAX_BODIES {
+            return Err(TreeDimensionError {
+                what: "bodies",
+                found: mechanism.bodies.len(),
+                expected: MAX_BODIES,
+                at_most: true,
+            });
+        }
         let mut paths: Vec<Vec<usize>> = Vec::with_capacity(mechanism.bodies.len());
-        for (i, body) in mechanism.bodies.iter().enumerate() {
+        let mut rotational_mass = Matrix::<N, N>::zeros();
+        for body in &mechanism.bodies {
             let mut path = body.parent.map_or_else(Vec::new, |p| paths[p].clone());
-            path.push(i);
+            path.extend(&body.joints);
+            let mut angle = Vector::<N>::zeros();
+            for &j in &path {
+                if let JointKind::Hinge { sign, .. } = mechanism.joints[j].kind {
+                    angle[j] = sign;
+                }
+            }
+            rotational_mass += angle * angle.transpose() * body.inertia;
             paths.push(path);
+        }
+        let mut input = Matrix::<N, M>::zeros();
+        for (k, motor) in mechanism.motors.iter().enumerate() {
+            input[(motor.joint, k)] = motor.gear;
         }
         Ok(Self {
             mechanism: mechanism.clone(),
             paths,
+            input,
+            rotational_mass,
         })
     }
 
@@ -160,85 +119,193 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         &self.mechanism
     }
 
-    /// The frame of `body` at (q, v): one walk from the world through its ancestors; with
-    /// `SECOND`, along the accelerations `accel` too (J̈ and the angular accelerations).
-    fn frame<const SECOND: bool>(
+    fn walk<const VEL: bool>(&self, q: &Vector<N>, v: &Vector<N>) -> Walk<N> {
+        Walk::new::<VEL>(&self.mechanism, q, v)
+    }
+
+    /// The point `local` of `body` from `walk`.
+    fn point<const VEL: bool>(&self, walk: &Walk<N>, body: usize, local: DVec2) -> PointKin<N> {
+        walk.point::<VEL>(&self.mechanism, body, &self.paths[body], local)
+    }
+
+    /// The sums over the bodies' centres of mass that `sums` asks for, from one walk at
+    /// (q, v) (with velocities unless only the mass matrix is asked for):
+    /// M = Σ m Jᵀ J + Σ I Jθ Jθᵀ; f = Σ m Jᵀ (g − β) − K (q − q_ref) − D v (β = J̇ v the
+    /// centre's bias acceleration); Ṁ[v] v = Σ m (J̇ᵀ ṗ + Jᵀ β); the momentum-rate partials
+    /// ([`Self::add_momentum_partials`]).
+    fn body_sums<const VEL: bool>(
         &self,
-        body: usize,
-        q: &Vector<N>,
-        v: &Vector<N>,
-        accel: &Vector<N>,
-    ) -> Kin<N> {
-        let mut kin = Kin::<N>::world();
-        for &b in &self.paths[body] {
-            let Body {
-                placement, joints, ..
-            } = &self.mechanism.bodies[b];
-            kin = kin.point::<SECOND>(placement.origin);
-            kin.angle += placement.angle;
-            for &j in joints {
-                kin = match self.mechanism.joints[j].kind {
-                    JointKind::Hinge { pivot, sign } => {
-                        let mut at = kin.point::<SECOND>(pivot);
-                        at.angle += sign * q[j];
-                        at.rate += sign * v[j];
-                        if SECOND {
-                            at.accel += sign * accel[j];
+        walk: &Walk<N>,
+        (q, v): (&Vector<N>, &Vector<N>),
+        sums: BodySums<'_, N>,
+    ) {
+        let BodySums {
+            mut mass,
+            mut forces,
+            mut mass_rate,
+            mut partials,
+        } = sums;
+        if let Some(out) = mass.as_deref_mut() {
+            *out = self.rotational_mass;
+        }
+        if let Some(out) = forces.as_deref_mut() {
+            *out = Vector::<N>::zeros();
+        }
+        if let Some(out) = mass_rate.as_deref_mut() {
+            *out = Vector::<N>::zeros();
+        }
+        if let Some((out, _)) = partials.as_mut() {
+            **out = MomentumRatePartials::zeros();
+        }
+        let mech = &self.mechanism;
+        for (b, body) in mech.bodies.iter().enumerate() {
+            let path = self.paths[b].as_slice();
+            let c = self.point::<VEL>(walk, b, body.com);
+            let m = body.mass;
+            if let Some(out) = mass.as_deref_mut() {
+                for (i, &r) in path.iter().enumerate() {
+                    for &s in &path[i..] {
+                        let e = m * c.jacobian[r].dot(c.jacobian[s]);
+                        out[(r, s)] += e;
+                        if s != r {
+                            out[(s, r)] += e;
                         }
-                        at.angle_jacobian[j] += sign;
-                        at.point::<SECOND>(-pivot)
                     }
-                    JointKind::Slide { axis } => {
-                        let a = DVec2::from_angle(kin.angle).rotate(axis);
-                        let mut out = kin.moved_by::<SECOND>(a * q[j]);
-                        out.velocity += a * v[j];
-                        out.bias += 2.0 * kin.rate * perp(a) * v[j];
-                        out.jacobian[(0, j)] += a.x;
-                        out.jacobian[(1, j)] += a.y;
-                        // The offset a q_j also grows along the slide (moved_by took it as
-                        // fixed in the frame), and the slide's column turns with the frame.
-                        let grow = perp(a) * v[j];
-                        let turn = kin.rate * perp(a);
-                        for k in 0..N {
-                            out.jacobian_rate[(0, k)] += grow.x * kin.angle_jacobian[k];
-                            out.jacobian_rate[(1, k)] += grow.y * kin.angle_jacobian[k];
-                        }
-                        out.jacobian_rate[(0, j)] += turn.x;
-                        out.jacobian_rate[(1, j)] += turn.y;
-                        if SECOND {
-                            // (a⊥ q_j)¨ beyond moved_by's −α r − ω² r⊥: −2 ω a q̇_j + a⊥ q̈_j;
-                            // the slide's own column a has a¨ = α a⊥ − ω² a.
-                            let (w, a_perp) = (kin.rate, perp(a));
-                            out.add_jacobian_accel(
-                                -2.0 * w * a * v[j] + a_perp * accel[j],
-                                &kin.angle_jacobian,
-                            );
-                            let column = kin.accel * a_perp - w * w * a;
-                            out.jacobian_accel[(0, j)] += column.x;
-                            out.jacobian_accel[(1, j)] += column.y;
-                        }
-                        out
+                }
+            }
+            if let Some(out) = forces.as_deref_mut() {
+                let push = (mech.gravity - c.bias) * m;
+                for &k in path {
+                    out[k] += c.jacobian[k].dot(push);
+                }
+            }
+            if let Some(out) = mass_rate.as_deref_mut() {
+                for &k in path {
+                    out[k] += m * (c.jacobian_rate[k].dot(c.velocity) + c.jacobian[k].dot(c.bias));
+                }
+            }
+            if let Some((out, rows)) = partials.as_mut() {
+                for &k in path {
+                    if rows[k] {
+                        self.add_momentum_partials(walk, &c, m, path, k, out);
                     }
-                };
+                }
             }
         }
-        kin
+        for (j, joint) in mech.joints.iter().enumerate() {
+            if let Some(out) = forces.as_deref_mut() {
+                out[j] -= joint.stiffness * (q[j] - joint.springref) + joint.damping * v[j];
+            }
+            if let Some((out, rows)) = partials.as_mut()
+                && rows[j]
+            {
+                out.drift[j] -= joint.stiffness * v[j];
+                out.velocity_jacobian[(j, j)] -= joint.damping;
+            }
+        }
     }
 
-    /// The point `local` of `body` at (q, v).
-    fn point(&self, body: usize, local: DVec2, q: &Vector<N>, v: &Vector<N>) -> Kin<N> {
-        self.frame::<false>(body, q, v, v).point::<false>(local)
-    }
-
-    /// The point `local` of `body` at (q, v) with J̈ along the accelerations `accel`.
-    fn point_along(
+    /// Row `k` of the momentum-rate partials from one body (centre `c`, mass `m`, joints
+    /// `path`). For p = Ṁ[v] v + f = Σ m (J̇ᵀ ṗ + Jᵀ g) − K (q − q_ref) − D v, along q' = v,
+    /// v' = a: ṗ = Σ m (J̈ᵀ ṗ + J̇ᵀ (β + J a + g)) − K v − D a (the springs' part is added by the
+    /// caller), written as drift + (∂p/∂v) a. A hinge's column of J̈ is s_k (p̈ − ä_k)⊥ with
+    /// p̈ = β + J a and ä_k = β_k + J_k a: drift s_k (β − β_k)⊥·ṗ and the row −s_k ṗ⊥ᵀ (J − J_k),
+    /// where (J − J_k) keeps J's columns from k on and has s_m (p − a_k)⊥ for a hinge m before k
+    /// (ṗ⊥·(s_m (p − a_k)⊥) = s_m ṗ·(p − a_k)) and 0 for a slide. A slide's column of J̈ is
+    /// α_k u_k⊥ − ω_k² u_k, α_k = Jθ_k a the angular acceleration of its frame: drift
+    /// −ω_k² u_k·ṗ and the row (u_k⊥·ṗ) Jθ_kᵀ.
+    fn add_momentum_partials(
         &self,
-        body: usize,
-        local: DVec2,
-        (q, v): (&Vector<N>, &Vector<N>),
-        accel: &Vector<N>,
-    ) -> Kin<N> {
-        self.frame::<true>(body, q, v, accel).point::<true>(local)
+        walk: &Walk<N>,
+        c: &PointKin<N>,
+        m: f64,
+        path: &[usize],
+        k: usize,
+        out: &mut MomentumRatePartials<N>,
+    ) {
+        let joints = &self.mechanism.joints;
+        let jk = &walk.joints[k];
+        let rate_k = c.jacobian_rate[k];
+        let own = rate_k.dot(c.bias + self.mechanism.gravity);
+        match joints[k].kind {
+            JointKind::Hinge { sign, .. } => {
+                out.drift[k] += m * (sign * perp(c.bias - jk.bias).dot(c.velocity) + own);
+                let turn = perp(c.velocity);
+                let lever = c.velocity.dot(c.position - jk.point);
+                for &n in path {
+                    let w = if n >= k {
+                        turn.dot(c.jacobian[n])
+                    } else if let JointKind::Hinge { sign: s_n, .. } = joints[n].kind {
+                        s_n * lever
+                    } else {
+                        0.0
+                    };
+                    out.velocity_jacobian[(k, n)] += m * (rate_k.dot(c.jacobian[n]) - sign * w);
+                }
+            }
+            JointKind::Slide { .. } => {
+                let u = jk.direction;
+                out.drift[k] += m * (-jk.frame_rate * jk.frame_rate * u.dot(c.velocity) + own);
+                let across = perp(u).dot(c.velocity);
+                for &n in path {
+                    let mut e = rate_k.dot(c.jacobian[n]);
+                    if n < k
+                        && let JointKind::Hinge { sign: s_n, .. } = joints[n].kind
+                    {
+                        e += across * s_n;
+                    }
+                    out.velocity_jacobian[(k, n)] += m * e;
+                }
+            }
+        }
+    }
+
+    /// The two anchors of connection `i` from `walk`.
+    fn anchors<const VEL: bool>(&self, walk: &Walk<N>, i: usize) -> (PointKin<N>, PointKin<N>) {
+        let c = &self.mechanism.connects[i];
+        (
+            self.point::<VEL>(walk, c.body1, c.anchor1),
+            self.point::<VEL>(walk, c.body2, c.anchor2),
+        )
+    }
+
+    /// The output site from `walk`.
+    fn site<const VEL: bool>(&self, walk: &Walk<N>) -> PointKin<N> {
+        let site = &self.mechanism.site;
+        self.point::<VEL>(walk, site.body, site.pos)
+    }
+
+    /// G and, with `VEL`, the constraint curvature from `walk`.
+    fn constraint_terms<const VEL: bool>(
+        &self,
+        walk: &Walk<N>,
+        g_jac: &mut Matrix<L, N>,
+        g_curv: Option<&mut Vector<L>>,
+    ) {
+        let mut g_curv = g_curv;
+        for i in 0..self.mechanism.connects.len() {
+            let (a, b) = self.anchors::<VEL>(walk, i);
+            write_jacobian(&a.jacobian, &b.jacobian, 2 * i, g_jac);
+            if let Some(out) = g_curv.as_deref_mut() {
+                let d = a.bias - b.bias;
+                out[2 * i] = d.x;
+                out[2 * i + 1] = d.y;
+            }
+        }
+    }
+}
+
+/// Rows `row` and `row + 1` of `out`: the columns `a` minus `b` (x, then y).
+fn write_jacobian<const N: usize, const R: usize>(
+    a: &[DVec2; N],
+    b: &[DVec2; N],
+    row: usize,
+    out: &mut Matrix<R, N>,
+) {
+    for k in 0..N {
+        let d = a[k] - b[k];
+        out[(row, k)] = d.x;
+        out[(row + 1, k)] = d.y;
     }
 }
 
@@ -254,101 +321,104 @@ impl<const N: usize, const L: usize, const M: usize> Dimensions for TreeModel<N,
 
 impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeModel<N, L, M> {
     fn mass_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, N>) {
-        let zero = Vector::<N>::zeros();
-        *out = Matrix::<N, N>::zeros();
-        for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point(b, body.com, q, &zero);
-            *out += c.jacobian.transpose() * c.jacobian * body.mass
-                + c.angle_jacobian * c.angle_jacobian.transpose() * body.inertia;
-        }
+        let walk = self.walk::<false>(q, q);
+        let sums = BodySums {
+            mass: Some(out),
+            forces: None,
+            mass_rate: None,
+            partials: None,
+        };
+        self.body_sums::<false>(&walk, (q, q), sums);
     }
 
     fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        *out = Vector::<N>::zeros();
-        for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point(b, body.com, q, v);
-            let push = (self.mechanism.gravity - c.bias) * body.mass;
-            *out += c.jacobian.transpose() * nalgebra::Vector2::new(push.x, push.y);
-        }
-        for (j, joint) in self.mechanism.joints.iter().enumerate() {
-            out[j] -= joint.stiffness * (q[j] - joint.springref) + joint.damping * v[j];
-        }
+        let walk = self.walk::<true>(q, v);
+        let sums = BodySums {
+            mass: None,
+            forces: Some(out),
+            mass_rate: None,
+            partials: None,
+        };
+        self.body_sums::<true>(&walk, (q, v), sums);
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {
-        let v = Vector::<N>::zeros();
+        let walk = self.walk::<false>(q, q);
         for (i, c) in self.mechanism.connects.iter().enumerate() {
-            let d = self.point(c.body1, c.anchor1, q, &v).origin
-                - self.point(c.body2, c.anchor2, q, &v).origin;
+            let d = walk.position(c.body1, c.anchor1) - walk.position(c.body2, c.anchor2);
             out[2 * i] = d.x;
             out[2 * i + 1] = d.y;
         }
     }
 
     fn constraint_jacobian(&self, q: &Vector<N>, out: &mut Matrix<L, N>) {
-        let v = Vector::<N>::zeros();
-        for (i, c) in self.mechanism.connects.iter().enumerate() {
-            let d = self.point(c.body1, c.anchor1, q, &v).jacobian
-                - self.point(c.body2, c.anchor2, q, &v).jacobian;
-            out.fixed_rows_mut::<2>(2 * i).copy_from(&d);
-        }
+        let walk = self.walk::<false>(q, q);
+        self.constraint_terms::<false>(&walk, out, None);
     }
 
     fn constraint_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<L>) {
-        for (i, c) in self.mechanism.connects.iter().enumerate() {
-            let d = self.point(c.body1, c.anchor1, q, v).bias
-                - self.point(c.body2, c.anchor2, q, v).bias;
-            out[2 * i] = d.x;
-            out[2 * i + 1] = d.y;
-        }
+        let walk = self.walk::<true>(q, v);
+        let mut g_jac = Matrix::<L, N>::zeros();
+        self.constraint_terms::<true>(&walk, &mut g_jac, Some(out));
     }
 
     fn input_matrix(&self, _q: &Vector<N>, out: &mut Matrix<N, M>) {
-        *out = Matrix::<N, M>::zeros();
-        for (k, motor) in self.mechanism.motors.iter().enumerate() {
-            out[(motor.joint, k)] = motor.gear;
-        }
+        *out = self.input;
     }
 
     fn output(&self, q: &Vector<N>, out: &mut Vector<M>) {
         let site = &self.mechanism.site;
-        let p = self
-            .point(site.body, site.pos, q, &Vector::<N>::zeros())
-            .origin;
+        let p = self.walk::<false>(q, q).position(site.body, site.pos);
         out[0] = p.x;
         out[1] = p.y;
     }
 
     fn output_jacobian(&self, q: &Vector<N>, out: &mut Matrix<M, N>) {
-        let site = &self.mechanism.site;
-        let j = self
-            .point(site.body, site.pos, q, &Vector::<N>::zeros())
-            .jacobian;
-        out.fixed_rows_mut::<2>(0).copy_from(&j);
+        let s = self.site::<false>(&self.walk::<false>(q, q));
+        write_jacobian(&s.jacobian, &[DVec2::ZERO; N], 0, out);
     }
 
     fn output_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<M>) {
-        let site = &self.mechanism.site;
-        let a = self.point(site.body, site.pos, q, v).bias;
+        let a = self.site::<true>(&self.walk::<true>(q, v)).bias;
         out[0] = a.x;
         out[1] = a.y;
+    }
+
+    /// One walk for the four terms.
+    fn dynamics_terms(
+        &self,
+        q: &Vector<N>,
+        v: &Vector<N>,
+        mass: &mut Matrix<N, N>,
+        forces: &mut Vector<N>,
+        g_jac: &mut Matrix<L, N>,
+        g_curv: &mut Vector<L>,
+    ) {
+        let walk = self.walk::<true>(q, v);
+        let sums = BodySums {
+            mass: Some(mass),
+            forces: Some(forces),
+            mass_rate: None,
+            partials: None,
+        };
+        self.body_sums::<true>(&walk, (q, v), sums);
+        self.constraint_terms::<true>(&walk, g_jac, Some(g_curv));
     }
 
     /// Exact: Ṁ[v] v = Σ m (J̇ᵀ J v + Jᵀ J̇ v) over the centres of mass (the angle Jacobians
     /// are constant, so the rotational part has no rate).
     fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        *out = Vector::<N>::zeros();
-        for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point(b, body.com, q, v);
-            *out += (c.jacobian_rate.transpose() * (c.jacobian * v)
-                + c.jacobian.transpose() * (c.jacobian_rate * v))
-                * body.mass;
-        }
+        let walk = self.walk::<true>(q, v);
+        let sums = BodySums {
+            mass: None,
+            forces: None,
+            mass_rate: Some(out),
+            partials: None,
+        };
+        self.body_sums::<true>(&walk, (q, v), sums);
     }
 
-    /// Exact. With the angle Jacobians constant, p = Ṁ[v] v + f = Σ m (J̇ᵀ J v + Jᵀ g)
-    /// − K (q − q_ref) − D v (the Jᵀ J̇ v of Ṁ v cancels the bias in f), so along q' = v,
-    /// v' = a: ṗ = Σ m (J̈ᵀ J v + J̇ᵀ (J̇ v + J a) + J̇ᵀ g) − K v − D a.
+    /// Exact: the closed-form momentum-rate partials of the state applied to `a`.
     fn free_momentum_rate_derivative(
         &self,
         q: &Vector<N>,
@@ -356,20 +426,43 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         a: &Vector<N>,
         out: &mut Vector<N>,
     ) {
-        *out = Vector::<N>::zeros();
-        let g = self.mechanism.gravity;
-        let g = nalgebra::Vector2::new(g.x, g.y);
-        for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point_along(b, body.com, (q, v), a);
-            let velocity = c.jacobian * v;
-            let accel = c.jacobian_rate * v + c.jacobian * a;
-            *out += (c.jacobian_accel.transpose() * velocity
-                + c.jacobian_rate.transpose() * (accel + g))
-                * body.mass;
-        }
-        for (j, joint) in self.mechanism.joints.iter().enumerate() {
-            out[j] -= joint.stiffness * v[j] + joint.damping * a[j];
-        }
+        let walk = self.walk::<true>(q, v);
+        let mut partials = MomentumRatePartials::zeros();
+        let sums = BodySums {
+            mass: None,
+            forces: None,
+            mass_rate: None,
+            partials: Some((&mut partials, &[true; N])),
+        };
+        self.body_sums::<true>(&walk, (q, v), sums);
+        *out = partials.rate(a);
+    }
+
+    /// One walk for every term; Ṁ[v] v in every row, the momentum-rate partials only in the
+    /// rows `out.momentum_rows` selects (zero in the others).
+    fn state_terms(&self, q: &Vector<N>, v: &Vector<N>, out: &mut StateTerms<N, L, M>) {
+        let walk = self.walk::<true>(q, v);
+        let rows = out.momentum_rows;
+        let partials = out
+            .momentum_rate_partials
+            .get_or_insert_with(MomentumRatePartials::zeros);
+        let sums = BodySums {
+            mass: Some(&mut out.mass),
+            forces: Some(&mut out.forces),
+            mass_rate: Some(&mut out.mass_rate_times_v),
+            partials: Some((partials, &rows)),
+        };
+        self.body_sums::<true>(&walk, (q, v), sums);
+        self.constraint_terms::<true>(
+            &walk,
+            &mut out.constraint_jacobian,
+            Some(&mut out.constraint_curvature),
+        );
+        out.input = self.input;
+        let s = self.site::<true>(&walk);
+        write_jacobian(&s.jacobian, &[DVec2::ZERO; N], 0, &mut out.output_jacobian);
+        out.output_curvature[0] = s.bias.x;
+        out.output_curvature[1] = s.bias.y;
     }
 
     fn energy(&self, q: &Vector<N>, v: &Vector<N>) -> f64 {
@@ -379,10 +472,9 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         for (j, joint) in self.mechanism.joints.iter().enumerate() {
             energy += 0.5 * joint.stiffness * (q[j] - joint.springref).powi(2);
         }
-        let zero = Vector::<N>::zeros();
+        let walk = self.walk::<false>(q, q);
         for (b, body) in self.mechanism.bodies.iter().enumerate() {
-            let c = self.point(b, body.com, q, &zero).origin;
-            energy -= body.mass * self.mechanism.gravity.dot(c);
+            energy -= body.mass * self.mechanism.gravity.dot(walk.position(b, body.com));
         }
         energy
     }
@@ -391,7 +483,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mechanism::{Connect, Frame, Joint, Motor, Site};
+    use crate::mechanism::{Body, Connect, Frame, Joint, Motor, Site};
 
     /// A cart on a slanted slide carrying a pendulum (pivot off the body origin, axis −z) and a
     /// second link, the second link's end tied to a point of the world-fixed rail body: every
@@ -568,13 +660,13 @@ mod tests {
             (m_rate - expected_rate).norm() < 1e-7 * expected_rate.norm(),
             "{m_rate} against {expected_rate}"
         );
+        let walk = model.walk::<true>(&q, &v);
         for (b, body) in model.mechanism().bodies.iter().enumerate() {
-            let c = model.point(b, body.com, &q, &v);
-            let jv = c.jacobian_rate * v;
-            assert!(
-                (DVec2::new(jv[0], jv[1]) - c.bias).length() < 1e-12,
-                "J̇ v of body {b}"
-            );
+            let c = model.point::<true>(&walk, b, body.com);
+            let jv: DVec2 = (0..3).map(|k| c.jacobian_rate[k] * v[k]).sum();
+            let j_v: DVec2 = (0..3).map(|k| c.jacobian[k] * v[k]).sum();
+            assert!((jv - c.bias).length() < 1e-12, "J̇ v of body {b}");
+            assert!((j_v - c.velocity).length() < 1e-12, "J v of body {b}");
         }
         let mut b = Matrix::<3, 2>::zeros();
         model.input_matrix(&q, &mut b);
@@ -612,6 +704,90 @@ mod tests {
                 "ṗ = {rate} against {expected}"
             );
         }
+    }
+
+    /// The one-walk evaluations (`state_terms`, `dynamics_terms`) give the single methods'
+    /// numbers, and the partials of the selected rows are those of the full partials.
+    #[test]
+    fn one_walk_for_every_term_equals_the_single_evaluations() {
+        let model = slider();
+        let q = Vector::<3>::new(0.2, -0.7, 1.1);
+        let v = Vector::<3>::new(0.9, -1.3, 2.1);
+        let a = Vector::<3>::new(-4.0, 7.5, 3.0);
+        let mut terms = StateTerms::zeros();
+        terms.momentum_rows = [false, false, true];
+        model.state_terms(&q, &v, &mut terms);
+        let mut single = StateTerms::<3, 2, 2>::zeros();
+        model.mass_matrix(&q, &mut single.mass);
+        model.forces(&q, &v, &mut single.forces);
+        model.constraint_jacobian(&q, &mut single.constraint_jacobian);
+        model.constraint_curvature(&q, &v, &mut single.constraint_curvature);
+        model.input_matrix(&q, &mut single.input);
+        model.output_jacobian(&q, &mut single.output_jacobian);
+        model.output_curvature(&q, &v, &mut single.output_curvature);
+        model.mass_rate_times_v(&q, &v, &mut single.mass_rate_times_v);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-14 * (1.0 + y.abs());
+        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(x, y)| close(*x, *y));
+        assert!(same(terms.mass.as_slice(), single.mass.as_slice()));
+        assert!(same(terms.forces.as_slice(), single.forces.as_slice()));
+        assert!(same(
+            terms.constraint_jacobian.as_slice(),
+            single.constraint_jacobian.as_slice()
+        ));
+        assert!(same(
+            terms.constraint_curvature.as_slice(),
+            single.constraint_curvature.as_slice()
+        ));
+        assert_eq!(terms.input, single.input);
+        assert!(same(
+            terms.output_jacobian.as_slice(),
+            single.output_jacobian.as_slice()
+        ));
+        assert!(same(
+            terms.output_curvature.as_slice(),
+            single.output_curvature.as_slice()
+        ));
+        assert!(same(
+            terms.mass_rate_times_v.as_slice(),
+            single.mass_rate_times_v.as_slice()
+        ));
+        let mut full = Vector::<3>::zeros();
+        model.free_momentum_rate_derivative(&q, &v, &a, &mut full);
+        let selected = terms.momentum_rate_partials.unwrap().rate(&a);
+        assert!(close(selected[2], full[2]), "{selected} against {full}");
+        assert_eq!((selected[0], selected[1]), (0.0, 0.0));
+        let (mut mass, mut f, mut g_jac, mut g_curv) = (
+            Matrix::<3, 3>::zeros(),
+            Vector::<3>::zeros(),
+            Matrix::<2, 3>::zeros(),
+            Vector::<2>::zeros(),
+        );
+        model.dynamics_terms(&q, &v, &mut mass, &mut f, &mut g_jac, &mut g_curv);
+        assert_eq!(
+            (mass, f, g_jac, g_curv),
+            (
+                terms.mass,
+                terms.forces,
+                terms.constraint_jacobian,
+                terms.constraint_curvature
+            )
+        );
+    }
+
+    #[test]
+    fn a_mechanism_with_more_bodies_than_the_walk_holds_is_refused() {
+        let mut mechanism = slider().mechanism().clone();
+        let extra = mechanism.bodies[2].clone();
+        while mechanism.bodies.len() <= MAX_BODIES {
+            let mut body = extra.clone();
+            body.joints.clear();
+            mechanism.bodies.push(body);
+        }
+        let e = TreeModel::<3, 2, 2>::new(&mechanism).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "the mechanism has bodies = 17, the model is built for at most 16"
+        );
     }
 
     #[test]
