@@ -4,7 +4,8 @@
      point P0 = (0, 0.33) m, tool vertical at its spring rest angle), so that qpos0 is that rest
      configuration and every joint angle is measured from it. Each body's x axis runs along its
      rod; cranks and distal links are uniform rods, the loop closes where the two distal links
-     meet (equality connect), the tool's spring (k, d) acts between the tool and distal link 2.
+     meet (equality connect of the two distal links' end sites, end1 and end2, so that a plant
+     with other link lengths moves each end by name), the tool's spring (k, d) acts between the tool and distal link 2.
      docs/mechanisms.md says which MJCF subset funnelrt reads. -->
 <mujoco model="fivebar">
   <compiler angle="radian"/>
@@ -16,6 +17,7 @@
       <body name="distal1" pos="0.2 0 0" euler="0 0 -1.4060521265963293">
         <joint name="phi1" type="hinge" axis="0 0 1"/>
         <inertial pos="0.125 0 0" mass="0.6" diaginertia="1e-09 0.0031249999999999997 0.0031249999999999997"/>
+        <site name="end1" pos="0.25 0 0"/>
       </body>
     </body>
     <body name="crank2" pos="0.1 0 0" euler="0 0 1.0681178334663803">
@@ -24,6 +26,7 @@
       <body name="distal2" pos="0.2 0 0" euler="0 0 1.4060521265963288">
         <joint name="phi2" type="hinge" axis="0 0 1"/>
         <inertial pos="0.125 0 0" mass="0.6" diaginertia="1e-09 0.0031249999999999997 0.0031249999999999997"/>
+        <site name="end2" pos="0.25 0 0"/>
         <body name="tool" pos="0.25 0 0" euler="0 0 -0.9033736332678126">
           <joint name="wrist" type="hinge" axis="0 0 1" stiffness="0.1" springref="0" damping="0.005"/>
           <inertial pos="0.075 0 0" mass="0.4" diaginertia="1e-09 0.0007499999999999999 0.0007499999999999999"/>
@@ -33,7 +36,7 @@
     </body>
   </worldbody>
   <equality>
-    <connect name="loop" body1="distal1" body2="distal2" anchor="0.25 0 0"/>
+    <connect name="loop" site1="end1" site2="end2"/>
   </equality>
   <actuator>
     <motor name="u1" joint="theta1" gear="1"/>

@@ -147,8 +147,9 @@ fn mujoco_reads_the_same_files_to_the_same_tip() {
         let ours = mechanism(name).site_position(&q);
         let script = format!(
             "import mujoco\nm = mujoco.MjModel.from_xml_path({path:?})\nd = mujoco.MjData(m)\n\
-             d.qpos[:] = {q:?}\nmujoco.mj_kinematics(m, d)\nprint(repr(float(d.site_xpos[0][0])), repr(float(d.site_xpos[0][1])), m.nq, m.nu, m.neq)",
+             d.qpos[:] = {q:?}\nmujoco.mj_kinematics(m, d)\ntip = d.site({site:?}).xpos\nprint(repr(float(tip[0])), repr(float(tip[1])), m.nq, m.nu, m.neq)",
             path = mechanism_path(name).display().to_string(),
+            site = mechanism(name).site.name,
         );
         let out = std::process::Command::new("python3")
             .args(["-c", &script])
@@ -247,6 +248,53 @@ fn bad_files_are_refused_with_the_line_column_and_what_is_allowed() {
     );
     // Every message names the file.
     assert!(e.to_string().starts_with("bad.xml:"), "{e}");
+}
+
+/// fivebar.xml closes its loop by two sites (`<connect site1 site2>`, MuJoCo's site
+/// connection): the sites are the anchors, the third site the output, a site's `pos` changed by
+/// name moves its anchor (a plant with longer links), and a wrong site connection is refused.
+#[test]
+fn a_site_connection_takes_its_anchors_from_the_sites_and_moves_with_them() {
+    use funnelrt_shared::mechanism::AttributeValue;
+    let mut five = mechanism("fivebar.xml");
+    assert_eq!(five.site.name, "tip");
+    let names: Vec<&str> = five.anchor_sites.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["end1", "end2"]);
+    let c = five.connects[0];
+    assert_eq!(
+        (c.anchor1, c.anchor2),
+        (DVec2::new(0.25, 0.0), DVec2::new(0.25, 0.0))
+    );
+    let drawn = vec![0.0; 5];
+    assert!(five.closure(&drawn)[0].length() < 1e-15);
+    let end1 = five.attribute("end1.pos").unwrap();
+    five.set(
+        end1,
+        AttributeValue::Point(DVec2::new(0.2525, 0.0)),
+        "end1.pos",
+    )
+    .unwrap();
+    assert_eq!(five.connects[0].anchor1, DVec2::new(0.2525, 0.0));
+    // The drawn pose no longer closes: the first link's end moved 2.5 mm along it.
+    let gap = five.closure(&drawn)[0].length();
+    assert!((gap - 0.0025).abs() < 1e-12, "gap {gap}");
+    let text = std::fs::read_to_string(mechanism_path("fivebar.xml")).unwrap();
+    let connect = "site1=\"end1\" site2=\"end2\"";
+    assert!(
+        text.contains(connect),
+        "fivebar.xml's connect changed: update this test"
+    );
+    let e = refused(&text.replace(connect, "site1=\"end1\" site2=\"end2\" anchor=\"0 0 0\""));
+    assert!(
+        e.message.contains("takes no `anchor`") && e.message.contains("site1 and site2"),
+        "{e}"
+    );
+    let e = refused(&text.replace(connect, "site1=\"end1\" site2=\"nope\""));
+    assert!(e.message.contains("site \"nope\""), "{e}");
+    let e = refused(&text.replace(connect, "site1=\"end1\""));
+    assert!(e.message.contains("needs `site2`"), "{e}");
+    let e = refused(&text.replace("<site name=\"tip\" pos=\"0.15 0 0\"/>", ""));
+    assert!(e.message.contains("no <site> for the output"), "{e}");
 }
 
 /// ‖a − b‖ / max(‖b‖, 1): the relative difference of two quantities, absolute near zero.

@@ -21,22 +21,6 @@ fn out_dir(test: &str) -> PathBuf {
     dir
 }
 
-/// The built-in B-mismatch with the plant change the file scenario can express (no l2 +1 %:
-/// scenarios/b-mismatch-file.toml says why).
-fn builtin_without_l2() -> Scenario {
-    let path = root().join("scenarios/b-mismatch.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let changed = text.replace(
-        "params = { mt = 0.48, k = 0.085, d = 0.0075, l2 = 0.2525 }",
-        "params = { mt = 0.48, k = 0.085, d = 0.0075 }",
-    );
-    assert_ne!(
-        changed, text,
-        "b-mismatch.toml's plant line moved: update this test"
-    );
-    Scenario::parse(&changed, &path).unwrap_or_else(|e| panic!("{e}"))
-}
-
 /// |a − b| relative to |b|: "equal to 4 digits" is below 5e-5.
 fn relative(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -52,7 +36,9 @@ fn b_mismatch_on_fivebar_xml_gives_the_builtin_max_error_and_margin_to_four_digi
         start.elapsed().as_secs_f64()
     );
     assert!(matches!(file.system, System::Tree5 { .. }));
-    let builtin = builtin_without_l2();
+    // The built-in B-mismatch itself, its l2 +1 % included.
+    let builtin =
+        Scenario::load(root().join("scenarios/b-mismatch.toml")).unwrap_or_else(|e| panic!("{e}"));
     for choice in [ControllerChoice::FfFb, ControllerChoice::Fb] {
         let name = choice.name();
         let ours = simulate_scenario(&file, choice, &out_dir(&format!("file-{name}")))

@@ -2,7 +2,8 @@
 //! `docs/mechanisms.md`: `worldbody`, nested `body` (`pos`, rotation about z by `euler` or
 //! `axisangle`), `joint` (hinge about ±z, slide along an in-plane axis, `pos`, `stiffness`,
 //! `springref`, `damping`), `inertial` (required: `pos`, `mass`, `diaginertia`), `site` (the
-//! output point), `equality/connect` (kinematic loops), `actuator/motor` (`joint`, `gear`),
+//! output point, or a connection's anchor), `equality/connect` (kinematic loops, by `body1`,
+//! `body2` and `anchor` or by `site1` and `site2`), `actuator/motor` (`joint`, `gear`),
 //! `option/gravity` and `compiler/angle`. The same file loads in MuJoCo unchanged.
 //!
 //! Every error names the file, the line and column, the element and attribute, and what is
@@ -84,7 +85,10 @@ const SUBSET: &[(&str, &[&str])] = &[
     ("inertial", &["pos", "mass", "diaginertia"]),
     ("site", &["name", "pos", "size", "rgba"]),
     ("equality", &[]),
-    ("connect", &["name", "body1", "body2", "anchor"]),
+    (
+        "connect",
+        &["name", "body1", "body2", "anchor", "site1", "site2"],
+    ),
     ("actuator", &[]),
     ("motor", &["name", "joint", "gear"]),
 ];
@@ -325,22 +329,47 @@ impl<'a, 'input> Reader<'a, 'input> {
                 }
             }
         }
-        let site = match tree.sites.len() {
-            1 => tree.sites.pop().unwrap(),
+        let mut connects = self.connects(equality, &tree)?;
+        // The sites a connection names are its anchors (renumbered in file order); the one
+        // other site is the output.
+        let named = |i: usize| {
+            connects
+                .iter()
+                .any(|c| c.sites.is_some_and(|s| s.contains(&i)))
+        };
+        let mut number = vec![None; tree.sites.len()];
+        let (mut anchor_sites, mut outputs) = (Vec::new(), Vec::new());
+        for (i, site) in std::mem::take(&mut tree.sites).into_iter().enumerate() {
+            if named(i) {
+                number[i] = Some(anchor_sites.len());
+                anchor_sites.push(site);
+            } else {
+                outputs.push(site);
+            }
+        }
+        for c in &mut connects {
+            c.sites = c.sites.map(|s| s.map(|i| number[i].expect("a named site")));
+        }
+        let site = match outputs.len() {
+            1 => outputs.pop().unwrap(),
             0 => {
                 return Err(self.error(
                     worldbody,
-                    "the file has no <site>: one site on a body marks the output point".to_string(),
+                    "the file has no <site> for the output: one site on a body that no \
+                     <connect> names marks the output point"
+                        .to_string(),
                 ));
             }
             n => {
                 return Err(self.error(
                     worldbody,
-                    format!("the file has {n} sites: exactly one marks the output point"),
+                    format!(
+                        "the file has {n} sites that no <connect> names: exactly one marks the \
+                         output point"
+                    ),
                 ));
             }
         };
-        let connects = self.connects(equality, &tree)?;
         let motors = self.motors(actuator, &tree)?;
         if motors.is_empty() {
             return Err(self.error(
@@ -354,6 +383,7 @@ impl<'a, 'input> Reader<'a, 'input> {
             joints: tree.joints,
             connects,
             site,
+            anchor_sites,
             motors,
             gravity,
         };
@@ -389,11 +419,17 @@ impl<'a, 'input> Reader<'a, 'input> {
             .collect()
     }
 
-    /// The loop connections of `<equality>` (each anchor's point on body 2 is taken from the
-    /// drawn pose by [`Mechanism::redraw_connects`], as MuJoCo does).
+    /// The loop connections of `<equality>`: by `body1`, `body2` and `anchor` (the anchor's
+    /// point on body 2 is taken from the drawn pose by [`Mechanism::redraw_connects`], as
+    /// MuJoCo does), or by `site1` and `site2` (the sites' indices in `tree.sites`; the
+    /// anchors are set from them by [`Mechanism::redraw_connects`]).
     fn connects(&self, equality: Option<Node>, tree: &Tree) -> Result<Vec<Connect>, MjcfError> {
         let mut connects = Vec::new();
         for node in self.only(equality, "connect")? {
+            if node.attribute("site1").is_some() || node.attribute("site2").is_some() {
+                connects.push(self.site_connect(node, tree)?);
+                continue;
+            }
             let body1 = self.body_ref(node, "body1", &tree.bodies)?;
             let body2 = self.body_ref(node, "body2", &tree.bodies)?;
             if body1 == body2 {
@@ -411,9 +447,59 @@ impl<'a, 'input> Reader<'a, 'input> {
                 body2,
                 anchor1,
                 anchor2: DVec2::ZERO,
+                sites: None,
             });
         }
         Ok(connects)
+    }
+
+    /// A connection of two sites (`site1`, `site2`; no `body1`, `body2` or `anchor`).
+    fn site_connect(&self, node: Node, tree: &Tree) -> Result<Connect, MjcfError> {
+        if let Some(other) = ["body1", "body2", "anchor"]
+            .into_iter()
+            .find(|a| node.attribute(*a).is_some())
+        {
+            return Err(self.error(
+                node,
+                format!(
+                    "<connect> with `site1`/`site2` takes no `{other}`: a connection is either \
+                     body1, body2 and anchor, or site1 and site2"
+                ),
+            ));
+        }
+        let site = |attribute: &str| -> Result<usize, MjcfError> {
+            let Some(name) = node.attribute(attribute) else {
+                return Err(self.error(node, format!("<connect> needs `{attribute}`")));
+            };
+            tree.sites
+                .iter()
+                .position(|s| s.name == name)
+                .ok_or_else(|| {
+                    self.error(
+                    node,
+                    format!(
+                        "attribute `{attribute}` names site \"{name}\", which the file does not \
+                         define"
+                    ),
+                )
+                })
+        };
+        let (s1, s2) = (site("site1")?, site("site2")?);
+        let (a, b) = (&tree.sites[s1], &tree.sites[s2]);
+        if a.body == b.body {
+            return Err(self.error(
+                node,
+                "<connect> joins a body to itself: site1 and site2 must be on different bodies"
+                    .to_string(),
+            ));
+        }
+        Ok(Connect {
+            body1: a.body,
+            body2: b.body,
+            anchor1: a.pos,
+            anchor2: b.pos,
+            sites: Some([s1, s2]),
+        })
     }
 
     /// The motors of `<actuator>`, at least one.

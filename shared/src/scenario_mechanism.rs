@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 
-use crate::mechanism::{AttributeValue, Mechanism};
+use crate::mechanism::AttributeValue;
 use crate::model::Vector;
 use crate::model::system::{System, TREE_DIMENSIONS};
-use crate::model::tree::TreeModel;
+use crate::model::tree::{TreeDimensionError, TreeModel};
 use crate::param::ParamError;
 use crate::scenario_error::ScenarioError;
 
@@ -109,15 +109,24 @@ pub fn mechanism_system(
             TREE_DIMENSIONS
         ))
     };
+    // Dimensions that fit a variant but a model that cannot be built (too many bodies): the
+    // model's own message.
+    let unbuilt = |e: TreeDimensionError| {
+        if e.at_most {
+            parse(format!("model = \"{model}\": {e}"))
+        } else {
+            refused()
+        }
+    };
     Ok(match dims {
         (5, 2, 2) => System::Tree5 {
-            model: tree::<5, 2, 2>(&nominal).ok_or_else(refused)?,
-            plant: tree::<5, 2, 2>(&true_plant).ok_or_else(refused)?,
+            model: TreeModel::new(&nominal).map_err(unbuilt)?,
+            plant: TreeModel::new(&true_plant).map_err(unbuilt)?,
             rest: Vector::<5>::from_vec(rest_of(5)?),
         },
         (3, 0, 2) => System::Tree3 {
-            model: tree::<3, 0, 2>(&nominal).ok_or_else(refused)?,
-            plant: tree::<3, 0, 2>(&true_plant).ok_or_else(refused)?,
+            model: TreeModel::new(&nominal).map_err(unbuilt)?,
+            plant: TreeModel::new(&true_plant).map_err(unbuilt)?,
             rest: Vector::<3>::from_vec(rest_of(3)?),
         },
         _ => return Err(refused()),
@@ -126,12 +135,6 @@ pub fn mechanism_system(
 
 /// The value kinds an attribute takes, for messages.
 pub(crate) const VALUE_KINDS: &str = "a number, or a point [x, y] or [x, y, 0] (m)";
-
-fn tree<const N: usize, const L: usize, const M: usize>(
-    mechanism: &Mechanism,
-) -> Option<TreeModel<N, L, M>> {
-    TreeModel::new(mechanism).ok()
-}
 
 /// A TOML number or a point of two (or three, the third 0) numbers.
 pub(crate) fn attribute_value(value: &toml::Value) -> Option<AttributeValue> {

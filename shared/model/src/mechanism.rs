@@ -104,7 +104,8 @@ pub struct Body {
 }
 
 /// A point connection closing a kinematic loop: `anchor` on `body1` (in its frame) coincides
-/// with the point of `body2` that was there in the drawn pose.
+/// with the point of `body2` that was there in the drawn pose, or (MJCF's `site1`, `site2`)
+/// two sites coincide, each point given in its body's frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Connect {
     /// The first body.
@@ -113,8 +114,12 @@ pub struct Connect {
     pub body2: usize,
     /// The anchor on the first body (its frame, m).
     pub anchor1: DVec2,
-    /// The same point on the second body (its frame, m), computed from the drawn pose.
+    /// The same point on the second body (its frame, m): computed from the drawn pose, or
+    /// the second site's position.
     pub anchor2: DVec2,
+    /// The two sites of a site connection (indices into [`Mechanism::anchor_sites`]); `None`
+    /// for a connection by `body1`, `body2` and `anchor`.
+    pub sites: Option<[usize; 2]>,
 }
 
 /// The output point: a point fixed on a body.
@@ -154,6 +159,9 @@ pub struct Mechanism {
     pub connects: Vec<Connect>,
     /// The output site.
     pub site: Site,
+    /// The sites that site connections name (`<connect site1 site2>`), in file order: their
+    /// positions are the connections' anchors.
+    pub anchor_sites: Vec<Site>,
     /// Motors, one input each.
     pub motors: Vec<Motor>,
     /// Gravity in the plane (m/s²); its z component does no work on a planar mechanism.
@@ -207,12 +215,19 @@ impl Mechanism {
         (0..self.joints.len()).filter(|&j| !tied[j]).collect()
     }
 
-    /// Each connection's point on body 2 recomputed from the drawn pose (every coordinate 0),
-    /// as MuJoCo does when it compiles a file: after a change of the geometry.
+    /// Each connection's anchors after a change of the geometry, as MuJoCo takes them when it
+    /// compiles a file: a site connection's from its two sites, another's point on body 2
+    /// from the drawn pose (every coordinate 0).
     pub fn redraw_connects(&mut self) {
         let drawn = self.frames(&vec![0.0; self.joints.len()]);
         for c in &mut self.connects {
-            c.anchor2 = drawn[c.body2].local(drawn[c.body1].point(c.anchor1));
+            match c.sites {
+                Some([s1, s2]) => {
+                    let (a, b) = (&self.anchor_sites[s1], &self.anchor_sites[s2]);
+                    (c.body1, c.anchor1, c.body2, c.anchor2) = (a.body, a.pos, b.body, b.pos);
+                }
+                None => c.anchor2 = drawn[c.body2].local(drawn[c.body1].point(c.anchor1)),
+            }
         }
     }
 
@@ -235,18 +250,25 @@ impl Mechanism {
         let body = self.bodies.iter().position(|b| b.name == name);
         let joint = self.joints.iter().position(|j| j.name == name);
         let motor = self.motors.iter().position(|m| m.name == name);
-        let site = self.site.name == name;
+        let site = if self.site.name == name {
+            Some(Attribute::SitePos)
+        } else {
+            self.anchor_sites
+                .iter()
+                .position(|s| s.name == name)
+                .map(Attribute::AnchorSitePos)
+        };
         let missing = |kind: &str| unknown(format!("the file has no {kind} named `{name}`"));
         Ok(match attr {
             "pos" => match (body, site) {
-                (Some(b), false) => Attribute::BodyPos(b),
-                (None, true) => Attribute::SitePos,
-                (Some(_), true) => {
+                (Some(b), None) => Attribute::BodyPos(b),
+                (None, Some(site)) => site,
+                (Some(_), Some(_)) => {
                     return Err(unknown(format!(
                         "`{name}` is both a body and the site: rename one in the file"
                     )));
                 }
-                (None, false) => return Err(missing("<body> or <site>")),
+                (None, None) => return Err(missing("<body> or <site>")),
             },
             "inertial.pos" => Attribute::Com(body.ok_or_else(|| missing("<body>"))?),
             "mass" => Attribute::Mass(body.ok_or_else(|| missing("<body>"))?),
@@ -266,6 +288,7 @@ impl Mechanism {
             Attribute::BodyPos(b) => Point(self.bodies[b].placement.origin),
             Attribute::Com(b) => Point(self.bodies[b].com),
             Attribute::SitePos => Point(self.site.pos),
+            Attribute::AnchorSitePos(s) => Point(self.anchor_sites[s].pos),
             Attribute::Mass(b) => Number(self.bodies[b].mass),
             Attribute::Inertia(b) => Number(self.bodies[b].inertia),
             Attribute::Stiffness(j) => Number(self.joints[j].stiffness),
@@ -332,6 +355,7 @@ impl Mechanism {
             Attribute::BodyPos(b) => self.bodies[b].placement.origin = point()?,
             Attribute::Com(b) => self.bodies[b].com = point()?,
             Attribute::SitePos => self.site.pos = point()?,
+            Attribute::AnchorSitePos(s) => self.anchor_sites[s].pos = point()?,
             Attribute::Mass(b) => self.bodies[b].mass = number("> 0 and finite (kg)", positive)?,
             Attribute::Inertia(b) => {
                 self.bodies[b].inertia = number("> 0 and finite (kg m^2, about z)", positive)?
@@ -347,7 +371,10 @@ impl Mechanism {
                 self.motors[m].gear = number("finite and not 0", |x| x.is_finite() && x != 0.0)?
             }
         }
-        if matches!(attribute, Attribute::BodyPos(_)) {
+        if matches!(
+            attribute,
+            Attribute::BodyPos(_) | Attribute::AnchorSitePos(_)
+        ) {
             self.redraw_connects();
         }
         Ok(())
@@ -417,6 +444,9 @@ pub enum Attribute {
     Springref(usize),
     /// `SITE.pos`: the output point in its body's frame (a point, m).
     SitePos,
+    /// `SITE.pos` of a site that a connection names: that anchor in its body's frame (a point,
+    /// m; index into [`Mechanism::anchor_sites`]).
+    AnchorSitePos(usize),
     /// `MOTOR.gear`.
     Gear(usize),
 }
@@ -437,7 +467,10 @@ impl Attribute {
 
     /// Whether the attribute holds a point (else a number).
     pub fn takes_point(self) -> bool {
-        matches!(self, Self::BodyPos(_) | Self::Com(_) | Self::SitePos)
+        matches!(
+            self,
+            Self::BodyPos(_) | Self::Com(_) | Self::SitePos | Self::AnchorSitePos(_)
+        )
     }
 }
 

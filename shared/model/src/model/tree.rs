@@ -565,12 +565,14 @@ mod tests {
                 body2: 0,
                 anchor1: DVec2::new(0.15, 0.0),
                 anchor2: DVec2::new(0.3, 0.1),
+                sites: None,
             }],
             site: Site {
                 name: "s".to_string(),
                 body: 2,
                 pos: DVec2::new(0.15, 0.02),
             },
+            anchor_sites: Vec::new(),
             motors: vec![
                 Motor {
                     name: "f".to_string(),
