@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Open-loop agreement of MuJoCo with our DAE plant (docs/plants.md): the five-bar of
-python/fivebar_mujoco.py for `model = "fivebar"`, the scenario's own file for `model =
+"""Open-loop agreement of MuJoCo with our DAE plant (docs/plants.md): mechanisms/fivebar.xml
+with the scenario's parameters for `model = "fivebar"`, the scenario's own file for `model =
 "PATH.xml"` (python/mjcf_mujoco.py, the nominal file: run it on a scenario whose plant is the
 model).
 
 Runs `funnelrt simulate SCENARIO --controller ff` (our DAE plant, projected RK4, under the
 feedforward u_ff alone), then feeds the recorded input, held over each period, to the MuJoCo
-model of python/fivebar_mujoco.py from the same initial state, and prints one JSON line per MJCF
+model from the same initial state, and prints one JSON line per MJCF
 setting: the largest tip difference ‖T_mujoco − T_dae‖ over the horizon (m), the largest loop
 gap ‖P1 − P2‖ MuJoCo shows (m) and MuJoCo's step time per control period (us, wall clock of
 `mj_step` only, on this machine as loaded).
@@ -27,7 +27,6 @@ import tomllib
 
 import numpy as np
 
-import fivebar_mujoco as fm
 import mjcf_mujoco
 
 # The alternatives of docs/plants.md: (timestep, integrator, solref, solimp).
@@ -62,7 +61,8 @@ def simulator(scenario_path, scenario, settings):
     """MuJoCo's model of the scenario's nominal mechanism with `settings`."""
     if mjcf_mujoco.is_file_model(scenario):
         return mjcf_mujoco.FileMujoco(mjcf_mujoco.file_path(scenario_path, scenario), {}, **settings)
-    return fm.FiveBarMujoco(fm.params_of(scenario, nominal=True), fm.spring_rest_angle(scenario), **settings)
+    p = mjcf_mujoco.fivebar_params(scenario, nominal=True)
+    return mjcf_mujoco.BuiltinFiveBar(p, mjcf_mujoco.spring_rest_angle(scenario), **settings)
 
 
 def compare(sim, run):
@@ -91,7 +91,7 @@ def main() -> int:
     ap.add_argument("--funnelrt", default="funnelrt", help="the funnelrt executable")
     ap.add_argument("--work", help="directory for the DAE run [default: a temporary one]")
     ap.add_argument("--sweep", action="store_true", help="every setting of docs/plants.md's table")
-    fm.add_setting_arguments(ap)
+    mjcf_mujoco.add_setting_arguments(ap)
     args = ap.parse_args()
     with open(args.scenario, "rb") as fh:
         scenario = tomllib.load(fh)
@@ -104,7 +104,7 @@ def main() -> int:
     if args.sweep:
         cases = [dict(timestep=h, integrator=i, solref=r, solimp=s) for h, i, r, s in SWEEP]
     else:
-        cases = [fm.settings_from(args)]
+        cases = [mjcf_mujoco.settings_from(args)]
     for settings in cases:
         sim = simulator(args.scenario, scenario, settings)
         run = load_run(os.path.join(work, "run.csv"), len(sim.q()), len(sim.data.ctrl))

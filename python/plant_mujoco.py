@@ -5,10 +5,12 @@ controller's model was read from, [plant.params] applied by element name and att
 MJCF settings below written into it; coordinates are the file's, MuJoCo's own), or benchmark B
 (five-bar with elastic tool) for `model = "fivebar"`.
 
-For benchmark B the MJCF is generated from the scenario's parameters (python/fivebar_mujoco.py: cranks, distal
-links, the loop closed by a `connect` equality, the tool on a hinge with the spring and damper,
-the tip as a site, no gravity) and stepped with MuJoCo's own integrator (settings and their
-measured accuracy: docs/plants.md), one `mj_step(..., nstep)` call per control period. Timing,
+For benchmark B MuJoCo reads mechanisms/fivebar.xml with the scenario's five-bar parameters
+written into it by element name and attribute (python/mjcf_mujoco.py's BuiltinFiveBar: link
+lengths, masses, inertias, the tool's spring and damper; the built-in model's absolute angles
+mapped to the file's relative ones). Either is stepped with MuJoCo's own integrator (settings
+and their measured accuracy: docs/plants.md), one `mj_step(..., nstep)` call per control
+period. Timing,
 input checks, safe input and plant.csv / plant.json are python/protocol_plant.py's, the same as
 the Rust plant's; plant.json adds `step_time_us` (MuJoCo's step time per period) and
 `loop_gap_max_m` (the largest loop-closure violation ‖P1 − P2‖ seen).
@@ -30,7 +32,6 @@ import tomllib
 
 import numpy as np
 
-import fivebar_mujoco as fm
 import mjcf_mujoco
 import protocol_plant as proto
 
@@ -42,8 +43,8 @@ def floats(text: str):
 
 
 class MujocoPlant:
-    """The protocol's model object (python/protocol_plant.py) around a FiveBarMujoco or a
-    FileMujoco (n coordinates, m inputs)."""
+    """The protocol's model object (python/protocol_plant.py) around a FileMujoco (a
+    BuiltinFiveBar for benchmark B; n coordinates, m inputs)."""
 
     def __init__(self, sim, n, m, q0, v0, t0, disturbances, noise):
         self.sim = sim
@@ -82,7 +83,7 @@ def main() -> int:
     ap.add_argument("--plant", default="scenario", choices=["scenario", "nominal", "perturbed", "disturbed", "noisy"])
     ap.add_argument("--q0", type=floats, help="initial q (B: θ1,θ2,φ1,φ2,ψ in rad; a file: its joints) [default: rest]")
     ap.add_argument("--v0", type=floats, help="initial v (rad/s) [default: 0]")
-    fm.add_setting_arguments(ap)
+    mjcf_mujoco.add_setting_arguments(ap)
     args = ap.parse_args()
     iox = proto.import_iceoryx2(PROGRAM)
     try:
@@ -102,7 +103,7 @@ def main() -> int:
     perturbed = args.plant in ("scenario", "perturbed")
     disturbances = plant_spec.get("disturbance", []) if args.plant in ("scenario", "disturbed") else []
     noise = plant_spec.get("noise", {}) if args.plant in ("scenario", "noisy") else {}
-    settings = fm.settings_from(args)
+    settings = mjcf_mujoco.settings_from(args)
     if file_model:
         path = mjcf_mujoco.file_path(args.scenario, sc)
         try:
@@ -113,10 +114,10 @@ def main() -> int:
         n, m = sim.n, sim.m
         q0, v0 = np.array(sc.get("rest", {}).get("q", [0.0] * n), dtype=float), np.zeros(n)
     else:
-        p = fm.params_of(sc, nominal=not perturbed)
-        sim = fm.FiveBarMujoco(p, fm.spring_rest_angle(sc), **settings)
-        n, m = fm.N, fm.M
-        q0, v0 = fm.rest_state(sc, p)
+        p = mjcf_mujoco.fivebar_params(sc, nominal=not perturbed)
+        sim = mjcf_mujoco.BuiltinFiveBar(p, mjcf_mujoco.spring_rest_angle(sc), **settings)
+        n, m = sim.n, sim.m
+        q0, v0 = mjcf_mujoco.fivebar_rest_state(sc, p)
     if args.q0 is not None:
         q0 = np.array(args.q0)
     if args.v0 is not None:

@@ -1,4 +1,5 @@
-//! MuJoCo's five-bar (python/fivebar_mujoco.py, the settings of docs/plants.md) against our
+//! MuJoCo's five-bar (mechanisms/fivebar.xml with B-nominal's numbers, python/mjcf_mujoco.py's
+//! BuiltinFiveBar, the settings of docs/plants.md) against our
 //! DAE plant under the same recorded feedforward u_ff on B-nominal over 3 s: the tips agree to
 //! 1e-4 m and MuJoCo's soft loop closure stays closed to 1e-6 m. The figures of docs/plants.md
 //! come from the same script (`python3 python/compare_mujoco.py --sweep`). The same on the
