@@ -48,6 +48,8 @@ pub struct TreeModel<const N: usize, const L: usize, const M: usize> {
     input: Matrix<N, M>,
     /// Σ I_b Jθ_b Jθ_bᵀ, the rotational part of M (constant: each angle is linear in q).
     rotational_mass: Matrix<N, N>,
+    /// Each joint's kind, by coordinate (a copy next to the walk's other inputs).
+    kinds: [JointKind; N],
 }
 
 /// Which of the per-body sums an evaluation wants: each `Some` is written (every entry).
@@ -111,6 +113,7 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
             paths,
             input,
             rotational_mass,
+            kinds: std::array::from_fn(|j| mechanism.joints[j].kind),
         })
     }
 
@@ -119,13 +122,14 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         &self.mechanism
     }
 
-    fn walk<const VEL: bool>(&self, q: &Vector<N>, v: &Vector<N>) -> Walk<N> {
-        Walk::new::<VEL>(&self.mechanism, q, v)
+    /// The walk at (q, v) into `walk`.
+    fn walk<const VEL: bool>(&self, walk: &mut Walk<N>, q: &Vector<N>, v: &Vector<N>) {
+        walk.fill::<VEL>(&self.mechanism, &self.kinds, q, v);
     }
 
     /// The point `local` of `body` from `walk`.
     fn point<const VEL: bool>(&self, walk: &Walk<N>, body: usize, local: DVec2) -> PointKin<N> {
-        walk.point::<VEL>(&self.mechanism, body, &self.paths[body], local)
+        walk.point::<VEL>(&self.kinds, body, &self.paths[body], local)
     }
 
     /// The sums over the bodies' centres of mass that `sums` asks for, from one walk at
@@ -321,7 +325,8 @@ impl<const N: usize, const L: usize, const M: usize> Dimensions for TreeModel<N,
 
 impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeModel<N, L, M> {
     fn mass_matrix(&self, q: &Vector<N>, out: &mut Matrix<N, N>) {
-        let walk = self.walk::<false>(q, q);
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
         let sums = BodySums {
             mass: Some(out),
             forces: None,
@@ -332,7 +337,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
     }
 
     fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let sums = BodySums {
             mass: None,
             forces: Some(out),
@@ -343,7 +349,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {
-        let walk = self.walk::<false>(q, q);
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
         for (i, c) in self.mechanism.connects.iter().enumerate() {
             let d = walk.position(c.body1, c.anchor1) - walk.position(c.body2, c.anchor2);
             out[2 * i] = d.x;
@@ -352,12 +359,14 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
     }
 
     fn constraint_jacobian(&self, q: &Vector<N>, out: &mut Matrix<L, N>) {
-        let walk = self.walk::<false>(q, q);
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
         self.constraint_terms::<false>(&walk, out, None);
     }
 
     fn constraint_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<L>) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let mut g_jac = Matrix::<L, N>::zeros();
         self.constraint_terms::<true>(&walk, &mut g_jac, Some(out));
     }
@@ -368,18 +377,24 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
 
     fn output(&self, q: &Vector<N>, out: &mut Vector<M>) {
         let site = &self.mechanism.site;
-        let p = self.walk::<false>(q, q).position(site.body, site.pos);
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
+        let p = walk.position(site.body, site.pos);
         out[0] = p.x;
         out[1] = p.y;
     }
 
     fn output_jacobian(&self, q: &Vector<N>, out: &mut Matrix<M, N>) {
-        let s = self.site::<false>(&self.walk::<false>(q, q));
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
+        let s = self.site::<false>(&walk);
         write_jacobian(&s.jacobian, &[DVec2::ZERO; N], 0, out);
     }
 
     fn output_curvature(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<M>) {
-        let a = self.site::<true>(&self.walk::<true>(q, v)).bias;
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
+        let a = self.site::<true>(&walk).bias;
         out[0] = a.x;
         out[1] = a.y;
     }
@@ -394,7 +409,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         g_jac: &mut Matrix<L, N>,
         g_curv: &mut Vector<L>,
     ) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let sums = BodySums {
             mass: Some(mass),
             forces: Some(forces),
@@ -408,7 +424,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
     /// Exact: Ṁ[v] v = Σ m (J̇ᵀ J v + Jᵀ J̇ v) over the centres of mass (the angle Jacobians
     /// are constant, so the rotational part has no rate).
     fn mass_rate_times_v(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let sums = BodySums {
             mass: None,
             forces: None,
@@ -426,7 +443,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         a: &Vector<N>,
         out: &mut Vector<N>,
     ) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let mut partials = MomentumRatePartials::zeros();
         let sums = BodySums {
             mass: None,
@@ -441,7 +459,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
     /// One walk for every term; Ṁ[v] v in every row, the momentum-rate partials only in the
     /// rows `out.momentum_rows` selects (zero in the others).
     fn state_terms(&self, q: &Vector<N>, v: &Vector<N>, out: &mut StateTerms<N, L, M>) {
-        let walk = self.walk::<true>(q, v);
+        let mut walk = Walk::zeroed();
+        self.walk::<true>(&mut walk, q, v);
         let rows = out.momentum_rows;
         let partials = out
             .momentum_rate_partials
@@ -472,7 +491,8 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
         for (j, joint) in self.mechanism.joints.iter().enumerate() {
             energy += 0.5 * joint.stiffness * (q[j] - joint.springref).powi(2);
         }
-        let walk = self.walk::<false>(q, q);
+        let mut walk = Walk::zeroed();
+        self.walk::<false>(&mut walk, q, q);
         for (b, body) in self.mechanism.bodies.iter().enumerate() {
             energy -= body.mass * self.mechanism.gravity.dot(walk.position(b, body.com));
         }
@@ -662,7 +682,8 @@ mod tests {
             (m_rate - expected_rate).norm() < 1e-7 * expected_rate.norm(),
             "{m_rate} against {expected_rate}"
         );
-        let walk = model.walk::<true>(&q, &v);
+        let mut walk = Walk::zeroed();
+        model.walk::<true>(&mut walk, &q, &v);
         for (b, body) in model.mechanism().bodies.iter().enumerate() {
             let c = model.point::<true>(&walk, b, body.com);
             let jv: DVec2 = (0..3).map(|k| c.jacobian_rate[k] * v[k]).sum();
@@ -788,7 +809,7 @@ mod tests {
         let e = TreeModel::<3, 2, 2>::new(&mechanism).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "the mechanism has bodies = 17, the model is built for at most 16"
+            "the mechanism has bodies = 9, the model is built for at most 8"
         );
     }
 

@@ -16,7 +16,7 @@ use crate::mechanism::{JointKind, Mechanism};
 
 /// The most bodies a file model holds: the walk keeps every body's frame in a fixed array on
 /// the stack (a larger file is refused when its model is built).
-pub const MAX_BODIES: usize = 16;
+pub const MAX_BODIES: usize = 8;
 
 /// r⊥: `r` turned by +90°.
 pub(super) fn perp(r: DVec2) -> DVec2 {
@@ -83,17 +83,30 @@ const WORLD: FrameKin = FrameKin {
 };
 
 impl<const N: usize> Walk<N> {
-    /// The walk over `mechanism` (bodies in tree order, at most [`MAX_BODIES`], and `N` joints)
-    /// at (q, v): one sin/cos per body whose angle a hinge or a placement changes, and one more
-    /// per hinge off its body's origin or slide behind a turned placement.
+    /// Storage for [`Self::fill`] (every frame zero).
+    pub fn zeroed() -> Self {
+        Self {
+            bodies: [FrameKin::default(); MAX_BODIES],
+            joints: [JointKin::default(); N],
+        }
+    }
+
+    /// The walk over `mechanism` (bodies in tree order, at most [`MAX_BODIES`], and `N` joints,
+    /// of the kinds `kinds`) at (q, v), written in place (the walk is a kilobyte: returned by
+    /// value it was copied at every evaluation): one sin/cos per body whose angle a hinge or a
+    /// placement changes, and one more per hinge off its body's origin or slide behind a turned
+    /// placement.
     ///
     /// # Allocation
     /// None.
-    pub fn new<const VEL: bool>(mechanism: &Mechanism, q: &Vector<N>, v: &Vector<N>) -> Self {
-        let mut walk = Self {
-            bodies: [FrameKin::default(); MAX_BODIES],
-            joints: [JointKin::default(); N],
-        };
+    pub fn fill<const VEL: bool>(
+        &mut self,
+        mechanism: &Mechanism,
+        kinds: &[JointKind; N],
+        q: &Vector<N>,
+        v: &Vector<N>,
+    ) {
+        let walk = self;
         for (b, body) in mechanism.bodies.iter().enumerate() {
             let parent = body.parent.map_or(WORLD, |p| walk.bodies[p]);
             let r = parent.rotation.rotate(body.placement.origin);
@@ -111,7 +124,7 @@ impl<const N: usize> Walk<N> {
             // Whether `f.rotation` is the rotation of `f.angle`.
             let mut current = body.placement.angle == 0.0;
             for &j in &body.joints {
-                match mechanism.joints[j].kind {
+                match kinds[j] {
                     JointKind::Hinge { pivot, sign } if pivot == DVec2::ZERO => {
                         walk.joints[j] = JointKin {
                             point: f.origin,
@@ -178,7 +191,6 @@ impl<const N: usize> Walk<N> {
             }
             walk.bodies[b] = f;
         }
-        walk
     }
 
     /// The point `local` (body frame) of `body`, whose path from the world passes the joints
@@ -188,7 +200,7 @@ impl<const N: usize> Walk<N> {
     /// None.
     pub fn point<const VEL: bool>(
         &self,
-        mechanism: &Mechanism,
+        kinds: &[JointKind; N],
         body: usize,
         path: &[usize],
         local: DVec2,
@@ -208,7 +220,7 @@ impl<const N: usize> Walk<N> {
         }
         for &k in path {
             let joint = &self.joints[k];
-            match mechanism.joints[k].kind {
+            match kinds[k] {
                 JointKind::Hinge { sign, .. } => {
                     out.jacobian[k] = sign * perp(out.position - joint.point);
                     if VEL {
