@@ -935,6 +935,36 @@ where
     })
 }
 
+/// The certificate of a funnel law's run, as `funnelrt simulate` and `funnelrt run` print it
+/// (on stderr, after `prefix`) and record it in `summary`: the minimum-phase law's
+/// `minimum_phase` verdict, or, with the plant `coverage` (non-minimum-phase law), the coverage
+/// and the run verdict along `table` (with the first sample's check of (I) from the law's
+/// certificate already in the summary).
+pub fn certify(
+    scenario: &Scenario,
+    table: &FeedforwardTable,
+    (coverage, minimum_phase): (Option<&PlantCoverage>, Option<&MinimumPhaseVerdict>),
+    with_feedforward: bool,
+    summary: &mut Summary,
+    prefix: &str,
+) {
+    if let Some(verdict) = minimum_phase {
+        eprintln!("{prefix}: {}", verdict.describe());
+        attach_minimum_phase(summary, verdict);
+    }
+    if let Some(coverage) = coverage {
+        attach(summary, coverage);
+        match run_verdict(scenario, table, coverage, with_feedforward) {
+            Ok(verdict) => {
+                let verdict = verdict.with_initial(summary.certificate.as_ref());
+                eprintln!("{prefix}: {}", verdict.describe());
+                attach_verdict(summary, &verdict);
+            }
+            Err(e) => eprintln!("{prefix}: run coverage not estimated: {e}"),
+        }
+    }
+}
+
 /// Puts the minimum-phase certificate into the summary's certificate (key `minimum_phase`,
 /// and its verdict as `covered`), creating the certificate object when the law reported none.
 pub fn attach_minimum_phase(summary: &mut Summary, verdict: &MinimumPhaseVerdict) {

@@ -271,12 +271,12 @@ pub fn simulate_scenario_with(
         (Some(t), true) => crate::coverage::minimum_phase_verdict(scenario, t),
         _ => None,
     };
-    if coverage.is_none() && minimum_phase.is_none() {
+    let Some(t) = table
+        .as_ref()
+        .filter(|_| coverage.is_some() || minimum_phase.is_some())
+    else {
         return result;
-    }
-    if let Some(verdict) = &minimum_phase {
-        eprintln!("funnelrt: {}", verdict.describe());
-    }
+    };
     if let Some(coverage) = &coverage {
         eprintln!("funnelrt: {}", crate::coverage::describe(coverage));
     }
@@ -286,21 +286,9 @@ pub fn simulate_scenario_with(
         Err(SimError::Run { summary, .. }) => summary.as_mut(),
         Err(_) => return result,
     };
-    if let Some(verdict) = &minimum_phase {
-        crate::coverage::attach_minimum_phase(summary, verdict);
-    }
-    if let (Some(coverage), Some(t)) = (&coverage, &table) {
-        crate::coverage::attach(summary, coverage);
-        let with_ff = matches!(choice, ControllerChoice::FfFb);
-        match crate::coverage::run_verdict(scenario, t, coverage, with_ff) {
-            Ok(verdict) => {
-                let verdict = verdict.with_initial(summary.certificate.as_ref());
-                eprintln!("funnelrt: {}", verdict.describe());
-                crate::coverage::attach_verdict(summary, &verdict);
-            }
-            Err(e) => eprintln!("funnelrt: run coverage not estimated: {e}"),
-        }
-    }
+    let with_ff = matches!(choice, ControllerChoice::FfFb);
+    let verdicts = (coverage.as_ref(), minimum_phase.as_ref());
+    crate::coverage::certify(scenario, t, verdicts, with_ff, summary, "funnelrt");
     summary
         .write_file(out_dir)
         .map_err(|source| SimError::Output {

@@ -421,3 +421,59 @@ fn simulate_prints_the_phase_and_refuses_a_law_that_does_not_fit_it() {
         assert!(stderr.contains(wanted), "`{wanted}` not in {stderr}");
     }
 }
+
+/// `funnelrt run` prints the certificate of a file scenario's law on stderr and records it in
+/// summary.json as `funnelrt simulate` does: the minimum-phase law's claims on C-midpoint, the
+/// non-minimum-phase run verdict on C-mismatch. Only the certificate is asserted (computed at
+/// setup from the table and the models), not the run's timing.
+#[test]
+fn funnelrt_run_prints_and_records_the_certificate_of_a_file_scenario_as_simulate_does() {
+    for (name, key, line) in [
+        (
+            "c-midpoint.toml",
+            "minimum_phase",
+            "funnelrt run: minimum-phase certificate: run ",
+        ),
+        ("c-mismatch.toml", "run", "funnelrt run: run "),
+    ] {
+        let dir = common::out_dir(&format!("run_certificate_{name}"));
+        let out = dir.join("run");
+        let log = dir.join("stderr.txt");
+        let prefix = common::unique_prefix("run_certificate");
+        let mut child = std::process::Command::new(common::funnelrt_bin())
+            .args([
+                "run",
+                common::scenario(name).to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--services",
+                &prefix,
+                "--wait",
+                "sleep",
+                "--controller",
+                "ff+fb",
+            ])
+            .stdin(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .expect("funnelrt runs");
+        let code = common::wait_bounded_code(&mut child, std::time::Duration::from_secs(400));
+        let stderr = std::fs::read_to_string(&log).unwrap();
+        assert!(
+            matches!(code, Some(0 | 3)),
+            "{name}: exit {code:?}\n{stderr}"
+        );
+        let printed = stderr
+            .lines()
+            .find(|l| l.starts_with(line))
+            .unwrap_or_else(|| panic!("{name}: no `{line}` line in\n{stderr}"));
+        println!("{name}: {printed}");
+        assert!(printed.contains("covered"), "{printed}");
+        let summary = common::json(&out.join("summary.json"));
+        let recorded = &summary["certificate"][key];
+        assert!(
+            recorded["covered"].is_boolean() && recorded["claims"].is_array(),
+            "{name}: summary.json certificate.{key} = {recorded}"
+        );
+    }
+}

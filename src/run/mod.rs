@@ -19,6 +19,7 @@ pub mod watch;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
 
 use funnelrt_controller::choice::ControllerChoice;
 use funnelrt_controller::funnel::coverage::PlantCoverage;
@@ -31,6 +32,7 @@ use funnelrt_shared::realtime::{self, WaitMode};
 use funnelrt_shared::reference::Reference;
 use funnelrt_shared::scenario::{Scenario, rest_output};
 use funnelrt_shared::signals::ControlStatus;
+use funnelrt_shared::table::FeedforwardTable;
 use funnelrt_shared::time::Nanos;
 use funnelrt_shared::with_system;
 
@@ -99,9 +101,13 @@ pub struct RunOutcome {
 /// The file in the output directory that holds the run's feedforward table.
 pub const TABLE_FILE: &str = "feedforward.fft";
 
-/// The run's table file and, for a funnel law on a non-minimum-phase scenario, the plant
-/// coverage estimated along its reference.
-type SolvedTable = (Option<PathBuf>, Option<PlantCoverage>);
+/// The run's table file and table and, for a funnel law on a non-minimum-phase scenario, the
+/// plant coverage estimated along its reference.
+type SolvedTable = (
+    Option<PathBuf>,
+    Option<Arc<FeedforwardTable>>,
+    Option<PlantCoverage>,
+);
 
 /// Solves the run's feedforward table, once, when the law or the plant's initial state needs
 /// it, and writes it to `out/feedforward.fft` for both processes (`None` when neither needs
@@ -118,7 +124,7 @@ fn solve_table_once(
             // Checked though unused: a table given is a table meant to be used.
             funnelrt_shared::table::FeedforwardTable::read_for_scenario(table, scenario)?;
         }
-        return Ok((None, None));
+        return Ok((None, None, None));
     }
     let started = std::time::Instant::now();
     let options = FeedforwardOptions {
@@ -152,7 +158,7 @@ fn solve_table_once(
     if let Some(c) = &coverage {
         eprintln!("funnelrt run: {}", crate::coverage::describe(c));
     }
-    Ok((Some(path), coverage))
+    Ok((Some(path), Some(table), coverage))
 }
 
 /// A command that starts this executable's `role` subcommand (`controller` or `plant`): the
@@ -324,7 +330,7 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
     eprintln!(
         "funnelrt run: service prefix `{prefix}`; watch it with\n  funnelrt monitor --services {prefix}"
     );
-    let (table, coverage) = solve_table_once(&scenario, settings, out)?;
+    let (table, solved, coverage) = solve_table_once(&scenario, settings, out)?;
     let mut two = match settings.two_hosts {
         Some(t) => Some(two_hosts::Running::start(
             t,
@@ -385,8 +391,23 @@ pub fn run(settings: &RunSettings) -> anyhow::Result<RunOutcome> {
         .get("certificate")
         .filter(|c| !c.is_null())
         .cloned();
-    if let Some(c) = &coverage {
-        crate::coverage::attach(&mut summary, c);
+    if let Some(t) = &solved
+        && matches!(
+            settings.controller,
+            ControllerChoice::Fb | ControllerChoice::FfFb
+        )
+    {
+        let minimum_phase = crate::coverage::minimum_phase_verdict(&scenario, t);
+        let with_ff = matches!(settings.controller, ControllerChoice::FfFb);
+        let verdicts = (coverage.as_ref(), minimum_phase.as_ref());
+        crate::coverage::certify(
+            &scenario,
+            t,
+            verdicts,
+            with_ff,
+            &mut summary,
+            "funnelrt run",
+        );
     }
     summary.funnel_suspended =
         suspended::suspended_intervals(&out.join("controller.csv"), &scenario.funnel);
