@@ -127,17 +127,23 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         walk.fill::<VEL>(&self.mechanism, &self.kinds, q, v);
     }
 
-    /// The point `local` of `body` from `walk`.
-    fn point<const VEL: bool>(&self, walk: &Walk<N>, body: usize, local: DVec2) -> PointKin<N> {
-        walk.point::<VEL>(&self.kinds, body, &self.paths[body], local)
+    /// The point `local` of `body` from `walk` (with `RATE`, its J̇ too).
+    fn point<const VEL: bool, const RATE: bool>(
+        &self,
+        walk: &Walk<N>,
+        body: usize,
+        local: DVec2,
+    ) -> PointKin<N> {
+        walk.point::<VEL, RATE>(&self.kinds, body, &self.paths[body], local)
     }
 
     /// The sums over the bodies' centres of mass that `sums` asks for, from one walk at
     /// (q, v) (with velocities unless only the mass matrix is asked for):
     /// M = Σ m Jᵀ J + Σ I Jθ Jθᵀ; f = Σ m Jᵀ (g − β) − K (q − q_ref) − D v (β = J̇ v the
     /// centre's bias acceleration); Ṁ[v] v = Σ m (J̇ᵀ ṗ + Jᵀ β); the momentum-rate partials
-    /// ([`Self::add_momentum_partials`]).
-    fn body_sums<const VEL: bool>(
+    /// ([`Self::add_momentum_partials`]). `RATE` (the points' J̇) must be set when Ṁ[v] v or
+    /// the partials are asked for.
+    fn body_sums<const VEL: bool, const RATE: bool>(
         &self,
         walk: &Walk<N>,
         (q, v): (&Vector<N>, &Vector<N>),
@@ -149,6 +155,7 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
             mut mass_rate,
             mut partials,
         } = sums;
+        debug_assert!(RATE || (mass_rate.is_none() && partials.is_none()));
         if let Some(out) = mass.as_deref_mut() {
             *out = self.rotational_mass;
         }
@@ -164,7 +171,7 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
         let mech = &self.mechanism;
         for (b, body) in mech.bodies.iter().enumerate() {
             let path = self.paths[b].as_slice();
-            let c = self.point::<VEL>(walk, b, body.com);
+            let c = self.point::<VEL, RATE>(walk, b, body.com);
             let m = body.mass;
             if let Some(out) = mass.as_deref_mut() {
                 for (i, &r) in path.iter().enumerate() {
@@ -268,15 +275,15 @@ impl<const N: usize, const L: usize, const M: usize> TreeModel<N, L, M> {
     fn anchors<const VEL: bool>(&self, walk: &Walk<N>, i: usize) -> (PointKin<N>, PointKin<N>) {
         let c = &self.mechanism.connects[i];
         (
-            self.point::<VEL>(walk, c.body1, c.anchor1),
-            self.point::<VEL>(walk, c.body2, c.anchor2),
+            self.point::<VEL, false>(walk, c.body1, c.anchor1),
+            self.point::<VEL, false>(walk, c.body2, c.anchor2),
         )
     }
 
     /// The output site from `walk`.
     fn site<const VEL: bool>(&self, walk: &Walk<N>) -> PointKin<N> {
         let site = &self.mechanism.site;
-        self.point::<VEL>(walk, site.body, site.pos)
+        self.point::<VEL, false>(walk, site.body, site.pos)
     }
 
     /// G and, with `VEL`, the constraint curvature from `walk`.
@@ -333,7 +340,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: None,
             partials: None,
         };
-        self.body_sums::<false>(&walk, (q, q), sums);
+        self.body_sums::<false, false>(&walk, (q, q), sums);
     }
 
     fn forces(&self, q: &Vector<N>, v: &Vector<N>, out: &mut Vector<N>) {
@@ -345,7 +352,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: None,
             partials: None,
         };
-        self.body_sums::<true>(&walk, (q, v), sums);
+        self.body_sums::<true, false>(&walk, (q, v), sums);
     }
 
     fn constraints(&self, q: &Vector<N>, out: &mut Vector<L>) {
@@ -417,7 +424,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: None,
             partials: None,
         };
-        self.body_sums::<true>(&walk, (q, v), sums);
+        self.body_sums::<true, false>(&walk, (q, v), sums);
         self.constraint_terms::<true>(&walk, g_jac, Some(g_curv));
     }
 
@@ -432,7 +439,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: Some(out),
             partials: None,
         };
-        self.body_sums::<true>(&walk, (q, v), sums);
+        self.body_sums::<true, true>(&walk, (q, v), sums);
     }
 
     /// Exact: the closed-form momentum-rate partials of the state applied to `a`.
@@ -452,7 +459,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: None,
             partials: Some((&mut partials, &[true; N])),
         };
-        self.body_sums::<true>(&walk, (q, v), sums);
+        self.body_sums::<true, true>(&walk, (q, v), sums);
         *out = partials.rate(a);
     }
 
@@ -471,7 +478,7 @@ impl<const N: usize, const L: usize, const M: usize> Model<N, L, M> for TreeMode
             mass_rate: Some(&mut out.mass_rate_times_v),
             partials: Some((partials, &rows)),
         };
-        self.body_sums::<true>(&walk, (q, v), sums);
+        self.body_sums::<true, true>(&walk, (q, v), sums);
         self.constraint_terms::<true>(
             &walk,
             &mut out.constraint_jacobian,
@@ -685,7 +692,7 @@ mod tests {
         let mut walk = Walk::zeroed();
         model.walk::<true>(&mut walk, &q, &v);
         for (b, body) in model.mechanism().bodies.iter().enumerate() {
-            let c = model.point::<true>(&walk, b, body.com);
+            let c = model.point::<true, true>(&walk, b, body.com);
             let jv: DVec2 = (0..3).map(|k| c.jacobian_rate[k] * v[k]).sum();
             let j_v: DVec2 = (0..3).map(|k| c.jacobian[k] * v[k]).sum();
             assert!((jv - c.bias).length() < 1e-12, "J̇ v of body {b}");

@@ -194,11 +194,12 @@ impl<const N: usize> Walk<N> {
     }
 
     /// The point `local` (body frame) of `body`, whose path from the world passes the joints
-    /// `path` (ascending); with `VEL`, its velocity, bias and J̇ too.
+    /// `path` (ascending); with `VEL`, its velocity and bias too, and with `RATE` as well J̇
+    /// (zero otherwise: the mass matrix, the forces and the constraint terms do not read it).
     ///
     /// # Allocation
     /// None.
-    pub fn point<const VEL: bool>(
+    pub fn point<const VEL: bool, const RATE: bool>(
         &self,
         kinds: &[JointKind; N],
         body: usize,
@@ -223,13 +224,13 @@ impl<const N: usize> Walk<N> {
             match kinds[k] {
                 JointKind::Hinge { sign, .. } => {
                     out.jacobian[k] = sign * perp(out.position - joint.point);
-                    if VEL {
+                    if VEL && RATE {
                         out.jacobian_rate[k] = sign * perp(out.velocity - joint.velocity);
                     }
                 }
                 JointKind::Slide { .. } => {
                     out.jacobian[k] = joint.direction;
-                    if VEL {
+                    if VEL && RATE {
                         out.jacobian_rate[k] = joint.frame_rate * perp(joint.direction);
                     }
                 }
