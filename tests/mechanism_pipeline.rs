@@ -21,22 +21,6 @@ fn out_dir(test: &str) -> PathBuf {
     dir
 }
 
-/// The built-in B-mismatch with the plant change the file scenario can express (no l2 +1 %:
-/// scenarios/b-mismatch-file.toml says why).
-fn builtin_without_l2() -> Scenario {
-    let path = root().join("scenarios/b-mismatch.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let changed = text.replace(
-        "params = { mt = 0.48, k = 0.085, d = 0.0075, l2 = 0.2525 }",
-        "params = { mt = 0.48, k = 0.085, d = 0.0075 }",
-    );
-    assert_ne!(
-        changed, text,
-        "b-mismatch.toml's plant line moved: update this test"
-    );
-    Scenario::parse(&changed, &path).unwrap_or_else(|e| panic!("{e}"))
-}
-
 /// |a − b| relative to |b|: "equal to 4 digits" is below 5e-5.
 fn relative(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -52,7 +36,9 @@ fn b_mismatch_on_fivebar_xml_gives_the_builtin_max_error_and_margin_to_four_digi
         start.elapsed().as_secs_f64()
     );
     assert!(matches!(file.system, System::Tree5 { .. }));
-    let builtin = builtin_without_l2();
+    // The built-in B-mismatch itself, its l2 +1 % included.
+    let builtin =
+        Scenario::load(root().join("scenarios/b-mismatch.toml")).unwrap_or_else(|e| panic!("{e}"));
     for choice in [ControllerChoice::FfFb, ControllerChoice::Fb] {
         let name = choice.name();
         let ours = simulate_scenario(&file, choice, &out_dir(&format!("file-{name}")))
@@ -433,5 +419,61 @@ fn simulate_prints_the_phase_and_refuses_a_law_that_does_not_fit_it() {
         "set law = \"minimum-phase\"",
     ] {
         assert!(stderr.contains(wanted), "`{wanted}` not in {stderr}");
+    }
+}
+
+/// `funnelrt run` prints the certificate of a file scenario's law on stderr and records it in
+/// summary.json as `funnelrt simulate` does: the minimum-phase law's claims on C-midpoint, the
+/// non-minimum-phase run verdict on C-mismatch. Only the certificate is asserted (computed at
+/// setup from the table and the models), not the run's timing.
+#[test]
+fn funnelrt_run_prints_and_records_the_certificate_of_a_file_scenario_as_simulate_does() {
+    for (name, key, line) in [
+        (
+            "c-midpoint.toml",
+            "minimum_phase",
+            "funnelrt run: minimum-phase certificate: run ",
+        ),
+        ("c-mismatch.toml", "run", "funnelrt run: run "),
+    ] {
+        let dir = common::out_dir(&format!("run_certificate_{name}"));
+        let out = dir.join("run");
+        let log = dir.join("stderr.txt");
+        let prefix = common::unique_prefix("run_certificate");
+        let mut child = std::process::Command::new(common::funnelrt_bin())
+            .args([
+                "run",
+                common::scenario(name).to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--services",
+                &prefix,
+                "--wait",
+                "sleep",
+                "--controller",
+                "ff+fb",
+            ])
+            .stdin(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .expect("funnelrt runs");
+        let code = common::wait_bounded_code(&mut child, std::time::Duration::from_secs(400));
+        let stderr = std::fs::read_to_string(&log).unwrap();
+        assert!(
+            matches!(code, Some(0 | 3)),
+            "{name}: exit {code:?}\n{stderr}"
+        );
+        let printed = stderr
+            .lines()
+            .find(|l| l.starts_with(line))
+            .unwrap_or_else(|| panic!("{name}: no `{line}` line in\n{stderr}"));
+        println!("{name}: {printed}");
+        assert!(printed.contains("covered"), "{printed}");
+        let summary = common::json(&out.join("summary.json"));
+        let recorded = &summary["certificate"][key];
+        assert!(
+            recorded["covered"].is_boolean() && recorded["claims"].is_array(),
+            "{name}: summary.json certificate.{key} = {recorded}"
+        );
     }
 }
