@@ -9,7 +9,7 @@
 //! the local iceoryx2 service at once, on zenoh's receiving thread. The local service keeps the
 //! latest-value semantics (history 1, buffer 1, safe overflow): a reader finds the newest
 //! sample, whichever side of the link wrote it. The payload checks (schema, dimensions, finite
-//! values, bounds) stay with the reader that knows its model (`shared/src/process.rs`), as on
+//! values, bounds) stay with the reader that knows its model (`shared/wire/src/inbox.rs`), as on
 //! one host.
 
 use std::sync::Arc;

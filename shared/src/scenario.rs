@@ -548,6 +548,15 @@ fn vector<const M: usize>(values: &[f64]) -> Vector<M> {
     Vector::<M>::from_iterator(values.iter().copied())
 }
 
+/// The sample grid of a run is made of the scenario's horizon and control period.
+impl funnelrt_runtime::timing::GridSource for Scenario {
+    fn horizon_s(&self) -> [f64; 2] {
+        self.horizon
+    }
+    fn control_period_s(&self) -> f64 {
+        self.control_period()
+    }
+}
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {

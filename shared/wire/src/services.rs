@@ -401,7 +401,7 @@ impl<T: ChannelPayload, S: Service> Latest<T, S> {
     /// publisher, and a receive returns the first publisher's that has one. With two
     /// publishers the other one's sample comes at the next call: a reader that must see the
     /// peer's sample whatever another publisher sends drains with repeated calls
-    /// (the checked inbox of `funnelrt_shared::process`).
+    /// (the checked inbox, [`crate::inbox`]).
     ///
     /// # Allocation
     /// None (iceoryx2 0.9.3 `receive`).

@@ -1,75 +1,10 @@
-//! The runtime kit both real-time processes (controller and plant) use: their common
-//! configuration, their setup error, the node they open their ports on, the real-time
-//! preparation, and the checked inbox (receive the newest message, validate it, order it by
-//! session and sequence number, count rejects by reason).
-
-use std::path::PathBuf;
+//! The checked inbox of a channel: receive the newest message, validate it, order it by
+//! session and sequence number, count rejects by reason.
 
 use crate::msg::{
     ControlInput, ControllerTelemetry, REJECT_KINDS, Reject, SeqGuard, SeqVerdict, StateMsg,
 };
-use crate::realtime::{self, WaitMode};
-use crate::recording::RecordingError;
-use crate::services::{self, ChannelPayload, Latest, SetupError};
-use crate::time::Nanos;
-
-/// How one process runs, as far as both processes agree (from [`crate::process_args`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct RuntimeConfig {
-    /// Service prefix shared by the controller and the plant.
-    pub prefix: String,
-    /// How to wait for each deadline.
-    pub wait: WaitMode,
-    /// How long a hybrid wait spins before each deadline; None: the default of the period,
-    /// [`realtime::hybrid_spin`].
-    pub hybrid_spin: Option<Nanos>,
-    /// Core to pin to (None: not pinned).
-    pub core: Option<usize>,
-    /// Ask for SCHED_FIFO (and mlockall) at this priority; None: stay SCHED_OTHER.
-    pub fifo_priority: Option<i32>,
-    /// Directory for the process's CSV log and JSON report (None: no files).
-    pub out_dir: Option<PathBuf>,
-}
-
-impl RuntimeConfig {
-    /// How long a hybrid wait of a loop with `period` spins before each deadline: the tuned
-    /// value, or [`realtime::hybrid_spin`] of the period.
-    pub fn spin(&self, period: Nanos) -> Nanos {
-        self.hybrid_spin
-            .unwrap_or_else(|| realtime::hybrid_spin(period))
-    }
-
-    /// Pins, raises and locks the calling process as configured (before its loop); prints
-    /// each warning (what could not be applied) on stderr prefixed by `process`, and returns
-    /// them for the report.
-    pub fn prepare(&self, process: &str) -> Vec<String> {
-        let warnings = realtime::prepare(self.core, self.fifo_priority, self.wait);
-        for w in &warnings {
-            eprintln!("{process}: warning: {w}");
-        }
-        warnings
-    }
-}
-
-/// Why a real-time process could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum ProcessError {
-    /// A port could not be opened.
-    #[error(transparent)]
-    Setup(#[from] SetupError),
-    /// The real-time preparation failed (the termination handler could not be installed).
-    #[error(transparent)]
-    Realtime(#[from] realtime::RealtimeError),
-    /// A log file could not be written.
-    #[error(transparent)]
-    Output(RecordingError),
-}
-
-/// A new node named `node_name`, after removing what dead nodes left behind.
-pub fn open_node(node_name: &str) -> Result<iceoryx2::node::Node<services::Ipc>, SetupError> {
-    services::cleanup_dead_nodes();
-    services::create_node(node_name)
-}
+use crate::services::{self, ChannelPayload, Latest};
 
 /// A message the checked inbox can order: it names its sender's session and its sequence
 /// number.
