@@ -28,6 +28,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use funnelrt_runtime::driver::{Behind, End, Flow, Limits, Pace, Periodic, drive};
 use funnelrt_shared::console::say_line;
 use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, StateMsg};
 use funnelrt_shared::realtime::{self, WaitMode};
@@ -215,31 +216,31 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         .transpose()
         .map_err(BridgeError::Other)?;
     let relinker = spawn_relink(config, sync.heard(), stop.clone())?;
-    let state_stats = &stats[channel_index(Channel::PlantState)];
-    let started = realtime::now();
-    let mut said = [[false; wire::FRAME_REJECT_KINDS]; 3];
-    let mut next_ping = started;
-    let end_reason = loop {
-        if realtime::termination_requested() {
-            break "termination signal".to_owned();
-        }
-        if config
-            .max_duration
-            .is_some_and(|d| realtime::now() - started > d)
-        {
-            break "time limit".to_owned();
-        }
-        if poller.is_finished() {
-            break "the poll thread ended".to_owned();
-        }
-        sync.ping();
-        next_ping = next_ping + config.ping_period;
-        say_new_rejects(config.role, &stats, &mut said);
-        if let (Some(w), Some(t)) = (&progress, state_stats.newest_run_time()) {
-            w.write(t);
-        }
-        realtime::wait_until(next_ping, WaitMode::Sleep, Nanos(0));
+    let mut pings = Pings {
+        role: config.role,
+        sync: &sync,
+        stats: &stats,
+        said: [[false; wire::FRAME_REJECT_KINDS]; 3],
+        progress: progress.as_ref(),
+        poller: &poller,
     };
+    let pace = Pace {
+        period: config.ping_period,
+        wait: WaitMode::Sleep,
+        spin: Nanos(0),
+        behind: Behind::CatchUp,
+    };
+    let limits = Limits {
+        cycles: None,
+        duration: config.max_duration,
+    };
+    let end_reason = match drive(&mut pings, realtime::now(), &pace, &limits).end {
+        End::Signal => "termination signal",
+        End::TimeLimit => "time limit",
+        End::CycleLimit => unreachable!("the bridge's loop has no cycle limit"),
+        End::Stopped(reason) => reason,
+    }
+    .to_owned();
     stop.store(true, Ordering::Release);
     let poll_result = poller
         .join()
@@ -267,6 +268,37 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         write_report(dir, config.role, &report)?;
     }
     Ok(report)
+}
+
+/// The bridge's main loop, as the driver runs it: at every ping period a clock ping, a line
+/// for each new kind of refused frame, and the run's progress; it stops when the poll thread
+/// ended.
+struct Pings<'a> {
+    role: Role,
+    sync: &'a sync::ClockSync,
+    stats: &'a AllStats,
+    /// The reject kinds already said, per channel.
+    said: [[bool; wire::FRAME_REJECT_KINDS]; 3],
+    progress: Option<&'a progress::Writer>,
+    poller: &'a std::thread::JoinHandle<Result<(), String>>,
+}
+
+impl Periodic for Pings<'_> {
+    type Stop = &'static str;
+
+    fn stop_before(&self, _cycles: u64) -> Option<&'static str> {
+        self.poller.is_finished().then_some("the poll thread ended")
+    }
+
+    fn cycle(&mut self, _k: u64, _deadline: Nanos, _wake: Nanos) -> Flow<&'static str> {
+        self.sync.ping();
+        say_new_rejects(self.role, self.stats, &mut self.said);
+        let state_stats = &self.stats[channel_index(Channel::PlantState)];
+        if let (Some(w), Some(t)) = (self.progress, state_stats.newest_run_time()) {
+            w.write(t);
+        }
+        Flow::Next
+    }
 }
 
 /// Starts the thread that resets zenoh's connection when the link is back but the connection

@@ -20,6 +20,7 @@ mod record;
 
 use std::path::Path;
 
+use funnelrt_runtime::driver::{Behind, End, Flow, Limits, Pace, Periodic, drive};
 use funnelrt_shared::msg::{ControlInput, ControllerTelemetry, StateMsg};
 use funnelrt_shared::process::ProcessError;
 use funnelrt_shared::process::{RuntimeConfig, open_node};
@@ -88,46 +89,31 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
 
     let rt_warnings = config.runtime.prepare("funnelrt-controller");
 
-    let spin = config.runtime.spin(period);
-    let start = realtime::now() + period;
-    let mut deadline = start;
-    let end_reason;
-    let mut completed = false;
-    loop {
-        if realtime::termination_requested() {
-            end_reason = "termination signal";
-            break;
+    let pace = Pace {
+        period,
+        wait: config.runtime.wait,
+        spin: config.runtime.spin(period),
+        behind: Behind::Skip,
+    };
+    let limits = Limits {
+        cycles: Some(config.max_cycles),
+        duration: None,
+    };
+    let mut driven = Driven {
+        lp: &mut lp,
+        first_state_timeout_cycles: config.first_state_timeout_cycles,
+    };
+    let ran = drive(&mut driven, realtime::now() + period, &pace, &limits);
+    let completed = ran.end == End::Stopped(Ending::HorizonAnswered);
+    let end_reason = match ran.end {
+        End::Signal => "termination signal",
+        End::CycleLimit => "cycle limit reached",
+        End::TimeLimit => unreachable!("the controller's loop has no time limit"),
+        End::Stopped(Ending::HorizonAnswered) => "horizon end answered",
+        End::Stopped(Ending::NoFirstState) => {
+            "no plant state arrived within the first-state timeout"
         }
-        let cycles = lp.counters().cycles;
-        if cycles >= config.max_cycles {
-            end_reason = "cycle limit reached";
-            break;
-        }
-        if lp.waiting_for_first_state() && cycles >= config.first_state_timeout_cycles {
-            end_reason = "no plant state arrived within the first-state timeout";
-            break;
-        }
-        let wake = realtime::wait_until(deadline, config.runtime.wait, spin);
-        if wake < deadline {
-            // Woken early by a signal: go round and look at the flag.
-            continue;
-        }
-        let outcome = lp.cycle(deadline, wake, realtime::now);
-        deadline = deadline + period;
-        // More than a period behind: skip to the next deadline of the same grid (no drift, no
-        // burst of back-to-back cycles on old data) and count the skipped ones.
-        let behind = realtime::now() - deadline;
-        if behind.0 > 0 {
-            let skipped = behind.0 / period.0 + 1;
-            deadline = deadline + period.times(skipped);
-            lp.count_skipped_deadlines(skipped as u64);
-        }
-        if outcome.done {
-            completed = true;
-            end_reason = "horizon end answered";
-            break;
-        }
-    }
+    };
 
     let mut report = ControllerReport::new(
         period,
@@ -144,6 +130,45 @@ pub fn run<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized>(
         write_outputs(dir, lp.log(), &report)?;
     }
     Ok(report)
+}
+
+/// Why the controller's loop ended on its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Ending {
+    /// A state at the horizon's end was answered.
+    HorizonAnswered,
+    /// No state arrived within the first-state timeout.
+    NoFirstState,
+}
+
+/// The controller's loop as the driver runs it: one [`ControllerLoop::cycle`] per deadline,
+/// skipped deadlines counted as misses.
+struct Driven<'a, 'l, const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> {
+    lp: &'a mut ControllerLoop<'l, N, M, L>,
+    first_state_timeout_cycles: u64,
+}
+
+impl<const N: usize, const M: usize, L: ControlLaw<N, M> + ?Sized> Periodic
+    for Driven<'_, '_, N, M, L>
+{
+    type Stop = Ending;
+
+    fn stop_before(&self, cycles: u64) -> Option<Ending> {
+        (self.lp.waiting_for_first_state() && cycles >= self.first_state_timeout_cycles)
+            .then_some(Ending::NoFirstState)
+    }
+
+    fn cycle(&mut self, _k: u64, deadline: Nanos, wake: Nanos) -> Flow<Ending> {
+        if self.lp.cycle(deadline, wake, realtime::now).done {
+            Flow::Stop(Ending::HorizonAnswered)
+        } else {
+            Flow::Next
+        }
+    }
+
+    fn skipped(&mut self, n: u64) {
+        self.lp.count_skipped_deadlines(n);
+    }
 }
 
 /// Writes `controller.csv` and `controller.json` into `dir` (created if missing).

@@ -45,6 +45,7 @@ mod step;
 
 use std::path::Path;
 
+use funnelrt_runtime::driver::{Behind, End, Flow, Limits, Pace, Periodic, drive};
 use funnelrt_shared::msg::{ControlInput, NO_SEQ, PlantStatus, StateMsg};
 use funnelrt_shared::process::{ProcessError, RuntimeConfig, open_node};
 use funnelrt_shared::realtime::{self, WaitMode};
@@ -178,26 +179,57 @@ fn grid_after(deadline: Nanos, now: Nanos, period: Nanos, ahead: i64) -> Nanos {
     deadline + period.times(behind / period.0 + ahead)
 }
 
+/// How often the plant looks for the controller's first input.
+const FIRST_INPUT_POLL: Nanos = Nanos(1_000_000);
+
 /// Waits (bounded by the start timeout, and by a termination signal) for the controller's
 /// first input; the time to publish state 0, aligned to its deadline grid, or `None`.
 fn wait_for_controller<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     lp: &mut PlantLoop<'_, N, M, P>,
     config: &PlantProcessConfig,
 ) -> Option<Nanos> {
-    let give_up = realtime::now() + config.start_timeout;
-    while realtime::now() < give_up && !realtime::termination_requested() {
-        lp.poll_input(realtime::now());
-        if let Some(input) = lp.input() {
-            let period = lp.period();
-            return Some(grid_after(input.deadline, realtime::now(), period, 2) - config.lead);
-        }
-        realtime::wait_until(
-            realtime::now() + Nanos(1_000_000),
-            WaitMode::Sleep,
-            Nanos(0),
-        );
+    let pace = Pace {
+        period: FIRST_INPUT_POLL,
+        wait: WaitMode::Sleep,
+        spin: Nanos(0),
+        behind: Behind::Skip,
+    };
+    let limits = Limits {
+        cycles: None,
+        duration: Some(config.start_timeout),
+    };
+    let mut first_input = FirstInput {
+        lp,
+        lead: config.lead,
+    };
+    match drive(&mut first_input, realtime::now(), &pace, &limits).end {
+        End::Stopped(first) => Some(first),
+        End::Signal | End::CycleLimit | End::TimeLimit => None,
     }
-    None
+}
+
+/// The wait for the controller's first input, as the driver runs it: one look into the inbox
+/// per poll period; it stops with the time to publish state 0.
+struct FirstInput<'a, 'p, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> {
+    lp: &'a mut PlantLoop<'p, N, M, P>,
+    lead: Nanos,
+}
+
+impl<const N: usize, const M: usize, P: Plant<N, M> + ?Sized> Periodic
+    for FirstInput<'_, '_, N, M, P>
+{
+    type Stop = Nanos;
+
+    fn cycle(&mut self, _k: u64, _deadline: Nanos, _wake: Nanos) -> Flow<Nanos> {
+        self.lp.poll_input(realtime::now());
+        match self.lp.input() {
+            Some(input) => {
+                let period = self.lp.period();
+                Flow::Stop(grid_after(input.deadline, realtime::now(), period, 2) - self.lead)
+            }
+            None => Flow::Next,
+        }
+    }
 }
 
 /// What the periods of a plant run counted.
@@ -222,23 +254,64 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     periods: &mut Periods,
 ) -> String {
     let period = lp.period();
-    let wait = config.runtime.wait;
-    let spin = config.runtime.spin(period);
-    let mut had_input = false;
-    let mut p0 = first;
-    let mut sessions = lp.counters().sessions;
-    for k in 0..=steps {
-        let intended = p0 + period.times(k as i64);
-        realtime::wait_until(intended, wait, spin);
-        if realtime::termination_requested() {
-            return "termination signal".into();
-        }
+    let pace = Pace {
+        period,
+        wait: config.runtime.wait,
+        spin: config.runtime.spin(period),
+        behind: Behind::CatchUp,
+    };
+    let limits = Limits {
+        cycles: Some(steps + 1),
+        duration: None,
+    };
+    let sessions = lp.counters().sessions;
+    let mut on_grid = OnGrid {
+        lp,
+        config,
+        pace,
+        steps,
+        periods,
+        had_input: false,
+        sessions,
+    };
+    match drive(&mut on_grid, first, &pace, &limits).end {
+        End::Signal => "termination signal".into(),
+        End::CycleLimit => "horizon integrated".into(),
+        End::TimeLimit => unreachable!("the plant's periods have no time limit"),
+        End::Stopped(reason) => reason,
+    }
+}
+
+/// The plant's periods on the real-time grid, as the driver runs them: period k publishes
+/// state k at its deadline (the intended time), reads the input `lead + input_delay` later and
+/// integrates the period with it. Late periods are caught up, none skipped: every period of the
+/// horizon is integrated.
+struct OnGrid<'a, 'p, 'r, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> {
+    lp: &'a mut PlantLoop<'p, N, M, P>,
+    config: &'a PlantProcessConfig,
+    pace: Pace,
+    steps: u64,
+    periods: &'r mut Periods,
+    /// An input of the controller was applied.
+    had_input: bool,
+    /// The controller sessions heard so far (a new one moves the grid).
+    sessions: u64,
+}
+
+impl<const N: usize, const M: usize, P: Plant<N, M> + ?Sized> Periodic
+    for OnGrid<'_, '_, '_, N, M, P>
+{
+    type Stop = String;
+
+    fn cycle(&mut self, k: u64, intended: Nanos, _wake: Nanos) -> Flow<String> {
+        let (lp, config, steps) = (&mut *self.lp, self.config, self.steps);
+        let (wait, spin, period) = (self.pace.wait, self.pace.spin, self.pace.period);
         if config.stall.is_some_and(|s| s.withholds(k)) {
             realtime::wait_until(intended + config.lead + config.input_delay, wait, spin);
-            match lp.apply_and_step(intended, realtime::now(), k < steps) {
-                Ok(_) => continue,
-                Err(e) => return format!("plant step {k} failed: {e}"),
-            }
+            return match lp.apply_and_step(intended, realtime::now(), k < steps) {
+                Ok(_) => Flow::Next,
+                Err(e) => Flow::Stop(format!("plant step {k} failed: {e}")),
+            };
         }
         // More than the input timeout behind the grid (a catch-up after a pause, not a late
         // wake-up): the state is history, superseded by later ones already due. It is
@@ -250,46 +323,46 @@ fn run_periods<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
         // published.
         if k < steps && superseded(intended, realtime::now(), lp.input_timeout()) {
             lp.supersede_state(k);
-            match lp.apply_and_step(intended, realtime::now(), true) {
-                Ok(_) => continue,
-                Err(e) => return format!("plant step {k} failed: {e}"),
-            }
+            return match lp.apply_and_step(intended, realtime::now(), true) {
+                Ok(_) => Flow::Next,
+                Err(e) => Flow::Stop(format!("plant step {k} failed: {e}")),
+            };
         }
         let published = lp.publish_state(k, realtime::now);
         if published - intended > config.lead {
-            periods.overruns += 1;
+            self.periods.overruns += 1;
         }
         realtime::wait_until(intended + config.lead + config.input_delay, wait, spin);
         if realtime::termination_requested() {
-            return "termination signal".into();
+            return Flow::Stop("termination signal".into());
         }
         match lp.apply_and_step(published, realtime::now(), k < steps) {
             Ok(status) if status.contains(PlantStatus::SAFE_INPUT) => {
-                if had_input && periods.first_safe_after_contact.is_none() {
-                    periods.first_safe_after_contact = Some(k);
+                if self.had_input && self.periods.first_safe_after_contact.is_none() {
+                    self.periods.first_safe_after_contact = Some(k);
                 }
             }
-            Ok(_) => had_input = true,
-            Err(e) => return format!("plant step {k} failed: {e}"),
+            Ok(_) => self.had_input = true,
+            Err(e) => return Flow::Stop(format!("plant step {k} failed: {e}")),
         }
         if k == steps {
-            periods.completed = true;
+            self.periods.completed = true;
         }
         // A restarted controller has a grid of its own: re-align to it from the next period on
         // (the simulated time stays on its grid; one wall-clock period stretches).
-        if lp.counters().sessions != sessions {
-            sessions = lp.counters().sessions;
+        if lp.counters().sessions != self.sessions {
+            self.sessions = lp.counters().sessions;
             if let Some(input) = lp.input() {
                 let now = realtime::now();
                 let mut next = grid_after(input.deadline, now, period, 1) - config.lead;
                 if next <= now {
                     next = next + period;
                 }
-                p0 = next - period.times(k as i64 + 1);
+                return Flow::MoveTo(next);
             }
         }
+        Flow::Next
     }
-    "horizon integrated".into()
 }
 
 /// Whether the state due for publication at `intended` is superseded at `now`: the plant is
@@ -325,14 +398,49 @@ fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
     timeout: Nanos,
     periods: &mut Periods,
 ) -> String {
-    let spin = config.runtime.spin(lp.period());
-    realtime::wait_until(first, config.runtime.wait, spin);
-    for k in 0..=steps {
-        if realtime::termination_requested() {
-            return "termination signal".into();
-        }
+    // Back to back after `first`: each period waits for its answer itself.
+    let pace = Pace {
+        period: Nanos(0),
+        wait: config.runtime.wait,
+        spin: config.runtime.spin(lp.period()),
+        behind: Behind::CatchUp,
+    };
+    let limits = Limits {
+        cycles: Some(steps + 1),
+        duration: None,
+    };
+    let mut lock_step = LockStep {
+        lp,
+        steps,
+        timeout,
+        periods,
+    };
+    match drive(&mut lock_step, first, &pace, &limits).end {
+        End::Signal => "termination signal".into(),
+        End::CycleLimit => "horizon replayed in lock-step".into(),
+        End::TimeLimit => unreachable!("the lock-step periods have no time limit"),
+        End::Stopped(reason) => reason,
+    }
+}
+
+/// The plant's periods in lock-step, as the driver runs them (back to back): period k publishes
+/// state k, waits for its answer (bounded by `timeout`) and integrates the period with it.
+struct LockStep<'a, 'p, const N: usize, const M: usize, P: Plant<N, M> + ?Sized> {
+    lp: &'a mut PlantLoop<'p, N, M, P>,
+    steps: u64,
+    timeout: Nanos,
+    periods: &'a mut Periods,
+}
+
+impl<const N: usize, const M: usize, P: Plant<N, M> + ?Sized> Periodic
+    for LockStep<'_, '_, N, M, P>
+{
+    type Stop = String;
+
+    fn cycle(&mut self, k: u64, _deadline: Nanos, _wake: Nanos) -> Flow<String> {
+        let lp = &mut *self.lp;
         let published = lp.publish_state(k, realtime::now);
-        let give_up = published + timeout;
+        let give_up = published + self.timeout;
         loop {
             let now = realtime::now();
             lp.poll_input(now);
@@ -340,21 +448,21 @@ fn run_lock_step<const N: usize, const M: usize, P: Plant<N, M> + ?Sized>(
                 break;
             }
             if now >= give_up || realtime::termination_requested() {
-                return format!(
+                return Flow::Stop(format!(
                     "lock-step: no answer to state {k} within {:.3} s",
-                    timeout.0 as f64 * 1e-9
-                );
+                    self.timeout.0 as f64 * 1e-9
+                ));
             }
             realtime::wait_until(now + LOCK_STEP_POLL, WaitMode::Sleep, Nanos(0));
         }
-        if let Err(e) = lp.apply_and_step(published, realtime::now(), k < steps) {
-            return format!("plant step {k} failed: {e}");
+        if let Err(e) = lp.apply_and_step(published, realtime::now(), k < self.steps) {
+            return Flow::Stop(format!("plant step {k} failed: {e}"));
         }
-        if k == steps {
-            periods.completed = true;
+        if k == self.steps {
+            self.periods.completed = true;
         }
+        Flow::Next
     }
-    "horizon replayed in lock-step".into()
 }
 
 /// Writes `plant.csv` and `plant.json` into `dir` (created if missing).

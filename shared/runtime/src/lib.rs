@@ -1,6 +1,7 @@
-//! The runtime floor of funnelrt: what the real-time processes (controller, plant) share
-//! around their loop bodies: how they run and why they could not ([`config`]), the sample grid
-//! of a run ([`timing`]), and the recording each writes after its loop ([`recording`]).
+//! The runtime floor of funnelrt: what the real-time processes (controller, plant, bridge)
+//! share around their loop bodies: the one loop driver ([`driver`]: deadline grid, counted
+//! skips, termination), how the processes run and why they could not ([`config`]), the sample
+//! grid of a run ([`timing`]), and the recording each writes after its loop ([`recording`]).
 //!
 //! It depends on the model floor (time) and the wire floor (clock, waits, termination flag,
 //! services), and on serde for the end-of-run report; nothing of the scenario files or the
@@ -8,5 +9,6 @@
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod driver;
 pub mod recording;
 pub mod timing;
