@@ -37,6 +37,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 CRATES = {
     "funnelrt-model": "shared/model/src",
     "funnelrt-wire": "shared/wire/src",
+    "funnelrt-runtime": "shared/runtime/src",
     "funnelrt-shared": "shared/src",
     "funnelrt-plant": "plant/src",
     "funnelrt-plant-process": "plant/process/src",
