@@ -216,31 +216,7 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         .transpose()
         .map_err(BridgeError::Other)?;
     let relinker = spawn_relink(config, sync.heard(), stop.clone())?;
-    let mut pings = Pings {
-        role: config.role,
-        sync: &sync,
-        stats: &stats,
-        said: [[false; wire::FRAME_REJECT_KINDS]; 3],
-        progress: progress.as_ref(),
-        poller: &poller,
-    };
-    let pace = Pace {
-        period: config.ping_period,
-        wait: WaitMode::Sleep,
-        spin: Nanos(0),
-        behind: Behind::CatchUp,
-    };
-    let limits = Limits {
-        cycles: None,
-        duration: config.max_duration,
-    };
-    let end_reason = match drive(&mut pings, realtime::now(), &pace, &limits).end {
-        End::Signal => "termination signal",
-        End::TimeLimit => "time limit",
-        End::CycleLimit => unreachable!("the bridge's loop has no cycle limit"),
-        End::Stopped(reason) => reason,
-    }
-    .to_owned();
+    let end_reason = ping_until_done(config, &sync, &stats, progress.as_ref(), &poller);
     stop.store(true, Ordering::Release);
     let poll_result = poller
         .join()
@@ -268,6 +244,43 @@ pub fn run(config: &BridgeConfig) -> Result<BridgeReport, BridgeError> {
         write_report(dir, config.role, &report)?;
     }
     Ok(report)
+}
+
+/// The bridge's main loop until a termination signal, its time limit or the end of the poll
+/// thread: a clock ping, a line for each new kind of refused frame and the run's progress at
+/// every ping period ([`Pings`]). The end reason.
+fn ping_until_done(
+    config: &BridgeConfig,
+    sync: &sync::ClockSync,
+    stats: &AllStats,
+    progress: Option<&progress::Writer>,
+    poller: &std::thread::JoinHandle<Result<(), String>>,
+) -> String {
+    let mut pings = Pings {
+        role: config.role,
+        sync,
+        stats,
+        said: [[false; wire::FRAME_REJECT_KINDS]; 3],
+        progress,
+        poller,
+    };
+    let pace = Pace {
+        period: config.ping_period,
+        wait: WaitMode::Sleep,
+        spin: Nanos(0),
+        behind: Behind::CatchUp,
+    };
+    let limits = Limits {
+        cycles: None,
+        duration: config.max_duration,
+    };
+    match drive(&mut pings, realtime::now(), &pace, &limits).end {
+        End::Signal => "termination signal",
+        End::TimeLimit => "time limit",
+        End::CycleLimit => unreachable!("the bridge's loop has no cycle limit"),
+        End::Stopped(reason) => reason,
+    }
+    .to_owned()
 }
 
 /// The bridge's main loop, as the driver runs it: at every ping period a clock ping, a line
