@@ -257,6 +257,33 @@ pub struct RunEstimates<'a> {
     pub bias: Option<(BiasRange, f64)>,
 }
 
+/// The hypothesis of claim (I), the first sample's levels inside their funnels. It comes third
+/// in [`RunVerdict::claims`], after (F) and (C), which always hold: where it fails, it is the
+/// first failing claim whatever the plant.
+pub const INITIAL_CLAIM: &str = "(I) initial levels";
+
+/// The part of claim (I) that the first sample's check in a law's certificate (`initial`)
+/// decides alone: the levels fit (`holds`) without a widening (`factor` ≤ 1). Widened level
+/// funnels bound the output error by the widened radius ρ̃ = factor ρ_y at t0, not by ρ_y: the
+/// prescribed funnel is covered only by a start that fits the unwidened funnels
+/// (docs/funnel-feedback.md §5c). A planned start (factor F′ < 1) must also meet its plan's
+/// conditions ([`RunVerdict::with_initial`]).
+pub fn start_fits(initial: &serde_json::Value) -> bool {
+    initial["holds"].as_bool() == Some(true)
+        && initial["factor"].as_f64().unwrap_or(f64::NAN) <= 1.0
+}
+
+/// Whether a run whose law left `certificate` is refused by claim (I) whatever the plant: its
+/// first sample was widened or did not fit ([`start_fits`] false). [`RunVerdict::with_initial`]
+/// then sets (I) false, and (I) is the first claim that can fail ([`INITIAL_CLAIM`]), so the
+/// verdict is "not covered, refused by (I)" without the plant's coverage; the falsification
+/// sweep skips that estimate for such draws (`docs/robustness.md` §6, "Throughput").
+pub fn refused_at_the_start(certificate: Option<&serde_json::Value>) -> bool {
+    certificate
+        .and_then(|c| c.get("initial"))
+        .is_some_and(|i| !start_fits(i))
+}
+
 impl RunVerdict {
     /// The verdict from the plant's coverage and the run's own hypotheses (`estimates`).
     pub fn of(scenario: &Scenario, plant: &PlantCoverage, estimates: RunEstimates<'_>) -> Self {
@@ -284,7 +311,7 @@ impl RunVerdict {
                 detail: "setup refuses otherwise; C2 on a grid with margin 0.05 w".into(),
             },
             Claim {
-                hypothesis: "(I) initial levels",
+                hypothesis: INITIAL_CLAIM,
                 standing: Standing::Checked,
                 holds: true,
                 detail: "made true at the first sample by the start widening \
@@ -453,10 +480,7 @@ impl RunVerdict {
                     let factor = i["factor"].as_f64().unwrap_or(f64::NAN);
                     let share = i["worst_share"].as_f64().unwrap_or(f64::NAN);
                     let fits = i["holds"].as_bool() == Some(true);
-                    // Widened level funnels bound the output error by the widened radius
-                    // ρ̃ = factor ρ_y at t0, not by ρ_y: the prescribed funnel is covered only by
-                    // a start that fits the unwidened funnels (docs/funnel-feedback.md §5c).
-                    claim.holds = fits && factor <= 1.0;
+                    claim.holds = start_fits(i);
                     let plan = &i["plan"];
                     claim.detail = if plan.is_object() {
                         // A planned start (§5d): the chains on F′ ρ_y, the plan's offset within

@@ -37,7 +37,7 @@ use funnelrt_shared::with_system;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::coverage::run_verdict_of;
+use crate::coverage::{INITIAL_CLAIM, refused_at_the_start, run_verdict_of};
 use crate::simulate::run_loop;
 use draw::Draw;
 use stats::{DrawStats, Outcome};
@@ -517,21 +517,27 @@ impl Context<'_> {
                 );
                 if matches!(choice, ControllerChoice::Fb | ControllerChoice::FfFb) {
                     let with_ff = choice == ControllerChoice::FfFb;
+                    let judged = design.nominal.as_ref().zip(plant.as_ref().ok());
+                    if judged.is_some() && refused_at_the_start(certificate.as_ref()) {
+                        // Claim (I) refuses a widened start first whatever the plant: the
+                        // verdict needs no plant coverage, the costly part of a draw.
+                        outcome.covered = Some(false);
+                        outcome.refused_by = Some(claim_label(INITIAL_CLAIM));
+                        return outcome;
+                    }
                     // The true plant's coverage, once per draw (it does not depend on the
                     // controller).
-                    let verdict = design.nominal.as_ref().zip(plant.as_ref().ok()).map(
-                        |(nominal, (truth, _))| {
-                            let covers = coverage.get_or_insert_with(|| {
-                                nominal.coverage_under::<L>(
-                                    truth,
-                                    &scenario.plant.disturbances,
-                                    ROW_STRIDE,
-                                )
-                            });
-                            run_verdict_of::<Mo, N, L, M>(nominal, &scenario, covers, with_ff)
-                                .with_initial(certificate.as_ref())
-                        },
-                    );
+                    let verdict = judged.map(|(nominal, (truth, _))| {
+                        let covers = coverage.get_or_insert_with(|| {
+                            nominal.coverage_under::<L>(
+                                truth,
+                                &scenario.plant.disturbances,
+                                ROW_STRIDE,
+                            )
+                        });
+                        run_verdict_of::<Mo, N, L, M>(nominal, &scenario, covers, with_ff)
+                            .with_initial(certificate.as_ref())
+                    });
                     // No verdict (a minimum-phase law or an estimate that failed): not covered.
                     outcome.covered = Some(verdict.as_ref().is_some_and(|v| v.covered));
                     outcome.refused_by = match &verdict {
