@@ -9,7 +9,7 @@ use std::sync::Arc;
 use crate::feedforward_law::FeedforwardLaw;
 use crate::funnel::WithFeedforward;
 use crate::funnel::setup::{
-    FeedbackSetupError, InternalModel, funnel_feedback, funnel_feedback_with,
+    FeedbackSetupError, InternalModel, RateFreeSetup, funnel_feedback_on, funnel_feedback_with,
 };
 use crate::input_limit::InputLimited;
 use crate::lqr::{LqrFeedback, LqrParams, LqrSetupError};
@@ -17,7 +17,7 @@ use crate::tracked::Tracked;
 use crate::{ControlLaw, ZeroInput};
 use funnelrt_shared::model::Model;
 use funnelrt_shared::reference::Reference;
-use funnelrt_shared::scenario::Scenario;
+use funnelrt_shared::scenario::{FeedbackLaw, Scenario};
 use funnelrt_shared::table::{FeedforwardTable, TableError};
 
 use crate::run_table::FeedforwardOptions;
@@ -162,6 +162,39 @@ pub fn law_prototype<Mo, const N: usize, const L: usize, const M: usize>(
 where
     Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
 {
+    law_prototype_on(
+        choice,
+        scenario,
+        model,
+        reference,
+        feedforward,
+        ff_options,
+        None,
+    )
+}
+
+/// [`law_prototype`] with the rate-free part of a non-minimum-phase funnel law's setup
+/// `rate_free` computed beforehand for the same scenario apart from its rate (a sweep over
+/// rates computes it once); `None` computes it here. Laws other than fb and ff+fb with the
+/// non-minimum-phase law ignore it.
+pub fn law_prototype_on<Mo, const N: usize, const L: usize, const M: usize>(
+    choice: ControllerChoice,
+    scenario: &Scenario,
+    model: &Mo,
+    reference: &Reference<M>,
+    feedforward: Option<&Arc<FeedforwardTable>>,
+    ff_options: &FeedforwardOptions,
+    rate_free: Option<&RateFreeSetup<N, M>>,
+) -> Result<Box<dyn LawPrototype<N, M>>, ControllerError>
+where
+    Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
+{
+    let feedback = |table: &FeedforwardTable, with_feedforward: bool| match rate_free {
+        Some(setup) if scenario.control.law == FeedbackLaw::NonMinimumPhase => {
+            funnel_feedback_on(scenario, model, setup.clone(), with_feedforward)
+        }
+        _ => funnel_feedback_with(scenario, model, reference, table, with_feedforward),
+    };
     let law: Box<dyn LawPrototype<N, M>> = match choice {
         ControllerChoice::None => Box::new(tracked(ZeroInput, scenario, reference)),
         ControllerChoice::Ff => Box::new(tracked(
@@ -171,13 +204,13 @@ where
         )),
         ControllerChoice::Fb => {
             let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
-            Box::new(funnel_feedback(scenario, model, reference, table)?)
+            Box::new(feedback(table, false)?)
         }
         ControllerChoice::FfFb => {
             let table = feedforward.ok_or(ControllerError::NoFeedforward(choice))?;
             Box::new(WithFeedforward {
                 feedforward: feedforward_law::<M>(choice, scenario, feedforward, ff_options)?,
-                feedback: funnel_feedback_with(scenario, model, reference, table, true)?,
+                feedback: feedback(table, true)?,
             })
         }
         ControllerChoice::FfLqr => {

@@ -16,9 +16,11 @@ use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use funnelrt_controller::choice::{ControllerChoice, ControllerError, LawPrototype, law_prototype};
+use funnelrt_controller::choice::{
+    ControllerChoice, ControllerError, LawPrototype, law_prototype_on,
+};
 use funnelrt_controller::funnel::coverage::{NominalLaw, ROW_STRIDE};
-use funnelrt_controller::funnel::setup::InternalModel;
+use funnelrt_controller::funnel::setup::{InternalModel, RateFreeSetup};
 use funnelrt_controller::run_table::{FeedforwardOptions, FeedforwardSetupError, table_for_run};
 use funnelrt_plant::initial::{InitialStateOf, car_initial};
 use funnelrt_plant::{PlantConfig, PlantState, SimulatedPlant};
@@ -314,7 +316,7 @@ impl Context<'_> {
             return Ok(self.run_falsify::<Mo, N, L, M>(model, &reference, draws, plant_of));
         }
         let laws = self
-            .laws_for(self.scenario, model, &reference)
+            .laws_for(self.scenario, model, &reference, None)
             .into_iter()
             .zip(&self.settings.controllers)
             .map(|(law, &choice)| law.map_err(|source| SweepError::Controller { choice, source }))
@@ -383,10 +385,17 @@ impl Context<'_> {
                 .iter()
                 .any(|d| d.falsified.is_some_and(|f| f.rate_hz == rate))
         };
+        // The schedule and the lemma's bounds do not depend on the rate: computed once (where
+        // they cannot be, each rate's setup fails on its own as before).
+        let rate_free = (self.scenario.control.law == FeedbackLaw::NonMinimumPhase)
+            .then(|| RateFreeSetup::new::<Mo, L>(self.scenario, model, self.table).ok())
+            .flatten();
         let designs: Vec<Option<RateDesign<'_, Mo, N, M>>> = draw::RATE_GRID_HZ
             .par_iter()
             .map(|&rate| {
-                used(rate).then(|| self.rate_design::<Mo, N, L, M>(rate, model, reference))
+                used(rate).then(|| {
+                    self.rate_design::<Mo, N, L, M>(rate, model, reference, rate_free.as_ref())
+                })
             })
             .collect();
         let per_draw: Vec<Vec<Row>> = draws
@@ -417,6 +426,7 @@ impl Context<'_> {
         scenario: &Scenario,
         model: &Mo,
         reference: &Reference<M>,
+        rate_free: Option<&RateFreeSetup<N, M>>,
     ) -> Vec<Result<Box<dyn LawPrototype<N, M>>, ControllerError>>
     where
         Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
@@ -426,25 +436,27 @@ impl Context<'_> {
             .controllers
             .iter()
             .map(|&choice| {
-                law_prototype(
+                law_prototype_on(
                     choice,
                     scenario,
                     model,
                     reference,
                     Some(self.table),
                     &options,
+                    rate_free,
                 )
             })
             .collect()
     }
 
     /// The scenario at `rate` (Hz), each controller's law for it and the certificate's nominal
-    /// side for it.
+    /// side for it, on the rate-free part of the law's setup `rate_free` where it is given.
     fn rate_design<'m, Mo, const N: usize, const L: usize, const M: usize>(
         &self,
         rate: f64,
         model: &'m Mo,
         reference: &Reference<M>,
+        rate_free: Option<&RateFreeSetup<N, M>>,
     ) -> RateDesign<'m, Mo, N, M>
     where
         Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
@@ -452,12 +464,15 @@ impl Context<'_> {
         let mut scenario = self.scenario.clone();
         scenario.control.rate_hz = rate;
         let laws = self
-            .laws_for(&scenario, model, reference)
+            .laws_for(&scenario, model, reference, rate_free)
             .into_iter()
             .map(Result::ok)
             .collect();
         let nominal = (scenario.control.law == FeedbackLaw::NonMinimumPhase)
-            .then(|| NominalLaw::new::<L>(&scenario, model, self.table).ok())
+            .then(|| match rate_free {
+                Some(setup) => NominalLaw::on_setup(&scenario, model, setup).ok(),
+                None => NominalLaw::new::<L>(&scenario, model, self.table).ok(),
+            })
             .flatten();
         RateDesign {
             scenario,

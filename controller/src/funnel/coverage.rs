@@ -33,7 +33,7 @@ use super::certificate::{LevelBounds, SampledCriterion, funnel_growth_rate};
 use super::gain::{chain_gain, chain_gain_slope};
 use super::non_minimum_phase::{ChainDesign, ChainSizingError, TOP_LEVEL_RANGE};
 use super::schedule::{NewOutputDesign, NewOutputSchedule, ScheduleSample};
-use super::setup::InternalModel;
+use super::setup::{InternalModel, RateFreeSetup};
 use super::top_level::Coupling;
 
 /// Relative central-difference step of the linearization (per unit of each coordinate's scale).
@@ -790,6 +790,18 @@ pub enum CoverageError {
     BiasRange(super::bias_range::BiasRangeError),
 }
 
+impl CoverageError {
+    /// The chain sizing's refusal as the coverage reports it.
+    fn of_sizing(e: ChainSizingError) -> Self {
+        match e {
+            ChainSizingError::Levels(levels) => Self::Levels(levels),
+            ChainSizingError::Rate(rate) => Self::Rate(rate),
+            ChainSizingError::Bias(bias) => Self::Bias(bias),
+            ChainSizingError::BiasRange(range) => Self::BiasRange(range),
+        }
+    }
+}
+
 /// The nominal side of a coverage estimate, built once per scenario: the law's schedule and
 /// chain design along the table's reference, as setup builds them for the law.
 pub struct NominalLaw<'a, Mo, const N: usize, const M: usize> {
@@ -841,12 +853,47 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             table.sample_period(),
             output,
         )?;
-        let (_, design) = ChainDesign::for_scenario(&schedule, scenario).map_err(|e| match e {
-            ChainSizingError::Levels(levels) => CoverageError::Levels(levels),
-            ChainSizingError::Rate(rate) => CoverageError::Rate(rate),
-            ChainSizingError::Bias(bias) => CoverageError::Bias(bias),
-            ChainSizingError::BiasRange(range) => CoverageError::BiasRange(range),
-        })?;
+        let (_, design) =
+            ChainDesign::for_scenario(&schedule, scenario).map_err(CoverageError::of_sizing)?;
+        Ok(Self::assembled(scenario, model, rows, schedule, design))
+    }
+
+    /// [`Self::new`] on the rate-free part of the law's setup `setup`
+    /// ([`RateFreeSetup`], computed for the same scenario apart from its rate): only the
+    /// chain's sizing at the scenario's rate is done here (a sweep over rates computes the
+    /// schedule once).
+    pub fn on_setup(
+        scenario: &Scenario,
+        model: &'a Mo,
+        setup: &RateFreeSetup<N, M>,
+    ) -> Result<Self, CoverageError>
+    where
+        Mo: InternalModel<N>,
+    {
+        let (rows, schedule, levels) = setup.parts();
+        let (_, design) = ChainDesign::sized(schedule, scenario, levels.clone())
+            .map_err(CoverageError::of_sizing)?;
+        Ok(Self::assembled(
+            scenario,
+            model,
+            rows.to_vec(),
+            schedule.clone(),
+            design,
+        ))
+    }
+
+    /// The nominal side from its parts, with the schedules at the adaptive bias's grid.
+    fn assembled(
+        scenario: &Scenario,
+        model: &'a Mo,
+        rows: Vec<TableSample<N, M, 2>>,
+        schedule: NewOutputSchedule<M>,
+        design: ChainDesign,
+    ) -> Self
+    where
+        Mo: InternalModel<N>,
+    {
+        let coords = model.internal_coordinates();
         let biased = design
             .bias_range
             .map(|range| {
@@ -856,7 +903,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
                     .collect()
             })
             .unwrap_or_default();
-        Ok(Self {
+        Self {
             model,
             coords,
             schedule,
@@ -865,7 +912,7 @@ impl<'a, Mo, const N: usize, const M: usize> NominalLaw<'a, Mo, N, M> {
             funnel: scenario.funnel,
             disturbances: scenario.plant.disturbances.clone(),
             rows,
-        })
+        }
     }
 
     /// Range of the frozen stable eigenvalue of the nominal internal dynamics along the

@@ -154,6 +154,17 @@ impl ChainDesign {
         schedule: &NewOutputSchedule<M>,
         scenario: &Scenario,
     ) -> Result<(LevelBounds, Self), ChainSizingError> {
+        let levels = Self::level_bounds(schedule, scenario)?;
+        Self::sized(schedule, scenario, levels)
+    }
+
+    /// The level lemma's bounds for `schedule` under `scenario`'s funnel and `[control]`,
+    /// refused where a condition fails: the part of [`Self::for_scenario`] that does not depend
+    /// on the control rate (a sweep over rates computes it once).
+    pub fn level_bounds<const M: usize>(
+        schedule: &NewOutputSchedule<M>,
+        scenario: &Scenario,
+    ) -> Result<LevelBounds, ChainSizingError> {
         let c = &scenario.control;
         let levels = LevelBounds::evaluate(
             c.level0_bound,
@@ -164,6 +175,18 @@ impl ChainDesign {
         if !levels.feasible() {
             return Err(ChainSizingError::Levels(Box::new(levels)));
         }
+        Ok(levels)
+    }
+
+    /// The chain sized at `scenario`'s control rate with the lemma's bounds `levels` of
+    /// [`Self::level_bounds`] (and the adaptive bias's design): the rate-dependent part of
+    /// [`Self::for_scenario`].
+    pub fn sized<const M: usize>(
+        schedule: &NewOutputSchedule<M>,
+        scenario: &Scenario,
+        levels: LevelBounds,
+    ) -> Result<(LevelBounds, Self), ChainSizingError> {
+        let c = &scenario.control;
         let mut design = Self::new(
             schedule,
             c,

@@ -278,58 +278,128 @@ where
             ))
         }
         FeedbackLaw::NonMinimumPhase => {
-            let schedule = NewOutputSchedule::build_designed(
-                &zd,
-                &rows,
-                table.sample_period(),
-                &NewOutputDesign::of(c),
-            )
-            .map_err(|source| FeedbackSetupError::Schedule {
-                file: file.clone(),
-                source,
-            })?;
-            let (levels, design) =
-                ChainDesign::for_scenario(&schedule, scenario).map_err(|e| match e {
-                    ChainSizingError::Levels(levels) => FeedbackSetupError::LevelBound {
-                        file: file.clone(),
-                        levels,
-                    },
-                    ChainSizingError::Rate(source) => FeedbackSetupError::RateTooLow {
-                        file: file.clone(),
-                        rate_hz: c.rate_hz,
-                        source,
-                    },
-                    ChainSizingError::Bias(source) => FeedbackSetupError::Bias {
-                        file: file.clone(),
-                        source,
-                    },
-                    ChainSizingError::BiasRange(source) => FeedbackSetupError::BiasRange {
-                        file: file.clone(),
-                        source,
-                    },
-                })?;
-            let certificate = Certificate {
-                levels,
-                sizing: FunnelSizing::of(&design, &schedule),
-                sampled: SampledCriterion::evaluate(
-                    &design,
-                    &schedule,
-                    &scenario.funnel,
-                    &rows,
-                    c.rate_hz,
-                    with_feedforward,
-                ),
-            };
-            Ok(FunnelFeedback::NonMinimumPhase(Box::new(
-                NonMinimumPhaseFunnel::new(NonMinimumPhaseParams {
-                    model: model.clone(),
-                    coords: model.internal_coordinates(),
-                    schedule,
-                    funnel: scenario.funnel,
-                    design,
-                    certificate,
-                }),
-            )))
+            let setup = RateFreeSetup::from_rows(scenario, &zd, rows, table)?;
+            funnel_feedback_on(scenario, model, setup, with_feedforward)
         }
     }
+}
+
+/// What the non-minimum-phase law's setup computes before the control rate enters: the
+/// reference rows, the new output's schedule along them and the level lemma's bounds
+/// (`docs/funnel-feedback.md` §5a). [`funnel_feedback_on`] sizes the chain on it at the
+/// scenario's rate; a falsification sweep, which sets the law up at every rate of its grid,
+/// computes it once per scenario (`docs/robustness.md` §6, "Throughput").
+#[derive(Clone, Debug)]
+pub struct RateFreeSetup<const N: usize, const M: usize> {
+    rows: Vec<TableSample<N, M, 2>>,
+    schedule: NewOutputSchedule<M>,
+    levels: LevelBounds,
+}
+
+impl<const N: usize, const M: usize> RateFreeSetup<N, M> {
+    /// The reference rows, the schedule and the lemma's bounds.
+    pub(crate) fn parts(&self) -> (&[TableSample<N, M, 2>], &NewOutputSchedule<M>, &LevelBounds) {
+        (&self.rows, &self.schedule, &self.levels)
+    }
+
+    /// The rows, schedule and lemma bounds of `scenario`'s non-minimum-phase law for the
+    /// nominal `model` along `table`: the errors of [`funnel_feedback_with`] that do not depend
+    /// on the rate.
+    pub fn new<Mo, const L: usize>(
+        scenario: &Scenario,
+        model: &Mo,
+        table: &FeedforwardTable,
+    ) -> Result<Self, FeedbackSetupError>
+    where
+        Mo: Model<N, L, M> + InternalModel<N>,
+    {
+        let zd = ZeroDynamics::new(model, model.internal_coordinates());
+        Self::from_rows(scenario, &zd, rows::<N, M>(table)?, table)
+    }
+
+    fn from_rows<Mo, const L: usize>(
+        scenario: &Scenario,
+        zd: &ZeroDynamics<'_, Mo, N, L, M, 1>,
+        rows: Vec<TableSample<N, M, 2>>,
+        table: &FeedforwardTable,
+    ) -> Result<Self, FeedbackSetupError>
+    where
+        Mo: Model<N, L, M>,
+    {
+        let schedule = NewOutputSchedule::build_designed(
+            zd,
+            &rows,
+            table.sample_period(),
+            &NewOutputDesign::of(&scenario.control),
+        )
+        .map_err(|source| FeedbackSetupError::Schedule {
+            file: scenario.path.display().to_string(),
+            source,
+        })?;
+        let levels = ChainDesign::level_bounds(&schedule, scenario)
+            .map_err(|e| sizing_error(scenario, e))?;
+        Ok(Self {
+            rows,
+            schedule,
+            levels,
+        })
+    }
+}
+
+/// A chain sizing error of `scenario` as the setup reports it (naming the file).
+fn sizing_error(scenario: &Scenario, e: ChainSizingError) -> FeedbackSetupError {
+    let file = scenario.path.display().to_string();
+    match e {
+        ChainSizingError::Levels(levels) => FeedbackSetupError::LevelBound { file, levels },
+        ChainSizingError::Rate(source) => FeedbackSetupError::RateTooLow {
+            file,
+            rate_hz: scenario.control.rate_hz,
+            source,
+        },
+        ChainSizingError::Bias(source) => FeedbackSetupError::Bias { file, source },
+        ChainSizingError::BiasRange(source) => FeedbackSetupError::BiasRange { file, source },
+    }
+}
+
+/// The non-minimum-phase law of `scenario` on the rate-free part `setup` (computed for the
+/// same scenario apart from `[control].rate_hz`): the chain sized at the scenario's rate, its
+/// certificate, the law. [`funnel_feedback_with`] for that law.
+pub fn funnel_feedback_on<Mo, const N: usize, const L: usize, const M: usize>(
+    scenario: &Scenario,
+    model: &Mo,
+    setup: RateFreeSetup<N, M>,
+    with_feedforward: bool,
+) -> Result<FunnelFeedback<Mo, N, L, M>, FeedbackSetupError>
+where
+    Mo: Model<N, L, M> + InternalModel<N> + Clone,
+{
+    let RateFreeSetup {
+        rows,
+        schedule,
+        levels,
+    } = setup;
+    let (levels, design) =
+        ChainDesign::sized(&schedule, scenario, levels).map_err(|e| sizing_error(scenario, e))?;
+    let certificate = Certificate {
+        levels,
+        sizing: FunnelSizing::of(&design, &schedule),
+        sampled: SampledCriterion::evaluate(
+            &design,
+            &schedule,
+            &scenario.funnel,
+            &rows,
+            scenario.control.rate_hz,
+            with_feedforward,
+        ),
+    };
+    Ok(FunnelFeedback::NonMinimumPhase(Box::new(
+        NonMinimumPhaseFunnel::new(NonMinimumPhaseParams {
+            model: model.clone(),
+            coords: model.internal_coordinates(),
+            schedule,
+            funnel: scenario.funnel,
+            design,
+            certificate,
+        }),
+    )))
 }
