@@ -147,22 +147,7 @@ pub fn control_law<Mo, const N: usize, const L: usize, const M: usize>(
 where
     Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
 {
-    Ok(law_prototype(choice, scenario, model, reference, feedforward, ff_options)?.instance())
-}
-
-/// [`control_law`] as a prototype to copy from (the setup runs once, here).
-pub fn law_prototype<Mo, const N: usize, const L: usize, const M: usize>(
-    choice: ControllerChoice,
-    scenario: &Scenario,
-    model: &Mo,
-    reference: &Reference<M>,
-    feedforward: Option<&Arc<FeedforwardTable>>,
-    ff_options: &FeedforwardOptions,
-) -> Result<Box<dyn LawPrototype<N, M>>, ControllerError>
-where
-    Mo: Model<N, L, M> + InternalModel<N> + Clone + Send + Sync + 'static,
-{
-    law_prototype_on(
+    Ok(law_prototype(
         choice,
         scenario,
         model,
@@ -170,14 +155,16 @@ where
         feedforward,
         ff_options,
         None,
-    )
+    )?
+    .instance())
 }
 
-/// [`law_prototype`] with the rate-free part of a non-minimum-phase funnel law's setup
-/// `rate_free` computed beforehand for the same scenario apart from its rate (a sweep over
-/// rates computes it once); `None` computes it here. Laws other than fb and ff+fb with the
-/// non-minimum-phase law ignore it.
-pub fn law_prototype_on<Mo, const N: usize, const L: usize, const M: usize>(
+/// [`control_law`] as a prototype to copy from (the setup runs once, here), with the
+/// rate-free part of a non-minimum-phase funnel law's setup `rate_free` where it was computed
+/// beforehand for the same scenario apart from its rate (a sweep over rates computes it once);
+/// `None` computes it here. Laws other than fb and ff+fb with the non-minimum-phase law ignore
+/// it.
+pub fn law_prototype<Mo, const N: usize, const L: usize, const M: usize>(
     choice: ControllerChoice,
     scenario: &Scenario,
     model: &Mo,

@@ -16,9 +16,7 @@ use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use funnelrt_controller::choice::{
-    ControllerChoice, ControllerError, LawPrototype, law_prototype_on,
-};
+use funnelrt_controller::choice::{ControllerChoice, ControllerError, LawPrototype, law_prototype};
 use funnelrt_controller::funnel::coverage::{NominalLaw, ROW_STRIDE};
 use funnelrt_controller::funnel::setup::{InternalModel, RateFreeSetup};
 use funnelrt_controller::run_table::{FeedforwardOptions, FeedforwardSetupError, table_for_run};
@@ -436,7 +434,7 @@ impl Context<'_> {
             .controllers
             .iter()
             .map(|&choice| {
-                law_prototype_on(
+                law_prototype(
                     choice,
                     scenario,
                     model,
