@@ -185,6 +185,12 @@ const LOAD_GAP_PERIODS: u64 = 8;
 /// How long after a load gap the samples are left out of the input bound (s).
 const AFTER_LOAD_GAP_S: f64 = 0.02;
 
+/// The plant times (s) of a pause of `pause_ms` and its catch-up: from [`PAUSE_AT`] to the
+/// pause's end plus 50 ms. What happens outside it is the load's, not the pause's.
+fn pause_window(pause_ms: u64) -> std::ops::RangeInclusive<f64> {
+    PAUSE_AT..=PAUSE_AT + pause_ms as f64 / 1e3 + 0.05
+}
+
 /// The plant times (s) of the states the controller answered right after a gap of at least
 /// [`LOAD_GAP_PERIODS`] periods outside the pause's own window (plant time [`PAUSE_AT`] to
 /// its end plus 50 ms of catch-up), from `controller.csv`: gaps of the load, which the pause
@@ -199,7 +205,7 @@ fn load_gaps(out: &Path, pause_ms: u64) -> Vec<f64> {
         .filter(|(s, _)| !s.is_empty())
         .map(|(s, t)| (s.parse().unwrap(), t.parse::<f64>().unwrap() / 1e9))
         .collect();
-    let window = PAUSE_AT..=PAUSE_AT + pause_ms as f64 / 1e3 + 0.05;
+    let window = pause_window(pause_ms);
     answered
         .windows(2)
         .filter(|w| w[1].0 >= w[0].0 + LOAD_GAP_PERIODS && !window.contains(&w[1].1))
@@ -214,7 +220,7 @@ fn longest_safe_stretch(out: &Path, pause_ms: u64) -> usize {
     let (header, rows) = common::csv(&out.join("plant.csv"));
     let t = common::column(&header, &rows, "t_ns");
     let status = common::column(&header, &rows, "status");
-    let window = PAUSE_AT..=PAUSE_AT + pause_ms as f64 / 1e3 + 0.05;
+    let window = pause_window(pause_ms);
     let (mut run, mut longest) = (0, 0);
     for (t, status) in t.iter().zip(status) {
         let t = t.parse::<f64>().unwrap() / 1e9;
